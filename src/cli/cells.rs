@@ -1,0 +1,126 @@
+//! `swarmcover cells`: one integration of agent positions read as CSV.
+
+use crate::error::{Error, Result};
+use crate::{Backend, Density, Engine, EngineConfig, LabelMethod};
+use glam::DVec2;
+use std::io::{BufRead, Write};
+
+/// Arguments of `swarmcover cells`.
+#[derive(Debug, clap::Args)]
+#[command(after_help = "Examples:\n  \
+    printf '2,2\\n7,6\\n' | swarmcover cells --world 0,0,10,10 --grid 256x256 \\\n      \
+    --density ring:cx=5,cy=5,r=3.5,sigma2=0.05,peak=1,floor=0.001\n  \
+    swarmcover cells --world 0,0,10,10 --grid 512 --density uniform --agents agents.csv --neighbours")]
+pub struct CellsArgs {
+    /// World rectangle in metres: x0,y0,x1,y1.
+    #[arg(long, default_value = "0,0,10,10")]
+    pub world: String,
+    /// Grid size: WxH cells (or N for NxN).
+    #[arg(long, default_value = "256x256")]
+    pub grid: String,
+    /// Density SPEC: uniform | ring:... | gauss:... | image:PATH[,scale=..], joined with `+`.
+    #[arg(long, default_value = "uniform")]
+    pub density: String,
+    /// Time (s) at which to evaluate time-dependent densities.
+    #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
+    pub time: f64,
+    /// Where to compute.
+    #[arg(long, value_enum, default_value_t = Backend::Auto)]
+    pub backend: Backend,
+    /// Labelling: auto, exact, or jfa.
+    #[arg(long, default_value = "auto", value_parser = ["auto", "exact", "jfa"])]
+    pub labels: String,
+    /// CSV file of agent positions `x,y` (header optional); stdin when omitted.
+    #[arg(long)]
+    pub agents: Option<std::path::PathBuf>,
+    /// Also print the neighbour pairs `k,l` after the agent rows.
+    #[arg(long)]
+    pub neighbours: bool,
+}
+
+/// Reads `x,y` rows; an optional first header row is skipped; errors name the line.
+pub fn read_positions(reader: impl BufRead, source: &str) -> Result<Vec<DVec2>> {
+    let mut out = Vec::new();
+    for (n, line) in reader.lines().enumerate() {
+        let line = line.map_err(|e| Error::Io {
+            path: source.to_string(),
+            source: e,
+        })?;
+        let text = line.trim();
+        if text.is_empty() || text.starts_with('#') {
+            continue;
+        }
+        let fields: Vec<&str> = text.split(',').map(str::trim).collect();
+        let parsed: Option<Vec<f64>> = fields.iter().map(|f| f.parse().ok()).collect();
+        match (parsed, fields.len()) {
+            (Some(v), 2) => {
+                if !v[0].is_finite() || !v[1].is_finite() {
+                    return Err(Error::Input(format!(
+                        "{source}:{}: position `{text}` is not finite",
+                        n + 1
+                    )));
+                }
+                out.push(DVec2::new(v[0], v[1]));
+            }
+            (None, 2) if out.is_empty() && fields.iter().all(|f| f.parse::<f64>().is_err()) => {}
+            _ => {
+                return Err(Error::Input(format!(
+                    "{source}:{}: expected `x,y`, got `{text}`",
+                    n + 1
+                )))
+            }
+        }
+    }
+    if out.is_empty() {
+        return Err(Error::NoAgents);
+    }
+    Ok(out)
+}
+
+/// Runs the command, writing CSV to `out`. Nothing is written unless everything succeeded.
+pub fn run(args: &CellsArgs, out: &mut dyn Write) -> Result<()> {
+    let world = super::parse_world(&args.world)?;
+    let grid = super::parse_grid(&args.grid)?;
+    let density = Density::parse(&args.density, &world)?;
+    if !args.time.is_finite() {
+        return Err(Error::NonFiniteTime(args.time));
+    }
+    let positions = match &args.agents {
+        Some(path) => {
+            let file = std::fs::File::open(path).map_err(|e| Error::Io {
+                path: path.display().to_string(),
+                source: e,
+            })?;
+            read_positions(std::io::BufReader::new(file), &path.display().to_string())?
+        }
+        None => read_positions(std::io::stdin().lock(), "stdin")?,
+    };
+    let labels = match args.labels.as_str() {
+        "exact" => LabelMethod::Exact,
+        "jfa" => LabelMethod::Jfa(Default::default()),
+        _ => LabelMethod::Auto,
+    };
+    let config = EngineConfig::new(world, grid)
+        .backend(args.backend)
+        .labels(labels)
+        .neighbours(args.neighbours);
+    let mut engine = Engine::new(config)?;
+    let stats = engine.integrate(&density, args.time, &positions)?;
+    let mut text = String::from("agent,mass,cx,cy,cost,cells\n");
+    for (k, a) in stats.agents.iter().enumerate() {
+        text.push_str(&format!(
+            "{k},{},{},{},{},{}\n",
+            a.mass, a.centroid.x, a.centroid.y, a.cost, a.cells
+        ));
+    }
+    if args.neighbours {
+        text.push_str("k,l\n");
+        for (k, l) in &stats.neighbours {
+            text.push_str(&format!("{k},{l}\n"));
+        }
+    }
+    out.write_all(text.as_bytes()).map_err(|e| Error::Io {
+        path: "stdout".into(),
+        source: e,
+    })
+}

@@ -1,0 +1,1 @@
+//! GPU stage (in progress).

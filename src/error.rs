@@ -1,0 +1,91 @@
+//! Typed errors for the whole crate.
+//!
+//! Every fallible public function returns [`Result`]; the CLI prints the `Display` form of
+//! these as its one-line message, so each variant names the offending input or limit.
+
+use thiserror::Error;
+
+/// Everything that can go wrong in swarmcover.
+#[derive(Debug, Error)]
+pub enum Error {
+    /// The world rectangle is empty, inverted or not finite.
+    #[error("invalid world rectangle: {0}")]
+    InvalidWorld(String),
+    /// The grid has a zero dimension or is too large for the address space.
+    #[error("invalid grid: {0}")]
+    InvalidGrid(String),
+    /// No agents were given.
+    #[error("no agents: at least one agent position is required")]
+    NoAgents,
+    /// An agent position is NaN or infinite.
+    #[error("agent {index} has a non-finite position ({x}, {y})")]
+    NonFiniteAgent {
+        /// Index of the agent in the input order.
+        index: usize,
+        /// The x coordinate as given.
+        x: f64,
+        /// The y coordinate as given.
+        y: f64,
+    },
+    /// A density specification string or parameter is invalid.
+    #[error("invalid density: {0}")]
+    InvalidDensity(String),
+    /// An image used as a density could not be read.
+    #[error("cannot read density image {path}: {reason}")]
+    Image {
+        /// The path as given.
+        path: String,
+        /// What the decoder said.
+        reason: String,
+    },
+    /// The time argument is not finite.
+    #[error("time t = {0} is not finite")]
+    NonFiniteTime(f64),
+    /// No GPU adapter could be found although one was required.
+    #[error(
+        "no GPU adapter found{detail}; install a software Vulkan driver (apt-get install -y mesa-vulkan-drivers) \
+         or use the CPU backend (--backend cpu)"
+    )]
+    NoAdapter {
+        /// Extra detail, e.g. the WGPU_ADAPTER_NAME filter that matched nothing.
+        detail: String,
+    },
+    /// The GPU device could not be created.
+    #[error("cannot open GPU device on {adapter}: {reason}")]
+    Device {
+        /// The adapter name.
+        adapter: String,
+        /// The driver's reason.
+        reason: String,
+    },
+    /// A buffer needed for this grid or agent count exceeds an adapter limit.
+    #[error("{what} needs {needed} bytes but the adapter limit {limit} is {available} bytes")]
+    LimitExceeded {
+        /// Which buffer.
+        what: String,
+        /// Bytes needed.
+        needed: u64,
+        /// The wgpu limit's name.
+        limit: &'static str,
+        /// The adapter's value of that limit.
+        available: u64,
+    },
+    /// The device was lost, a validation error occurred, or waiting for it timed out.
+    #[error("GPU failure: {0}")]
+    Gpu(String),
+    /// A file could not be read or written.
+    #[error("{path}: {source}")]
+    Io {
+        /// The path involved.
+        path: String,
+        /// The underlying error.
+        #[source]
+        source: std::io::Error,
+    },
+    /// Malformed input data, such as a bad CSV row.
+    #[error("{0}")]
+    Input(String),
+}
+
+/// Shorthand for `std::result::Result<T, swarmcover::Error>`.
+pub type Result<T> = std::result::Result<T, Error>;

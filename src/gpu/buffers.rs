@@ -1,0 +1,1 @@
+//! Device buffers that grow on demand, and read-back.

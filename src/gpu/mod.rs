@@ -1,0 +1,263 @@
+//! The wgpu device every GPU stage shares: adapter choice, limits, and safe waiting.
+//!
+//! Adapter order for [`AdapterChoice::Auto`]: a hardware GPU, else a software Vulkan adapter
+//! (Mesa lavapipe), else GL (llvmpipe). `WGPU_BACKEND` (e.g. `vulkan`, `gl`) restricts the
+//! backends searched and `WGPU_ADAPTER_NAME` keeps only adapters whose name contains it
+//! (case-insensitive). Validation errors and device loss are recorded and surface as
+//! [`Error::Gpu`] on the next wait; every wait has a timeout, so a stuck driver is an error,
+//! never a hang.
+
+pub mod buffers;
+
+use crate::error::{Error, Result};
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+
+/// How long one wait for the GPU may take before it counts as a failure.
+pub const WAIT_TIMEOUT: Duration = Duration::from_secs(60);
+
+/// A short description of one adapter.
+#[derive(Clone, Debug, PartialEq, Eq, serde::Serialize)]
+pub struct AdapterSummary {
+    /// The driver's name for it, e.g. `llvmpipe (LLVM 15.0.6, 256 bits)`.
+    pub name: String,
+    /// `Vulkan`, `Gl`, ...
+    pub backend: String,
+    /// `DiscreteGpu`, `IntegratedGpu`, `Cpu`, ...
+    pub device_type: String,
+    /// Driver name and version.
+    pub driver: String,
+    /// Whether it runs on the CPU (lavapipe, llvmpipe, SwiftShader...).
+    pub software: bool,
+    /// Largest storage buffer binding (bytes).
+    pub max_storage_buffer_binding_size: u64,
+    /// Largest buffer (bytes).
+    pub max_buffer_size: u64,
+    /// Largest workgroup count per dispatch dimension.
+    pub max_compute_workgroups_per_dimension: u32,
+}
+
+impl std::fmt::Display for AdapterSummary {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{} ({}, {})", self.name, self.backend, self.device_type)
+    }
+}
+
+fn summarise(adapter: &wgpu::Adapter) -> AdapterSummary {
+    let info = adapter.get_info();
+    let limits = adapter.limits();
+    AdapterSummary {
+        software: info.device_type == wgpu::DeviceType::Cpu
+            || ["llvmpipe", "lavapipe", "swiftshader", "softpipe"]
+                .iter()
+                .any(|s| info.name.to_lowercase().contains(s)),
+        name: info.name,
+        backend: format!("{:?}", info.backend),
+        device_type: format!("{:?}", info.device_type),
+        driver: format!("{} {}", info.driver, info.driver_info)
+            .trim()
+            .to_string(),
+        max_storage_buffer_binding_size: limits.max_storage_buffer_binding_size as u64,
+        max_buffer_size: limits.max_buffer_size,
+        max_compute_workgroups_per_dimension: limits.max_compute_workgroups_per_dimension,
+    }
+}
+
+/// Rank for the automatic choice: higher is preferred.
+fn rank(s: &AdapterSummary) -> u32 {
+    match (s.software, s.backend.as_str()) {
+        (false, _) => 3,
+        (true, "Vulkan") => 2,
+        (true, _) => 1,
+    }
+}
+
+fn instance() -> wgpu::Instance {
+    let mut desc = wgpu::InstanceDescriptor::new_without_display_handle();
+    desc.backends =
+        wgpu::Backends::VULKAN | wgpu::Backends::GL | wgpu::Backends::METAL | wgpu::Backends::DX12;
+    wgpu::Instance::new(desc.with_env())
+}
+
+fn name_filter() -> Option<String> {
+    std::env::var("WGPU_ADAPTER_NAME")
+        .ok()
+        .filter(|s| !s.is_empty())
+        .map(|s| s.to_lowercase())
+}
+
+/// Every adapter wgpu finds (after `WGPU_BACKEND` and `WGPU_ADAPTER_NAME`), best first.
+pub fn list_adapters() -> Vec<AdapterSummary> {
+    let inst = instance();
+    let mut found = candidates(&inst)
+        .into_iter()
+        .map(|(_, s)| s)
+        .collect::<Vec<_>>();
+    found.dedup();
+    found
+}
+
+fn candidates(inst: &wgpu::Instance) -> Vec<(wgpu::Adapter, AdapterSummary)> {
+    let filter = name_filter();
+    let mut found: Vec<(wgpu::Adapter, AdapterSummary)> =
+        pollster::block_on(inst.enumerate_adapters(wgpu::Backends::all()))
+            .into_iter()
+            .map(|a| {
+                let s = summarise(&a);
+                (a, s)
+            })
+            .filter(|(_, s)| {
+                filter
+                    .as_ref()
+                    .is_none_or(|f| s.name.to_lowercase().contains(f))
+            })
+            .collect();
+    // Stable sort keeps wgpu's order among equals.
+    found.sort_by_key(|(_, s)| std::cmp::Reverse(rank(s)));
+    found
+}
+
+/// The opened device and queue, with error capture.
+pub struct GpuContext {
+    /// The device.
+    pub device: wgpu::Device,
+    /// Its queue.
+    pub queue: wgpu::Queue,
+    /// The adapter it was opened on.
+    pub adapter: AdapterSummary,
+    /// The limits the device was opened with (the adapter's own).
+    pub limits: wgpu::Limits,
+    failure: Arc<Mutex<Option<String>>>,
+}
+
+impl GpuContext {
+    /// Opens the best adapter, or errors with how to get one.
+    pub fn new() -> Result<GpuContext> {
+        let inst = instance();
+        let mut last_error = None;
+        for (adapter, summary) in candidates(&inst) {
+            match open(&adapter, summary) {
+                Ok(ctx) => return Ok(ctx),
+                Err(e) => last_error = Some(e),
+            }
+        }
+        if let Some(e) = last_error {
+            return Err(e);
+        }
+        let detail = match name_filter() {
+            Some(f) => format!(" matching WGPU_ADAPTER_NAME={f}"),
+            None => String::new(),
+        };
+        Err(Error::NoAdapter { detail })
+    }
+
+    /// Errors recorded by the device since the last check, or device loss.
+    pub fn check(&self) -> Result<()> {
+        match self.failure.lock().map(|mut f| f.take()) {
+            Ok(Some(msg)) => Err(Error::Gpu(msg)),
+            Ok(None) => Ok(()),
+            Err(_) => Err(Error::Gpu("error state poisoned".into())),
+        }
+    }
+
+    /// Waits (with [`WAIT_TIMEOUT`]) for all submitted work, then reports recorded errors.
+    pub fn wait(&self) -> Result<()> {
+        self.device
+            .poll(wgpu::PollType::Wait {
+                submission_index: None,
+                timeout: Some(WAIT_TIMEOUT),
+            })
+            .map_err(|e| Error::Gpu(format!("waiting for the device: {e}")))?;
+        self.check()
+    }
+
+    /// Creates a compute pipeline from WGSL source with an automatic layout.
+    pub fn pipeline(&self, label: &str, source: &str, entry: &str) -> wgpu::ComputePipeline {
+        let module = self
+            .device
+            .create_shader_module(wgpu::ShaderModuleDescriptor {
+                label: Some(label),
+                source: wgpu::ShaderSource::Wgsl(source.into()),
+            });
+        self.device
+            .create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+                label: Some(label),
+                layout: None,
+                module: &module,
+                entry_point: Some(entry),
+                compilation_options: Default::default(),
+                cache: None,
+            })
+    }
+
+    /// Errors with the limit's name if a buffer of `bytes` cannot be bound as storage.
+    pub fn check_storage_size(&self, what: &str, bytes: u64) -> Result<()> {
+        let max_binding = self.limits.max_storage_buffer_binding_size as u64;
+        if bytes > max_binding {
+            return Err(Error::LimitExceeded {
+                what: what.to_string(),
+                needed: bytes,
+                limit: "max_storage_buffer_binding_size",
+                available: max_binding,
+            });
+        }
+        if bytes > self.limits.max_buffer_size {
+            return Err(Error::LimitExceeded {
+                what: what.to_string(),
+                needed: bytes,
+                limit: "max_buffer_size",
+                available: self.limits.max_buffer_size,
+            });
+        }
+        Ok(())
+    }
+
+    /// Workgroup counts `(x, y)` covering `items` work-items of `group` each, folded into 2-D
+    /// so that large grids stay inside `max_compute_workgroups_per_dimension`.
+    pub fn dispatch_2d(&self, items: u32, group: u32) -> (u32, u32) {
+        let groups = items.div_ceil(group).max(1);
+        let max = self.limits.max_compute_workgroups_per_dimension.max(1);
+        if groups <= max {
+            (groups, 1)
+        } else {
+            let y = groups.div_ceil(max);
+            (groups.div_ceil(y), y)
+        }
+    }
+}
+
+fn open(adapter: &wgpu::Adapter, summary: AdapterSummary) -> Result<GpuContext> {
+    let limits = adapter.limits();
+    let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
+        label: Some("swarmcover"),
+        required_features: wgpu::Features::empty(),
+        required_limits: limits.clone(),
+        experimental_features: Default::default(),
+        memory_hints: wgpu::MemoryHints::Performance,
+        trace: Default::default(),
+    }))
+    .map_err(|e| Error::Device {
+        adapter: summary.name.clone(),
+        reason: e.to_string(),
+    })?;
+    let failure = Arc::new(Mutex::new(None::<String>));
+    let on_error = failure.clone();
+    device.on_uncaptured_error(Arc::new(move |e: wgpu::Error| {
+        if let Ok(mut f) = on_error.lock() {
+            f.get_or_insert_with(|| e.to_string());
+        }
+    }));
+    let on_lost = failure.clone();
+    device.set_device_lost_callback(move |reason, msg| {
+        if let Ok(mut f) = on_lost.lock() {
+            f.get_or_insert_with(|| format!("device lost ({reason:?}): {msg}"));
+        }
+    });
+    Ok(GpuContext {
+        device,
+        queue,
+        adapter: summary,
+        limits,
+        failure,
+    })
+}

@@ -1,0 +1,48 @@
+//! Stage 4: Voronoi neighbour pairs from the label grid.
+//!
+//! Input: the label grid. Output: every pair `(k, l)`, `k < l`, of labels that meet across a
+//! cell side, sorted and without duplicates. The GPU pass (`shaders/neighbours.wgsl`) emits a
+//! pair only where a boundary run starts, so its output grows with the boundary length
+//! rather than with the grid or N^2; the CPU sorts and deduplicates the short list.
+
+pub mod gpu;
+
+use rayon::prelude::*;
+
+/// All neighbour pairs of a `width`-wide label grid (the CPU twin).
+pub fn pairs(labels: &[u32], width: usize) -> Vec<(u32, u32)> {
+    let height = labels.len() / width;
+    let mut out: Vec<(u32, u32)> = (0..height)
+        .into_par_iter()
+        .flat_map_iter(|j| {
+            let mut row_pairs = Vec::new();
+            for i in 0..width {
+                let a = labels[j * width + i];
+                if i + 1 < width {
+                    push_pair(&mut row_pairs, a, labels[j * width + i + 1]);
+                }
+                if j + 1 < height {
+                    push_pair(&mut row_pairs, a, labels[(j + 1) * width + i]);
+                }
+            }
+            row_pairs
+        })
+        .collect();
+    sort_dedup(&mut out);
+    out
+}
+
+fn push_pair(out: &mut Vec<(u32, u32)>, a: u32, b: u32) {
+    if a != b {
+        let pair = (a.min(b), a.max(b));
+        if out.last() != Some(&pair) {
+            out.push(pair);
+        }
+    }
+}
+
+/// Sorts pairs and removes repeats.
+pub(crate) fn sort_dedup(pairs: &mut Vec<(u32, u32)>) {
+    pairs.par_sort_unstable();
+    pairs.dedup();
+}

@@ -1,0 +1,189 @@
+//! The world rectangle and the dense grid laid over it.
+//!
+//! Conventions used everywhere in the crate:
+//! - lengths are metres, the world is the closed rectangle `[x0, x1] x [y0, y1]`;
+//! - the grid has `width x height` cells; cell `(i, j)` (column `i`, row `j`, row 0 at `y0`)
+//!   is sampled at its centre `(x0 + (i + 0.5) dx, y0 + (j + 0.5) dy)`;
+//! - cells are stored row-major: index `j * width + i`.
+
+use crate::error::{Error, Result};
+use glam::DVec2;
+
+/// An axis-aligned world rectangle in metres.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct World {
+    /// Left edge (m).
+    pub x0: f64,
+    /// Bottom edge (m).
+    pub y0: f64,
+    /// Right edge (m), strictly greater than `x0`.
+    pub x1: f64,
+    /// Top edge (m), strictly greater than `y0`.
+    pub y1: f64,
+}
+
+impl World {
+    /// A validated world rectangle; errors when an edge is not finite or the rectangle is
+    /// empty or inverted.
+    pub fn new(x0: f64, y0: f64, x1: f64, y1: f64) -> Result<World> {
+        let w = World { x0, y0, x1, y1 };
+        w.validate()?;
+        Ok(w)
+    }
+
+    /// Checks the invariants documented on [`World::new`].
+    pub fn validate(&self) -> Result<()> {
+        let World { x0, y0, x1, y1 } = *self;
+        if ![x0, y0, x1, y1].iter().all(|v| v.is_finite()) {
+            return Err(Error::InvalidWorld(format!(
+                "edges must be finite, got x0={x0}, y0={y0}, x1={x1}, y1={y1}"
+            )));
+        }
+        if x1 <= x0 || y1 <= y0 {
+            return Err(Error::InvalidWorld(format!(
+                "need x0 < x1 and y0 < y1, got x0={x0}, y0={y0}, x1={x1}, y1={y1}"
+            )));
+        }
+        Ok(())
+    }
+
+    /// Width in metres.
+    pub fn width(&self) -> f64 {
+        self.x1 - self.x0
+    }
+
+    /// Height in metres.
+    pub fn height(&self) -> f64 {
+        self.y1 - self.y0
+    }
+
+    /// The centre of the rectangle.
+    pub fn centre(&self) -> DVec2 {
+        DVec2::new(0.5 * (self.x0 + self.x1), 0.5 * (self.y0 + self.y1))
+    }
+
+    /// Whether `p` lies in the closed rectangle.
+    pub fn contains(&self, p: DVec2) -> bool {
+        p.x >= self.x0 && p.x <= self.x1 && p.y >= self.y0 && p.y <= self.y1
+    }
+}
+
+/// The number of grid cells along each axis.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub struct Grid {
+    /// Cells along x.
+    pub width: u32,
+    /// Cells along y.
+    pub height: u32,
+}
+
+/// Largest supported side, so that cell indices, fixed-point moments and `i * i` fit the
+/// integer widths the reduction uses (see [`crate::integrals`]).
+pub const MAX_GRID_SIDE: u32 = 16384;
+
+impl Grid {
+    /// A validated grid; errors on a zero side or a side above [`MAX_GRID_SIDE`].
+    pub fn new(width: u32, height: u32) -> Result<Grid> {
+        let g = Grid { width, height };
+        g.validate()?;
+        Ok(g)
+    }
+
+    /// Checks the invariants documented on [`Grid::new`].
+    pub fn validate(&self) -> Result<()> {
+        if self.width == 0 || self.height == 0 {
+            return Err(Error::InvalidGrid(format!(
+                "grid {}x{} has a zero side",
+                self.width, self.height
+            )));
+        }
+        if self.width > MAX_GRID_SIDE || self.height > MAX_GRID_SIDE {
+            return Err(Error::InvalidGrid(format!(
+                "grid {}x{} exceeds the largest supported side {MAX_GRID_SIDE}",
+                self.width, self.height
+            )));
+        }
+        Ok(())
+    }
+
+    /// Total number of cells.
+    pub fn cells(&self) -> usize {
+        self.width as usize * self.height as usize
+    }
+}
+
+/// A world and a grid together: the sampling frame every stage shares.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Frame {
+    /// The world rectangle (m).
+    pub world: World,
+    /// The grid laid over it.
+    pub grid: Grid,
+}
+
+impl Frame {
+    /// Validates both parts.
+    pub fn new(world: World, grid: Grid) -> Result<Frame> {
+        world.validate()?;
+        grid.validate()?;
+        Ok(Frame { world, grid })
+    }
+
+    /// Cell width and height in metres.
+    pub fn cell_size(&self) -> DVec2 {
+        DVec2::new(
+            self.world.width() / self.grid.width as f64,
+            self.world.height() / self.grid.height as f64,
+        )
+    }
+
+    /// Area of one cell in square metres.
+    pub fn cell_area(&self) -> f64 {
+        let s = self.cell_size();
+        s.x * s.y
+    }
+
+    /// Centre of cell `(i, j)` in metres.
+    pub fn cell_centre(&self, i: u32, j: u32) -> DVec2 {
+        let s = self.cell_size();
+        DVec2::new(
+            self.world.x0 + (i as f64 + 0.5) * s.x,
+            self.world.y0 + (j as f64 + 0.5) * s.y,
+        )
+    }
+
+    /// Position in continuous grid coordinates: cell `(i, j)`'s centre maps to `(i, j)`.
+    pub fn to_grid(&self, p: DVec2) -> DVec2 {
+        let s = self.cell_size();
+        DVec2::new(
+            (p.x - self.world.x0) / s.x - 0.5,
+            (p.y - self.world.y0) / s.y - 0.5,
+        )
+    }
+
+    /// The grid cell nearest to `p`, clamped into the grid (agents outside the world seed
+    /// from the border cell nearest to them).
+    pub fn clamped_cell(&self, p: DVec2) -> (u32, u32) {
+        let g = self.to_grid(p);
+        let i = g.x.round().clamp(0.0, (self.grid.width - 1) as f64) as u32;
+        let j = g.y.round().clamp(0.0, (self.grid.height - 1) as f64) as u32;
+        (i, j)
+    }
+}
+
+/// Checks agent positions: at least one, all finite.
+pub fn validate_positions(positions: &[DVec2]) -> Result<()> {
+    if positions.is_empty() {
+        return Err(Error::NoAgents);
+    }
+    for (index, p) in positions.iter().enumerate() {
+        if !p.x.is_finite() || !p.y.is_finite() {
+            return Err(Error::NonFiniteAgent {
+                index,
+                x: p.x,
+                y: p.y,
+            });
+        }
+    }
+    Ok(())
+}
