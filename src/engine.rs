@@ -156,6 +156,23 @@ impl Engine {
         self.config.read_labels = on;
     }
 
+    /// Psi at every cell centre at time `t` (s), row-major, as the active backend evaluates
+    /// it (f32 on the GPU; the CPU's f64 values rounded to f32). For rendering and tests.
+    pub fn sample_density(&mut self, density: &Density, t: f64) -> Result<Vec<f32>> {
+        if !t.is_finite() {
+            return Err(Error::NonFiniteTime(t));
+        }
+        let resolved = density.at(t);
+        match &mut self.active {
+            Active::Cpu => Ok(resolved
+                .sample_grid(&self.frame)
+                .into_iter()
+                .map(|v| v as f32)
+                .collect()),
+            Active::Gpu(p) => p.sample_density(&resolved),
+        }
+    }
+
     /// Mass, centroid, cost and cell count of every agent's Voronoi cell for `density` at time
     /// `t` (s), plus neighbour pairs and totals. `positions` are in metres and may lie
     /// outside the world.

@@ -1,23 +1,296 @@
-//! placeholder
+//! The GPU step: density -> labels -> integrals -> neighbours in one submit and one read-back.
+//!
+//! Owns the shared uniform block and the four stages; every buffer persists across steps and
+//! grows only when the grid or the agent count does.
+
+use crate::density::gpu::DensityStage;
+use crate::density::ResolvedDensity;
+use crate::engine::EngineConfig;
 use crate::error::Result;
+use crate::gpu::buffers::Staging;
 use crate::gpu::{AdapterSummary, GpuContext};
+use crate::integrals::fixed::{self, Moments, WORDS_PER_AGENT};
+use crate::integrals::gpu::{IntegralStage, RUN};
+use crate::integrals::{self, CellStats};
+use crate::labels::gpu::LabelStage;
+use crate::labels::jfa::seed_cells;
+use crate::neighbours::gpu::NeighbourStage;
 use crate::world::Frame;
+use glam::DVec2;
+
+/// The uniform block every shader sees as `params` (see `shaders/common.wgsl`).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, bytemuck::Pod, bytemuck::Zeroable)]
+struct Params {
+    width: u32,
+    height: u32,
+    n_agents: u32,
+    n_terms: u32,
+    cell_w: f32,
+    cell_h: f32,
+    weight_scale: f32,
+    seg_per_row: u32,
+    pair_capacity: u32,
+    _pad: [u32; 3],
+}
+
+/// The GPU backend of [`crate::Engine`].
 pub(crate) struct GpuPipeline {
     ctx: GpuContext,
+    frame: Frame,
+    params: wgpu::Buffer,
+    density: DensityStage,
+    labels: LabelStage,
+    integrals: IntegralStage,
+    neighbours: NeighbourStage,
+    staging: Staging,
 }
+
+/// Byte layout of one read-back: accumulators, pair counter (16 bytes), pairs, labels.
+struct Layout {
+    acc: u64,
+    counter: u64,
+    pairs: u64,
+    labels: u64,
+}
+
 impl GpuPipeline {
-    pub fn new(ctx: GpuContext, _frame: Frame) -> Result<Self> {
-        Ok(Self { ctx })
+    pub fn new(ctx: GpuContext, frame: Frame) -> Result<GpuPipeline> {
+        let cells = frame.grid.cells() as u64 * 4;
+        ctx.check_storage_size(
+            &format!("a {}x{} grid of f32", frame.grid.width, frame.grid.height),
+            cells,
+        )?;
+        let params = ctx.device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("params"),
+            size: std::mem::size_of::<Params>() as u64,
+            usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        let mut pipeline = GpuPipeline {
+            density: DensityStage::new(&ctx)?,
+            labels: LabelStage::new(&ctx)?,
+            integrals: IntegralStage::new(&ctx)?,
+            neighbours: NeighbourStage::new(&ctx)?,
+            staging: Staging::new(&ctx, "read-back")?,
+            params,
+            frame,
+            ctx,
+        };
+        pipeline.ensure(1)?;
+        pipeline.ctx.check()?;
+        Ok(pipeline)
     }
+
     pub fn adapter(&self) -> &AdapterSummary {
         &self.ctx.adapter
     }
+
+    fn ensure(&mut self, n: usize) -> Result<()> {
+        let frame = self.frame;
+        if self.density.ensure(&self.ctx, &frame)? {
+            self.integrals.invalidate();
+        }
+        self.labels.ensure(&self.ctx, &frame, n)?;
+        self.integrals.ensure(&self.ctx, n)?;
+        self.neighbours.ensure(&self.ctx, 16 * n as u64)?;
+        Ok(())
+    }
+
+    fn layout(&self, n: usize, config: &EngineConfig) -> Layout {
+        let acc = IntegralStage::bytes(n);
+        let pairs = if config.neighbours {
+            self.neighbours.capacity() as u64 * 8
+        } else {
+            0
+        };
+        let labels = if config.read_labels {
+            self.frame.grid.cells() as u64 * 4
+        } else {
+            0
+        };
+        Layout {
+            acc,
+            counter: 16,
+            pairs,
+            labels,
+        }
+    }
+
     pub fn integrate(
         &mut self,
-        _c: &crate::EngineConfig,
-        _d: &crate::density::ResolvedDensity<'_>,
-        _p: &[glam::DVec2],
-    ) -> Result<crate::CellStats> {
-        todo!()
+        config: &EngineConfig,
+        density: &ResolvedDensity<'_>,
+        positions: &[DVec2],
+    ) -> Result<CellStats> {
+        let n = positions.len();
+        self.ensure(n)?;
+        let frame = self.frame;
+        let method = config.labels.resolve(n);
+        let (grid_pos, bin_of) = seed_cells(&frame, positions);
+        self.labels.upload(&self.ctx, &grid_pos, &bin_of);
+        let scale = fixed::scale_for_bound(density.bound());
+        let cell = frame.cell_size();
+        let mut params = Params {
+            width: frame.grid.width,
+            height: frame.grid.height,
+            n_agents: n as u32,
+            n_terms: density.terms.len() as u32,
+            cell_w: cell.x as f32,
+            cell_h: cell.y as f32,
+            weight_scale: scale,
+            seg_per_row: frame.grid.width.div_ceil(RUN),
+            pair_capacity: self.neighbours.capacity(),
+            _pad: [0; 3],
+        };
+        self.ctx
+            .queue
+            .write_buffer(&self.params, 0, bytemuck::bytes_of(&params));
+
+        let mut encoder = self.ctx.device.create_command_encoder(&Default::default());
+        self.labels.clear(&mut encoder, &frame, method);
+        self.integrals.clear(&mut encoder, n);
+        if config.neighbours {
+            self.neighbours.clear(&mut encoder);
+        }
+        {
+            let mut pass = encoder.begin_compute_pass(&Default::default());
+            self.density
+                .encode(&self.ctx, &mut pass, &self.params, density, &frame)?;
+            self.labels
+                .encode(&self.ctx, &mut pass, &self.params, &frame, n, method);
+            let labels = self.labels.output().clone();
+            self.integrals.encode(
+                &self.ctx,
+                &mut pass,
+                &self.params,
+                self.density.psi(),
+                &labels,
+                &frame,
+            );
+            if config.neighbours {
+                self.neighbours
+                    .encode(&self.ctx, &mut pass, &self.params, &labels, &frame);
+            }
+        }
+        let layout = self.layout(n, config);
+        let data = self.read_back(encoder, &layout)?;
+        let words: &[u32] = bytemuck::cast_slice(&data);
+        let at = |bytes: u64| (bytes / 4) as usize;
+        let agents = words[..at(layout.acc)]
+            .chunks_exact(WORDS_PER_AGENT)
+            .zip(positions)
+            .map(|(w, &p)| Moments::from_words(w).finish(&frame, scale, p))
+            .collect();
+        let pairs_at = at(layout.acc + layout.counter);
+        let labels_at = pairs_at + at(layout.pairs);
+        let labels = config
+            .read_labels
+            .then(|| words[labels_at..labels_at + at(layout.labels)].to_vec());
+        let neighbours = if config.neighbours {
+            let emitted = words[at(layout.acc)] as u64;
+            if emitted > self.neighbours.capacity() as u64 {
+                // Grow and re-run only the pair pass over the same labels.
+                self.neighbours.ensure(&self.ctx, emitted)?;
+                params.pair_capacity = self.neighbours.capacity();
+                self.ctx
+                    .queue
+                    .write_buffer(&self.params, 0, bytemuck::bytes_of(&params));
+                self.pairs_again(&frame)?
+            } else {
+                let flat = &words[pairs_at..pairs_at + 2 * emitted as usize];
+                let mut pairs: Vec<(u32, u32)> =
+                    flat.chunks_exact(2).map(|p| (p[0], p[1])).collect();
+                crate::neighbours::sort_dedup(&mut pairs);
+                pairs
+            }
+        } else {
+            Vec::new()
+        };
+        Ok(integrals::finish(agents, neighbours, labels))
+    }
+
+    /// Psi at every cell centre as the GPU evaluates it (f32, row-major).
+    pub fn sample_density(&mut self, density: &ResolvedDensity<'_>) -> Result<Vec<f32>> {
+        self.ensure(1)?;
+        let frame = self.frame;
+        let cell = frame.cell_size();
+        let params = Params {
+            width: frame.grid.width,
+            height: frame.grid.height,
+            n_agents: 1,
+            n_terms: density.terms.len() as u32,
+            cell_w: cell.x as f32,
+            cell_h: cell.y as f32,
+            weight_scale: 0.0,
+            seg_per_row: 0,
+            pair_capacity: 0,
+            _pad: [0; 3],
+        };
+        self.ctx
+            .queue
+            .write_buffer(&self.params, 0, bytemuck::bytes_of(&params));
+        let mut encoder = self.ctx.device.create_command_encoder(&Default::default());
+        {
+            let mut pass = encoder.begin_compute_pass(&Default::default());
+            self.density
+                .encode(&self.ctx, &mut pass, &self.params, density, &frame)?;
+        }
+        let bytes = frame.grid.cells() as u64 * 4;
+        self.staging.ensure(&self.ctx, bytes)?;
+        encoder.copy_buffer_to_buffer(self.density.psi(), 0, self.staging.buffer(), 0, bytes);
+        self.ctx.queue.submit([encoder.finish()]);
+        let data = self.staging.read(&self.ctx, bytes)?;
+        Ok(bytemuck::cast_slice(&data).to_vec())
+    }
+
+    /// Copies what `layout` names into the staging buffer, submits, and maps it.
+    fn read_back(&mut self, mut encoder: wgpu::CommandEncoder, layout: &Layout) -> Result<Vec<u8>> {
+        let total = layout.acc + layout.counter + layout.pairs + layout.labels;
+        self.staging.ensure(&self.ctx, total)?;
+        let dst = self.staging.buffer();
+        encoder.copy_buffer_to_buffer(self.integrals.accumulators(), 0, dst, 0, layout.acc);
+        let (counter, pairs) = self.neighbours.buffers();
+        if layout.pairs > 0 {
+            encoder.copy_buffer_to_buffer(counter, 0, dst, layout.acc, layout.counter);
+            encoder.copy_buffer_to_buffer(pairs, 0, dst, layout.acc + layout.counter, layout.pairs);
+        }
+        if layout.labels > 0 {
+            encoder.copy_buffer_to_buffer(
+                self.labels.output(),
+                0,
+                dst,
+                layout.acc + layout.counter + layout.pairs,
+                layout.labels,
+            );
+        }
+        self.ctx.queue.submit([encoder.finish()]);
+        self.staging.read(&self.ctx, total)
+    }
+
+    fn pairs_again(&mut self, frame: &Frame) -> Result<Vec<(u32, u32)>> {
+        let mut encoder = self.ctx.device.create_command_encoder(&Default::default());
+        self.neighbours.clear(&mut encoder);
+        {
+            let mut pass = encoder.begin_compute_pass(&Default::default());
+            let labels = self.labels.output().clone();
+            self.neighbours
+                .encode(&self.ctx, &mut pass, &self.params, &labels, frame);
+        }
+        let layout = Layout {
+            acc: 0,
+            counter: 16,
+            pairs: self.neighbours.capacity() as u64 * 8,
+            labels: 0,
+        };
+        let data = self.read_back(encoder, &layout)?;
+        let words: &[u32] = bytemuck::cast_slice(&data);
+        let emitted = (words[0] as usize).min(self.neighbours.capacity() as usize);
+        let mut pairs: Vec<(u32, u32)> = words[4..4 + 2 * emitted]
+            .chunks_exact(2)
+            .map(|p| (p[0], p[1]))
+            .collect();
+        crate::neighbours::sort_dedup(&mut pairs);
+        Ok(pairs)
     }
 }

@@ -57,7 +57,7 @@ fn summarise(adapter: &wgpu::Adapter) -> AdapterSummary {
         driver: format!("{} {}", info.driver, info.driver_info)
             .trim()
             .to_string(),
-        max_storage_buffer_binding_size: limits.max_storage_buffer_binding_size as u64,
+        max_storage_buffer_binding_size: limits.max_storage_buffer_binding_size,
         max_buffer_size: limits.max_buffer_size,
         max_compute_workgroups_per_dimension: limits.max_compute_workgroups_per_dimension,
     }
@@ -73,6 +73,17 @@ fn rank(s: &AdapterSummary) -> u32 {
 }
 
 fn instance() -> wgpu::Instance {
+    // Mesa's window-system probing prints "XDG_RUNTIME_DIR is invalid" to stderr on headless
+    // machines even though compute never touches a display; give it a private directory.
+    static QUIET: std::sync::Once = std::sync::Once::new();
+    QUIET.call_once(|| {
+        if std::env::var_os("XDG_RUNTIME_DIR").is_none() {
+            let dir = std::env::temp_dir().join(format!("swarmcover-xdg-{}", std::process::id()));
+            if std::fs::create_dir_all(&dir).is_ok() {
+                std::env::set_var("XDG_RUNTIME_DIR", dir);
+            }
+        }
+    });
     let mut desc = wgpu::InstanceDescriptor::new_without_display_handle();
     desc.backends =
         wgpu::Backends::VULKAN | wgpu::Backends::GL | wgpu::Backends::METAL | wgpu::Backends::DX12;
@@ -192,7 +203,7 @@ impl GpuContext {
 
     /// Errors with the limit's name if a buffer of `bytes` cannot be bound as storage.
     pub fn check_storage_size(&self, what: &str, bytes: u64) -> Result<()> {
-        let max_binding = self.limits.max_storage_buffer_binding_size as u64;
+        let max_binding = self.limits.max_storage_buffer_binding_size;
         if bytes > max_binding {
             return Err(Error::LimitExceeded {
                 what: what.to_string(),

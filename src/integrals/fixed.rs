@@ -1,7 +1,8 @@
 //! The exact integer arithmetic of the GPU reduction, and its f64 finalisation.
 //!
-//! A cell's weight is `w = min(floor(Psi * s + 0.5), 2^31)` computed in f32 exactly as the
-//! shader does, with `s = 2^31 / bound`. Per agent the shader accumulates, in 96-bit
+//! A cell's weight is `w = min(round(Psi * s), 2^31)` (ties to even) computed in f32 exactly
+//! as the shader does (one rounded product and one rounding, so no FMA contraction can change
+//! it), with `s = 2^31 / bound`. Per agent the shader accumulates, in 96-bit
 //! unsigned integers, `S0 = sum w`, `Si = sum w i`, `Sj = sum w j`, `Sii = sum w i^2`,
 //! `Sjj = sum w j^2` (i, j the cell's column and row) and the cell count. With sides up to
 //! 16384 cells and at most 2^28 cells, every sum stays below 2^31 * 2^28 * 2^28 = 2^87.
@@ -27,8 +28,9 @@ pub fn scale_for_bound(bound: f64) -> f32 {
 
 /// The weight the shader computes for one f32 Psi value.
 pub fn weight(psi: f32, scale: f32) -> u32 {
-    let x = (psi * scale + 0.5).floor();
-    x.clamp(0.0, WEIGHT_ONE as f32) as u32
+    (psi * scale)
+        .round_ties_even()
+        .clamp(0.0, WEIGHT_ONE as f32) as u32
 }
 
 /// Exact integer moments of one agent's cell.

@@ -26,15 +26,9 @@ pub struct Seeds {
 impl Seeds {
     /// Bins `positions` on `frame`'s grid.
     pub fn new(frame: &Frame, positions: &[DVec2]) -> Seeds {
+        let (grid_pos, bin_of) = seed_cells(frame, positions);
         let mut bins = vec![Vec::new(); frame.grid.cells()];
-        let mut grid_pos = Vec::with_capacity(positions.len());
-        let mut bin_of = Vec::with_capacity(positions.len());
-        for (k, &p) in positions.iter().enumerate() {
-            let g = frame.to_grid(p);
-            grid_pos.push([g.x as f32, g.y as f32]);
-            let (i, j) = frame.clamped_cell(p);
-            let b = j * frame.grid.width + i;
-            bin_of.push(b);
+        for (k, &b) in bin_of.iter().enumerate() {
             bins[b as usize].push(k as u32);
         }
         let s = frame.cell_size();
@@ -63,6 +57,19 @@ impl Seeds {
             }
         }
     }
+}
+
+/// Each agent's position in grid units (f32) and the row-major index of the cell it is binned
+/// in (the nearest cell, clamped into the grid): what both JFA implementations start from.
+pub fn seed_cells(frame: &Frame, positions: &[DVec2]) -> (Vec<[f32; 2]>, Vec<u32>) {
+    positions
+        .iter()
+        .map(|&p| {
+            let g = frame.to_grid(p);
+            let (i, j) = frame.clamped_cell(p);
+            ([g.x as f32, g.y as f32], j * frame.grid.width + i)
+        })
+        .unzip()
 }
 
 /// Jump-flood labels with `variant`, row-major.

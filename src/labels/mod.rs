@@ -19,6 +19,11 @@ pub mod jfa;
 /// The label value of a cell no agent has reached (only seen mid-flood).
 pub const NO_LABEL: u32 = u32::MAX;
 
+/// Upper bound on the fraction of cells whose jump-flood label differs from the exact label,
+/// over the grids and agent densities measured in `examples/jfa_accuracy.rs` (see README);
+/// the tests hold every variant to it.
+pub const JFA_MISLABEL_BOUND: f64 = 0.01;
+
 /// Correction passes around the jump flood.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "kebab-case")]
