@@ -1,0 +1,101 @@
+//! The `swarmcover cells` command line: output format and one-line errors.
+
+use std::io::Write;
+use std::process::{Command, Stdio};
+
+fn cells(args: &[&str], stdin: &str) -> (i32, String, String) {
+    let mut child = Command::new(env!("CARGO_BIN_EXE_swarmcover"))
+        .arg("cells")
+        .args(args)
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    child
+        .stdin
+        .take()
+        .unwrap()
+        .write_all(stdin.as_bytes())
+        .unwrap();
+    let out = child.wait_with_output().unwrap();
+    (
+        out.status.code().unwrap_or(-1),
+        String::from_utf8(out.stdout).unwrap(),
+        String::from_utf8(out.stderr).unwrap(),
+    )
+}
+
+#[test]
+fn prints_one_row_per_agent_then_pairs() {
+    let (code, out, _) = cells(
+        &[
+            "--backend",
+            "cpu",
+            "--world",
+            "0,0,10,10",
+            "--grid",
+            "100x100",
+            "--density",
+            "uniform",
+            "--neighbours",
+        ],
+        "x,y\n2.5,5\n7.5,5\n",
+    );
+    assert_eq!(code, 0);
+    let lines: Vec<&str> = out.lines().collect();
+    assert_eq!(lines[0], "agent,mass,cx,cy,cost,cells");
+    let row: Vec<f64> = lines[1].split(',').map(|f| f.parse().unwrap()).collect();
+    assert_eq!(row[0], 0.0);
+    assert!(
+        (row[1] - 50.0).abs() < 1e-9 && (row[2] - 2.5).abs() < 1e-9 && (row[3] - 5.0).abs() < 1e-9
+    );
+    assert_eq!(row[5], 5000.0);
+    assert_eq!(&lines[3..], ["k,l", "0,1"]);
+}
+
+#[test]
+fn cpu_and_auto_backends_agree() {
+    let input = "1,1\n4,7\n8,2\n";
+    let args = [
+        "--grid",
+        "64x48",
+        "--density",
+        "ring:cx=5,cy=5,r=3,sigma2=0.2,peak=1,floor=0.01",
+    ];
+    let (c1, cpu, _) = cells(&[&args[..], &["--backend", "cpu"]].concat(), input);
+    let (c2, auto, _) = cells(&[&args[..], &["--backend", "auto"]].concat(), input);
+    assert_eq!((c1, c2), (0, 0));
+    for (a, b) in cpu.lines().zip(auto.lines()).skip(1) {
+        let a: Vec<f64> = a.split(',').map(|f| f.parse().unwrap()).collect();
+        let b: Vec<f64> = b.split(',').map(|f| f.parse().unwrap()).collect();
+        assert!((a[1] - b[1]).abs() <= 1e-5 * a[1], "{a:?} vs {b:?}");
+        assert_eq!(a[5], b[5]);
+    }
+}
+
+#[test]
+fn bad_input_is_one_line_on_stderr_and_nothing_on_stdout() {
+    let cases: [(&[&str], &str, &str); 9] = [
+        (&["--density", "ring:cx=5"], "1,1\n", "missing key"),
+        (&["--density", "wobble"], "1,1\n", "unknown density term"),
+        (&[], "1,1\n2,x\n", "stdin:2"),
+        (&[], "1,1\nnan,2\n", "not finite"),
+        (&[], "1,1,1\n", "expected `x,y`"),
+        (&[], "", "no agents"),
+        (&["--grid", "0x10"], "1,1\n", "zero side"),
+        (&["--world", "0,0,-1,10"], "1,1\n", "x0 < x1"),
+        (
+            &["--agents", "/nonexistent/agents.csv"],
+            "",
+            "/nonexistent/agents.csv",
+        ),
+    ];
+    for (args, stdin, needle) in cases {
+        let (code, out, err) = cells(&[args, &["--backend", "cpu"]].concat(), stdin);
+        assert_ne!(code, 0, "{args:?}");
+        assert!(out.is_empty(), "{args:?} printed {out}");
+        assert_eq!(err.trim().lines().count(), 1, "{args:?}: {err}");
+        assert!(err.contains(needle), "{args:?}: `{err}` lacks `{needle}`");
+    }
+}
