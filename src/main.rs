@@ -15,12 +15,15 @@ struct Cli {
 enum Command {
     /// Mass, centroid and cost of each agent's Voronoi cell, as CSV.
     Cells(cli::cells::CellsArgs),
+    /// The GPU adapters found, which one `--backend auto` takes and why, and their limits.
+    Info(cli::info::InfoArgs),
 }
 
 fn main() {
     let cli = Cli::parse();
     let result = match cli.command {
         Some(Command::Cells(args)) => cli::cells::run(&args, &mut std::io::stdout().lock()),
+        Some(Command::Info(args)) => cli::info::run(&args, &mut std::io::stdout().lock()),
         None => {
             eprintln!("swarmcover: no command given; see `swarmcover --help`");
             std::process::exit(2);

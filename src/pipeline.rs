@@ -93,7 +93,10 @@ impl GpuPipeline {
         }
         self.labels.ensure(&self.ctx, &frame, n)?;
         self.integrals.ensure(&self.ctx, n)?;
-        self.neighbours.ensure(&self.ctx, 16 * n as u64)?;
+        // Room for 16 boundary runs per agent, but never more than a quarter of the cells
+        // (each cell emits at most two); larger outputs grow the buffer on demand.
+        let pairs = (16 * n as u64).min(frame.grid.cells() as u64 / 4 + 1024);
+        self.neighbours.ensure(&self.ctx, pairs)?;
         Ok(())
     }
 

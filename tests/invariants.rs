@@ -259,3 +259,45 @@ fn bad_input_gets_typed_errors() {
         );
     }
 }
+
+#[test]
+fn large_grids_dispatch_in_2d_or_fail_naming_the_limit() {
+    let world = world10();
+    let positions = [
+        DVec2::new(2.0, 3.0),
+        DVec2::new(7.0, 7.0),
+        DVec2::new(9.0, 1.0),
+    ];
+    let density = Density::uniform(1.0).unwrap();
+    for side in [4096u32, 8192] {
+        let grid = Grid::new(side, side).unwrap();
+        let config = swarmcover::EngineConfig::new(world, grid).backend(swarmcover::Backend::Gpu);
+        match Engine::new(config) {
+            Ok(mut e) => {
+                let s = e.integrate(&density, 0.0, &positions).unwrap();
+                let cells: u64 = s.agents.iter().map(|a| a.cells as u64).sum();
+                assert_eq!(cells, grid.cells() as u64);
+                assert!(rel(s.total_mass, 100.0) < 1e-6, "{}", s.total_mass);
+            }
+            Err(Error::LimitExceeded {
+                limit,
+                needed,
+                available,
+                ..
+            }) => {
+                assert!(limit.starts_with("max_"), "{limit}");
+                assert!(needed > available);
+                assert!(
+                    side > 4096,
+                    "4096^2 must fit every adapter: {needed} > {available} ({limit})"
+                );
+            }
+            Err(Error::NoAdapter { .. })
+                if std::env::var_os("SWARMCOVER_REQUIRE_GPU").is_none() =>
+            {
+                return
+            }
+            Err(e) => panic!("{side}: {e}"),
+        }
+    }
+}

@@ -1,6 +1,7 @@
 //! The `swarmcover` command line: one module per subcommand.
 
 pub mod cells;
+pub mod info;
 
 use crate::error::{Error, Result};
 

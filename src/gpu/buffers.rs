@@ -47,10 +47,15 @@ impl GrowBuffer {
         if bytes <= self.capacity {
             return Ok(false);
         }
-        ctx.check_storage_size(self.label, bytes)?;
+        check(ctx, self.label, bytes, self.usage)?;
+        let storage_cap = if self.usage.contains(wgpu::BufferUsages::STORAGE) {
+            ctx.limits.max_storage_buffer_binding_size
+        } else {
+            u64::MAX
+        };
         let grown = bytes
             .max(self.capacity + self.capacity / 2)
-            .min(ctx.limits.max_storage_buffer_binding_size)
+            .min(storage_cap)
             .min(ctx.limits.max_buffer_size)
             .next_multiple_of(16)
             .max(bytes.next_multiple_of(16));
@@ -68,6 +73,22 @@ impl GrowBuffer {
     /// Its size in bytes.
     pub fn capacity(&self) -> u64 {
         self.capacity
+    }
+}
+
+/// Storage buffers must fit a binding; others (staging) only the buffer size limit.
+fn check(ctx: &GpuContext, label: &str, bytes: u64, usage: wgpu::BufferUsages) -> Result<()> {
+    if usage.contains(wgpu::BufferUsages::STORAGE) {
+        ctx.check_storage_size(label, bytes)
+    } else if bytes > ctx.limits.max_buffer_size {
+        Err(Error::LimitExceeded {
+            what: label.to_string(),
+            needed: bytes,
+            limit: "max_buffer_size",
+            available: ctx.limits.max_buffer_size,
+        })
+    } else {
+        Ok(())
     }
 }
 
@@ -132,7 +153,6 @@ impl Staging {
 
     /// Makes room for `bytes`.
     pub fn ensure(&mut self, ctx: &GpuContext, bytes: u64) -> Result<()> {
-        // Staging buffers are not bound as storage, but the same size limits apply.
         self.buffer.ensure(ctx, bytes).map(|_| ())
     }
 

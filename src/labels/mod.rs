@@ -22,7 +22,7 @@ pub const NO_LABEL: u32 = u32::MAX;
 /// Upper bound on the fraction of cells whose jump-flood label differs from the exact label,
 /// over the grids and agent densities measured in `examples/jfa_accuracy.rs` (see README);
 /// the tests hold every variant to it.
-pub const JFA_MISLABEL_BOUND: f64 = 0.01;
+pub const JFA_MISLABEL_BOUND: f64 = 5e-3;
 
 /// Correction passes around the jump flood.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
@@ -79,8 +79,10 @@ pub enum LabelMethod {
 }
 
 /// Largest N for which [`LabelMethod::Auto`] labels exactly on the GPU. Picked by measurement
-/// on lavapipe (see README): below it one brute-force pass is cheaper than log2(n) flood passes.
-pub const EXACT_MAX_AGENTS: usize = 32;
+/// on lavapipe (`cargo bench --bench integrate -- labels_threshold`, see README): one
+/// brute-force pass over N agents costs about as much as the log2(n) + 1 flood passes at
+/// N = 512-1024 on 512^2 and 1024^2 grids, and less below.
+pub const EXACT_MAX_AGENTS: usize = 512;
 
 impl LabelMethod {
     /// The concrete method for `n` agents: `None` for exact, `Some(variant)` for JFA.
