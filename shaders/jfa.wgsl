@@ -1,8 +1,12 @@
 // Stage 2 (large N): jump flooding. `init` gives each cell the best agent binned within
-// `reach` cells of it (reach 0: plain seeds; reach 1: the "1+JFA" pre-pass); `flood` looks at
-// the labels held at the eight cells `step` away and itself, and each candidate label brings
-// in every agent of that label's bin, so agents sharing a cell are never lost. The best by
+// `reach` cells of it (reach 0: plain seeds; reach 1: the "1+JFA" pre-pass); `flood` takes the
+// best of the labels held by the cell and its eight neighbours `step` away. The best by
 // (distance^2, index) wins. Labels ping-pong between src and dst.
+// Agents sharing a grid cell: after a reach-1 init each of them already holds the cells it is
+// nearest to, so the flood looks at single agents. After a reach-0 init only one of them holds
+// the shared cell, so those variants are built with EXPAND_BINS, where every candidate label
+// brings in all agents of its bin (about twice the cost on lavapipe). The host prepends
+// `const EXPAND_BINS: bool = ...;` (an `override` constant was ignored by the lavapipe path).
 
 struct Step {
     step: u32,
@@ -67,28 +71,37 @@ fn flood(@builtin(global_invocation_id) id: vec3<u32>) {
     }
     var best = Best(3.4e38, NO_LABEL);
     let s = i32(pass_info.step);
-    var seen: array<u32, 9>;
-    var n_seen = 0u;
+    let me = src[id.y * params.width + id.x];
+    if me != NO_LABEL {
+        if EXPAND_BINS {
+            consider_bin(bin_of[me], id.x, id.y, &best);
+        } else {
+            best = Best(dist2(id.x, id.y, agents[me]), me);
+        }
+    }
+    // Neighbours holding this cell's own label, or the label seen just before, add nothing.
+    var last = me;
     for (var dj = -1; dj <= 1; dj++) {
+        let y = i32(id.y) + dj * s;
+        if y < 0 || y >= i32(params.height) {
+            continue;
+        }
         for (var di = -1; di <= 1; di++) {
             let x = i32(id.x) + di * s;
-            let y = i32(id.y) + dj * s;
-            if x < 0 || y < 0 || x >= i32(params.width) || y >= i32(params.height) {
+            if x < 0 || x >= i32(params.width) || (di == 0 && dj == 0) {
                 continue;
             }
             let l = src[u32(y) * params.width + u32(x)];
-            if l == NO_LABEL {
-                continue;
-            }
-            let bin = bin_of[l];
-            var dup = false;
-            for (var m = 0u; m < n_seen; m++) {
-                dup = dup || seen[m] == bin;
-            }
-            if !dup {
-                seen[n_seen] = bin;
-                n_seen++;
-                consider_bin(bin, id.x, id.y, &best);
+            if l != NO_LABEL && l != me && l != last {
+                if EXPAND_BINS {
+                    consider_bin(bin_of[l], id.x, id.y, &best);
+                } else {
+                    let d = dist2(id.x, id.y, agents[l]);
+                    if d < best.d || (d == best.d && l < best.k) {
+                        best = Best(d, l);
+                    }
+                }
+                last = l;
             }
         }
     }

@@ -320,9 +320,21 @@ fn jfa_never_empties_an_agent_with_four_exact_cells() {
     let world = world10();
     let grid = Grid::new(64, 64).unwrap();
     let frame = Frame::new(world, grid).unwrap();
-    let Some(mut gpu) = gpu_engine(world, grid, LabelMethod::Jfa(JfaVariant::OnePlusJfa)) else {
-        return;
-    };
+    for variant in [
+        JfaVariant::Plain,
+        JfaVariant::OnePlusJfa,
+        JfaVariant::JfaPlusOne,
+        JfaVariant::JfaPlusTwo,
+    ] {
+        let Some(mut gpu) = gpu_engine(world, grid, LabelMethod::Jfa(variant)) else {
+            return;
+        };
+        four_exact_cells_survive(&frame, &mut gpu, variant);
+    }
+}
+
+fn four_exact_cells_survive(frame: &Frame, gpu: &mut swarmcover::Engine, variant: JfaVariant) {
+    let world = frame.world;
     let mut r = rng(99);
     for per_cell in [1usize, 4] {
         let mut positions = random_positions(&mut r, &world, 4096 * per_cell / 4);
@@ -339,7 +351,7 @@ fn jfa_never_empties_an_agent_with_four_exact_cells() {
         let stats = gpu
             .integrate(&Density::uniform(1.0).unwrap(), 0.0, &positions)
             .unwrap();
-        let exact = cpu_labels::exact_labels(&frame, &positions);
+        let exact = cpu_labels::exact_labels(frame, &positions);
         let mut exact_cells = vec![0u32; positions.len()];
         for &l in &exact {
             exact_cells[l as usize] += 1;
@@ -348,7 +360,7 @@ fn jfa_never_empties_an_agent_with_four_exact_cells() {
             if exact_cells[k] >= 4 {
                 assert!(
                     a.cells > 0,
-                    "agent {k} owns {} exact cells but none under JFA",
+                    "{variant:?}: agent {k} owns {} exact cells but none under JFA",
                     exact_cells[k]
                 );
             }

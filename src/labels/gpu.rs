@@ -21,7 +21,8 @@ pub struct LabelStage {
     exact: wgpu::ComputePipeline,
     bins: wgpu::ComputePipeline,
     init: wgpu::ComputePipeline,
-    flood: wgpu::ComputePipeline,
+    /// `flood[0]` looks at single agents, `flood[1]` walks bins (`EXPAND_BINS`).
+    flood: [wgpu::ComputePipeline; 2],
     agents: GrowBuffer,
     bin_of: GrowBuffer,
     head: GrowBuffer,
@@ -36,8 +37,9 @@ struct Groups {
     exact: wgpu::BindGroup,
     bins: wgpu::BindGroup,
     init: wgpu::BindGroup,
-    /// `flood[p][k]`: read labels[p], write labels[1 - p], pass uniform slot k.
-    flood: [Vec<wgpu::BindGroup>; 2],
+    /// `flood[e][p][k]`: pipeline `flood[e]`, read labels[p], write labels[1 - p], pass
+    /// uniform slot k + 1.
+    flood: [[Vec<wgpu::BindGroup>; 2]; 2],
 }
 
 fn source(stage: &str) -> String {
@@ -48,6 +50,7 @@ impl LabelStage {
     /// Compiles the shaders; buffers start small and grow.
     pub fn new(ctx: &GpuContext) -> Result<LabelStage> {
         let jfa = source(include_str!("../../shaders/jfa.wgsl"));
+        let init_src = format!("const EXPAND_BINS: bool = false;\n{jfa}");
         Ok(LabelStage {
             exact: ctx.pipeline(
                 "labels exact",
@@ -59,8 +62,19 @@ impl LabelStage {
                 &source(include_str!("../../shaders/bins.wgsl")),
                 "main",
             ),
-            init: ctx.pipeline("jfa init", &jfa, "init"),
-            flood: ctx.pipeline("jfa flood", &jfa, "flood"),
+            init: ctx.pipeline("jfa init", &init_src, "init"),
+            flood: [false, true].map(|expand| {
+                let src = format!("const EXPAND_BINS: bool = {expand};\n{jfa}");
+                ctx.pipeline(
+                    if expand {
+                        "jfa flood (bins)"
+                    } else {
+                        "jfa flood"
+                    },
+                    &src,
+                    "flood",
+                )
+            }),
             agents: GrowBuffer::storage(ctx, "agent grid positions", 16)?,
             bin_of: GrowBuffer::storage(ctx, "agent bins", 16)?,
             head: GrowBuffer::storage(ctx, "bin heads", 16)?,
@@ -124,12 +138,12 @@ impl LabelStage {
                     size: std::num::NonZeroU64::new(16),
                 })
             };
-            let flood = |p: usize| -> Vec<wgpu::BindGroup> {
+            let flood = |e: usize, p: usize| -> Vec<wgpu::BindGroup> {
                 (1..MAX_PASSES)
                     .map(|k| {
                         bind_group(
                             ctx,
-                            &self.flood,
+                            &self.flood[e],
                             &[
                                 (0, params.as_entire_binding()),
                                 (1, self.agents.buffer().as_entire_binding()),
@@ -176,7 +190,7 @@ impl LabelStage {
                         (7, slot(0)),
                     ],
                 ),
-                flood: [flood(0), flood(1)],
+                flood: [[flood(0, 0), flood(0, 1)], [flood(1, 0), flood(1, 1)]],
             });
         }
     }
@@ -216,9 +230,10 @@ impl LabelStage {
         let groups = self.groups.as_ref().expect("bound above");
         dispatch(pass, &self.bins, &groups.bins, agent_groups);
         dispatch(pass, &self.init, &groups.init, cells);
+        let e = usize::from(variant.expands_bins());
         let mut src = 0;
         for k in 0..steps.len() {
-            dispatch(pass, &self.flood, &groups.flood[src][k], cells);
+            dispatch(pass, &self.flood[e], &groups.flood[e][src][k], cells);
             src = 1 - src;
         }
         self.output = src;

@@ -1,9 +1,11 @@
 //! The CPU twin of the GPU jump flood (`shaders/jfa.wgsl`), in the same f32 arithmetic.
 //!
-//! Agents are binned by the grid cell nearest to them (clamped into the grid). A cell's
-//! candidates are the labels it and its eight neighbours at the current step hold, and each
-//! candidate label brings in every agent of that label's bin. The best candidate by
-//! `(distance^2, index)` wins, so the result does not depend on evaluation order.
+//! Agents are binned by the grid cell nearest to them (clamped into the grid). The first pass
+//! gives each cell the best agent of the bins within `reach` cells; each flood pass then takes
+//! the best of the labels the cell and its eight neighbours at the current step hold (and,
+//! for variants whose first pass seeds only own cells, of every agent in those labels' bins,
+//! so agents sharing a grid cell are not lost). The best candidate by `(distance^2, index)`
+//! wins, so the result does not depend on evaluation order.
 
 use super::{JfaVariant, NO_LABEL};
 use crate::world::Frame;
@@ -112,8 +114,16 @@ pub fn jfa_labels(frame: &Frame, seeds: &Seeds, variant: JfaVariant) -> Vec<u32>
                                 continue;
                             }
                             let l = cur[(y * w as i64 + x) as usize];
-                            if l != NO_LABEL {
+                            if l == NO_LABEL {
+                                continue;
+                            }
+                            if variant.expands_bins() {
                                 seeds.consider_bin(seeds.bin_of[l as usize], i, j, &mut best);
+                            } else {
+                                let d = seeds.dist2(i, j, l);
+                                if d < best.0 || (d == best.0 && l < best.1) {
+                                    best = (d, l);
+                                }
                             }
                         }
                     }

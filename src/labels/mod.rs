@@ -7,9 +7,9 @@
 //! - exact: every cell compares every candidate agent. On the GPU a brute-force pass over all
 //!   agents (used for small N); on the CPU ([`cpu`]) an exact bucket-grid search, the reference.
 //! - jump flooding ([`jfa`] on the CPU, `shaders/jfa.wgsl` on the GPU): agents are binned by
-//!   the grid cell they fall in (a linked list per cell), labels are ping-ponged between two
-//!   buffers with steps n/2, n/4, ..., 1, and a candidate label brings in every agent binned in
-//!   that agent's cell, so coincident agents are never lost. See [`JfaVariant`] for the
+//!   the grid cell they fall in (a linked list per cell) and the first pass gives each cell the
+//!   best agent of nearby bins, so agents sharing a grid cell all start with cells; labels are
+//!   then ping-ponged between two buffers with steps n/2, n/4, ..., 1. See [`JfaVariant`] for the
 //!   correction passes and the docs for the measured mislabelled fraction.
 
 pub mod cpu;
@@ -45,6 +45,12 @@ impl JfaVariant {
     /// Whether the initial pass seeds from the 3x3 neighbourhood of bins.
     pub fn seeds_neighbourhood(self) -> bool {
         self == JfaVariant::OnePlusJfa
+    }
+
+    /// Whether every flood pass walks the bins of its candidates: needed, so that agents
+    /// sharing a grid cell are not lost, whenever the first pass seeds only own cells.
+    pub fn expands_bins(self) -> bool {
+        !self.seeds_neighbourhood()
     }
 
     /// The step lengths (in cells) of the flood for a `width x height` grid.
