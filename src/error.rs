@@ -82,6 +82,24 @@ pub enum Error {
         #[source]
         source: std::io::Error,
     },
+    /// A scenario value is out of range or inconsistent.
+    #[error("scenario: `{key}` {reason}")]
+    Scenario {
+        /// The offending key, dotted (e.g. `agents.count`, `controller.bgf.k0`).
+        key: String,
+        /// What is wrong with it.
+        reason: String,
+    },
+    /// A scenario file is not valid TOML or does not fit the schema (e.g. an unknown key).
+    #[error("scenario {source_name}: {reason}")]
+    ScenarioFile {
+        /// The file path or preset name.
+        source_name: String,
+        /// The parser's message (it names the key and its line).
+        reason: String,
+        /// The unknown key, when that is the problem.
+        key: Option<String>,
+    },
     /// Malformed input data, such as a bad CSV row.
     #[error("{0}")]
     Input(String),

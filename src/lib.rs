@@ -9,6 +9,10 @@
 //! 3. [`integrals`]: each agent's cell mass, centroid and cost (eqs. 3-5);
 //! 4. [`neighbours`]: the pairs of agents whose cells touch.
 //!
+//! On top of it the closed loop: [`agents`] (unicycles, RK4), [`control`] (baseline, FL,
+//! BGF, Lloyd), [`scenario`] (TOML files and presets) and [`sim`] (the runner, metrics and
+//! summary).
+//!
 //! [`Engine`] runs the four stages on a GPU through wgpu ([`gpu`]) or on the CPU, whose f64
 //! implementation is the reference the GPU is tested against.
 //!
@@ -23,7 +27,9 @@
 //! # Ok::<(), swarmcover::Error>(())
 //! ```
 
+pub mod agents;
 pub mod cli;
+pub mod control;
 pub mod density;
 pub mod engine;
 pub mod error;
@@ -32,11 +38,17 @@ pub mod integrals;
 pub mod labels;
 pub mod neighbours;
 mod pipeline;
+pub mod scenario;
+pub mod sim;
 pub mod world;
 
+pub use agents::{Agent, Command, Pose};
+pub use control::{Controller, ControllerKind};
 pub use density::{Density, Gaussian, ImageField, Radius, Ring, Shape, Term, Window};
 pub use engine::{Backend, Engine, EngineConfig};
 pub use error::{Error, Result};
 pub use integrals::{AgentCell, CellStats};
 pub use labels::{JfaVariant, LabelMethod};
+pub use scenario::Scenario;
+pub use sim::{Observer, Simulation, StepView};
 pub use world::{Frame, Grid, World};

@@ -15,16 +15,20 @@ struct Cli {
 enum Command {
     /// Mass, centroid and cost of each agent's Voronoi cell, as CSV.
     Cells(cli::cells::CellsArgs),
+    /// Run a scenario closed-loop; writes metrics.csv and summary.json.
+    Run(cli::run::RunArgs),
+    /// Run one scenario under several controllers and print one table.
+    Compare(cli::compare::CompareArgs),
 }
 
 fn main() {
     let cli = Cli::parse();
     let result = match cli.command {
         Some(Command::Cells(args)) => cli::cells::run(&args, &mut std::io::stdout().lock()),
-        None => {
-            eprintln!("swarmcover: no command given; see `swarmcover --help`");
-            std::process::exit(2);
-        }
+        Some(Command::Run(args)) => cli::run::run(&args, &mut std::io::stdout().lock()),
+        Some(Command::Compare(args)) => cli::compare::run(&args, &mut std::io::stdout().lock()),
+        // No subcommand: the paper preset with BGF into ./out.
+        None => cli::run::run(&cli::run::RunArgs::default(), &mut std::io::stdout().lock()),
     };
     if let Err(e) = result {
         eprintln!("swarmcover: {e}");

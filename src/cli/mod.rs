@@ -1,6 +1,8 @@
 //! The `swarmcover` command line: one module per subcommand.
 
 pub mod cells;
+pub mod compare;
+pub mod run;
 
 use crate::error::{Error, Result};
 

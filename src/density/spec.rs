@@ -79,7 +79,7 @@ impl<'a> Keys<'a> {
             let value: f64 = v
                 .parse()
                 .map_err(|_| bad(format!("{term}: `{k}` is not a number: `{v}`")))?;
-            if !value.is_finite() && !(k == "until" && value == f64::INFINITY) {
+            if !(value.is_finite() || k == "until" && value == f64::INFINITY) {
                 return Err(bad(format!("{term}: `{k}` must be finite, got `{v}`")));
             }
             if map.insert(k, value).is_some() {

@@ -57,7 +57,7 @@ fn summarise(adapter: &wgpu::Adapter) -> AdapterSummary {
         driver: format!("{} {}", info.driver, info.driver_info)
             .trim()
             .to_string(),
-        max_storage_buffer_binding_size: limits.max_storage_buffer_binding_size as u64,
+        max_storage_buffer_binding_size: limits.max_storage_buffer_binding_size,
         max_buffer_size: limits.max_buffer_size,
         max_compute_workgroups_per_dimension: limits.max_compute_workgroups_per_dimension,
     }
@@ -192,7 +192,7 @@ impl GpuContext {
 
     /// Errors with the limit's name if a buffer of `bytes` cannot be bound as storage.
     pub fn check_storage_size(&self, what: &str, bytes: u64) -> Result<()> {
-        let max_binding = self.limits.max_storage_buffer_binding_size as u64;
+        let max_binding = self.limits.max_storage_buffer_binding_size;
         if bytes > max_binding {
             return Err(Error::LimitExceeded {
                 what: what.to_string(),

@@ -1,0 +1,188 @@
+//! The run summary (`summary.json`) and the observer that accumulates it.
+//!
+//! Per trigger window `[t_i, t_{i+1})` (the last one ends with the run): the settling time,
+//! i.e. the time after `t_i` from which `max_k e_k < 0.1 m` holds at every step until the
+//! window ends (`None` when it never does), and the integral of `sum_k e_k^2 dt` (m^2 s,
+//! left Riemann sum over steps). Overall: the same integral, the final max `|a_hat - a|`
+//! and consensus error, the largest applied |u| and |w|, the number of forward/backward
+//! reversals, wall time and steps per second.
+
+use super::{Observer, StepView};
+use crate::agents::Command;
+use crate::error::Result;
+use crate::scenario::Scenario;
+
+/// Forward commands smaller than this (m/s) are ignored when counting reversals (an agent
+/// resting on its target flips direction harmlessly).
+pub const REVERSAL_MIN_SPEED: f64 = 1e-3;
+
+/// Distance (m) below which every agent must stay for a window to count as settled.
+pub const SETTLE_THRESHOLD: f64 = 0.1;
+
+/// Figures of one trigger window.
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct TriggerSummary {
+    /// Window start (s), the trigger instant.
+    pub at: f64,
+    /// Window end (s).
+    pub until: f64,
+    /// Seconds after `at` from which `max_k e_k < 0.1 m` until `until`; `None` if never.
+    pub settling_time: Option<f64>,
+    /// Integral of `sum_k e_k^2 dt` over the window (m^2 s).
+    pub integral_e2: f64,
+}
+
+/// What `summary.json` holds.
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Summary {
+    /// The scenario as run (after overrides).
+    pub scenario: Scenario,
+    /// The control law.
+    pub controller: String,
+    /// Where the numerics ran ([`crate::Engine::backend_name`]).
+    pub backend: String,
+    /// Steps run.
+    pub steps: u64,
+    /// One entry per trigger window.
+    pub triggers: Vec<TriggerSummary>,
+    /// Integral of `sum_k e_k^2 dt` over the whole run (m^2 s).
+    pub integral_e2: f64,
+    /// `max_k |a_hat_k - a_k|` at the last step.
+    pub final_max_aerr: f64,
+    /// Sum over neighbour pairs of `|a_hat_k - a_hat_l|` at the last step.
+    pub final_consensus_error: f64,
+    /// `max_k e_k` at the last step (m).
+    pub final_max_e: f64,
+    /// Largest applied |u| (m/s) over the run (|v| for holonomic agents).
+    pub max_abs_u: f64,
+    /// Largest applied |w| (rad/s) over the run.
+    pub max_abs_w: f64,
+    /// Sign changes of the applied forward command (ignoring |u| below
+    /// [`REVERSAL_MIN_SPEED`]), summed over agents.
+    pub reversals: u64,
+    /// Wall-clock time of the run (s).
+    pub wall_time_s: f64,
+    /// Steps per wall-clock second.
+    pub steps_per_second: f64,
+}
+
+/// Accumulates a [`Summary`] step by step.
+pub struct Accumulator {
+    windows: Vec<TriggerSummary>,
+    candidate: Vec<Option<f64>>,
+    current: usize,
+    integral: f64,
+    last_aerr: f64,
+    last_consensus: f64,
+    last_max_e: f64,
+    max_u: f64,
+    max_w: f64,
+    last_sign: Vec<f64>,
+    reversals: u64,
+}
+
+impl Accumulator {
+    /// An empty accumulator with the trigger windows of `scenario`.
+    pub fn new(scenario: &Scenario) -> Accumulator {
+        let starts = scenario.trigger_times();
+        let windows: Vec<TriggerSummary> = starts
+            .iter()
+            .enumerate()
+            .map(|(i, &at)| TriggerSummary {
+                at,
+                until: starts.get(i + 1).copied().unwrap_or(scenario.duration),
+                settling_time: None,
+                integral_e2: 0.0,
+            })
+            .collect();
+        Accumulator {
+            candidate: vec![None; windows.len()],
+            windows,
+            current: 0,
+            integral: 0.0,
+            last_aerr: 0.0,
+            last_consensus: 0.0,
+            last_max_e: 0.0,
+            max_u: 0.0,
+            max_w: 0.0,
+            last_sign: vec![0.0; scenario.agents.count],
+            reversals: 0,
+        }
+    }
+
+    /// The summary after the last step.
+    pub fn finish(self, scenario: &Scenario, backend: String, steps: u64, wall: f64) -> Summary {
+        let windows = self
+            .windows
+            .into_iter()
+            .zip(self.candidate)
+            .map(|(w, c)| TriggerSummary {
+                settling_time: c.map(|t| t - w.at),
+                ..w
+            })
+            .collect();
+        Summary {
+            scenario: scenario.clone(),
+            controller: scenario.controller.kind.name().to_string(),
+            backend,
+            steps,
+            triggers: windows,
+            integral_e2: self.integral,
+            final_max_aerr: self.last_aerr,
+            final_consensus_error: self.last_consensus,
+            final_max_e: self.last_max_e,
+            max_abs_u: self.max_u,
+            max_abs_w: self.max_w,
+            reversals: self.reversals,
+            wall_time_s: wall,
+            steps_per_second: if wall > 0.0 { steps as f64 / wall } else { 0.0 },
+        }
+    }
+}
+
+impl Observer for Accumulator {
+    fn observe(&mut self, v: &StepView<'_>) -> Result<()> {
+        let sum_e2: f64 = v.errors.iter().map(|p| p.e * p.e).sum();
+        let max_e = v.errors.iter().map(|p| p.e).fold(0.0, f64::max);
+        self.integral += sum_e2 * v.dt;
+        // Small tolerance so that a time exactly on a trigger lands in its window.
+        while self.current + 1 < self.windows.len()
+            && v.t >= self.windows[self.current + 1].at - 1e-9 * v.dt
+        {
+            self.current += 1;
+        }
+        if v.t >= self.windows[0].at - 1e-9 * v.dt {
+            let i = self.current;
+            self.windows[i].integral_e2 += sum_e2 * v.dt;
+            if max_e >= SETTLE_THRESHOLD {
+                self.candidate[i] = None;
+            } else if self.candidate[i].is_none() {
+                self.candidate[i] = Some(v.t);
+            }
+        }
+        self.last_max_e = max_e;
+        self.last_consensus = v.consensus_error;
+        self.last_aerr = v
+            .estimates
+            .iter()
+            .zip(v.truth)
+            .map(|(a, b)| (*a - *b).length())
+            .fold(0.0, f64::max);
+        for (k, c) in v.commands.iter().enumerate() {
+            let (u, w) = match *c {
+                Command::Unicycle { u, w } => (u, w),
+                Command::Velocity(d) => (d.length(), 0.0),
+            };
+            self.max_u = self.max_u.max(u.abs());
+            self.max_w = self.max_w.max(w.abs());
+            if u.abs() > REVERSAL_MIN_SPEED {
+                let s = u.signum();
+                if self.last_sign[k] != 0.0 && s != self.last_sign[k] {
+                    self.reversals += 1;
+                }
+                self.last_sign[k] = s;
+            }
+        }
+        Ok(())
+    }
+}
