@@ -5,14 +5,16 @@
 //! direction. When the raw heading error `wrap(theta - phi)` is strictly beyond pi/2 in
 //! magnitude, the agent drives backwards: it uses the reversed heading `phi + pi`, so
 //! `psi <- wrap(psi - pi)` and the forward command's sign flips. Hence `|psi| <= pi/2`
-//! always. Below [`E_MIN`] the bearing is undefined and `psi = 0` is reported.
+//! always. Within [`E_MIN`] of the target the agent counts as on it: `e = psi = 0` (the
+//! bearing of a target a micrometre away is numerical noise, and every law then commands
+//! zero).
 
 use crate::agents::{wrap_angle, Pose};
 use glam::DVec2;
 use std::f64::consts::FRAC_PI_2;
 
-/// Distances below this (m) count as "on the target": `psi` is reported as 0.
-pub const E_MIN: f64 = 1e-9;
+/// Distances at or below this (m) count as "on the target": `e = psi = 0` is reported.
+pub const E_MIN: f64 = 1e-6;
 
 /// Polar errors of one agent with respect to its target.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -32,7 +34,7 @@ impl Polar {
         let e = d.length();
         if e.is_nan() || e <= E_MIN {
             return Polar {
-                e: if e.is_finite() { e } else { 0.0 },
+                e: 0.0,
                 psi: 0.0,
                 direction: 1.0,
             };
