@@ -483,3 +483,31 @@ fn runs_are_deterministic() {
     assert_eq!(a.integral_e2, b.integral_e2);
     assert_eq!(a.triggers, b.triggers);
 }
+
+#[test]
+fn an_observer_can_switch_label_readback_on() {
+    struct Labels {
+        from_step: u64,
+        seen: Vec<Option<usize>>,
+        next: u64,
+    }
+    impl Observer for Labels {
+        fn wants_labels(&self) -> bool {
+            self.next >= self.from_step
+        }
+        fn observe(&mut self, v: &StepView<'_>) -> swarmcover::Result<()> {
+            self.seen.push(v.stats.labels.as_ref().map(Vec::len));
+            self.next = v.step + 1;
+            Ok(())
+        }
+    }
+    let s = small("paper", 32, 0.05, [1.0, 1.0], ControllerKind::Fl);
+    let mut sim = Simulation::new(s, Backend::Cpu).unwrap();
+    let mut obs = Labels {
+        from_step: 2,
+        seen: Vec::new(),
+        next: 0,
+    };
+    sim.run(&mut [&mut obs as &mut dyn Observer]).unwrap();
+    assert_eq!(obs.seen, [None, None, Some(1024), Some(1024), Some(1024)]);
+}

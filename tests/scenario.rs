@@ -349,7 +349,7 @@ fn run_writes_metrics_and_summary() {
         serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
     for key in [
         "scenario",
-        "backend",
+        "adapter",
         "triggers",
         "integral_e2",
         "final_max_aerr",
@@ -360,7 +360,7 @@ fn run_writes_metrics_and_summary() {
         assert!(json.get(key).is_some(), "summary.json lacks {key}");
     }
     assert_eq!(
-        json["backend"].as_str().unwrap(),
+        json["adapter"].as_str().unwrap(),
         "cpu (f64 reference, rayon)"
     );
     assert_eq!(json["scenario"]["controller"]["kind"], "bgf");

@@ -37,7 +37,7 @@ pub fn run(args: &CompareArgs, out: &mut dyn std::io::Write) -> Result<()> {
     let text = format!(
         "{} on {} (runs under {}/<controller>/)\n{}",
         base.name,
-        summaries[0].backend,
+        summaries[0].adapter,
         dir.display(),
         table(&names, &summaries)
     );

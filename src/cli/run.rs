@@ -233,7 +233,7 @@ pub fn run(args: &RunArgs, out: &mut dyn std::io::Write) -> Result<()> {
     let summary = run_into(scenario, args.scenario.backend, &dir, &mut [])?;
     let text = format!(
         "{title} on {}\nwrote {}/metrics.csv and summary.json\n{}",
-        summary.backend,
+        summary.adapter,
         dir.display(),
         table(&[name], std::slice::from_ref(&summary))
     );

@@ -1,6 +1,6 @@
 //! The wgpu device every GPU stage shares: adapter choice, limits, and safe waiting.
 //!
-//! Adapter order for [`AdapterChoice::Auto`]: a hardware GPU, else a software Vulkan adapter
+//! Adapter order for [`crate::Backend::Auto`]: a hardware GPU, else a software Vulkan adapter
 //! (Mesa lavapipe), else GL (llvmpipe). `WGPU_BACKEND` (e.g. `vulkan`, `gl`) restricts the
 //! backends searched and `WGPU_ADAPTER_NAME` keeps only adapters whose name contains it
 //! (case-insensitive). Validation errors and device loss are recorded and surface as

@@ -39,8 +39,8 @@ pub struct Summary {
     pub scenario: Scenario,
     /// The control law.
     pub controller: String,
-    /// Where the numerics ran ([`crate::Engine::backend_name`]).
-    pub backend: String,
+    /// The adapter the numerics ran on ([`crate::Engine::backend_name`]).
+    pub adapter: String,
     /// Steps run.
     pub steps: u64,
     /// One entry per trigger window.
@@ -111,7 +111,7 @@ impl Accumulator {
     }
 
     /// The summary after the last step.
-    pub fn finish(self, scenario: &Scenario, backend: String, steps: u64, wall: f64) -> Summary {
+    pub fn finish(self, scenario: &Scenario, adapter: String, steps: u64, wall: f64) -> Summary {
         let windows = self
             .windows
             .into_iter()
@@ -124,7 +124,7 @@ impl Accumulator {
         Summary {
             scenario: scenario.clone(),
             controller: scenario.controller.kind.name().to_string(),
-            backend,
+            adapter,
             steps,
             triggers: windows,
             integral_e2: self.integral,
