@@ -17,6 +17,10 @@ enum Command {
     Cells(cli::cells::CellsArgs),
     /// The GPU adapters found, which one `--backend auto` takes and why, and their limits.
     Info(cli::info::InfoArgs),
+    /// Run a scenario closed-loop; writes metrics.csv and summary.json.
+    Run(cli::run::RunArgs),
+    /// Run one scenario under several controllers and print one table.
+    Compare(cli::compare::CompareArgs),
 }
 
 fn main() {
@@ -24,10 +28,10 @@ fn main() {
     let result = match cli.command {
         Some(Command::Cells(args)) => cli::cells::run(&args, &mut std::io::stdout().lock()),
         Some(Command::Info(args)) => cli::info::run(&args, &mut std::io::stdout().lock()),
-        None => {
-            eprintln!("swarmcover: no command given; see `swarmcover --help`");
-            std::process::exit(2);
-        }
+        Some(Command::Run(args)) => cli::run::run(&args, &mut std::io::stdout().lock()),
+        Some(Command::Compare(args)) => cli::compare::run(&args, &mut std::io::stdout().lock()),
+        // No subcommand: the paper preset with BGF into ./out.
+        None => cli::run::run(&cli::run::RunArgs::default(), &mut std::io::stdout().lock()),
     };
     if let Err(e) = result {
         eprintln!("swarmcover: {e}");

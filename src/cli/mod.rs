@@ -1,7 +1,9 @@
 //! The `swarmcover` command line: one module per subcommand.
 
 pub mod cells;
+pub mod compare;
 pub mod info;
+pub mod run;
 
 use crate::error::{Error, Result};
 
