@@ -85,6 +85,9 @@ pub enum Error {
     /// Malformed input data, such as a bad CSV row.
     #[error("{0}")]
     Input(String),
+    /// A frame or plot could not be drawn or written.
+    #[error("render: {0}")]
+    Render(String),
 }
 
 /// Shorthand for `std::result::Result<T, swarmcover::Error>`.

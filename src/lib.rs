@@ -32,6 +32,8 @@ pub mod integrals;
 pub mod labels;
 pub mod neighbours;
 mod pipeline;
+pub mod plots;
+pub mod render;
 pub mod world;
 
 pub use density::{Density, Gaussian, ImageField, Radius, Ring, Shape, Term, Window};

@@ -15,12 +15,15 @@ struct Cli {
 enum Command {
     /// Mass, centroid and cost of each agent's Voronoi cell, as CSV.
     Cells(cli::cells::CellsArgs),
+    /// Redraw a run's plots (DIR/plots/*.png) from its metrics.csv.
+    Plot(cli::plot::PlotArgs),
 }
 
 fn main() {
     let cli = Cli::parse();
     let result = match cli.command {
         Some(Command::Cells(args)) => cli::cells::run(&args, &mut std::io::stdout().lock()),
+        Some(Command::Plot(args)) => cli::plot::run(&args, &mut std::io::stdout().lock()),
         None => {
             eprintln!("swarmcover: no command given; see `swarmcover --help`");
             std::process::exit(2);

@@ -1,0 +1,41 @@
+//! `swarmcover plot DIR`: redraw a run's plots from its `metrics.csv`.
+
+use crate::error::Result;
+use crate::plots;
+use std::io::Write;
+use std::path::PathBuf;
+
+/// Arguments of `swarmcover plot`.
+#[derive(Debug, clap::Args)]
+#[command(after_help = "Examples:\n  \
+    swarmcover plot out\n  \
+    swarmcover plot out --triggers 0,30,60,90\n\n\
+    Writes DIR/plots/distance_errors.png, angular_errors.png, estimation_errors.png and\n\
+    coverage_cost.png. Trigger times come from --triggers, else from DIR/summary.json.")]
+pub struct PlotArgs {
+    /// A run's output directory, holding metrics.csv.
+    pub dir: PathBuf,
+    /// Trigger times (s) to mark, comma-separated; default: those in DIR/summary.json.
+    #[arg(long, value_delimiter = ',', allow_negative_numbers = true)]
+    pub triggers: Option<Vec<f64>>,
+}
+
+/// Draws the plots and lists what was written on `out`.
+pub fn run(args: &PlotArgs, out: &mut impl Write) -> Result<()> {
+    let triggers = args
+        .triggers
+        .clone()
+        .unwrap_or_else(|| plots::read_triggers(&args.dir));
+    let report = plots::plot_dir(&args.dir, &triggers)?;
+    let io = |e| crate::error::Error::Io {
+        path: "stdout".into(),
+        source: e,
+    };
+    for p in &report.written {
+        writeln!(out, "wrote {}", p.display()).map_err(io)?;
+    }
+    for why in &report.skipped {
+        writeln!(out, "skipped: {why}").map_err(io)?;
+    }
+    Ok(())
+}

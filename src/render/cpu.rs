@@ -1,0 +1,137 @@
+//! The CPU twin of `shaders/render.wgsl`: the same per-pixel f32 arithmetic in the same
+//! order, over rows in parallel (rayon).
+//!
+//! Input: an [`Encoded`] scene and the scene's density and labels. Output: RGBA8, row 0 at
+//! the top. Keep every function here in step with its namesake in the shader.
+
+use super::encode::{self, Encoded, Prim, KIND_BOX, KIND_SEGMENT, KIND_TRIANGLE, NO_CELL, TILE};
+use super::Scene;
+use crate::error::Result;
+use rayon::prelude::*;
+
+/// Draws scenes on the CPU; holds no state beyond an output buffer.
+#[derive(Debug, Default)]
+pub struct CpuRenderer {}
+
+impl CpuRenderer {
+    /// A CPU renderer.
+    pub fn new() -> CpuRenderer {
+        CpuRenderer {}
+    }
+
+    /// Draws `scene` after validating it.
+    pub fn render(&mut self, scene: &Scene) -> Result<image::RgbaImage> {
+        scene.validate()?;
+        let enc = encode::encode(scene);
+        Ok(rasterise(&enc, scene.density, scene.labels))
+    }
+}
+
+type Rgb = [f32; 3];
+
+fn mix(a: Rgb, b: Rgb, t: f32) -> Rgb {
+    [
+        a[0] + (b[0] - a[0]) * t,
+        a[1] + (b[1] - a[1]) * t,
+        a[2] + (b[2] - a[2]) * t,
+    ]
+}
+
+fn rgb(c: [f32; 4]) -> Rgb {
+    [c[0], c[1], c[2]]
+}
+
+/// The colour map lookup, as the shader's `lut()`.
+fn lut(enc: &Encoded, t: f32) -> Rgb {
+    super::colour::lut_lookup(enc.params.lut_len as usize, |i| rgb(enc.colours[i]), t)
+}
+
+fn length(x: f32, y: f32) -> f32 {
+    (x * x + y * y).sqrt()
+}
+
+/// Coverage of pixel centre `(x, y)` by `p`, in `[0, 1]`: `clamp(0.5 - d)` of the signed
+/// distance `d` (px, negative inside).
+pub(crate) fn coverage(p: &Prim, x: f32, y: f32) -> f32 {
+    let d = match p.kind {
+        KIND_SEGMENT => {
+            let (pax, pay) = (x - p.p0[0], y - p.p0[1]);
+            let (bax, bay) = (p.p1[0] - p.p0[0], p.p1[1] - p.p0[1]);
+            let h = ((pax * bax + pay * bay) / (bax * bax + bay * bay).max(1e-12)).clamp(0.0, 1.0);
+            length(pax - bax * h, pay - bay * h) - p.half_width
+        }
+        KIND_TRIANGLE => {
+            let v = [p.p0, p.p1, p.p2];
+            let mut d = f32::MIN;
+            for i in 0..3 {
+                let (a, b) = (v[i], v[(i + 1) % 3]);
+                let (ex, ey) = (b[0] - a[0], b[1] - a[1]);
+                let e = length(ex, ey).max(1e-6);
+                d = d.max((ey * (x - a[0]) - ex * (y - a[1])) / e);
+            }
+            d
+        }
+        KIND_BOX => (p.p0[0] - x)
+            .max(x - p.p1[0])
+            .max((p.p0[1] - y).max(y - p.p1[1])),
+        _ => f32::MAX,
+    };
+    (0.5 - d).clamp(0.0, 1.0)
+}
+
+/// One pixel, as the shader's `main()`.
+fn shade(enc: &Encoded, density: &[f32], labels: &[u32], px: u32, py: u32) -> [u8; 4] {
+    let p = &enc.params;
+    let ci = enc.pixel_cells[px as usize];
+    let cj = enc.pixel_cells[(p.width + py) as usize];
+    let mut c: Rgb;
+    if ci == NO_CELL || cj == NO_CELL {
+        c = rgb(p.background);
+    } else {
+        let cell = (cj * p.grid_w + ci) as usize;
+        let t = ((density[cell] - p.cmin) * p.inv_range).clamp(0.0, 1.0);
+        c = lut(enc, t);
+        let label = labels[cell];
+        if p.tint != 0 {
+            let tint = rgb(enc.colours[(p.lut_len + label % p.palette_len) as usize]);
+            c = mix(c, tint, p.tint_alpha);
+        }
+        let mut border = false;
+        if px + 1 < p.width {
+            let ci2 = enc.pixel_cells[(px + 1) as usize];
+            border |= ci2 != NO_CELL && labels[(cj * p.grid_w + ci2) as usize] != label;
+        }
+        if py + 1 < p.height {
+            let cj2 = enc.pixel_cells[(p.width + py + 1) as usize];
+            border |= cj2 != NO_CELL && labels[(cj2 * p.grid_w + ci) as usize] != label;
+        }
+        if border {
+            c = mix(c, [1.0; 3], p.border_alpha);
+        }
+    }
+    let (x, y) = (px as f32 + 0.5, py as f32 + 0.5);
+    let tile = ((py / TILE) * p.tiles_x + px / TILE) as usize;
+    for &k in &enc.tile_prims[enc.tile_offsets[tile] as usize..enc.tile_offsets[tile + 1] as usize]
+    {
+        let prim = &enc.prims[k as usize];
+        let a = prim.colour[3] * coverage(prim, x, y);
+        c = mix(c, rgb(prim.colour), a);
+    }
+    let q = |v: f32| (v.clamp(0.0, 1.0) * 255.0 + 0.5).floor() as u8;
+    [q(c[0]), q(c[1]), q(c[2]), 255]
+}
+
+/// Rasterises an encoded scene.
+pub(crate) fn rasterise(enc: &Encoded, density: &[f32], labels: &[u32]) -> image::RgbaImage {
+    let (w, h) = (enc.params.width, enc.params.height);
+    let mut out = vec![0u8; w as usize * h as usize * 4];
+    out.par_chunks_mut(w as usize * 4)
+        .enumerate()
+        .for_each(|(py, row)| {
+            for px in 0..w {
+                let c = shade(enc, density, labels, px, py as u32);
+                row[px as usize * 4..px as usize * 4 + 4].copy_from_slice(&c);
+            }
+        });
+    image::RgbaImage::from_raw(w, h, out).expect("buffer has width * height * 4 bytes")
+}

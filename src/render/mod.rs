@@ -1,0 +1,260 @@
+//! Off-screen rendering of one simulation step to an RGBA picture, and writing the pictures
+//! as a PNG sequence (and optionally a video).
+//!
+//! Input: a [`Scene`] — the [`Frame`] (world and grid), the density and the Voronoi label of
+//! every grid cell (row-major, row 0 at the bottom `y0`, as everywhere in the crate), each
+//! agent's pose, centroid target and recent trail, the simulated time, a [`ColourScale`]
+//! fixed for the whole run, and [`RenderOptions`] (picture size, tint, clock).
+//!
+//! Output: an [`image::RgbaImage`] of `width x height` pixels, row 0 at the top. The world is
+//! fitted into the picture preserving its aspect ratio and centred; pixels outside it are the
+//! background colour. The picture shows:
+//! - the density as a viridis heat map, `t = (density - min) / (max - min)` clamped to
+//!   `[0, 1]`;
+//! - optionally a faint tint of each Voronoi cell in its agent's colour;
+//! - the Voronoi borders: pixel `(x, y)` is a border pixel exactly when the label under it
+//!   differs from the label under pixel `(x + 1, y)` or `(x, y + 1)` (both inside the world),
+//!   so a border is one pixel wide and lies where the labels change;
+//! - each agent's trail (oldest first, fading in), a thin line to its centroid target and a
+//!   small cross on the target, and the agent as a filled triangle whose centroid is the
+//!   agent's position and whose tip points along its heading `phi` (counter-clockwise from
+//!   +x); an agent with a non-finite `phi` (no heading, e.g. a holonomic Lloyd agent) is a
+//!   disc;
+//! - the clock `t = 12.34 s` in the top-left corner in a built-in 5x7 bitmap font
+//!   ([`font`]).
+//!
+//! Two renderers draw the same picture from one shared encoding of the scene ([`encode`]):
+//! [`GpuRenderer`] in a wgpu compute pass (`shaders/render.wgsl`) writing RGBA8 into a storage
+//! buffer that is copied back (no window, no surface), and [`CpuRenderer`], its plain-Rust
+//! twin doing the same f32 arithmetic in the same order. Vector shapes are drawn with
+//! analytic anti-aliasing (coverage from the signed distance in pixels), which is a
+//! continuous function of the inputs, so the two differ only by float rounding: at most one
+//! unit per channel on a small fraction of pixels (see `tests/render.rs`).
+//!
+//! [`FrameWriter`] encodes PNGs on worker threads behind a bounded queue and publishes each
+//! file atomically (temporary name, then rename); [`assemble_video`] calls `ffmpeg` if it is
+//! on `PATH`.
+
+pub mod colour;
+pub mod cpu;
+pub mod encode;
+pub mod font;
+pub mod gpu;
+pub mod writer;
+
+pub use cpu::CpuRenderer;
+pub use gpu::GpuRenderer;
+pub use writer::{
+    assemble_video, find_program, frame_path, FrameWriter, VideoOutcome, FRAMES_DIR, VIDEO_FILE,
+    VIDEO_FPS,
+};
+
+use crate::error::{Error, Result};
+use crate::world::Frame;
+use glam::DVec2;
+use std::collections::VecDeque;
+
+/// Largest picture side the renderers accept.
+pub const MAX_FRAME_SIDE: u32 = 8192;
+
+/// One agent as drawn.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct AgentView<'a> {
+    /// Position x (m).
+    pub x: f64,
+    /// Position y (m).
+    pub y: f64,
+    /// Heading (rad, counter-clockwise from +x); non-finite draws a disc without heading.
+    pub phi: f64,
+    /// The agent's centroid target (m), drawn as a cross joined to the agent; `None` draws
+    /// neither.
+    pub target: Option<DVec2>,
+    /// Recent positions (m), oldest first; drawn as a line fading in towards the newest
+    /// point, which is joined to the current position.
+    pub trail: &'a [DVec2],
+}
+
+/// The density range mapped onto the colour map: `min` is the darkest colour, `max` the
+/// brightest. Keep it fixed for a whole run so frames are comparable.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ColourScale {
+    /// Density shown as the darkest colour.
+    pub min: f32,
+    /// Density shown as the brightest colour; a range `max <= min` shows everything dark.
+    pub max: f32,
+}
+
+impl ColourScale {
+    /// The range of the finite values in `values` (`0..1` when there are none).
+    pub fn of(values: &[f32]) -> ColourScale {
+        let (mut min, mut max) = (f32::INFINITY, f32::NEG_INFINITY);
+        for &v in values.iter().filter(|v| v.is_finite()) {
+            min = min.min(v);
+            max = max.max(v);
+        }
+        if min > max {
+            ColourScale { min: 0.0, max: 1.0 }
+        } else {
+            ColourScale { min, max }
+        }
+    }
+
+    /// The smallest range holding both.
+    pub fn union(self, other: ColourScale) -> ColourScale {
+        ColourScale {
+            min: self.min.min(other.min),
+            max: self.max.max(other.max),
+        }
+    }
+}
+
+/// How to draw.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RenderOptions {
+    /// Picture width in pixels (default 800).
+    pub width: u32,
+    /// Picture height in pixels (default 800).
+    pub height: u32,
+    /// Tint each Voronoi cell faintly in its agent's colour (default off).
+    pub tint: bool,
+    /// Draw the clock in the top-left corner (default on).
+    pub show_time: bool,
+}
+
+impl Default for RenderOptions {
+    fn default() -> Self {
+        RenderOptions {
+            width: 800,
+            height: 800,
+            tint: false,
+            show_time: true,
+        }
+    }
+}
+
+impl RenderOptions {
+    /// Options with the given picture size and the other defaults.
+    pub fn sized(width: u32, height: u32) -> RenderOptions {
+        RenderOptions {
+            width,
+            height,
+            ..RenderOptions::default()
+        }
+    }
+}
+
+/// Everything one frame shows.
+#[derive(Clone, Copy, Debug)]
+pub struct Scene<'a> {
+    /// World and grid.
+    pub frame: Frame,
+    /// Density at every cell centre, row-major (`frame.grid.cells()` finite values).
+    pub density: &'a [f32],
+    /// Owning agent of every cell, row-major (`frame.grid.cells()` values).
+    pub labels: &'a [u32],
+    /// The agents, in the same order as the labels number them.
+    pub agents: &'a [AgentView<'a>],
+    /// Simulated time (s), shown by the clock.
+    pub time: f64,
+    /// The density range of the colour map.
+    pub scale: ColourScale,
+    /// Picture size and switches.
+    pub options: RenderOptions,
+}
+
+impl Scene<'_> {
+    /// Checks sizes and values: grid-sized density and labels, finite density and scale,
+    /// a picture of 1 to [`MAX_FRAME_SIDE`] pixels per side.
+    pub fn validate(&self) -> Result<()> {
+        let cells = self.frame.grid.cells();
+        let o = &self.options;
+        if o.width == 0 || o.height == 0 || o.width > MAX_FRAME_SIDE || o.height > MAX_FRAME_SIDE {
+            return Err(Error::Render(format!(
+                "frame size {}x{} must be 1 to {MAX_FRAME_SIDE} pixels per side",
+                o.width, o.height
+            )));
+        }
+        if self.density.len() != cells || self.labels.len() != cells {
+            return Err(Error::Render(format!(
+                "grid {}x{} has {cells} cells but got {} density values and {} labels",
+                self.frame.grid.width,
+                self.frame.grid.height,
+                self.density.len(),
+                self.labels.len()
+            )));
+        }
+        if let Some(i) = self.density.iter().position(|v| !v.is_finite()) {
+            return Err(Error::Render(format!(
+                "density at cell {i} is not finite ({})",
+                self.density[i]
+            )));
+        }
+        if !self.scale.min.is_finite() || !self.scale.max.is_finite() {
+            return Err(Error::Render(format!(
+                "colour scale {}..{} is not finite",
+                self.scale.min, self.scale.max
+            )));
+        }
+        Ok(())
+    }
+}
+
+/// Recent positions of every agent, a bounded history for [`AgentView::trail`].
+#[derive(Clone, Debug, Default)]
+pub struct Trails {
+    len: usize,
+    paths: Vec<VecDeque<DVec2>>,
+}
+
+impl Trails {
+    /// Trails of at most `len` points for `agents` agents.
+    pub fn new(agents: usize, len: usize) -> Trails {
+        Trails {
+            len,
+            paths: vec![VecDeque::with_capacity(len + 1); agents],
+        }
+    }
+
+    /// Appends one position per agent (in agent order), dropping the oldest beyond `len`.
+    /// Call it once per drawn frame (or every few steps) so the trail spans a useful time.
+    pub fn push(&mut self, positions: impl IntoIterator<Item = DVec2>) {
+        for (path, p) in self.paths.iter_mut().zip(positions) {
+            path.push_back(p);
+            while path.len() > self.len {
+                path.pop_front();
+            }
+            path.make_contiguous();
+        }
+    }
+
+    /// Agent `k`'s trail, oldest first (empty for an unknown agent).
+    pub fn get(&self, k: usize) -> &[DVec2] {
+        self.paths.get(k).map_or(&[], |p| p.as_slices().0)
+    }
+}
+
+/// A renderer of either kind, chosen at run time.
+pub enum Renderer {
+    /// The compute-shader renderer.
+    Gpu(Box<GpuRenderer>),
+    /// The CPU twin.
+    Cpu(CpuRenderer),
+}
+
+impl Renderer {
+    /// Draws `scene`.
+    pub fn render(&mut self, scene: &Scene) -> Result<image::RgbaImage> {
+        match self {
+            Renderer::Gpu(r) => r.render(scene),
+            Renderer::Cpu(r) => r.render(scene),
+        }
+    }
+
+    /// `gpu (<adapter>)` or `cpu`.
+    pub fn describe(&self) -> String {
+        match self {
+            Renderer::Gpu(r) => format!("gpu ({})", r.adapter()),
+            Renderer::Cpu(_) => "cpu".to_string(),
+        }
+    }
+}

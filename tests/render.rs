@@ -1,0 +1,470 @@
+//! Pixel checks of the frame renderers, GPU/CPU agreement, the frame writer, and
+//! `swarmcover plot`'s errors.
+//!
+//! GPU tests run on whatever adapter `GpuContext::new()` finds (lavapipe on CI) and print a
+//! message and pass when there is none.
+
+use glam::DVec2;
+use std::path::{Path, PathBuf};
+use swarmcover::render::colour::{self, agent_colour};
+use swarmcover::render::{
+    assemble_video, find_program, AgentView, ColourScale, CpuRenderer, FrameWriter, GpuRenderer,
+    RenderOptions, Scene, VideoOutcome,
+};
+use swarmcover::{Error, Frame, Grid, World};
+
+fn frame(w: f64, h: f64, gw: u32, gh: u32) -> Frame {
+    Frame::new(
+        World::new(0.0, 0.0, w, h).unwrap(),
+        Grid::new(gw, gh).unwrap(),
+    )
+    .unwrap()
+}
+
+fn quantise(c: [f32; 3]) -> [u8; 3] {
+    c.map(|v| (v.clamp(0.0, 1.0) * 255.0 + 0.5).floor() as u8)
+}
+
+fn rgb(img: &image::RgbaImage, x: u32, y: u32) -> [u8; 3] {
+    let p = img.get_pixel(x, y).0;
+    [p[0], p[1], p[2]]
+}
+
+fn gpu() -> Option<GpuRenderer> {
+    match GpuRenderer::open() {
+        Ok(r) => {
+            eprintln!("GPU renderer on {}", r.adapter());
+            Some(r)
+        }
+        Err(Error::NoAdapter { .. }) => {
+            eprintln!("no GPU adapter found: skipping the GPU side of this test");
+            None
+        }
+        Err(e) => panic!("GPU renderer failed to open: {e}"),
+    }
+}
+
+/// A world of 8 x 6 m on a 64 x 48 picture: exactly 8 px per metre, no letterbox.
+fn small_scene<'a>(
+    fr: Frame,
+    density: &'a [f32],
+    labels: &'a [u32],
+    agents: &'a [AgentView<'a>],
+) -> Scene<'a> {
+    Scene {
+        frame: fr,
+        density,
+        labels,
+        agents,
+        time: 0.0,
+        scale: ColourScale { min: 0.0, max: 1.0 },
+        options: RenderOptions {
+            width: 64,
+            height: 48,
+            tint: false,
+            show_time: false,
+        },
+    }
+}
+
+#[test]
+fn triangle_sits_on_the_agent_and_points_along_its_heading() {
+    let fr = frame(8.0, 6.0, 8, 6);
+    let density = vec![0.5f32; 48];
+    let labels = vec![0u32; 48];
+    let background = quantise(colour::viridis(0.5));
+    let mut gpu = gpu();
+    for phi in [0.0, 0.5, std::f64::consts::FRAC_PI_2, 2.4, 3.1, -1.0, -2.2] {
+        let agents = [AgentView {
+            x: 3.5,
+            y: 2.75,
+            phi,
+            target: None,
+            trail: &[],
+        }];
+        // The agent's pixel position: x = 3.5 * 8, y = (6 - 2.75) * 8.
+        let centre = DVec2::new(28.0, 26.0);
+        let scene = small_scene(fr, &density, &labels, &agents);
+        let mut images = vec![CpuRenderer::new().render(&scene).unwrap()];
+        if let Some(g) = gpu.as_mut() {
+            images.push(g.render(&scene).unwrap());
+        }
+        for img in images {
+            let heading = DVec2::new(phi.cos(), -phi.sin());
+            let mut sum = DVec2::ZERO;
+            let (mut n, mut ahead, mut behind) = (0.0, f64::MIN, f64::MAX);
+            for (x, y, p) in img.enumerate_pixels() {
+                let c = [p[0], p[1], p[2]];
+                let changed = c.iter().zip(&background).any(|(a, b)| a.abs_diff(*b) > 8);
+                if changed {
+                    let q = DVec2::new(x as f64 + 0.5, y as f64 + 0.5);
+                    sum += q;
+                    n += 1.0;
+                    ahead = ahead.max((q - centre).dot(heading));
+                    behind = behind.min((q - centre).dot(heading));
+                }
+            }
+            let mean = sum / n;
+            assert!(
+                (mean - centre).length() < 1.0,
+                "phi {phi}: drawn agent centred at {mean}, expected {centre}"
+            );
+            // Length 10 px: tip 6.7 px ahead of the centroid, base 3.3 px behind.
+            assert!(
+                ahead > 6.0 && behind > -5.0 && ahead > -behind + 2.0,
+                "phi {phi}: extent along the heading {behind}..{ahead}"
+            );
+            let at = |d: f64| {
+                let q = centre + heading * d;
+                rgb(&img, q.x.floor() as u32, q.y.floor() as u32)
+            };
+            assert_ne!(at(5.0), background, "phi {phi}: nothing at the tip side");
+            assert_eq!(at(-6.0), background, "phi {phi}: something behind the tail");
+            assert_eq!(
+                at(0.0),
+                quantise(agent_colour(0)),
+                "phi {phi}: the agent's own pixel is not its colour"
+            );
+        }
+    }
+}
+
+/// The border rule, computed independently of the renderer: label under pixel (x, y) of a
+/// picture showing the whole grid with no letterbox.
+fn expected_border(lab: &dyn Fn(u32, u32) -> u32, w: u32, h: u32, x: u32, y: u32) -> bool {
+    (x + 1 < w && lab(x + 1, y) != lab(x, y)) || (y + 1 < h && lab(x, y + 1) != lab(x, y))
+}
+
+#[test]
+fn borders_lie_exactly_where_labels_change() {
+    let mut gpu = gpu();
+    // Aligned: 8 x 8 px cells. Left half agent 0; right half agent 1 below row 3, 2 above.
+    // Unaligned: a 5 x 3 grid of scattered labels on the same 64 x 48 picture.
+    type LabelOf = fn(u32, u32) -> u32;
+    let cases: [(u32, u32, LabelOf); 2] = [
+        (8, 6, |i, j| {
+            if i < 4 {
+                0
+            } else if j < 3 {
+                1
+            } else {
+                2
+            }
+        }),
+        (5, 3, |i, j| (i * 7 + j * 3) % 4 / 2),
+    ];
+    for (gw, gh, label_of) in cases {
+        let fr = frame(8.0, 6.0, gw, gh);
+        let density = vec![0.25f32; (gw * gh) as usize];
+        let labels: Vec<u32> = (0..gh)
+            .flat_map(|j| (0..gw).map(move |i| label_of(i, j)))
+            .collect();
+        let scene = small_scene(fr, &density, &labels, &[]);
+        let base = quantise(colour::viridis(0.25));
+        // Pixel centre to grid cell, independently: column (x + 0.5) / 64 * gw, row counted
+        // from the bottom.
+        let lab = |x: u32, y: u32| {
+            let i = ((x as f64 + 0.5) / 64.0 * gw as f64).floor() as u32;
+            let j = ((48.0 - (y as f64 + 0.5)) / 48.0 * gh as f64).floor() as u32;
+            label_of(i, j)
+        };
+        let mut images = vec![CpuRenderer::new().render(&scene).unwrap()];
+        if let Some(g) = gpu.as_mut() {
+            images.push(g.render(&scene).unwrap());
+        }
+        for img in &images {
+            let mut count = 0;
+            for y in 0..48 {
+                for x in 0..64 {
+                    let border = expected_border(&lab, 64, 48, x, y);
+                    count += border as u32;
+                    let c = rgb(img, x, y);
+                    if border {
+                        assert_ne!(c, base, "grid {gw}x{gh}: no border at ({x}, {y})");
+                        assert!(c[0] > 180, "grid {gw}x{gh}: border at ({x}, {y}) not light");
+                    } else {
+                        assert_eq!(c, base, "grid {gw}x{gh}: stray mark at ({x}, {y})");
+                    }
+                }
+            }
+            if gw == 8 {
+                // Column 31 (48 px) plus row 23 over the right half (32 px).
+                assert_eq!(count, 80);
+            }
+        }
+    }
+}
+
+/// Agent position, heading and target.
+type Pose = (DVec2, f64, DVec2);
+
+/// A busy scene: ring density, nearest-agent labels, five agents (to get trails and
+/// targets); the test turns tint and clock on.
+fn busy_scene_data() -> (Frame, Vec<f32>, Vec<u32>, Vec<Pose>) {
+    let fr = frame(10.0, 10.0, 48, 40);
+    let agents: Vec<Pose> = (0..5)
+        .map(|k| {
+            let a = k as f64 * 1.3;
+            let p = DVec2::new(5.0 + 3.0 * a.cos(), 5.0 + 2.5 * a.sin());
+            (
+                p,
+                a + 2.0,
+                DVec2::new(5.0 + 2.0 * a.sin(), 5.0 + 2.0 * a.cos()),
+            )
+        })
+        .collect();
+    let mut density = Vec::new();
+    let mut labels = Vec::new();
+    for j in 0..fr.grid.height {
+        for i in 0..fr.grid.width {
+            let c = fr.cell_centre(i, j);
+            let r = (c - DVec2::splat(5.0)).length();
+            density.push((0.01 + (-(r - 3.0).powi(2) / 0.4).exp()) as f32);
+            let k = (0..agents.len())
+                .min_by(|&a, &b| {
+                    (c - agents[a].0)
+                        .length()
+                        .total_cmp(&(c - agents[b].0).length())
+                })
+                .unwrap();
+            labels.push(k as u32);
+        }
+    }
+    (fr, density, labels, agents)
+}
+
+#[test]
+fn gpu_and_cpu_renderers_agree() {
+    let Some(mut gpu) = gpu() else { return };
+    let mut cpu = CpuRenderer::new();
+    // Sizes vary so buffers grow and are reused; 160 x 120 letterboxes the square world.
+    for (w, h) in [(64, 48), (160, 120), (64, 48), (97, 131)] {
+        let (fr, density, labels, agents) = busy_scene_data();
+        let trails: Vec<Vec<DVec2>> = agents
+            .iter()
+            .map(|(p, _, _)| {
+                (0..30)
+                    .map(|i| *p + DVec2::new(0.05 * i as f64, 0.04 * (i as f64 * 0.4).sin()))
+                    .collect()
+            })
+            .collect();
+        let views: Vec<AgentView> = agents
+            .iter()
+            .zip(&trails)
+            .enumerate()
+            .map(|(k, ((p, phi, t), trail))| AgentView {
+                x: p.x,
+                y: p.y,
+                phi: if k == 4 { f64::NAN } else { *phi },
+                target: Some(*t),
+                trail,
+            })
+            .collect();
+        let scene = Scene {
+            frame: fr,
+            density: &density,
+            labels: &labels,
+            agents: &views,
+            time: 12.34,
+            scale: ColourScale::of(&density),
+            options: RenderOptions {
+                width: w,
+                height: h,
+                tint: true,
+                show_time: true,
+            },
+        };
+        let a = cpu.render(&scene).unwrap();
+        let b = gpu.render(&scene).unwrap();
+        assert_eq!(a.dimensions(), b.dimensions());
+        let mut max = 0u8;
+        let mut differing = 0usize;
+        for (p, q) in a.pixels().zip(b.pixels()) {
+            let d =
+                p.0.iter()
+                    .zip(&q.0)
+                    .map(|(x, y)| x.abs_diff(*y))
+                    .max()
+                    .unwrap();
+            max = max.max(d);
+            differing += (d > 0) as usize;
+        }
+        let fraction = differing as f64 / (w * h) as f64;
+        println!(
+            "GPU vs CPU at {w}x{h}: max channel difference {max}, {differing} of {} pixels differ ({:.4} %)",
+            w * h,
+            100.0 * fraction
+        );
+        // Stated bound: at most 2 units per channel, on at most 0.5 % of the pixels.
+        assert!(max <= 2, "max channel difference {max} > 2 at {w}x{h}");
+        assert!(fraction <= 0.005, "{differing} pixels differ at {w}x{h}");
+    }
+}
+
+#[test]
+fn clock_is_drawn_in_the_top_left_corner() {
+    let fr = frame(8.0, 6.0, 8, 6);
+    let density = vec![0.0f32; 48];
+    let labels = vec![0u32; 48];
+    let mut scene = small_scene(fr, &density, &labels, &[]);
+    scene.options = RenderOptions::sized(120, 90);
+    scene.time = 12.34;
+    let img = CpuRenderer::new().render(&scene).unwrap();
+    let white = |x0: u32, x1: u32, y0: u32, y1: u32| {
+        (x0..x1)
+            .flat_map(|x| (y0..y1).map(move |y| (x, y)))
+            .filter(|&(x, y)| img.get_pixel(x, y).0[..3] == [255, 255, 255])
+            .count()
+    };
+    assert!(white(0, 80, 0, 16) > 30, "no clock text at the top left");
+    assert_eq!(white(0, 120, 30, 90), 0, "white pixels outside the clock");
+}
+
+#[test]
+fn bad_scenes_are_refused() {
+    let fr = frame(8.0, 6.0, 8, 6);
+    let density = vec![0.0f32; 47];
+    let labels = vec![0u32; 48];
+    let scene = small_scene(fr, &density, &labels, &[]);
+    let e = CpuRenderer::new().render(&scene).unwrap_err().to_string();
+    assert!(e.contains("47 density values"), "{e}");
+    let mut density = vec![0.0f32; 48];
+    density[5] = f32::NAN;
+    let scene = small_scene(fr, &density, &labels, &[]);
+    let e = CpuRenderer::new().render(&scene).unwrap_err().to_string();
+    assert!(e.contains("cell 5"), "{e}");
+}
+
+fn temp_dir(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("swarmcover-test-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn list(dir: &Path) -> Vec<String> {
+    let mut v: Vec<String> = std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    v.sort();
+    v
+}
+
+fn test_picture(k: u32) -> image::RgbaImage {
+    image::RgbaImage::from_fn(64, 48, |x, y| {
+        image::Rgba([(x * 4) as u8, (y * 5) as u8, k as u8, 255])
+    })
+}
+
+#[test]
+fn frames_appear_only_as_whole_pngs() {
+    let out = temp_dir("frames");
+    let frames = out.join("frames");
+    std::fs::create_dir_all(&frames).unwrap();
+    // Debris of an interrupted run: a half-written temporary file.
+    std::fs::write(frames.join(".frame_00003.png.tmp"), b"\x89PNG half").unwrap();
+
+    // Watch the folder while frames are written: every final name must decode the moment
+    // it appears.
+    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let watcher = {
+        let (frames, stop) = (frames.clone(), stop.clone());
+        std::thread::spawn(move || {
+            let mut checked = 0;
+            while !stop.load(std::sync::atomic::Ordering::Relaxed) {
+                for name in list(&frames) {
+                    if name.starts_with("frame_") {
+                        image::open(frames.join(&name))
+                            .unwrap_or_else(|e| panic!("{name} seen partial: {e}"));
+                        checked += 1;
+                    }
+                }
+            }
+            checked
+        })
+    };
+    let mut writer = FrameWriter::new(&out, 2, 2).unwrap();
+    assert!(
+        !frames.join(".frame_00003.png.tmp").exists(),
+        "stale temp file kept"
+    );
+    for k in 0..12 {
+        let p = writer.push(test_picture(k)).unwrap();
+        assert!(p.ends_with(format!("frame_{k:05}.png")));
+    }
+    // Stop mid-way: drop the writer without finish(), as an early return would.
+    drop(writer);
+    stop.store(true, std::sync::atomic::Ordering::Relaxed);
+    let checked = watcher.join().expect("a partial PNG was visible");
+    println!("watcher decoded {checked} frame files while they were written");
+
+    let names = list(&frames);
+    let expected: Vec<String> = (0..12).map(|k| format!("frame_{k:05}.png")).collect();
+    assert_eq!(names, expected, "only whole, final names remain");
+    for (k, name) in names.iter().enumerate() {
+        let img = image::open(frames.join(name)).unwrap().to_rgba8();
+        assert_eq!(
+            img,
+            test_picture(k as u32),
+            "{name} holds the wrong picture"
+        );
+    }
+    std::fs::remove_dir_all(&out).unwrap();
+}
+
+#[test]
+fn finish_reports_write_errors() {
+    let out = temp_dir("frames-error");
+    let mut writer = FrameWriter::new(&out, 1, 1).unwrap();
+    writer.push(test_picture(0)).unwrap();
+    std::fs::remove_dir_all(&out).unwrap();
+    // Later frames cannot be written: push may already see the error, finish must.
+    let _ = writer.push(test_picture(1));
+    let _ = writer.push(test_picture(2));
+    let e = writer.finish().unwrap_err().to_string();
+    assert!(e.contains("frame_0000"), "{e}");
+    assert!(!out.exists());
+}
+
+#[test]
+fn video_without_ffmpeg_is_one_line() {
+    let out = temp_dir("video");
+    let empty = out.join("empty-path");
+    std::fs::create_dir_all(&empty).unwrap();
+    match assemble_video(&out, Some(empty.as_os_str())).unwrap() {
+        VideoOutcome::Skipped(msg) => {
+            assert!(msg.contains("ffmpeg") && !msg.contains('\n'), "{msg}");
+            assert!(msg.contains("frames"), "{msg}");
+        }
+        VideoOutcome::Written(p) => panic!("wrote {} without ffmpeg", p.display()),
+    }
+    if find_program("ffmpeg", std::env::var_os("PATH").as_deref()).is_some() {
+        let mut w = FrameWriter::new(&out, 1, 1).unwrap();
+        for k in 0..5 {
+            w.push(test_picture(k * 40)).unwrap();
+        }
+        w.finish().unwrap();
+        let r = assemble_video(&out, std::env::var_os("PATH").as_deref()).unwrap();
+        assert_eq!(r, VideoOutcome::Written(out.join("run.mp4")));
+        assert!(std::fs::metadata(out.join("run.mp4")).unwrap().len() > 0);
+    } else {
+        println!("ffmpeg is not on PATH: only the no-ffmpeg path was tested");
+    }
+    std::fs::remove_dir_all(&out).unwrap();
+}
+
+#[test]
+fn plot_command_errors_cleanly_on_a_missing_directory() {
+    let missing = std::env::temp_dir().join("swarmcover-no-such-run-dir");
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_swarmcover"))
+        .arg("plot")
+        .arg(&missing)
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(err.lines().count(), 1, "not one line: {err}");
+    assert!(err.contains("no such directory"), "{err}");
+    assert!(out.stdout.is_empty());
+}
