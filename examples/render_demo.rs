@@ -15,8 +15,7 @@ use glam::DVec2;
 use std::fmt::Write as _;
 use std::path::PathBuf;
 use swarmcover::render::{
-    AgentView, ColourScale, CpuRenderer, FrameWriter, GpuRenderer, RenderOptions, Renderer, Scene,
-    Trails,
+    ColourScale, CpuRenderer, Recorder, RecorderConfig, RenderOptions, Renderer,
 };
 use swarmcover::{plots, Backend, Density, Engine, EngineConfig, Frame, Grid, World};
 
@@ -44,16 +43,12 @@ fn main() -> swarmcover::Result<()> {
          ring:cx=5,cy=5,r0=3.5,r1=2,t0=30,T=8,{RING},from=30"
     );
     let density = Density::parse(&spec, &world)?;
-    let mut engine = Engine::new(
-        EngineConfig::new(world, grid)
-            .backend(Backend::Cpu)
-            .read_labels(true),
-    )?;
-    let mut renderer = match (cpu_only, GpuRenderer::open()) {
-        (false, Ok(g)) => Renderer::Gpu(Box::new(g)),
-        _ => Renderer::Cpu(CpuRenderer::new()),
+    let mut engine = Engine::new(EngineConfig::new(world, grid).backend(Backend::Cpu))?;
+    let renderer = if cpu_only {
+        Renderer::Cpu(CpuRenderer::new())
+    } else {
+        Renderer::gpu().unwrap_or(Renderer::Cpu(CpuRenderer::new()))
     };
-    eprintln!("rendering on {}", renderer.describe());
 
     let n = 5;
     let mut pose: Vec<(DVec2, f64)> = (0..n)
@@ -62,13 +57,15 @@ fn main() -> swarmcover::Result<()> {
             (DVec2::new(1.0 + 0.6 * a.cos(), 1.0 + 0.6 * a.sin()), a)
         })
         .collect();
-    let (dt, steps, frame_every) = (0.05, 1200, 10);
-    let scale = ColourScale {
-        min: 0.0,
-        max: 1.001,
+    let (dt, steps) = (0.05, 1200u64);
+    let config = RecorderConfig {
+        options: RenderOptions::sized(400, 400),
+        every: 10,
+        trail_frames: 20,
     };
-    let mut trails = Trails::new(n, 40);
-    let mut writer = FrameWriter::with_defaults(&out)?;
+    let scale = ColourScale::for_density(&density, steps as f64 * dt);
+    let mut recorder = Recorder::new(&out, renderer, frame, n, scale, config)?;
+    eprintln!("rendering on {}", recorder.describe());
     let mut csv = String::from("t,J,mass_total,consensus_error");
     for k in 0..n {
         for q in swarmcover::plots::metrics::AGENT_QUANTITIES {
@@ -80,6 +77,7 @@ fn main() -> swarmcover::Result<()> {
     for step in 0..=steps {
         let t = step as f64 * dt;
         let positions: Vec<DVec2> = pose.iter().map(|p| p.0).collect();
+        engine.set_read_labels(recorder.is_due(step));
         let stats = engine.integrate(&density, t, &positions)?;
         let centroids = stats.centroids();
         write!(csv, "{t},{},{},nan", stats.total_cost, stats.total_mass).unwrap();
@@ -99,44 +97,22 @@ fn main() -> swarmcover::Result<()> {
         }
         csv.push('\n');
 
-        if step % 5 == 0 {
-            trails.push(positions.iter().copied());
-        }
-        if step % frame_every == 0 {
-            let psi: Vec<f32> = density
-                .at(t)
-                .sample_grid(&frame)
-                .iter()
-                .map(|&v| v as f32)
-                .collect();
-            let labels = stats.labels.as_deref().expect("labels requested");
-            let views: Vec<AgentView> = (0..n)
-                .map(|k| AgentView {
-                    x: pose[k].0.x,
-                    y: pose[k].0.y,
-                    phi: pose[k].1,
-                    target: Some(centroids[k]),
-                    trail: trails.get(k),
-                })
-                .collect();
-            let scene = Scene {
-                frame,
-                density: &psi,
-                labels,
-                agents: &views,
-                time: t,
-                scale,
-                options: RenderOptions::sized(400, 400),
-            };
-            writer.push(renderer.render(&scene)?)?;
-        }
+        let poses: Vec<[f64; 3]> = pose.iter().map(|(p, phi)| [p.x, p.y, *phi]).collect();
+        recorder.record(
+            step,
+            t,
+            &density,
+            stats.labels.as_deref(),
+            &poses,
+            &centroids,
+        )?;
         for (k, (u, w)) in controls.into_iter().enumerate() {
             let (p, phi) = &mut pose[k];
             *p += DVec2::new(phi.cos(), phi.sin()) * u * dt;
             *phi = wrap(*phi + w * dt);
         }
     }
-    let frames = writer.finish()?;
+    let frames = recorder.finish()?;
     let metrics = out.join("metrics.csv");
     std::fs::write(&metrics, csv).map_err(|e| swarmcover::Error::Io {
         path: metrics.display().to_string(),

@@ -31,6 +31,7 @@ struct Prim {
     half_width: f32,
     kind: u32,
     colour: vec4<f32>,
+    bbox: vec4<f32>,
 }
 
 const TILE: u32 = 16u;
@@ -139,6 +140,10 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
     let end = tile_offsets[tile + 1u];
     for (var k = tile_offsets[tile]; k < end; k++) {
         let prim = prims[tile_prims[k]];
+        let b = prim.bbox;
+        if (x < b.x || x > b.z || y < b.y || y > b.w) {
+            continue;
+        }
         let a = prim.colour.w * coverage(prim, x, y);
         c = mix3(c, prim.colour.xyz, a);
     }

@@ -468,3 +468,51 @@ fn plot_command_errors_cleanly_on_a_missing_directory() {
     assert!(err.contains("no such directory"), "{err}");
     assert!(out.stdout.is_empty());
 }
+
+#[test]
+fn recorder_draws_every_k_steps_and_needs_labels() {
+    use swarmcover::render::{Recorder, RecorderConfig, Renderer};
+    let out = temp_dir("recorder");
+    let fr = frame(8.0, 6.0, 8, 6);
+    let density = swarmcover::Density::parse("ring:cx=4,cy=3,r=2,sigma2=0.3", &fr.world).unwrap();
+    let config = RecorderConfig {
+        options: RenderOptions::sized(64, 48),
+        every: 2,
+        trail_frames: 3,
+    };
+    let scale = ColourScale::for_density(&density, 1.0);
+    assert!(scale.min == 0.0 && scale.max > 0.9, "{scale:?}");
+    let mut rec = Recorder::new(
+        &out,
+        Renderer::Cpu(CpuRenderer::new()),
+        fr,
+        2,
+        scale,
+        config,
+    )
+    .unwrap();
+    let labels: Vec<u32> = (0..48).map(|c| (c % 8 >= 4) as u32).collect();
+    let targets = [DVec2::new(2.0, 3.0), DVec2::new(6.0, 3.0)];
+    for step in 0..7u64 {
+        let t = step as f64 * 0.1;
+        let poses = [[1.0 + 0.1 * t, 2.0, 0.0], [7.0, 4.0 - 0.1 * t, 3.0]];
+        let drawn = rec
+            .record(step, t, &density, Some(&labels), &poses, &targets)
+            .unwrap();
+        assert_eq!(drawn.is_some(), step % 2 == 0, "step {step}");
+    }
+    let poses = [[1.0, 2.0, 0.0], [7.0, 4.0, 3.0]];
+    let e = rec
+        .record(8, 0.8, &density, None, &poses, &targets)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("set_read_labels"), "{e}");
+    assert_eq!(rec.finish().unwrap(), 4);
+    let names = list(&out.join("frames"));
+    assert_eq!(names.len(), 4, "{names:?}");
+    for n in names {
+        let img = image::open(out.join("frames").join(n)).unwrap();
+        assert_eq!((img.width(), img.height()), (64, 48));
+    }
+    std::fs::remove_dir_all(&out).unwrap();
+}

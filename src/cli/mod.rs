@@ -1,6 +1,7 @@
 //! The `swarmcover` command line: one module per subcommand.
 
 pub mod cells;
+pub mod frames;
 pub mod plot;
 
 use crate::error::{Error, Result};

@@ -114,6 +114,10 @@ fn shade(enc: &Encoded, density: &[f32], labels: &[u32], px: u32, py: u32) -> [u
     for &k in &enc.tile_prims[enc.tile_offsets[tile] as usize..enc.tile_offsets[tile + 1] as usize]
     {
         let prim = &enc.prims[k as usize];
+        let b = prim.bbox;
+        if x < b[0] || x > b[2] || y < b[1] || y > b[3] {
+            continue;
+        }
         let a = prim.colour[3] * coverage(prim, x, y);
         c = mix(c, rgb(prim.colour), a);
     }

@@ -30,7 +30,7 @@ pub const KIND_TRIANGLE: u32 = 1;
 /// An axis-aligned box from `p0` (min) to `p1` (max).
 pub const KIND_BOX: u32 = 2;
 
-/// One vector shape; 48 bytes, the layout of the shader's `Prim`.
+/// One vector shape; 64 bytes, the layout of the shader's `Prim`.
 #[repr(C)]
 #[derive(Clone, Copy, Debug, PartialEq, Pod, Zeroable)]
 pub struct Prim {
@@ -46,6 +46,26 @@ pub struct Prim {
     pub kind: u32,
     /// Straight (non-premultiplied) RGBA in `[0, 1]`.
     pub colour: [f32; 4],
+    /// Conservative bounds `(x0, y0, x1, y1)` (px): coverage is zero outside, so both
+    /// renderers skip the shape there without changing any pixel.
+    pub bbox: [f32; 4],
+}
+
+impl Prim {
+    /// A shape with its bounds filled in.
+    pub fn new(kind: u32, points: [[f32; 2]; 3], half_width: f32, colour: [f32; 4]) -> Prim {
+        let mut p = Prim {
+            p0: points[0],
+            p1: points[1],
+            p2: points[2],
+            half_width,
+            kind,
+            colour,
+            bbox: [0.0; 4],
+        };
+        p.bbox = bounds(&p);
+        p
+    }
 }
 
 /// Per-frame constants; 64 bytes, the layout of the shader's `Params`.
@@ -263,14 +283,12 @@ struct Shapes {
 impl Shapes {
     fn segment(&mut self, a: DVec2, b: DVec2, half_width: f64, colour: [f32; 4]) {
         if finite(a) && finite(b) && half_width.is_finite() {
-            self.prims.push(Prim {
-                p0: f32x2(a),
-                p1: f32x2(b),
-                p2: [0.0; 2],
-                half_width: half_width as f32,
-                kind: KIND_SEGMENT,
+            self.prims.push(Prim::new(
+                KIND_SEGMENT,
+                [f32x2(a), f32x2(b), [0.0; 2]],
+                half_width as f32,
                 colour,
-            });
+            ));
         }
     }
 
@@ -284,25 +302,21 @@ impl Shapes {
         } else {
             (b, c)
         };
-        self.prims.push(Prim {
-            p0: f32x2(a),
-            p1: f32x2(b),
-            p2: f32x2(c),
-            half_width: 0.0,
-            kind: KIND_TRIANGLE,
+        self.prims.push(Prim::new(
+            KIND_TRIANGLE,
+            [f32x2(a), f32x2(b), f32x2(c)],
+            0.0,
             colour,
-        });
+        ));
     }
 
     fn rect(&mut self, min: DVec2, max: DVec2, colour: [f32; 4]) {
-        self.prims.push(Prim {
-            p0: f32x2(min),
-            p1: f32x2(max),
-            p2: [0.0; 2],
-            half_width: 0.0,
-            kind: KIND_BOX,
+        self.prims.push(Prim::new(
+            KIND_BOX,
+            [f32x2(min), f32x2(max), [0.0; 2]],
+            0.0,
             colour,
-        });
+        ));
     }
 }
 
@@ -381,7 +395,7 @@ fn draw_clock(shapes: &mut Shapes, time: f64, sizes: &Sizes) {
 }
 
 /// Conservative pixel bounding box `(x0, y0, x1, y1)` outside which coverage is zero.
-fn bounds(p: &Prim) -> (f32, f32, f32, f32) {
+fn bounds(p: &Prim) -> [f32; 4] {
     let pts: &[[f32; 2]] = match p.kind {
         KIND_TRIANGLE => &[p.p0, p.p1, p.p2],
         _ => &[p.p0, p.p1],
@@ -394,7 +408,7 @@ fn bounds(p: &Prim) -> (f32, f32, f32, f32) {
         x1 = x1.max(q[0]);
         y1 = y1.max(q[1]);
     }
-    (x0 - grow, y0 - grow, x1 + grow, y1 + grow)
+    [x0 - grow, y0 - grow, x1 + grow, y1 + grow]
 }
 
 /// Tile lists in drawing order (counting sort: count, prefix sum, fill).
@@ -407,7 +421,7 @@ fn bin(
 ) -> (Vec<u32>, Vec<u32>) {
     let tiles = (tiles_x * tiles_y) as usize;
     let range = |p: &Prim| -> Option<(u32, u32, u32, u32)> {
-        let (x0, y0, x1, y1) = bounds(p);
+        let [x0, y0, x1, y1] = p.bbox;
         if x1 < 0.0 || y1 < 0.0 || x0 >= width as f32 || y0 >= height as f32 {
             return None;
         }
@@ -450,20 +464,14 @@ mod tests {
 
     #[test]
     fn layouts_match_the_shader() {
-        assert_eq!(std::mem::size_of::<Prim>(), 48);
+        assert_eq!(std::mem::size_of::<Prim>(), 64);
         assert_eq!(std::mem::size_of::<Params>(), 64);
     }
 
     #[test]
     fn binning_keeps_order_and_culls_offscreen_shapes() {
-        let seg = |x: f32, y: f32| Prim {
-            p0: [x, y],
-            p1: [x, y],
-            p2: [0.0; 2],
-            half_width: 1.0,
-            kind: KIND_SEGMENT,
-            colour: [1.0; 4],
-        };
+        let seg =
+            |x: f32, y: f32| Prim::new(KIND_SEGMENT, [[x, y], [x, y], [0.0; 2]], 1.0, [1.0; 4]);
         let prims = [
             seg(1.0, 1.0),
             seg(-50.0, 5.0),

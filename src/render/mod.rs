@@ -33,17 +33,20 @@
 //!
 //! [`FrameWriter`] encodes PNGs on worker threads behind a bounded queue and publishes each
 //! file atomically (temporary name, then rename); [`assemble_video`] calls `ffmpeg` if it is
-//! on `PATH`.
+//! on `PATH`. [`Recorder`] ties renderer, writer and trails together for a run loop that
+//! draws a frame every K steps (see [`recorder`] for the calls it expects).
 
 pub mod colour;
 pub mod cpu;
 pub mod encode;
 pub mod font;
 pub mod gpu;
+pub mod recorder;
 pub mod writer;
 
 pub use cpu::CpuRenderer;
 pub use gpu::GpuRenderer;
+pub use recorder::{Recorder, RecorderConfig};
 pub use writer::{
     assemble_video, find_program, frame_path, FrameWriter, VideoOutcome, FRAMES_DIR, VIDEO_FILE,
     VIDEO_FPS,
@@ -242,6 +245,21 @@ pub enum Renderer {
 }
 
 impl Renderer {
+    /// The GPU renderer on a hardware adapter, else the CPU twin. On a software adapter
+    /// (lavapipe, llvmpipe) the twin draws the same picture faster: at 800 x 800 with five
+    /// agents about 30 ms against 50-100 ms on two shared cores.
+    pub fn auto() -> Renderer {
+        match GpuRenderer::open() {
+            Ok(g) if !g.adapter().software => Renderer::Gpu(Box::new(g)),
+            _ => Renderer::Cpu(CpuRenderer::new()),
+        }
+    }
+
+    /// The GPU renderer on the best adapter, software ones included; errors without one.
+    pub fn gpu() -> Result<Renderer> {
+        Ok(Renderer::Gpu(Box::new(GpuRenderer::open()?)))
+    }
+
     /// Draws `scene`.
     pub fn render(&mut self, scene: &Scene) -> Result<image::RgbaImage> {
         match self {
