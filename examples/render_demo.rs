@@ -4,7 +4,7 @@
 //! shrinks at t = 30 s and so on.
 //!
 //! ```text
-//! cargo run --release --example render_demo -- [OUT_DIR] [--cpu]
+//! cargo run --release --example render_demo -- [OUT_DIR] [--cpu] [--tint]
 //! ```
 //!
 //! Writes `OUT_DIR/frames/frame_*.png` (400 x 400, one per 0.5 s), `OUT_DIR/metrics.csv` in
@@ -24,6 +24,7 @@ const RING: &str = "sigma2=0.05,peak=1,floor=0.001";
 fn main() -> swarmcover::Result<()> {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let cpu_only = args.iter().any(|a| a == "--cpu");
+    let tint = args.iter().any(|a| a == "--tint");
     let out = PathBuf::from(
         args.iter()
             .find(|a| !a.starts_with("--"))
@@ -59,7 +60,10 @@ fn main() -> swarmcover::Result<()> {
         .collect();
     let (dt, steps) = (0.05, 1200u64);
     let config = RecorderConfig {
-        options: RenderOptions::sized(400, 400),
+        options: RenderOptions {
+            tint,
+            ..RenderOptions::sized(400, 400)
+        },
         every: 10,
         trail_frames: 20,
     };
