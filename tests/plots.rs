@@ -120,7 +120,8 @@ fn overlay_compares_runs_on_one_figure() {
         std::fs::create_dir_all(&d).unwrap();
         std::fs::write(d.join("metrics.csv"), synthetic_csv(skew)).unwrap();
     }
-    let out = dir.join("compare_distance_errors.png");
+    // The figure's folder is created if needed.
+    let out = dir.join("plots/compare_distance_errors.png");
     plots::plot_compare(
         &[("fl", &dir.join("fl")), ("bgf", &dir.join("bgf"))],
         &[0.0, 30.0],

@@ -455,7 +455,7 @@ fn video_without_ffmpeg_is_one_line() {
 }
 
 #[test]
-fn plot_command_errors_cleanly_on_a_missing_directory() {
+fn plot_command_errors_cleanly_on_a_missing_directory_and_bad_flags() {
     let missing = std::env::temp_dir().join("swarmcover-no-such-run-dir");
     let out = std::process::Command::new(env!("CARGO_BIN_EXE_swarmcover"))
         .arg("plot")
@@ -467,6 +467,14 @@ fn plot_command_errors_cleanly_on_a_missing_directory() {
     assert_eq!(err.lines().count(), 1, "not one line: {err}");
     assert!(err.contains("no such directory"), "{err}");
     assert!(out.stdout.is_empty());
+
+    let bad = std::process::Command::new(env!("CARGO_BIN_EXE_swarmcover"))
+        .args(["plot", "somewhere", "--triggers", "0,thirty"])
+        .output()
+        .unwrap();
+    assert!(!bad.status.success());
+    let err = String::from_utf8_lossy(&bad.stderr);
+    assert!(err.contains("--triggers"), "{err}");
 }
 
 #[test]

@@ -227,7 +227,8 @@ fn draw_chart(
     image::RgbImage::from_raw(w, h, buf).ok_or_else(|| err(&"buffer size"))
 }
 
-/// Writes a PNG atomically: a temporary name in the same folder, then a rename.
+/// Writes a PNG atomically (a temporary name in the same folder, then a rename), creating
+/// the folder if needed.
 fn save_png(path: &Path, picture: &image::RgbImage) -> Result<()> {
     let file_name = path.file_name().and_then(|n| n.to_str()).unwrap_or("plot");
     let tmp = path.with_file_name(format!(".{file_name}.tmp"));
@@ -235,6 +236,9 @@ fn save_png(path: &Path, picture: &image::RgbImage) -> Result<()> {
         path: p.display().to_string(),
         source: e,
     };
+    if let Some(parent) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
+        std::fs::create_dir_all(parent).map_err(|e| io(parent, e))?;
+    }
     let result = picture
         .save_with_format(&tmp, image::ImageFormat::Png)
         .map_err(|e| Error::Render(format!("{}: {e}", tmp.display())))
