@@ -524,3 +524,70 @@ fn recorder_draws_every_k_steps_and_needs_labels() {
     }
     std::fs::remove_dir_all(&out).unwrap();
 }
+
+/// Distance of two colours (max channel difference).
+fn dist(a: [u8; 3], b: [u8; 3]) -> u8 {
+    a.iter().zip(&b).map(|(x, y)| x.abs_diff(*y)).max().unwrap()
+}
+
+#[test]
+fn trail_fades_in_and_target_cross_is_joined_to_the_agent() {
+    let fr = frame(8.0, 6.0, 8, 6);
+    let density = vec![0.0f32; 48];
+    let labels = vec![0u32; 48];
+    let background = quantise(colour::viridis(0.0));
+    let red = quantise(agent_colour(0));
+    // A straight trail along y = 1 m from x = 0.5 m (oldest) to 5.5 m (newest), the agent at
+    // its end heading +x, its target at (6.5, 4.5) m.
+    let trail: Vec<DVec2> = (0..=10)
+        .map(|i| DVec2::new(0.5 + 0.5 * i as f64, 1.0))
+        .collect();
+    let agents = [AgentView {
+        x: 6.0,
+        y: 1.0,
+        phi: 0.0,
+        target: Some(DVec2::new(6.5, 4.5)),
+        trail: &trail,
+    }];
+    let scene = small_scene(fr, &density, &labels, &agents);
+    let mut images = vec![CpuRenderer::new().render(&scene).unwrap()];
+    if let Some(mut g) = gpu() {
+        images.push(g.render(&scene).unwrap());
+    }
+    for img in images {
+        // The trail runs along picture row y = (6 - 1) * 8 = 40: pixel row 39/40 straddles it.
+        let strength =
+            |x: u32| dist(rgb(&img, x, 40), background).max(dist(rgb(&img, x, 39), background));
+        let (old, mid, new) = (strength(6), strength(20), strength(38));
+        assert!(
+            old < mid && mid < new,
+            "trail should fade in towards the agent: {old} {mid} {new}"
+        );
+        // The cross is centred on the target (52, 12) in the agent's colour.
+        assert!(dist(rgb(&img, 52, 12), red) < 40, "no cross at the target");
+        assert!(dist(rgb(&img, 55, 15), background) > 40, "no cross arm");
+        // The line joins agent (48, 40) and target: its midpoint (50, 26) is marked.
+        assert!(
+            dist(rgb(&img, 50, 26), background) > 20,
+            "no line to the target"
+        );
+        // Far from everything nothing is drawn.
+        assert_eq!(rgb(&img, 20, 10), background);
+    }
+}
+
+#[test]
+fn tint_blends_each_cell_towards_its_agent_colour() {
+    let fr = frame(8.0, 6.0, 8, 6);
+    let density = vec![0.5f32; 48];
+    let labels: Vec<u32> = (0..48).map(|c| (c % 8 >= 4) as u32).collect();
+    let mut scene = small_scene(fr, &density, &labels, &[]);
+    scene.options.tint = true;
+    let img = CpuRenderer::new().render(&scene).unwrap();
+    let base = colour::viridis(0.5);
+    for (x, k) in [(10, 0), (50, 1)] {
+        let c = agent_colour(k);
+        let expect: [f32; 3] = std::array::from_fn(|i| base[i] + (c[i] - base[i]) * 0.18);
+        assert_eq!(rgb(&img, x, 20), quantise(expect), "cell of agent {k}");
+    }
+}
