@@ -2,7 +2,7 @@
 //! `swarmcover plot`'s errors.
 //!
 //! GPU tests run on whatever adapter `GpuContext::new()` finds (lavapipe on CI) and print a
-//! message and pass when there is none.
+//! message and pass when there is none, unless `SWARMCOVER_REQUIRE_GPU` is set (as on CI).
 
 use glam::DVec2;
 use std::path::{Path, PathBuf};
@@ -36,7 +36,7 @@ fn gpu() -> Option<GpuRenderer> {
             eprintln!("GPU renderer on {}", r.adapter());
             Some(r)
         }
-        Err(Error::NoAdapter { .. }) => {
+        Err(Error::NoAdapter { .. }) if std::env::var_os("SWARMCOVER_REQUIRE_GPU").is_none() => {
             eprintln!("no GPU adapter found: skipping the GPU side of this test");
             None
         }

@@ -2,6 +2,7 @@
 
 pub mod cells;
 pub mod frames;
+pub mod info;
 pub mod plot;
 
 use crate::error::{Error, Result};
