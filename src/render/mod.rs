@@ -28,8 +28,10 @@
 //! buffer that is copied back (no window, no surface), and [`CpuRenderer`], its plain-Rust
 //! twin doing the same f32 arithmetic in the same order. Vector shapes are drawn with
 //! analytic anti-aliasing (coverage from the signed distance in pixels), which is a
-//! continuous function of the inputs, so the two differ only by float rounding: at most one
-//! unit per channel on a small fraction of pixels (see `tests/render.rs`).
+//! continuous function of the inputs, and the pixel-to-cell lookup is a shared table, so the
+//! two can differ only by float rounding (a GPU may fuse multiply-adds). On lavapipe they are
+//! bit-identical; `tests/render.rs` allows at most 2 units per channel on at most 0.5 % of
+//! the pixels.
 //!
 //! [`FrameWriter`] encodes PNGs on worker threads behind a bounded queue and publishes each
 //! file atomically (temporary name, then rename); [`assemble_video`] calls `ffmpeg` if it is
