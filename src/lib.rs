@@ -38,6 +38,8 @@ pub mod integrals;
 pub mod labels;
 pub mod neighbours;
 mod pipeline;
+pub mod plots;
+pub mod render;
 pub mod scenario;
 pub mod sim;
 pub mod world;

@@ -21,6 +21,8 @@ enum Command {
     Run(cli::run::RunArgs),
     /// Run one scenario under several controllers and print one table.
     Compare(cli::compare::CompareArgs),
+    /// Redraw a run's plots (DIR/plots/*.png) from its metrics.csv.
+    Plot(cli::plot::PlotArgs),
 }
 
 fn main() {
@@ -30,6 +32,7 @@ fn main() {
         Some(Command::Info(args)) => cli::info::run(&args, &mut std::io::stdout().lock()),
         Some(Command::Run(args)) => cli::run::run(&args, &mut std::io::stdout().lock()),
         Some(Command::Compare(args)) => cli::compare::run(&args, &mut std::io::stdout().lock()),
+        Some(Command::Plot(args)) => cli::plot::run(&args, &mut std::io::stdout().lock()),
         // No subcommand: the paper preset with BGF into ./out.
         None => cli::run::run(&cli::run::RunArgs::default(), &mut std::io::stdout().lock()),
     };

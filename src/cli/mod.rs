@@ -2,7 +2,9 @@
 
 pub mod cells;
 pub mod compare;
+pub mod frames;
 pub mod info;
+pub mod plot;
 pub mod run;
 
 use crate::error::{Error, Result};

@@ -1,0 +1,150 @@
+//! The GPU renderer: `shaders/render.wgsl` in one compute dispatch, off-screen.
+//!
+//! Input: a [`Scene`], encoded on the CPU ([`super::encode`]) and uploaded. Output: the
+//! RGBA8 picture, written by the shader into a storage buffer, copied into a mappable buffer
+//! and read back into an [`image::RgbaImage`]. No window or surface is involved.
+//!
+//! Every buffer is kept between frames and reallocated only when a frame needs more room
+//! (the bind group is rebuilt only then), so a run of same-sized frames allocates once.
+
+use super::encode::{self, Encoded, TILE};
+use super::Scene;
+use crate::error::{Error, Result};
+use crate::gpu::buffers::{self, GrowBuffer, Staging};
+use crate::gpu::{AdapterSummary, GpuContext};
+
+const SHADER: &str = include_str!("../../shaders/render.wgsl");
+
+/// Room for one `Prim` or `Params`: no binding may be smaller than one element.
+const MIN_BYTES: u64 = 64;
+
+/// Ensures room for `data` in `buf` and writes it at offset 0; returns whether the buffer
+/// was replaced.
+fn upload(ctx: &GpuContext, buf: &mut GrowBuffer, data: &[u8]) -> Result<bool> {
+    let grew = buf.ensure(ctx, data.len() as u64)?;
+    if !data.is_empty() {
+        // write_buffer needs a multiple of 4 bytes: every array here is of 4-byte words.
+        ctx.queue.write_buffer(buf.buffer(), 0, data);
+    }
+    Ok(grew)
+}
+
+/// Draws scenes with a compute shader; owns its pipeline and buffers.
+pub struct GpuRenderer {
+    ctx: GpuContext,
+    pipeline: wgpu::ComputePipeline,
+    /// Bindings 0 to 8 in shader order: params, density, labels, pixel_cells, colours,
+    /// prims, tile_offsets, tile_prims, out.
+    slots: [GrowBuffer; 9],
+    readback: Staging,
+    bind_group: Option<wgpu::BindGroup>,
+}
+
+const PARAMS: usize = 0;
+const OUT: usize = 8;
+
+impl GpuRenderer {
+    /// A renderer on the given device (compiles the shader).
+    pub fn new(ctx: GpuContext) -> Result<GpuRenderer> {
+        let pipeline = ctx.pipeline("render", SHADER, "main");
+        ctx.check()?;
+        let input = wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST;
+        let make = |label, usage| GrowBuffer::new(&ctx, label, MIN_BYTES, usage);
+        let slots = [
+            make(
+                "render params",
+                wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
+            )?,
+            make("render density", input)?,
+            make("render labels", input)?,
+            make("render pixel cells", input)?,
+            make("render colours", input)?,
+            make("render prims", input)?,
+            make("render tile offsets", input)?,
+            make("render tile prims", input)?,
+            make(
+                "render output",
+                wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC,
+            )?,
+        ];
+        Ok(GpuRenderer {
+            pipeline,
+            slots,
+            readback: Staging::new(&ctx, "render readback")?,
+            bind_group: None,
+            ctx,
+        })
+    }
+
+    /// A renderer on a device of its own ([`GpuContext::new`]: the best adapter).
+    pub fn open() -> Result<GpuRenderer> {
+        GpuRenderer::new(GpuContext::new()?)
+    }
+
+    /// The adapter it runs on.
+    pub fn adapter(&self) -> &AdapterSummary {
+        &self.ctx.adapter
+    }
+
+    /// Draws `scene` after validating it; blocks until the picture is read back.
+    pub fn render(&mut self, scene: &Scene) -> Result<image::RgbaImage> {
+        scene.validate()?;
+        let enc = encode::encode(scene);
+        self.upload(&enc, scene)?;
+        let (w, h) = (enc.params.width, enc.params.height);
+        let bytes = w as u64 * h as u64 * 4;
+
+        let mut encoder = self
+            .ctx
+            .device
+            .create_command_encoder(&wgpu::CommandEncoderDescriptor {
+                label: Some("render"),
+            });
+        {
+            let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
+                label: Some("render"),
+                timestamp_writes: None,
+            });
+            let group = self.bind_group.as_ref().expect("built by upload");
+            let counts = (w.div_ceil(TILE), h.div_ceil(TILE));
+            buffers::dispatch(&mut pass, &self.pipeline, group, counts);
+        }
+        let out = self.slots[OUT].buffer();
+        encoder.copy_buffer_to_buffer(out, 0, self.readback.buffer(), 0, bytes);
+        self.ctx.queue.submit([encoder.finish()]);
+        let pixels = self.readback.read(&self.ctx, bytes)?;
+        image::RgbaImage::from_raw(w, h, pixels)
+            .ok_or_else(|| Error::Gpu("frame read-back has the wrong size".into()))
+    }
+
+    fn upload(&mut self, enc: &Encoded, scene: &Scene) -> Result<()> {
+        let ctx = &self.ctx;
+        let out_bytes = enc.params.width as u64 * enc.params.height as u64 * 4;
+        let data: [&[u8]; 8] = [
+            bytemuck::bytes_of(&enc.params),
+            bytemuck::cast_slice(scene.density),
+            bytemuck::cast_slice(scene.labels),
+            bytemuck::cast_slice(&enc.pixel_cells),
+            bytemuck::cast_slice(&enc.colours),
+            bytemuck::cast_slice(&enc.prims),
+            bytemuck::cast_slice(&enc.tile_offsets),
+            bytemuck::cast_slice(&enc.tile_prims),
+        ];
+        let mut grew = false;
+        for (slot, bytes) in self.slots[PARAMS..OUT].iter_mut().zip(data) {
+            grew |= upload(ctx, slot, bytes)?;
+        }
+        grew |= self.slots[OUT].ensure(ctx, out_bytes)?;
+        self.readback.ensure(ctx, out_bytes)?;
+        if grew || self.bind_group.is_none() {
+            let entries: Vec<(u32, wgpu::BindingResource)> = self
+                .slots
+                .iter()
+                .enumerate()
+                .map(|(i, s)| (i as u32, s.buffer().as_entire_binding()))
+                .collect();
+            self.bind_group = Some(buffers::bind_group(ctx, &self.pipeline, &entries));
+        }
+        Ok(())
+    }
+}
