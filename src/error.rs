@@ -100,6 +100,20 @@ pub enum Error {
         /// The unknown key, when that is the problem.
         key: Option<String>,
     },
+    /// The user pressed Ctrl-C; everything written so far is whole.
+    #[error("interrupted at t = {t:.2} s; the metrics and frames written so far are intact")]
+    Interrupted {
+        /// Simulated time of the step that was not run (s).
+        t: f64,
+    },
+    /// The output directory holds another run's files.
+    #[error("{dir} already holds files from another run ({found}); use --force to replace them or --out for another directory")]
+    OutputExists {
+        /// The directory.
+        dir: String,
+        /// Some of what is in it.
+        found: String,
+    },
     /// Malformed input data, such as a bad CSV row.
     #[error("{0}")]
     Input(String),

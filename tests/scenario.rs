@@ -402,6 +402,8 @@ fn compare_runs_each_controller_into_its_own_directory() {
         header.contains("fl") && header.contains("bgf") && header.contains("baseline"),
         "{printed}"
     );
+    let overlay = image::open(out.join("plots").join("compare_distance_errors.png")).unwrap();
+    assert!(overlay.width() > 100);
     for name in ["fl", "bgf", "baseline"] {
         assert!(out.join(name).join("metrics.csv").exists());
         let json = std::fs::read_to_string(out.join(name).join("summary.json")).unwrap();

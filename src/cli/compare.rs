@@ -2,7 +2,7 @@
 //!
 //! Each run writes into `DIR/<controller>/` exactly what `swarmcover run` writes.
 
-use super::run::{run_into, table, ScenarioArgs};
+use super::run::{prepare_dir, run_into, table, RunOutputs, ScenarioArgs};
 use crate::control::ControllerKind;
 use crate::error::{Error, Result};
 
@@ -26,20 +26,50 @@ pub fn run(args: &CompareArgs, out: &mut dyn std::io::Write) -> Result<()> {
     }
     let base = args.scenario.load(None)?;
     let dir = args.scenario.out_dir(&base);
+    // Refuse before running anything if any run's directory holds another run.
+    for kind in &args.controllers {
+        prepare_dir(&dir.join(kind.name()), args.scenario.force)?;
+    }
+    let overlay = dir.join("plots").join("compare_distance_errors.png");
+    if overlay.exists() && !args.scenario.force {
+        return Err(Error::OutputExists {
+            dir: dir.display().to_string(),
+            found: "plots/compare_distance_errors.png".into(),
+        });
+    }
     let mut names = Vec::new();
     let mut summaries = Vec::new();
+    let mut notes = Vec::new();
     for &kind in &args.controllers {
         let s = args.scenario.load(Some(kind))?;
         let sub = dir.join(kind.name());
-        summaries.push(run_into(s, args.scenario.backend, &sub, &mut [])?);
+        let title = format!("{} / {}", s.name, kind.name());
+        let outputs = RunOutputs::from_args(&args.scenario, s.dt, title);
+        summaries.push(run_into(
+            s,
+            args.scenario.backend,
+            &sub,
+            &outputs,
+            &mut notes,
+        )?);
         names.push(kind.name().to_string());
     }
+    let dirs: Vec<std::path::PathBuf> = names.iter().map(|n| dir.join(n)).collect();
+    let runs: Vec<(&str, &std::path::Path)> = names
+        .iter()
+        .map(String::as_str)
+        .zip(dirs.iter().map(|d| d.as_path()))
+        .collect();
+    let triggers: Vec<f64> = summaries[0].triggers.iter().map(|w| w.at).collect();
+    crate::plots::plot_compare(&runs, &triggers, &overlay)?;
+    notes.push(format!("wrote {}", overlay.display()));
     let text = format!(
-        "{} on {} (runs under {}/<controller>/)\n{}",
+        "{} on {} (runs under {}/<controller>/)\n{}{}",
         base.name,
         summaries[0].adapter,
         dir.display(),
-        table(&names, &summaries)
+        table(&names, &summaries),
+        notes.iter().map(|n| format!("{n}\n")).collect::<String>(),
     );
     out.write_all(text.as_bytes()).map_err(|e| Error::Io {
         path: "stdout".into(),

@@ -58,6 +58,22 @@ pub struct FrameArgs {
     pub tint: bool,
 }
 
+impl Default for FrameArgs {
+    /// The same as no flags: frames at 25 per simulated second, 800 x 800.
+    fn default() -> FrameArgs {
+        FrameArgs {
+            frames_every: None,
+            frame_size: FrameSize {
+                width: 800,
+                height: 800,
+            },
+            no_frames: false,
+            video: false,
+            tint: false,
+        }
+    }
+}
+
 impl FrameArgs {
     /// The recorder settings for time step `dt` (s), or `None` with `--no-frames`.
     pub fn recorder_config(&self, dt: f64) -> Option<RecorderConfig> {
@@ -96,6 +112,7 @@ mod tests {
     #[test]
     fn defaults_and_flags() {
         let f = parse(&[]).unwrap();
+        assert_eq!(f, FrameArgs::default());
         let c = f.recorder_config(0.01).unwrap();
         assert_eq!((c.options.width, c.options.height, c.every), (800, 800, 4));
         let f = parse(&["--frame-size", "640x360", "--frames-every", "10", "--tint"]).unwrap();

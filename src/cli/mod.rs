@@ -5,6 +5,7 @@ pub mod compare;
 pub mod frames;
 pub mod info;
 pub mod plot;
+pub mod progress;
 pub mod run;
 
 use crate::error::{Error, Result};

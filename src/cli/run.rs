@@ -1,12 +1,18 @@
 //! `swarmcover run`: one closed-loop run of a scenario, writing `metrics.csv` and
 //! `summary.json` (plus `scenario.toml`, the scenario as run) into the output directory.
 
+use super::frames::FrameArgs;
+use super::progress::{catch_interrupts, InterruptObserver, ProgressObserver};
 use crate::control::ControllerKind;
 use crate::error::{Error, Result};
+use crate::render::observer::FrameObserver;
+use crate::render::recorder::Recorder;
+use crate::render::{assemble_video, ColourScale, Renderer, VideoOutcome};
 use crate::scenario::{presets, Overrides, Scenario};
 use crate::sim::metrics::CsvRecorder;
 use crate::sim::summary::Summary;
 use crate::sim::{Observer, Simulation};
+
 use crate::Backend;
 use std::path::{Path, PathBuf};
 
@@ -45,6 +51,15 @@ pub struct ScenarioArgs {
     /// Record one metrics row every K steps.
     #[arg(long)]
     pub record_every: Option<u64>,
+    /// Replace the outputs of an earlier run in the output directory.
+    #[arg(long)]
+    pub force: bool,
+    /// No progress bar.
+    #[arg(long, short)]
+    pub quiet: bool,
+    /// Frames and video.
+    #[command(flatten)]
+    pub frames: FrameArgs,
 }
 
 /// Arguments of `swarmcover run`.
@@ -121,15 +136,95 @@ fn io(path: &Path) -> impl FnOnce(std::io::Error) -> Error + '_ {
     }
 }
 
-/// Runs `scenario` on `backend`, writing `metrics.csv`, `summary.json` and `scenario.toml`
-/// into `dir` (created if needed); `extra` observers see every step too.
+/// What a run writes besides `metrics.csv`, `summary.json` and `scenario.toml`.
+pub const OUTPUTS: [&str; 6] = [
+    "metrics.csv",
+    "summary.json",
+    "scenario.toml",
+    "frames",
+    "plots",
+    "run.mp4",
+];
+
+/// Makes `dir` ready for a run: created if missing; refused if it holds anything, unless
+/// `force`, which removes an earlier run's outputs (and only those).
+pub fn prepare_dir(dir: &Path, force: bool) -> Result<()> {
+    if let Ok(entries) = std::fs::read_dir(dir) {
+        let mut found: Vec<String> = entries
+            .filter_map(|e| e.ok())
+            .map(|e| e.file_name().to_string_lossy().into_owned())
+            .collect();
+        found.sort();
+        if !found.is_empty() {
+            let ours = found.iter().all(|f| {
+                OUTPUTS.contains(&f.as_str())
+                    || OUTPUTS.iter().any(|o| f.starts_with(&format!("{o}.")))
+            });
+            if !force || !ours {
+                let mut shown = found.iter().take(4).cloned().collect::<Vec<_>>().join(", ");
+                if found.len() > 4 {
+                    shown.push_str(", ...");
+                }
+                if force {
+                    shown.push_str("; --force replaces only a run's own outputs");
+                }
+                return Err(Error::OutputExists {
+                    dir: dir.display().to_string(),
+                    found: shown,
+                });
+            }
+            for name in OUTPUTS {
+                let p = dir.join(name);
+                if p.is_dir() {
+                    std::fs::remove_dir_all(&p).map_err(io(&p))?;
+                } else if p.exists() {
+                    std::fs::remove_file(&p).map_err(io(&p))?;
+                }
+            }
+        }
+    }
+    std::fs::create_dir_all(dir).map_err(io(dir))
+}
+
+/// How a run reports and what it draws.
+#[derive(Clone, Debug, Default)]
+pub struct RunOutputs {
+    /// Frames (`None`: no frames) and whether to assemble a video.
+    pub frames: Option<crate::render::recorder::RecorderConfig>,
+    /// Assemble `run.mp4` after the frames.
+    pub video: bool,
+    /// Show a progress bar (on a terminal, for runs over a second).
+    pub progress: bool,
+    /// The progress bar's title.
+    pub title: String,
+}
+
+impl RunOutputs {
+    /// From the command-line flags for a scenario with step `dt` (s).
+    pub fn from_args(args: &ScenarioArgs, dt: f64, title: String) -> RunOutputs {
+        RunOutputs {
+            frames: args.frames.recorder_config(dt),
+            video: args.frames.video,
+            progress: !args.quiet,
+            title,
+        }
+    }
+}
+
+/// Runs `scenario` on `backend` into `dir` (prepared with [`prepare_dir`]): `metrics.csv`,
+/// `summary.json`, `scenario.toml`, `frames/` and `plots/`; `notes` collects one-line remarks
+/// for the user (frames written, video skipped...). On Ctrl-C the run stops between steps
+/// with [`Error::Interrupted`], after every queued frame is written.
 pub fn run_into(
     scenario: Scenario,
     backend: Backend,
     dir: &Path,
-    extra: &mut [&mut dyn Observer],
+    outputs: &RunOutputs,
+    notes: &mut Vec<String>,
 ) -> Result<Summary> {
-    std::fs::create_dir_all(dir).map_err(io(dir))?;
+    catch_interrupts();
+    let density = scenario.density()?;
+    let duration = scenario.duration;
     let mut sim = Simulation::new(scenario, backend)?;
     let csv_path = dir.join("metrics.csv");
     let file = std::fs::File::create(&csv_path).map_err(io(&csv_path))?;
@@ -138,16 +233,68 @@ pub fn run_into(
         sim.scenario().output.record_every,
         &csv_path.display().to_string(),
     );
-    let mut observers: Vec<&mut dyn Observer> = vec![&mut csv];
-    for o in extra.iter_mut() {
-        observers.push(&mut **o);
-    }
-    let summary = sim.run(&mut observers)?;
+    let mut frames = match outputs.frames {
+        Some(config) => {
+            let scale = ColourScale::for_density(&density, duration);
+            let frame = *sim.engine().frame();
+            let recorder = Recorder::new(
+                dir,
+                Renderer::auto(),
+                frame,
+                sim.agents().len(),
+                scale,
+                config,
+            )?;
+            Some(FrameObserver::new(recorder, density))
+        }
+        None => None,
+    };
+    let mut progress =
+        ProgressObserver::new(&outputs.title, sim.scenario().steps(), outputs.progress);
+    let mut stop = InterruptObserver;
+    let result = {
+        let mut observers: Vec<&mut dyn Observer> = vec![&mut stop, &mut csv, &mut progress];
+        if let Some(f) = frames.as_mut() {
+            observers.push(f);
+        }
+        sim.run(&mut observers)
+    };
+    drop(progress);
+    let written = match frames.as_mut() {
+        Some(f) => {
+            let renderer = f.describe();
+            Some((f.close()?, renderer))
+        }
+        None => None,
+    };
+    let summary = result?;
     let toml_path = dir.join("scenario.toml");
     std::fs::write(&toml_path, summary.scenario.to_toml()).map_err(io(&toml_path))?;
     let json_path = dir.join("summary.json");
     let json = serde_json::to_string_pretty(&summary).expect("a summary always serialises");
     std::fs::write(&json_path, json + "\n").map_err(io(&json_path))?;
+    if let Some((n, renderer)) = written {
+        notes.push(format!(
+            "wrote {n} frames to {} ({renderer} renderer)",
+            dir.join("frames").display()
+        ));
+        if outputs.video {
+            match assemble_video(dir, std::env::var_os("PATH").as_deref())? {
+                VideoOutcome::Written(p) => notes.push(format!("wrote {}", p.display())),
+                VideoOutcome::Skipped(why) => notes.push(why),
+            }
+        }
+    }
+    let triggers: Vec<f64> = summary.triggers.iter().map(|w| w.at).collect();
+    let report = crate::plots::plot_dir(dir, &triggers)?;
+    notes.push(format!(
+        "wrote {} plots to {}",
+        report.written.len(),
+        dir.join("plots").display()
+    ));
+    for s in &report.skipped {
+        notes.push(format!("plot skipped: {s}"));
+    }
     Ok(summary)
 }
 
@@ -230,12 +377,16 @@ pub fn run(args: &RunArgs, out: &mut dyn std::io::Write) -> Result<()> {
         scenario.dt,
         name
     );
-    let summary = run_into(scenario, args.scenario.backend, &dir, &mut [])?;
+    prepare_dir(&dir, args.scenario.force)?;
+    let outputs = RunOutputs::from_args(&args.scenario, scenario.dt, title.clone());
+    let mut notes = Vec::new();
+    let summary = run_into(scenario, args.scenario.backend, &dir, &outputs, &mut notes)?;
     let text = format!(
-        "{title} on {}\nwrote {}/metrics.csv and summary.json\n{}",
+        "{title} on {}\n{}wrote {}/metrics.csv and summary.json\n{}",
         summary.adapter,
+        table(&[name], std::slice::from_ref(&summary)),
         dir.display(),
-        table(&[name], std::slice::from_ref(&summary))
+        notes.iter().map(|n| format!("{n}\n")).collect::<String>(),
     );
     out.write_all(text.as_bytes())
         .map_err(io(Path::new("stdout")))
