@@ -8,6 +8,7 @@
 use crate::density::Density;
 use crate::error::{Error, Result};
 use crate::gpu::{AdapterSummary, GpuContext};
+use crate::integrals::rows::RowSums;
 use crate::integrals::{self, CellStats};
 use crate::labels::{self, LabelMethod};
 use crate::pipeline::GpuPipeline;
@@ -28,7 +29,9 @@ use glam::DVec2;
 )]
 #[serde(rename_all = "lowercase")]
 pub enum Backend {
-    /// A hardware GPU, else lavapipe (software Vulkan), else GL/llvmpipe, else the CPU.
+    /// A hardware GPU, else the CPU backend (faster than software adapters on every size
+    /// measured, see BENCHMARKS.md); with `WGPU_BACKEND` or `WGPU_ADAPTER_NAME` set, the best
+    /// adapter they allow, software included.
     #[default]
     Auto,
     /// A wgpu adapter (hardware or software); an error if there is none.
@@ -93,9 +96,22 @@ impl EngineConfig {
 }
 
 enum Active {
-    Cpu,
+    Cpu(CpuState),
     Gpu(Box<GpuPipeline>),
 }
+
+/// The CPU backend's cache: the sampled density and its row sums, kept while the resolved
+/// density stays the same.
+#[derive(Default)]
+struct CpuState {
+    key: Option<Vec<u64>>,
+    psi: Vec<f64>,
+    sums: Option<RowSums>,
+}
+
+/// The CPU backend labels by row sweeps while `N <= SWEEP_AGENTS_PER_COLUMN * width` (cost
+/// O(height * N)), and by the per-cell bucket search above (cost O(cells)).
+pub const SWEEP_AGENTS_PER_COLUMN: usize = 2;
 
 /// Computes [`CellStats`] for a density and a set of agent positions, step after step.
 pub struct Engine {
@@ -110,13 +126,18 @@ impl Engine {
     pub fn new(config: EngineConfig) -> Result<Engine> {
         let frame = Frame::new(config.world, config.grid)?;
         let active = match config.backend {
-            Backend::Cpu => Active::Cpu,
+            Backend::Cpu => Active::Cpu(CpuState::default()),
             Backend::Gpu => Active::Gpu(Box::new(GpuPipeline::new(GpuContext::new()?, frame)?)),
-            Backend::Auto => match GpuContext::new() {
-                Ok(ctx) => Active::Gpu(Box::new(GpuPipeline::new(ctx, frame)?)),
-                Err(Error::NoAdapter { .. }) => Active::Cpu,
-                Err(e) => return Err(e),
-            },
+            Backend::Auto => {
+                // A software adapter only when the environment asks for one: on a CPU-only
+                // machine the CPU backend measured faster than lavapipe and llvmpipe.
+                let hardware_only = !crate::gpu::adapter_chosen_by_env();
+                match GpuContext::open(hardware_only) {
+                    Ok(ctx) => Active::Gpu(Box::new(GpuPipeline::new(ctx, frame)?)),
+                    Err(Error::NoAdapter { .. }) => Active::Cpu(CpuState::default()),
+                    Err(e) => return Err(e),
+                }
+            }
         };
         Ok(Engine {
             config,
@@ -138,7 +159,7 @@ impl Engine {
     /// The GPU adapter in use, or `None` on the CPU backend.
     pub fn adapter(&self) -> Option<&AdapterSummary> {
         match &self.active {
-            Active::Cpu => None,
+            Active::Cpu(_) => None,
             Active::Gpu(p) => Some(p.adapter()),
         }
     }
@@ -164,7 +185,7 @@ impl Engine {
         }
         let resolved = density.at(t);
         match &mut self.active {
-            Active::Cpu => Ok(resolved
+            Active::Cpu(_) => Ok(resolved
                 .sample_grid(&self.frame)
                 .into_iter()
                 .map(|v| v as f32)
@@ -194,30 +215,54 @@ impl Engine {
         }
         let resolved = density.at(t);
         match &mut self.active {
-            Active::Cpu => Ok(cpu_integrate(
-                &self.frame,
-                &self.config,
-                &resolved,
-                positions,
-            )),
+            Active::Cpu(state) => {
+                Ok(state.integrate(&self.frame, &self.config, &resolved, positions))
+            }
             Active::Gpu(p) => p.integrate(&self.config, &resolved, positions),
         }
     }
 }
 
-fn cpu_integrate(
-    frame: &Frame,
-    config: &EngineConfig,
-    density: &crate::density::ResolvedDensity<'_>,
-    positions: &[DVec2],
-) -> CellStats {
-    let psi = density.sample_grid(frame);
-    let labels = labels::cpu::exact_labels(frame, positions);
-    let agents = integrals::cpu::integrate(frame, &psi, &labels, positions, density.bound());
-    let neighbours = if config.neighbours {
-        crate::neighbours::pairs(&labels, frame.grid.width as usize)
-    } else {
-        Vec::new()
-    };
-    integrals::finish(agents, neighbours, config.read_labels.then_some(labels))
+impl CpuState {
+    fn integrate(
+        &mut self,
+        frame: &Frame,
+        config: &EngineConfig,
+        density: &crate::density::ResolvedDensity<'_>,
+        positions: &[DVec2],
+    ) -> CellStats {
+        let key = density.key();
+        if self.key.as_ref() != Some(&key) {
+            self.psi = density.sample_grid(frame);
+            self.sums = None;
+            self.key = Some(key);
+        }
+        let bound = density.bound();
+        let width = frame.grid.width as usize;
+        if positions.len() <= SWEEP_AGENTS_PER_COLUMN * width {
+            let sums = self
+                .sums
+                .get_or_insert_with(|| RowSums::new(&self.psi, width));
+            let runs = labels::sweep::runs(frame, positions);
+            let agents = integrals::rows::integrate(frame, sums, &runs, positions, bound);
+            let neighbours = if config.neighbours {
+                crate::neighbours::pairs_from_runs(&runs)
+            } else {
+                Vec::new()
+            };
+            return integrals::finish(
+                agents,
+                neighbours,
+                config.read_labels.then(|| runs.to_labels()),
+            );
+        }
+        let labels = labels::cpu::exact_labels(frame, positions);
+        let agents = integrals::cpu::integrate(frame, &self.psi, &labels, positions, bound);
+        let neighbours = if config.neighbours {
+            crate::neighbours::pairs(&labels, width)
+        } else {
+            Vec::new()
+        };
+        integrals::finish(agents, neighbours, config.read_labels.then_some(labels))
+    }
 }

@@ -51,7 +51,7 @@ fn prints_one_row_per_agent_then_pairs() {
 }
 
 #[test]
-fn cpu_and_auto_backends_agree() {
+fn cpu_and_gpu_backends_agree() {
     let input = "1,1\n4,7\n8,2\n";
     let args = [
         "--grid",
@@ -60,9 +60,17 @@ fn cpu_and_auto_backends_agree() {
         "ring:cx=5,cy=5,r=3,sigma2=0.2,peak=1,floor=0.01",
     ];
     let (c1, cpu, _) = cells(&[&args[..], &["--backend", "cpu"]].concat(), input);
-    let (c2, auto, _) = cells(&[&args[..], &["--backend", "auto"]].concat(), input);
-    assert_eq!((c1, c2), (0, 0));
-    for (a, b) in cpu.lines().zip(auto.lines()).skip(1) {
+    let (c2, gpu, err) = cells(&[&args[..], &["--backend", "gpu"]].concat(), input);
+    assert_eq!(c1, 0);
+    if c2 != 0
+        && err.contains("no GPU adapter")
+        && std::env::var_os("SWARMCOVER_REQUIRE_GPU").is_none()
+    {
+        eprintln!("skipping: {err}");
+        return;
+    }
+    assert_eq!(c2, 0, "{err}");
+    for (a, b) in cpu.lines().zip(gpu.lines()).skip(1) {
         let a: Vec<f64> = a.split(',').map(|f| f.parse().unwrap()).collect();
         let b: Vec<f64> = b.split(',').map(|f| f.parse().unwrap()).collect();
         assert!((a[1] - b[1]).abs() <= 1e-5 * a[1], "{a:?} vs {b:?}");

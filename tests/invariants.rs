@@ -301,3 +301,18 @@ fn large_grids_dispatch_in_2d_or_fail_naming_the_limit() {
         }
     }
 }
+
+#[test]
+fn auto_takes_a_hardware_gpu_or_the_cpu() {
+    let world = world10();
+    let e = Engine::new(swarmcover::EngineConfig::new(
+        world,
+        Grid::new(8, 8).unwrap(),
+    ))
+    .unwrap();
+    let hardware = swarmcover::gpu::list_adapters().iter().any(|a| !a.software);
+    if !swarmcover::gpu::adapter_chosen_by_env() {
+        assert_eq!(e.adapter().is_some(), hardware, "{}", e.backend_name());
+        assert!(e.adapter().is_none_or(|a| !a.software));
+    }
+}

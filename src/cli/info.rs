@@ -15,9 +15,9 @@ fn why(a: &AdapterSummary) -> &'static str {
     match (a.software, a.backend.as_str()) {
         (false, _) => "a hardware GPU",
         (true, "Vulkan") => {
-            "no hardware GPU; software Vulkan (lavapipe) is the fastest software adapter"
+            "picked by WGPU_BACKEND/WGPU_ADAPTER_NAME; lavapipe is the fastest software adapter"
         }
-        (true, _) => "no hardware GPU and no software Vulkan; GL (llvmpipe)",
+        (true, _) => "picked by WGPU_BACKEND/WGPU_ADAPTER_NAME; GL (llvmpipe)",
     }
 }
 
@@ -47,12 +47,12 @@ pub fn run(_: &InfoArgs, out: &mut dyn Write) -> Result<()> {
             (((a.max_storage_buffer_binding_size.min(a.max_buffer_size)) / 4) as f64).sqrt() as u64,
         ));
     }
-    if let Some(best) = adapters.first() {
-        text.push_str(&format!(
-            "`--backend auto` takes [0] {}: {}\n",
-            best.name,
-            why(best)
-        ));
+    match adapters.iter().find(|a| !a.software || gpu::adapter_chosen_by_env()) {
+        Some(best) => text.push_str(&format!("`--backend auto` takes {best}: {}\n", why(best))),
+        None => text.push_str(
+            "`--backend auto` takes the CPU backend: there is no hardware GPU, and the CPU backend \
+             measured faster than the software adapters (`--backend gpu` uses them)\n",
+        ),
     }
     out.write_all(text.as_bytes())
         .map_err(|e| crate::Error::Io {

@@ -366,6 +366,49 @@ impl ResolvedDensity<'_> {
             .sum()
     }
 
+    /// A value that is equal for two instants exactly when their fields are equal term by
+    /// term (parameters as f64 bits, images by identity): the CPU backend resamples the grid
+    /// only when it changes.
+    pub fn key(&self) -> Vec<u64> {
+        let mut key = Vec::with_capacity(8 * self.terms.len());
+        for term in &self.terms {
+            match term {
+                Resolved::Uniform(v) => key.extend([0, v.to_bits()]),
+                Resolved::Ring {
+                    centre,
+                    radius,
+                    sigma2,
+                    peak,
+                    floor,
+                } => key.extend([
+                    1,
+                    centre.x.to_bits(),
+                    centre.y.to_bits(),
+                    radius.to_bits(),
+                    sigma2.to_bits(),
+                    peak.to_bits(),
+                    floor.to_bits(),
+                ]),
+                Resolved::Gaussian { mean, inv, peak } => key.extend([
+                    2,
+                    mean.x.to_bits(),
+                    mean.y.to_bits(),
+                    inv[0].to_bits(),
+                    inv[1].to_bits(),
+                    inv[2].to_bits(),
+                    peak.to_bits(),
+                ]),
+                Resolved::Image(img) => key.extend([
+                    3,
+                    img.luminance().as_ptr() as u64,
+                    img.scale().to_bits(),
+                    img.luminance().len() as u64,
+                ]),
+            }
+        }
+        key
+    }
+
     /// Whether no term is active at this instant (Psi = 0 everywhere).
     pub fn is_empty(&self) -> bool {
         self.terms.is_empty()

@@ -1,7 +1,9 @@
 //! The wgpu device every GPU stage shares: adapter choice, limits, and safe waiting.
 //!
-//! Adapter order for [`crate::Backend::Auto`] (and `Backend::Gpu`): a hardware GPU, else a software Vulkan adapter
-//! (Mesa lavapipe), else GL (llvmpipe). `WGPU_BACKEND` (e.g. `vulkan`, `gl`) restricts the
+//! Adapter order for `Backend::Gpu`: a hardware GPU, else a software Vulkan adapter (Mesa
+//! lavapipe), else GL (llvmpipe). [`crate::Backend::Auto`] takes only a hardware GPU and
+//! otherwise the CPU backend, which measured faster than every software adapter
+//! (BENCHMARKS.md), unless the environment variables below pick an adapter. `WGPU_BACKEND` (e.g. `vulkan`, `gl`) restricts the
 //! backends searched and `WGPU_ADAPTER_NAME` keeps only adapters whose name contains it
 //! (case-insensitive). Validation errors and device loss are recorded and surface as
 //! [`Error::Gpu`] on the next wait; every wait has a timeout, so a stuck driver is an error,
@@ -61,6 +63,13 @@ fn summarise(adapter: &wgpu::Adapter) -> AdapterSummary {
         max_buffer_size: limits.max_buffer_size,
         max_compute_workgroups_per_dimension: limits.max_compute_workgroups_per_dimension,
     }
+}
+
+/// Whether the user picked adapters through `WGPU_BACKEND` or `WGPU_ADAPTER_NAME`.
+pub fn adapter_chosen_by_env() -> bool {
+    ["WGPU_BACKEND", "WGPU_ADAPTER_NAME"]
+        .iter()
+        .any(|v| std::env::var_os(v).is_some_and(|s| !s.is_empty()))
 }
 
 /// Rank for the automatic choice: higher is preferred.
@@ -144,9 +153,18 @@ pub struct GpuContext {
 impl GpuContext {
     /// Opens the best adapter, or errors with how to get one.
     pub fn new() -> Result<GpuContext> {
+        GpuContext::open(false)
+    }
+
+    /// Opens the best adapter, or with `hardware_only` the best hardware one
+    /// ([`Error::NoAdapter`] when there is none).
+    pub fn open(hardware_only: bool) -> Result<GpuContext> {
         let inst = instance();
         let mut last_error = None;
         for (adapter, summary) in candidates(&inst) {
+            if hardware_only && summary.software {
+                continue;
+            }
             match open(&adapter, summary) {
                 Ok(ctx) => return Ok(ctx),
                 Err(e) => last_error = Some(e),

@@ -20,6 +20,7 @@
 pub mod cpu;
 pub mod fixed;
 pub mod gpu;
+pub mod rows;
 
 use glam::DVec2;
 

@@ -15,6 +15,7 @@
 pub mod cpu;
 pub mod gpu;
 pub mod jfa;
+pub mod sweep;
 
 /// The label value of a cell no agent has reached (only seen mid-flood).
 pub const NO_LABEL: u32 = u32::MAX;

@@ -46,3 +46,39 @@ pub(crate) fn sort_dedup(pairs: &mut Vec<(u32, u32)>) {
     pairs.par_sort_unstable();
     pairs.dedup();
 }
+
+/// All neighbour pairs from label runs (the same pairs as [`pairs`] over the label grid),
+/// in O(runs): consecutive runs of a row meet across a side, and so do overlapping runs of
+/// adjacent rows.
+pub fn pairs_from_runs(runs: &crate::labels::sweep::Runs) -> Vec<(u32, u32)> {
+    let h = runs.height();
+    let mut out: Vec<(u32, u32)> = (0..h)
+        .into_par_iter()
+        .flat_map_iter(|j| {
+            let mut found = Vec::new();
+            let row: Vec<(u32, u32, u32)> = runs.row(j).collect();
+            for w in row.windows(2) {
+                push_pair(&mut found, w[0].2, w[1].2);
+            }
+            if j + 1 < h {
+                let up: Vec<(u32, u32, u32)> = runs.row(j + 1).collect();
+                let (mut p, mut q) = (0, 0);
+                while p < row.len() && q < up.len() {
+                    let (a0, a1, ka) = row[p];
+                    let (b0, b1, kb) = up[q];
+                    if a0.max(b0) < a1.min(b1) {
+                        push_pair(&mut found, ka, kb);
+                    }
+                    if a1 <= b1 {
+                        p += 1;
+                    } else {
+                        q += 1;
+                    }
+                }
+            }
+            found
+        })
+        .collect();
+    sort_dedup(&mut out);
+    out
+}
