@@ -11,6 +11,7 @@ use crate::sim::{Observer, StepView};
 /// Draws a frame on every due step of a simulation.
 pub struct FrameObserver {
     recorder: Option<Recorder>,
+    renderer: String,
     density: Density,
     next_step: u64,
     written: u64,
@@ -20,6 +21,7 @@ impl FrameObserver {
     /// Frames of `density` (the run's density, sampled for the heat map) through `recorder`.
     pub fn new(recorder: Recorder, density: Density) -> FrameObserver {
         FrameObserver {
+            renderer: recorder.describe(),
             recorder: Some(recorder),
             density,
             next_step: 0,
@@ -38,9 +40,7 @@ impl FrameObserver {
 
     /// Which renderer draws.
     pub fn describe(&self) -> String {
-        self.recorder
-            .as_ref()
-            .map_or_else(String::new, Recorder::describe)
+        self.renderer.clone()
     }
 }
 
