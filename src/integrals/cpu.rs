@@ -1,4 +1,5 @@
-//! The exact f64 reference for the integral stage.
+//! The exact f64 reference for the integral stage, and the banded summation it shares with
+//! the row-run path ([`super::rows`]).
 //!
 //! Rows are split into a fixed number of bands that depends only on the grid and the agent
 //! count, each band is summed in row-major order on its own thread and the bands are added
@@ -9,13 +10,93 @@ use crate::world::Frame;
 use glam::DVec2;
 use rayon::prelude::*;
 
-#[derive(Clone, Copy, Default)]
-struct Acc {
-    mass: f64,
-    mx: f64,
-    my: f64,
-    cost: f64,
-    cells: u32,
+/// One agent's running sums, in Psi units and cell-index coordinates (cell (i, j)'s centre
+/// at (i, j)): `sum Psi`, `sum Psi i`, `sum Psi j`, `sum Psi |c - p|^2` (m^2), cells.
+#[derive(Clone, Copy, Debug, Default)]
+pub(crate) struct Acc {
+    pub mass: f64,
+    pub mi: f64,
+    pub mj: f64,
+    pub cost: f64,
+    pub cells: u32,
+}
+
+impl Acc {
+    fn merge(&mut self, o: &Acc) {
+        self.mass += o.mass;
+        self.mi += o.mi;
+        self.mj += o.mj;
+        self.cost += o.cost;
+        self.cells += o.cells;
+    }
+}
+
+/// Sums `n` agents' [`Acc`]s over `rows` rows: `add_row(j, accs)` adds row `j`. `work` (the
+/// number of items per step, cells or runs) sizes the bands: enough to keep both cores busy,
+/// few enough that per-band accumulators stay within a few times the input's memory.
+pub(crate) fn banded(
+    rows: usize,
+    n: usize,
+    work: usize,
+    add_row: impl Fn(usize, &mut [Acc]) + Sync,
+) -> Vec<Acc> {
+    let bands = (work / n.max(1)).clamp(1, 16).min(rows.max(1));
+    let per = rows.div_ceil(bands);
+    let partial: Vec<Vec<Acc>> = (0..bands)
+        .into_par_iter()
+        .map(|b| {
+            let mut acc = vec![Acc::default(); n];
+            for j in b * per..((b + 1) * per).min(rows) {
+                add_row(j, &mut acc);
+            }
+            acc
+        })
+        .collect();
+    let mut total = vec![Acc::default(); n];
+    for band in &partial {
+        for (t, a) in total.iter_mut().zip(band) {
+            t.merge(a);
+        }
+    }
+    total
+}
+
+/// The physical integrals from the sums, with the emptiness rule both backends share.
+pub(crate) fn finish(
+    frame: &Frame,
+    sums: Vec<Acc>,
+    positions: &[DVec2],
+    bound: f64,
+) -> Vec<AgentCell> {
+    let d = frame.cell_size();
+    let area = d.x * d.y;
+    let threshold = empty_threshold(bound, area);
+    sums.into_iter()
+        .zip(positions)
+        .map(|(a, &p)| {
+            let mass = a.mass * area;
+            if a.cells == 0 || mass < threshold {
+                AgentCell {
+                    mass: 0.0,
+                    centroid: p,
+                    cost: 0.0,
+                    cells: a.cells,
+                    empty: true,
+                }
+            } else {
+                AgentCell {
+                    mass,
+                    centroid: DVec2::new(
+                        frame.world.x0 + (a.mi / a.mass + 0.5) * d.x,
+                        frame.world.y0 + (a.mj / a.mass + 0.5) * d.y,
+                    ),
+                    cost: (a.cost * area).max(0.0),
+                    cells: a.cells,
+                    empty: false,
+                }
+            }
+        })
+        .collect()
 }
 
 /// Integrals of every agent from f64 Psi samples and labels. `bound` is the density's upper
@@ -27,67 +108,25 @@ pub fn integrate(
     positions: &[DVec2],
     bound: f64,
 ) -> Vec<AgentCell> {
-    let n = positions.len();
     let w = frame.grid.width as usize;
-    let h = frame.grid.height as usize;
-    let area = frame.cell_area();
-    // Enough bands to keep both cores busy, few enough that per-band accumulators stay
-    // within a few times the grid's own memory.
-    let bands = (frame.grid.cells() / n.max(1)).clamp(1, 16).min(h);
-    let rows_per_band = h.div_ceil(bands);
-    let partial: Vec<Vec<Acc>> = (0..bands)
-        .into_par_iter()
-        .map(|b| {
-            let mut acc = vec![Acc::default(); n];
-            for j in b * rows_per_band..((b + 1) * rows_per_band).min(h) {
-                for i in 0..w {
-                    let idx = j * w + i;
-                    let k = labels[idx] as usize;
-                    let Some(a) = acc.get_mut(k) else { continue };
-                    let c = frame.cell_centre(i as u32, j as u32);
-                    let m = psi[idx] * area;
-                    a.mass += m;
-                    a.mx += m * c.x;
-                    a.my += m * c.y;
-                    a.cost += m * (c - positions[k]).length_squared();
-                    a.cells += 1;
-                }
+    let sums = banded(
+        frame.grid.height as usize,
+        positions.len(),
+        frame.grid.cells(),
+        |j, acc| {
+            for i in 0..w {
+                let idx = j * w + i;
+                let k = labels[idx] as usize;
+                let Some(a) = acc.get_mut(k) else { continue };
+                let m = psi[idx];
+                a.mass += m;
+                a.mi += m * i as f64;
+                a.mj += m * j as f64;
+                a.cost +=
+                    m * (frame.cell_centre(i as u32, j as u32) - positions[k]).length_squared();
+                a.cells += 1;
             }
-            acc
-        })
-        .collect();
-    let mut total = vec![Acc::default(); n];
-    for band in partial {
-        for (t, a) in total.iter_mut().zip(band) {
-            t.mass += a.mass;
-            t.mx += a.mx;
-            t.my += a.my;
-            t.cost += a.cost;
-            t.cells += a.cells;
-        }
-    }
-    let threshold = empty_threshold(bound, area);
-    total
-        .into_iter()
-        .zip(positions)
-        .map(|(a, &p)| {
-            if a.cells == 0 || a.mass < threshold {
-                AgentCell {
-                    mass: 0.0,
-                    centroid: p,
-                    cost: 0.0,
-                    cells: a.cells,
-                    empty: true,
-                }
-            } else {
-                AgentCell {
-                    mass: a.mass,
-                    centroid: DVec2::new(a.mx / a.mass, a.my / a.mass),
-                    cost: a.cost,
-                    cells: a.cells,
-                    empty: false,
-                }
-            }
-        })
-        .collect()
+        },
+    );
+    finish(frame, sums, positions, bound)
 }

@@ -7,7 +7,8 @@
 //! about 1e-16 of a row's total, i.e. relative 1e-12 for all but the lightest runs of heavy
 //! rows (`tests/cpu_paths.rs`).
 
-use super::{empty_threshold, AgentCell};
+use super::cpu::{banded, finish};
+use super::AgentCell;
 use crate::labels::sweep::Runs;
 use crate::world::Frame;
 use glam::DVec2;
@@ -56,15 +57,6 @@ impl RowSums {
     }
 }
 
-#[derive(Clone, Copy, Default)]
-struct Acc {
-    mass: f64,
-    mi: f64,
-    mj: f64,
-    cost: f64,
-    cells: u32,
-}
-
 /// Per-agent integrals from label runs and row sums; `bound` sets the emptiness threshold
 /// exactly as in [`super::cpu::integrate`].
 pub fn integrate(
@@ -74,73 +66,28 @@ pub fn integrate(
     positions: &[DVec2],
     bound: f64,
 ) -> Vec<AgentCell> {
-    let n = positions.len();
-    let h = runs.height();
     let d = frame.cell_size();
-    let area = d.x * d.y;
     // Agent positions in cell-index units, where cell (i, j) has its centre at (i, j).
     let grid: Vec<DVec2> = positions.iter().map(|&p| frame.to_grid(p)).collect();
-    // A fixed number of row bands, summed in order: deterministic for any thread count.
-    let bands = (runs.start.len() / n.max(1)).clamp(1, 16).min(h);
-    let per = h.div_ceil(bands);
-    let partial: Vec<Vec<Acc>> = (0..bands)
-        .into_par_iter()
-        .map(|b| {
-            let mut acc = vec![Acc::default(); n];
-            for j in b * per..((b + 1) * per).min(h) {
-                for (a, e, k) in runs.row(j) {
-                    let (s0, s1, s2) = sums.span(j, a, e);
-                    let g = grid[k as usize];
-                    let t = &mut acc[k as usize];
-                    // sum Psi (i - gx)^2 and (j - gy)^2 about the agent, from the moments.
-                    let ci = s2 - 2.0 * g.x * s1 + g.x * g.x * s0;
-                    let dj = j as f64 - g.y;
-                    t.mass += s0;
-                    t.mi += s1;
-                    t.mj += s0 * j as f64;
-                    t.cost += d.x * d.x * ci + d.y * d.y * dj * dj * s0;
-                    t.cells += e - a;
-                }
+    let acc = banded(
+        runs.height(),
+        positions.len(),
+        runs.start.len(),
+        |j, acc| {
+            for (a, e, k) in runs.row(j) {
+                let (s0, s1, s2) = sums.span(j, a, e);
+                let g = grid[k as usize];
+                let t = &mut acc[k as usize];
+                // sum Psi (i - gx)^2 about the agent from the moments; the row offset is constant.
+                let along = s2 - 2.0 * g.x * s1 + g.x * g.x * s0;
+                let across = j as f64 - g.y;
+                t.mass += s0;
+                t.mi += s1;
+                t.mj += s0 * j as f64;
+                t.cost += d.x * d.x * along + d.y * d.y * across * across * s0;
+                t.cells += e - a;
             }
-            acc
-        })
-        .collect();
-    let mut total = vec![Acc::default(); n];
-    for band in partial {
-        for (t, a) in total.iter_mut().zip(band) {
-            t.mass += a.mass;
-            t.mi += a.mi;
-            t.mj += a.mj;
-            t.cost += a.cost;
-            t.cells += a.cells;
-        }
-    }
-    let threshold = empty_threshold(bound, area);
-    total
-        .into_iter()
-        .zip(positions)
-        .map(|(a, &p)| {
-            let mass = a.mass * area;
-            if a.cells == 0 || mass < threshold {
-                AgentCell {
-                    mass: 0.0,
-                    centroid: p,
-                    cost: 0.0,
-                    cells: a.cells,
-                    empty: true,
-                }
-            } else {
-                AgentCell {
-                    mass,
-                    centroid: DVec2::new(
-                        frame.world.x0 + (a.mi / a.mass + 0.5) * d.x,
-                        frame.world.y0 + (a.mj / a.mass + 0.5) * d.y,
-                    ),
-                    cost: (a.cost * area).max(0.0),
-                    cells: a.cells,
-                    empty: false,
-                }
-            }
-        })
-        .collect()
+        },
+    );
+    finish(frame, acc, positions, bound)
 }
