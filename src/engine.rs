@@ -102,11 +102,10 @@ enum Active {
 
 /// The CPU backend's cache: the sampled density and its row sums, kept while the resolved
 /// density stays the same.
-#[derive(Default)]
 struct CpuState {
     key: Option<Vec<u64>>,
     psi: Vec<f64>,
-    sums: Option<RowSums>,
+    sums: RowSums,
 }
 
 /// The CPU backend labels by row sweeps while `N <= SWEEP_AGENTS_PER_COLUMN * width` (cost
@@ -223,6 +222,16 @@ impl Engine {
     }
 }
 
+impl Default for CpuState {
+    fn default() -> CpuState {
+        CpuState {
+            key: None,
+            psi: Vec::new(),
+            sums: RowSums::empty(),
+        }
+    }
+}
+
 impl CpuState {
     fn integrate(
         &mut self,
@@ -233,18 +242,14 @@ impl CpuState {
     ) -> CellStats {
         let key = density.key();
         if self.key.as_ref() != Some(&key) {
-            self.psi = density.sample_grid(frame);
-            self.sums = None;
+            self.sums.sample(density, frame, &mut self.psi);
             self.key = Some(key);
         }
         let bound = density.bound();
         let width = frame.grid.width as usize;
         if positions.len() <= SWEEP_AGENTS_PER_COLUMN * width {
-            let sums = self
-                .sums
-                .get_or_insert_with(|| RowSums::new(&self.psi, width));
             let runs = labels::sweep::runs(frame, positions);
-            let agents = integrals::rows::integrate(frame, sums, &runs, positions, bound);
+            let agents = integrals::rows::integrate(frame, &self.sums, &runs, positions, bound);
             let neighbours = if config.neighbours {
                 crate::neighbours::pairs_from_runs(&runs)
             } else {

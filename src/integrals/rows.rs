@@ -9,6 +9,7 @@
 
 use super::cpu::{banded, finish};
 use super::AgentCell;
+use crate::density::ResolvedDensity;
 use crate::labels::sweep::Runs;
 use crate::world::Frame;
 use glam::DVec2;
@@ -26,23 +27,67 @@ pub struct RowSums {
 impl RowSums {
     /// Prefix sums of the row-major samples `psi` of a `width`-wide grid.
     pub fn new(psi: &[f64], width: usize) -> RowSums {
-        let height = psi.len() / width;
-        let n = (width + 1) * height;
-        let (mut s0, mut s1, mut s2) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
-        s0.par_chunks_mut(width + 1)
-            .zip(s1.par_chunks_mut(width + 1))
-            .zip(s2.par_chunks_mut(width + 1))
+        let mut sums = RowSums::empty();
+        let mut copy = psi.to_vec();
+        sums.fill(width, &mut copy, |j, row| {
+            row.copy_from_slice(&psi[j * width..(j + 1) * width])
+        });
+        sums
+    }
+
+    /// No rows yet; [`RowSums::sample`] fills it.
+    pub fn empty() -> RowSums {
+        RowSums {
+            width: 0,
+            s0: Vec::new(),
+            s1: Vec::new(),
+            s2: Vec::new(),
+        }
+    }
+
+    /// Samples `density` at every cell centre of `frame` into `psi` (row-major) and builds
+    /// the prefix sums in the same pass, reusing both allocations.
+    pub fn sample(&mut self, density: &ResolvedDensity<'_>, frame: &Frame, psi: &mut Vec<f64>) {
+        psi.resize(frame.grid.cells(), 0.0);
+        let d = frame.cell_size();
+        let (x0, y0) = (frame.world.x0, frame.world.y0);
+        self.fill(frame.grid.width as usize, psi, |j, row| {
+            // The same centres as Frame::cell_centre, without its per-call divisions.
+            let y = y0 + (j as f64 + 0.5) * d.y;
+            for (i, v) in row.iter_mut().enumerate() {
+                *v = density.value(DVec2::new(x0 + (i as f64 + 0.5) * d.x, y));
+            }
+        });
+    }
+
+    /// Fills `psi` row by row with `row(j, psi_row)` and builds the prefix sums.
+    fn fill(&mut self, width: usize, psi: &mut [f64], row: impl Fn(usize, &mut [f64]) + Sync) {
+        let n = (width + 1) * (psi.len() / width);
+        self.width = width;
+        for v in [&mut self.s0, &mut self.s1, &mut self.s2] {
+            v.resize(n, 0.0);
+        }
+        psi.par_chunks_mut(width)
+            .zip(self.s0.par_chunks_mut(width + 1))
+            .zip(self.s1.par_chunks_mut(width + 1))
+            .zip(self.s2.par_chunks_mut(width + 1))
             .enumerate()
-            .for_each(|(j, ((a, b), c))| {
-                for i in 0..width {
-                    let v = psi[j * width + i];
+            .for_each(|(j, (((p, a), b), c))| {
+                row(j, p);
+                let (mut t0, mut t1, mut t2) = (0.0, 0.0, 0.0);
+                a[0] = 0.0;
+                b[0] = 0.0;
+                c[0] = 0.0;
+                for (i, &v) in p.iter().enumerate() {
                     let x = i as f64;
-                    a[i + 1] = a[i] + v;
-                    b[i + 1] = b[i] + v * x;
-                    c[i + 1] = c[i] + v * x * x;
+                    t0 += v;
+                    t1 += v * x;
+                    t2 += v * x * x;
+                    a[i + 1] = t0;
+                    b[i + 1] = t1;
+                    c[i + 1] = t2;
                 }
             });
-        RowSums { width, s0, s1, s2 }
     }
 
     /// `(sum Psi, sum Psi i, sum Psi i^2)` over columns `a..b` of row `j`.
