@@ -21,6 +21,8 @@ enum Command {
     Run(cli::run::RunArgs),
     /// Run one scenario under several controllers and print one table.
     Compare(cli::compare::CompareArgs),
+    /// Time one integration step per backend x grid x N; prints a markdown table.
+    Bench(cli::bench::BenchArgs),
     /// Redraw a run's plots (DIR/plots/*.png) from its metrics.csv.
     Plot(cli::plot::PlotArgs),
 }
@@ -32,6 +34,7 @@ fn main() {
         Some(Command::Info(args)) => cli::info::run(&args, &mut std::io::stdout().lock()),
         Some(Command::Run(args)) => cli::run::run(&args, &mut std::io::stdout().lock()),
         Some(Command::Compare(args)) => cli::compare::run(&args, &mut std::io::stdout().lock()),
+        Some(Command::Bench(args)) => cli::bench::run(&args, &mut std::io::stdout().lock()),
         Some(Command::Plot(args)) => cli::plot::run(&args, &mut std::io::stdout().lock()),
         // No subcommand: the paper preset with BGF into ./out.
         None => cli::run::run(&cli::run::RunArgs::default(), &mut std::io::stdout().lock()),

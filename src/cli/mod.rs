@@ -1,5 +1,6 @@
 //! The `swarmcover` command line: one module per subcommand.
 
+pub mod bench;
 pub mod cells;
 pub mod compare;
 pub mod frames;

@@ -1,0 +1,402 @@
+//! `swarmcover bench`: times one integration step (density + labels + integrals + neighbours)
+//! for every backend x grid x agent count asked for, and prints a markdown table (or JSON).
+//!
+//! Each configuration gets one untimed warm-up call (it allocates the buffers), then the
+//! median of `--repeats` timed steps. Between steps every agent moves by a quarter of a cell
+//! and back, as in a simulation step, so no step's input repeats the previous one's. A
+//! configuration whose warm-up alone exceeds the per-configuration `--budget` is reported as
+//! skipped, and so is every larger one (same backend, grid and N both at least as big);
+//! when the warm-up fits, the repeats are cut so that the timed steps fit the budget too.
+
+use crate::error::{Error, Result};
+use crate::{Backend, Density, Engine, EngineConfig, Grid, World};
+use glam::DVec2;
+use rand::{Rng, SeedableRng};
+use std::io::Write;
+use std::path::PathBuf;
+use std::time::Instant;
+
+/// The default density: a ring with a floor, as in the paper's first trigger.
+pub const DEFAULT_DENSITY: &str = "ring:cx=5,cy=5,r=3.5,sigma2=0.05,peak=1,floor=0.001";
+
+/// Which backends `swarmcover bench` times.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum BenchBackend {
+    /// What `--backend auto` picks everywhere else.
+    Auto,
+    /// The wgpu adapter (hardware or software).
+    Gpu,
+    /// The exact f64 CPU backend.
+    Cpu,
+    /// The CPU backend, then the GPU adapter when there is one.
+    All,
+}
+
+/// Arguments of `swarmcover bench`.
+#[derive(Debug, clap::Args)]
+#[command(after_help = "Examples:\n  \
+    swarmcover bench                                     # grids 256,512,1024; N 5,32,1000; auto\n  \
+    swarmcover bench --backend all --grid 1024,2048 --agents 32,1000,100000\n  \
+    swarmcover bench --backend cpu --world 0,0,1024,1024 --grid 1024 --positions agents.csv --json")]
+pub struct BenchArgs {
+    /// Grid sizes, comma-separated: N (an N x N grid) or WxH.
+    #[arg(long, default_value = "256,512,1024")]
+    pub grid: String,
+    /// Agent counts, comma-separated (agents placed uniformly at random, seeded).
+    #[arg(long, default_value = "5,32,1000", conflicts_with = "positions")]
+    pub agents: String,
+    /// CSV file of agent positions `x,y` (header optional), instead of random ones.
+    #[arg(long)]
+    pub positions: Option<PathBuf>,
+    /// Which backends to time.
+    #[arg(long, value_enum, default_value_t = BenchBackend::Auto)]
+    pub backend: BenchBackend,
+    /// Timed steps per configuration (the median is reported).
+    #[arg(long, default_value_t = 5)]
+    pub repeats: usize,
+    /// Time budget per configuration in seconds (warm-up plus timed steps).
+    #[arg(long, default_value_t = 10.0, allow_negative_numbers = true)]
+    pub budget: f64,
+    /// Density SPEC (see `swarmcover cells --help`).
+    #[arg(long, default_value = DEFAULT_DENSITY)]
+    pub density: String,
+    /// World rectangle in metres: x0,y0,x1,y1.
+    #[arg(long, default_value = "0,0,10,10")]
+    pub world: String,
+    /// Seed of the random agent placement.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Skip neighbour-pair extraction (on by default, as in a simulation step).
+    #[arg(long)]
+    pub no_neighbours: bool,
+    /// Print JSON instead of the markdown table.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// One configuration's outcome.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct BenchRow {
+    /// `cpu` or `gpu`.
+    pub backend: String,
+    /// Where it ran, e.g. `gpu: llvmpipe (...) (Vulkan, Cpu)`.
+    pub backend_name: String,
+    /// The adapter's name on the GPU backend.
+    pub adapter: Option<String>,
+    /// Grid width (cells).
+    pub width: u32,
+    /// Grid height (cells).
+    pub height: u32,
+    /// Number of agents.
+    pub n: usize,
+    /// The warm-up call (ms), first-call allocation included.
+    pub warmup_ms: Option<f64>,
+    /// Every timed step (ms).
+    pub samples_ms: Vec<f64>,
+    /// The median of `samples_ms`.
+    pub ms_per_step: Option<f64>,
+    /// Grid cells per second at the median, in millions.
+    pub mcells_per_s: Option<f64>,
+    /// Why the configuration was not timed.
+    pub skipped: Option<String>,
+}
+
+fn parse_list<T>(flag: &str, s: &str, one: impl Fn(&str) -> Option<T>) -> Result<Vec<T>> {
+    let out: Option<Vec<T>> = s.split(',').map(|p| one(p.trim())).collect();
+    match out {
+        Some(v) if !v.is_empty() => Ok(v),
+        _ => Err(Error::Input(format!(
+            "--{flag}: expected a comma-separated list, got `{s}`"
+        ))),
+    }
+}
+
+/// Parses `--grid` (e.g. `256,512x256`).
+pub fn parse_grids(s: &str) -> Result<Vec<Grid>> {
+    let mut out = Vec::new();
+    for p in s.split(',') {
+        out.push(super::parse_grid(p.trim()).map_err(|e| match e {
+            Error::InvalidGrid(m) => Error::InvalidGrid(format!("--grid: {m}")),
+            e => e,
+        })?);
+    }
+    Ok(out)
+}
+
+/// Parses `--agents` (e.g. `5,32,1000`); every count must be at least 1.
+pub fn parse_agents(s: &str) -> Result<Vec<usize>> {
+    let v = parse_list("agents", s, |p| p.parse::<usize>().ok())?;
+    if v.contains(&0) {
+        return Err(Error::Input(format!(
+            "--agents: every count must be at least 1, got `{s}`"
+        )));
+    }
+    Ok(v)
+}
+
+/// `n` positions uniform over `world`, reproducible from `seed`.
+pub fn random_positions(n: usize, world: &World, seed: u64) -> Vec<DVec2> {
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed ^ (n as u64).rotate_left(32));
+    (0..n)
+        .map(|_| {
+            DVec2::new(
+                world.x0 + world.width() * rng.random::<f64>(),
+                world.y0 + world.height() * rng.random::<f64>(),
+            )
+        })
+        .collect()
+}
+
+fn median(v: &[f64]) -> f64 {
+    let mut s = v.to_vec();
+    s.sort_by(f64::total_cmp);
+    let m = s.len() / 2;
+    if s.len() % 2 == 1 {
+        s[m]
+    } else {
+        0.5 * (s[m - 1] + s[m])
+    }
+}
+
+struct Plan {
+    world: World,
+    density: Density,
+    grids: Vec<Grid>,
+    sets: Vec<Vec<DVec2>>,
+    backends: Vec<(&'static str, Backend)>,
+}
+
+fn plan(args: &BenchArgs) -> Result<Plan> {
+    let world = super::parse_world(&args.world)?;
+    let grids = parse_grids(&args.grid)?;
+    let density = Density::parse(&args.density, &world)?;
+    if args.repeats == 0 {
+        return Err(Error::Input("--repeats must be at least 1".into()));
+    }
+    if !(args.budget.is_finite() && args.budget > 0.0) {
+        return Err(Error::Input(format!(
+            "--budget must be a positive number of seconds, got {}",
+            args.budget
+        )));
+    }
+    let sets = match &args.positions {
+        Some(path) => {
+            let file = std::fs::File::open(path).map_err(|e| Error::Io {
+                path: path.display().to_string(),
+                source: e,
+            })?;
+            vec![super::cells::read_positions(
+                std::io::BufReader::new(file),
+                &path.display().to_string(),
+            )?]
+        }
+        None => parse_agents(&args.agents)?
+            .into_iter()
+            .map(|n| random_positions(n, &world, args.seed))
+            .collect(),
+    };
+    let backends = match args.backend {
+        BenchBackend::Auto => vec![("auto", Backend::Auto)],
+        BenchBackend::Gpu => vec![("gpu", Backend::Gpu)],
+        BenchBackend::Cpu => vec![("cpu", Backend::Cpu)],
+        BenchBackend::All => vec![("cpu", Backend::Cpu), ("gpu", Backend::Gpu)],
+    };
+    Ok(Plan {
+        world,
+        density,
+        grids,
+        sets,
+        backends,
+    })
+}
+
+fn skipped(backend: &str, name: &str, grid: Grid, n: usize, why: String) -> BenchRow {
+    BenchRow {
+        backend: backend.to_string(),
+        backend_name: name.to_string(),
+        adapter: None,
+        width: grid.width,
+        height: grid.height,
+        n,
+        warmup_ms: None,
+        samples_ms: Vec::new(),
+        ms_per_step: None,
+        mcells_per_s: None,
+        skipped: Some(why),
+    }
+}
+
+/// Times every configuration of `args`; a progress line per configuration goes to `progress`.
+pub fn measure(args: &BenchArgs, progress: &mut dyn Write) -> Result<Vec<BenchRow>> {
+    let p = plan(args)?;
+    let mut rows = Vec::new();
+    for &(label, backend) in &p.backends {
+        // (width, height, n) of configurations that blew the budget on this backend.
+        let mut over: Vec<(u32, u32, usize)> = Vec::new();
+        for &grid in &p.grids {
+            let config = EngineConfig::new(p.world, grid)
+                .backend(backend)
+                .neighbours(!args.no_neighbours);
+            let mut engine = match Engine::new(config) {
+                Ok(e) => Some(e),
+                Err(e @ (Error::LimitExceeded { .. } | Error::NoAdapter { .. })) => {
+                    for set in &p.sets {
+                        rows.push(skipped(label, label, grid, set.len(), e.to_string()));
+                    }
+                    let _ = writeln!(progress, "bench: {label} {grid:?}: skipped: {e}");
+                    None
+                }
+                Err(e) => return Err(e),
+            };
+            let Some(engine) = engine.as_mut() else {
+                continue;
+            };
+            let name = engine.backend_name();
+            let kind = if engine.adapter().is_some() {
+                "gpu"
+            } else {
+                "cpu"
+            };
+            let adapter = engine.adapter().map(|a| a.name.clone());
+            let shift = DVec2::new(0.25 * p.world.width() / grid.width as f64, 0.0);
+            for set in &p.sets {
+                let n = set.len();
+                let grid_s = format!("{}x{}", grid.width, grid.height);
+                if let Some(&(w, h, m)) = over
+                    .iter()
+                    .find(|&&(w, h, m)| grid.width >= w && grid.height >= h && n >= m)
+                {
+                    let why = format!(
+                        "not run: {w}x{h} with N = {m} already exceeded the {} s budget",
+                        args.budget
+                    );
+                    let _ = writeln!(progress, "bench: {name} {grid_s} N={n}: {why}");
+                    rows.push(skipped(kind, &name, grid, n, why));
+                    continue;
+                }
+                let moved: Vec<DVec2> = set.iter().map(|&q| q + shift).collect();
+                let start = Instant::now();
+                let first = engine.integrate(&p.density, 0.0, set);
+                let warm = start.elapsed().as_secs_f64();
+                if let Err(e) = first {
+                    match e {
+                        Error::LimitExceeded { .. } => {
+                            let _ = writeln!(progress, "bench: {name} {grid_s} N={n}: {e}");
+                            rows.push(skipped(kind, &name, grid, n, e.to_string()));
+                            continue;
+                        }
+                        e => return Err(e),
+                    }
+                }
+                let mut row = skipped(kind, &name, grid, n, String::new());
+                row.adapter = adapter.clone();
+                row.warmup_ms = Some(warm * 1e3);
+                if warm > args.budget {
+                    over.push((grid.width, grid.height, n));
+                    let why = format!(
+                        "warm-up step took {warm:.1} s, over the {} s budget",
+                        args.budget
+                    );
+                    let _ = writeln!(progress, "bench: {name} {grid_s} N={n}: {why}");
+                    row.skipped = Some(why);
+                    rows.push(row);
+                    continue;
+                }
+                let repeats = args
+                    .repeats
+                    .min(((args.budget - warm) / warm.max(1e-9)).floor().max(1.0) as usize);
+                for k in 0..repeats {
+                    let input = if k % 2 == 0 { &moved } else { set };
+                    let start = Instant::now();
+                    let stats = engine.integrate(&p.density, 0.0, input)?;
+                    row.samples_ms.push(start.elapsed().as_secs_f64() * 1e3);
+                    std::hint::black_box(stats);
+                }
+                let ms = median(&row.samples_ms);
+                row.ms_per_step = Some(ms);
+                row.mcells_per_s = Some(grid.cells() as f64 / (ms * 1e-3) / 1e6);
+                row.skipped = None;
+                let _ = writeln!(
+                    progress,
+                    "bench: {name} {grid_s} N={n}: {ms:.3} ms/step (median of {repeats})"
+                );
+                rows.push(row);
+            }
+        }
+    }
+    Ok(rows)
+}
+
+/// The markdown table of `rows`, skipped configurations listed under it.
+pub fn table(rows: &[BenchRow]) -> String {
+    let mut out = String::from(
+        "| backend | grid | N | ms/step | Mcells/s | steps |\n|---|---|---|---:|---:|---:|\n",
+    );
+    let mut notes = Vec::new();
+    for r in rows {
+        let (ms, rate) = match (r.ms_per_step, r.mcells_per_s) {
+            (Some(ms), Some(rate)) => (format!("{ms:.3}"), format!("{rate:.1}")),
+            _ => {
+                notes.push(format!(
+                    "- {} {}x{} N = {}: {}",
+                    r.backend_name,
+                    r.width,
+                    r.height,
+                    r.n,
+                    r.skipped.as_deref().unwrap_or("skipped")
+                ));
+                ("skipped".to_string(), "-".to_string())
+            }
+        };
+        out.push_str(&format!(
+            "| {} | {}x{} | {} | {ms} | {rate} | {} |\n",
+            r.backend_name,
+            r.width,
+            r.height,
+            r.n,
+            r.samples_ms.len()
+        ));
+    }
+    if !notes.is_empty() {
+        out.push_str("\nSkipped:\n");
+        for n in notes {
+            out.push_str(&n);
+            out.push('\n');
+        }
+    }
+    out
+}
+
+/// Runs the command: progress on stderr, the table (or JSON) on `out`.
+pub fn run(args: &BenchArgs, out: &mut dyn Write) -> Result<()> {
+    let rows = measure(args, &mut std::io::stderr())?;
+    let text = if args.json {
+        let v = serde_json::json!({
+            "world": args.world,
+            "density": args.density,
+            "repeats": args.repeats,
+            "budget_s": args.budget,
+            "neighbours": !args.no_neighbours,
+            "results": rows,
+        });
+        serde_json::to_string_pretty(&v).expect("bench rows serialise") + "\n"
+    } else {
+        format!(
+            "swarmcover bench: one integration step (density + labels + integrals{}), \
+             median of up to {} steps after one warm-up; world {}; density {}\n\n{}",
+            if args.no_neighbours {
+                ""
+            } else {
+                " + neighbours"
+            },
+            args.repeats,
+            args.world,
+            args.density,
+            table(&rows)
+        )
+    };
+    out.write_all(text.as_bytes()).map_err(|e| Error::Io {
+        path: "stdout".into(),
+        source: e,
+    })
+}

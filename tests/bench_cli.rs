@@ -1,0 +1,139 @@
+//! `swarmcover bench`: the table's shape, the JSON, and one-line errors for bad flags.
+
+use std::process::Command;
+
+fn bench(args: &[&str]) -> (i32, String, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_swarmcover"))
+        .arg("bench")
+        .args(args)
+        .output()
+        .unwrap();
+    (
+        out.status.code().unwrap_or(-1),
+        String::from_utf8(out.stdout).unwrap(),
+        String::from_utf8(out.stderr).unwrap(),
+    )
+}
+
+#[test]
+fn prints_one_row_per_grid_and_agent_count() {
+    let (code, out, err) = bench(&[
+        "--backend",
+        "cpu",
+        "--grid",
+        "32,40x24",
+        "--agents",
+        "3,10",
+        "--repeats",
+        "2",
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let rows: Vec<&str> = out.lines().filter(|l| l.starts_with('|')).collect();
+    assert_eq!(
+        rows[0],
+        "| backend | grid | N | ms/step | Mcells/s | steps |"
+    );
+    assert_eq!(rows.len(), 2 + 4);
+    let mut seen = Vec::new();
+    for r in &rows[2..] {
+        let f: Vec<&str> = r.trim_matches('|').split('|').map(str::trim).collect();
+        assert_eq!(f.len(), 6, "{r}");
+        assert!(f[0].starts_with("cpu"), "{r}");
+        let ms: f64 = f[3].parse().unwrap();
+        let rate: f64 = f[4].parse().unwrap();
+        assert!(ms > 0.0 && rate > 0.0, "{r}");
+        assert_eq!(f[5], "2");
+        seen.push((f[1].to_string(), f[2].to_string()));
+    }
+    assert_eq!(
+        seen,
+        [
+            ("32x32", "3"),
+            ("32x32", "10"),
+            ("40x24", "3"),
+            ("40x24", "10")
+        ]
+        .map(|(g, n)| (g.to_string(), n.to_string()))
+    );
+    // One progress line per configuration on stderr.
+    assert_eq!(err.lines().filter(|l| l.starts_with("bench: ")).count(), 4);
+}
+
+#[test]
+fn json_has_one_result_per_configuration() {
+    let (code, out, err) = bench(&[
+        "--backend",
+        "cpu",
+        "--grid",
+        "16",
+        "--agents",
+        "1,4",
+        "--repeats",
+        "3",
+        "--json",
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    let rs = v["results"].as_array().unwrap();
+    assert_eq!(rs.len(), 2);
+    for (r, n) in rs.iter().zip([1, 4]) {
+        assert_eq!(r["n"], n);
+        assert_eq!(r["width"], 16);
+        assert_eq!(r["samples_ms"].as_array().unwrap().len(), 3);
+        assert!(r["ms_per_step"].as_f64().unwrap() > 0.0);
+        assert!(r["skipped"].is_null());
+    }
+}
+
+#[test]
+fn a_config_over_budget_is_skipped_with_a_note_and_larger_ones_are_not_run() {
+    let (code, out, err) = bench(&[
+        "--backend",
+        "cpu",
+        "--grid",
+        "64,128",
+        "--agents",
+        "2",
+        "--budget",
+        "1e-9",
+    ]);
+    assert_eq!(code, 0, "{err}");
+    assert!(out.contains("| skipped |"), "{out}");
+    assert!(out.contains("over the 0.000000001 s budget"), "{out}");
+    assert!(
+        out.contains("not run: 64x64 with N = 2 already exceeded"),
+        "{out}"
+    );
+}
+
+#[test]
+fn bad_flags_are_one_line_errors() {
+    for args in [
+        &["--grid", "0"][..],
+        &["--grid", "abc"],
+        &["--grid", "64,"],
+        &["--agents", "0"],
+        &["--agents", "5,x"],
+        &["--repeats", "0"],
+        &["--budget", "-1"],
+        &["--density", "gauss:cx=1"],
+        &["--world", "0,0,1"],
+        &["--backend", "tpu"],
+        &["--positions", "/nonexistent/agents.csv"],
+    ] {
+        let backend: &[&str] = if args.contains(&"--backend") {
+            &[]
+        } else {
+            &["--backend", "cpu"]
+        };
+        let (code, out, err) = bench(&[backend, args].concat());
+        assert_ne!(code, 0, "{args:?} should fail");
+        assert!(out.is_empty(), "{args:?} printed {out}");
+        assert!(!err.trim().is_empty(), "{args:?}");
+        if backend.is_empty() {
+            assert!(err.contains("tpu"), "{err}");
+        } else {
+            assert_eq!(err.trim().lines().count(), 1, "{args:?}: {err}");
+        }
+    }
+}
