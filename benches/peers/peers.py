@@ -1,0 +1,351 @@
+#!/usr/bin/env python3
+"""Times swarmcover's integration step against the standard alternatives, same inputs, same run.
+
+Peers (each computes every agent's Voronoi mass and centroid on the grid):
+  numpy   brute-force nearest agent + np.bincount: one vectorised pass per agent keeping the
+          running nearest for N <= 64, else chunked argmin of |p|^2 - 2 q.p through BLAS
+  ckdtree scipy.spatial.cKDTree built on the agents each step, query(workers=-1) + np.bincount
+  cc      KumarRobotics CoverageControl: CoverageSystem.ComputeVoronoiCells() (CGAL Voronoi
+          polygons, then a walk over the map pixels inside each), its WorldIDF map built once
+          beforehand
+and swarmcover through `swarmcover bench --json --positions` on the CPU and the GPU backend.
+
+Inputs follow CoverageControl's conventions: a side x side map at 1 m resolution (world
+[0, side]^2 m: CoverageControl's Voronoi assumes pResolution = 1; other resolutions abort in
+CGAL), and its default random IDF: 32 isotropic Gaussians, sigma ~ U(40, 50) m, scale (total
+mass) ~ U(6, 10), means ~ U(0, side). Agents are uniform in the world, seeded.
+
+Before a peer's time counts, its masses and centroids are checked against swarmcover's
+(`swarmcover cells --backend cpu` on the same agents and density); a peer that disagrees is
+reported and its time not used. See BENCHMARKS.md for how the conventions were matched.
+
+Usage: env -u OPENBLAS_CORETYPE -u OPENBLAS_L2_SIZE python3 benches/peers/peers.py \
+           [--swarmcover target/release/swarmcover] [--grids 512,1024] [--agents 5,32,100,1000]
+"""
+
+import argparse
+import importlib.util
+import json
+import os
+import pathlib
+import site
+import subprocess
+import sys
+import tempfile
+import time
+import types
+
+import numpy as np
+
+# Tolerances of the agreement check, relative to swarmcover's f64 CPU result.
+# numpy / cKDTree evaluate the same density at the same cell centres: only label ties and
+# summation order differ.
+TOL_EXACT = dict(mass=1e-9, centroid=1e-6)  # centroid in cell widths (metres here)
+# CoverageControl integrates each Gaussian over each pixel in float32 erfc differences and
+# scales the map to max 1; after undoing the scale its map differs from the pdf sampled at
+# cell centres by up to ~0.3% of the peak (float32 cancellation), so masses agree to ~1e-3.
+TOL_CC = dict(mass=5e-3, centroid=0.05)
+# swarmcover's GPU backend: f32 density, fixed-point reduction (README: 1e-6 relative in mass,
+# 1e-4 cell widths in centroid, plus rounding), checked loosely here.
+TOL_GPU = dict(mass=1e-4, centroid=0.01)
+
+
+def mixture(side, seed):
+    rng = np.random.default_rng(seed)
+    return [
+        (rng.uniform(0, side), rng.uniform(0, side), rng.uniform(40, 50), rng.uniform(6, 10))
+        for _ in range(32)
+    ]
+
+
+def spec_of(gaussians):
+    # swarmcover's gauss term is w times the normalised isotropic pdf: CoverageControl's
+    # BivariateNormalDistribution(mean, sigma, scale) has the same meaning.
+    return " + ".join(
+        f"gauss:cx={mx!r},cy={my!r},sigma2={s * s!r},w={a!r}" for mx, my, s, a in gaussians
+    )
+
+
+def psi_at(gaussians, x, y):
+    out = np.zeros(np.broadcast(x, y).shape)
+    for mx, my, s, a in gaussians:
+        out += a / (2 * np.pi * s * s) * np.exp(-((x - mx) ** 2 + (y - my) ** 2) / (2 * s * s))
+    return out
+
+
+class Grid:
+    """Cell centres (i + 0.5, j + 0.5) m, row-major with row 0 at y = 0 (swarmcover's order)."""
+
+    def __init__(self, side, gaussians):
+        c = np.arange(side) + 0.5
+        self.side = side
+        self.x = np.tile(c, side)
+        self.y = np.repeat(c, side)
+        self.q = np.stack([self.x, self.y], axis=1)
+        self.q2 = (self.q**2).sum(axis=1)
+        self.w = psi_at(gaussians, self.x, self.y)  # psi * dA, dA = 1 m^2
+        self.wx = self.w * self.x
+        self.wy = self.w * self.y
+
+
+def moments(grid, labels, n):
+    m = np.bincount(labels, grid.w, n)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        cx = np.bincount(labels, grid.wx, n) / m
+        cy = np.bincount(labels, grid.wy, n) / m
+    return m, np.stack([cx, cy], axis=1)
+
+
+def numpy_step(grid, p):
+    n = len(p)
+    if n <= 64:
+        # Few agents: one vectorised pass per agent keeping the running nearest.
+        best = np.full(len(grid.q), np.inf)
+        labels = np.zeros(len(grid.q), dtype=np.intp)
+        for k, (px, py) in enumerate(p):
+            d = (grid.x - px) ** 2 + (grid.y - py) ** 2
+            closer = d < best
+            best[closer] = d[closer]
+            labels[closer] = k
+        return moments(grid, labels, n)
+    p2 = (p**2).sum(axis=1)
+    labels = np.empty(len(grid.q), dtype=np.intp)
+    chunk = max(1024, (1 << 22) // n)
+    for a in range(0, len(grid.q), chunk):
+        # |q - p|^2 = |q|^2 - 2 q.p + |p|^2; |q|^2 does not change the argmin.
+        d = p2[None, :] - 2.0 * (grid.q[a : a + chunk] @ p.T)
+        labels[a : a + chunk] = d.argmin(axis=1)
+    return moments(grid, labels, n)
+
+
+def ckdtree_step(grid, p):
+    from scipy.spatial import cKDTree
+
+    _, labels = cKDTree(p).query(grid.q, workers=-1)
+    return moments(grid, labels, len(p))
+
+
+def load_cc_core():
+    """Imports coverage_control._core without the package __init__ (which imports torch)."""
+    roots = site.getsitepackages() + [site.getusersitepackages()] + sys.path
+    for root in roots:
+        d = pathlib.Path(root) / "coverage_control"
+        so = sorted(d.glob("_core*.so"))
+        if so:
+            break
+    else:
+        raise ImportError("coverage_control/_core*.so not found (pip install coverage-control)")
+    if "coverage_control" not in sys.modules:
+        pkg = types.ModuleType("coverage_control")
+        pkg.__path__ = [str(d)]
+        sys.modules["coverage_control"] = pkg
+    spec = importlib.util.spec_from_file_location("coverage_control._core", so[0])
+    core = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(core)
+    return core
+
+
+class CC:
+    """A CoverageSystem over the mixture, its map built once, positions set per step."""
+
+    def __init__(self, core, side, gaussians, p, truncation):
+        self.core = core
+        par = core.Parameters()
+        par.pWorldMapSize = side
+        par.pRobotMapSize = side  # smaller robot maps crash the constructor (segfault)
+        par.pResolution = 1.0
+        par.pTruncationBND = truncation
+        par.pNumRobots = len(p)
+        for k in ("pUpdateRobotMap", "pUpdateSensorView", "pUpdateExplorationMap", "pUpdateSystemMap"):
+            if hasattr(par, k):
+                setattr(par, k, False)
+        idf = core.WorldIDF(par)
+        for mx, my, s, a in gaussians:
+            idf.AddNormalDistribution(core.BivariateNormalDistribution(core.Point2(mx, my), s, a))
+        idf.GenerateMap()
+        self.scale = idf.GetNormalizationFactor()  # map = pixel integrals * scale (max 1)
+        self.sys = core.CoverageSystem(par, idf, self.points(p))
+
+    def points(self, p):
+        return self.core.PointVector([self.core.Point2(float(x), float(y)) for x, y in p])
+
+    def set(self, p):
+        self.sys.SetGlobalRobotPositions(self.points(p))
+
+    def step(self):
+        self.sys.ComputeVoronoiCells()
+
+    def result(self):
+        cells = self.sys.GetVoronoiCells()
+        m = np.array([c.mass for c in cells]) / self.scale
+        return m, np.array([c.centroid for c in cells])
+
+
+def swarmcover_cells(exe, side, spec, csv, backend):
+    out = subprocess.run(
+        [exe, "cells", "--backend", backend, "--world", f"0,0,{side},{side}",
+         "--grid", str(side), "--density", spec, "--agents", csv],
+        check=True, capture_output=True, text=True,
+    ).stdout
+    rows = np.array([[float(f) for f in line.split(",")] for line in out.splitlines()[1:]])
+    return rows[:, 1], rows[:, 2:4]
+
+
+def swarmcover_bench(exe, side, spec, csv, backend, repeats):
+    out = subprocess.run(
+        [exe, "bench", "--json", "--backend", backend, "--world", f"0,0,{side},{side}",
+         "--grid", str(side), "--density", spec, "--positions", csv,
+         "--repeats", str(repeats), "--budget", "120"],
+        check=True, capture_output=True, text=True,
+    ).stdout
+    r = json.loads(out)["results"][0]
+    if r["ms_per_step"] is None:
+        raise RuntimeError(r["skipped"])
+    return r["ms_per_step"] / 1e3, r["backend_name"]
+
+
+def disagreement(ref, got):
+    """Largest relative mass error and centroid error (m = cells) over non-empty cells."""
+    (m0, c0), (m1, c1) = ref, got
+    keep = m0 > 1e-12 * m0.sum()
+    dm = np.max(np.abs(m1[keep] - m0[keep]) / m0[keep])
+    dc = np.max(np.abs(c1[keep] - c0[keep]))
+    return dm, dc
+
+
+def timed(f, repeats, budget):
+    f()  # warm-up
+    ts = []
+    while len(ts) < repeats:
+        t = time.perf_counter()
+        f()
+        ts.append(time.perf_counter() - t)
+        if sum(ts) > budget:
+            break
+    return float(np.median(ts)), len(ts)
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    default_exe = os.environ.get("SWARMCOVER", "target/release/swarmcover")
+    ap.add_argument("--swarmcover", default=default_exe, help="the swarmcover binary")
+    ap.add_argument("--grids", default="512,1024")
+    ap.add_argument("--agents", default="5,32,100,1000")
+    ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--budget", type=float, default=20.0, help="seconds of timed steps per peer and config")
+    ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--truncation", type=float, default=8.0,
+                    help="CoverageControl pTruncationBND (its default 2 cuts the Gaussians; 8 matches the untruncated pdf)")
+    ap.add_argument("--cc-max-agents", type=int, default=1000,
+                    help="CoverageSystem keeps a side^2 map per robot: about 12 GB at 1024^2 x 1000")
+    ap.add_argument("--no-cc", action="store_true")
+    ap.add_argument("--no-gpu", action="store_true")
+    ap.add_argument("--json", help="also write the results here")
+    a = ap.parse_args()
+    for var in ("OPENBLAS_CORETYPE", "OPENBLAS_L2_SIZE"):
+        if var in os.environ:
+            print(f"note: {var}={os.environ[var]} is set (run with env -u {var})", file=sys.stderr)
+
+    core, cc_error = None, None
+    if not a.no_cc:
+        try:
+            core = load_cc_core()
+        except Exception as e:  # report exactly why, keep the other peers
+            cc_error = f"{type(e).__name__}: {e}"
+            print(f"coverage-control unavailable: {cc_error}", file=sys.stderr)
+
+    results = []
+    tmp = tempfile.mkdtemp(prefix="swarmcover-peers-")
+    for side in [int(s) for s in a.grids.split(",")]:
+        gaussians = mixture(side, a.seed)
+        spec = spec_of(gaussians)
+        t = time.perf_counter()
+        grid = Grid(side, gaussians)
+        print(f"{side}^2: density grid built in {time.perf_counter() - t:.2f} s (untimed)", file=sys.stderr)
+        for n in [int(s) for s in a.agents.split(",")]:
+            rng = np.random.default_rng([a.seed, side, n])
+            p = rng.uniform(0, side, (n, 2))
+            csv = os.path.join(tmp, f"agents-{side}-{n}.csv")
+            np.savetxt(csv, p, delimiter=",", fmt="%.17g")
+            ref = swarmcover_cells(a.swarmcover, side, spec, csv, "cpu")
+            row = dict(grid=side, n=n, peers={})
+
+            def record(name, step, check, tol, budget=a.budget):
+                dm, dc = disagreement(ref, check())
+                ok = dm <= tol["mass"] and dc <= tol["centroid"]
+                entry = dict(mass_rel_err=dm, centroid_err_cells=dc, agrees=bool(ok))
+                if ok:
+                    entry["s_per_step"], entry["steps"] = timed(step, a.repeats, budget)
+                row["peers"][name] = entry
+                print(f"{side}^2 N={n} {name}: mass {dm:.2e}, centroid {dc:.2e} cells: "
+                      f"{'agrees' if ok else 'DISAGREES (time not counted)'}"
+                      + (f", {entry['s_per_step'] * 1e3:.2f} ms/step" if ok else ""), file=sys.stderr)
+
+            record("numpy", lambda: numpy_step(grid, p), lambda: numpy_step(grid, p), TOL_EXACT)
+            record("ckdtree", lambda: ckdtree_step(grid, p), lambda: ckdtree_step(grid, p), TOL_EXACT)
+            if core is not None and n <= a.cc_max_agents:
+                t = time.perf_counter()
+                cc = CC(core, side, gaussians, p, a.truncation)
+                print(f"{side}^2 N={n} cc: CoverageSystem + map built in {time.perf_counter() - t:.1f} s (untimed)",
+                      file=sys.stderr)
+
+                def cc_check():
+                    cc.step()
+                    return cc.result()
+
+                record("cc", cc.step, cc_check, TOL_CC)
+                del cc
+            elif core is None:
+                row["peers"]["cc"] = dict(error=cc_error)
+            for backend in ["cpu"] + ([] if a.no_gpu else ["gpu"]):
+                name = f"swarmcover-{backend}"
+                try:
+                    if backend != "cpu":
+                        dm, dc = disagreement(ref, swarmcover_cells(a.swarmcover, side, spec, csv, backend))
+                        if dm > TOL_GPU["mass"] or dc > TOL_GPU["centroid"]:
+                            raise RuntimeError(f"disagrees with cpu: mass {dm:.2e}, centroid {dc:.2e}")
+                    s, where = swarmcover_bench(a.swarmcover, side, spec, csv, backend, a.repeats)
+                    row["peers"][name] = dict(s_per_step=s, where=where)
+                    print(f"{side}^2 N={n} {name} ({where}): {s * 1e3:.2f} ms/step", file=sys.stderr)
+                except (subprocess.CalledProcessError, RuntimeError) as e:
+                    msg = getattr(e, "stderr", None) or str(e)
+                    row["peers"][name] = dict(error=msg.strip())
+                    print(f"{side}^2 N={n} {name}: {msg.strip()}", file=sys.stderr)
+            results.append(row)
+
+    print_table(results)
+    if cc_error:
+        print(f"\nCoverageControl not timed: {cc_error}")
+    if a.json:
+        with open(a.json, "w") as f:
+            json.dump(dict(results=results, cc_error=cc_error), f, indent=1)
+
+
+def ms(entry):
+    if entry is None or "s_per_step" not in entry:
+        return None
+    return entry["s_per_step"] * 1e3
+
+
+def print_table(results):
+    peers = ["numpy", "ckdtree", "cc"]
+    ours = ["swarmcover-cpu", "swarmcover-gpu"]
+    head = ["grid", "N"] + [f"{p} ms" for p in peers + ours] + [
+        "cpu vs best peer", "cpu vs cc", "gpu vs best peer", "gpu vs cc"]
+    print("| " + " | ".join(head) + " |")
+    print("|" + "---|" * len(head))
+    for r in results:
+        t = {k: ms(r["peers"].get(k)) for k in peers + ours}
+        fmt = lambda v: "-" if v is None else f"{v:.2f}"
+        best = min([t[p] for p in peers if t[p] is not None], default=None)
+        cells = [f"{r['grid']}^2", str(r["n"])] + [fmt(t[k]) for k in peers + ours]
+        for k in ours:
+            for ref in (best, t["cc"]):
+                cells.append("-" if ref is None or t[k] is None else f"{ref / t[k]:.2f}x")
+        print("| " + " | ".join(cells) + " |")
+    print("\nRatios: peer time / swarmcover time (above 1: swarmcover is faster). "
+          "Peers whose masses or centroids disagreed are not timed ('-').")
+
+
+if __name__ == "__main__":
+    main()
