@@ -7,7 +7,7 @@ Peers (each computes every agent's Voronoi mass and centroid on the grid):
   ckdtree scipy.spatial.cKDTree built on the agents each step, query(workers=-1) + np.bincount
   cc      KumarRobotics CoverageControl: CoverageSystem.ComputeVoronoiCells() (CGAL Voronoi
           polygons, then a walk over the map pixels inside each), its WorldIDF map built once
-          beforehand
+          beforehand (holding the same sampled mixture as the other peers; see class CC)
 and swarmcover through `swarmcover bench --json --positions` on the CPU and the GPU backend.
 
 Inputs follow CoverageControl's conventions: a side x side map at 1 m resolution (world
@@ -41,13 +41,15 @@ import numpy as np
 # numpy / cKDTree evaluate the same density at the same cell centres: only label ties and
 # summation order differ.
 TOL_EXACT = dict(mass=1e-9, centroid=1e-6)  # centroid in cell widths (metres here)
-# CoverageControl integrates each Gaussian over each pixel in float32 erfc differences and
-# scales the map to max 1; after undoing the scale its map differs from the pdf sampled at
-# cell centres by up to ~0.3% of the peak (float32 cancellation), so masses agree to ~1e-3.
-TOL_CC = dict(mass=5e-3, centroid=0.05)
+# CoverageControl integrates the same map, stored as float32 (relative rounding 6e-8 per cell).
+TOL_CC = dict(mass=1e-6, centroid=1e-4)
+# CoverageControl against the numpy reference run on CoverageControl's own map.
+TOL_OWN = dict(mass=1e-6, centroid=1e-4)
 # swarmcover's GPU backend: f32 density, fixed-point reduction (README: 1e-6 relative in mass,
-# 1e-4 cell widths in centroid, plus rounding), checked loosely here.
-TOL_GPU = dict(mass=1e-4, centroid=0.01)
+# 1e-4 cell widths in centroid, plus rounding); above 512 agents it labels by jump flooding,
+# which may mislabel a few grid cells (README: under 5e-3 of them), so one grid cell of a
+# 100-cell Voronoi cell (1% of its mass) is allowed.
+TOL_GPU = dict(mass=1e-2, centroid=0.1)
 
 
 def mixture(side, seed):
@@ -76,14 +78,15 @@ def psi_at(gaussians, x, y):
 class Grid:
     """Cell centres (i + 0.5, j + 0.5) m, row-major with row 0 at y = 0 (swarmcover's order)."""
 
-    def __init__(self, side, gaussians):
+    def __init__(self, side, gaussians, weights=None):
         c = np.arange(side) + 0.5
         self.side = side
         self.x = np.tile(c, side)
         self.y = np.repeat(c, side)
         self.q = np.stack([self.x, self.y], axis=1)
         self.q2 = (self.q**2).sum(axis=1)
-        self.w = psi_at(gaussians, self.x, self.y)  # psi * dA, dA = 1 m^2
+        # psi * dA (dA = 1 m^2), or given weights (row-major)
+        self.w = psi_at(gaussians, self.x, self.y) if weights is None else weights
         self.wx = self.w * self.x
         self.wy = self.w * self.y
 
@@ -146,9 +149,16 @@ def load_cc_core():
 
 
 class CC:
-    """A CoverageSystem over the mixture, its map built once, positions set per step."""
+    """A CoverageSystem holding the density map, built once; positions are set per step.
 
-    def __init__(self, core, side, gaussians, p, truncation):
+    Two WorldIDFs are built: the Gaussian-mixture one (AddNormalDistribution + GenerateMap,
+    CoverageControl's own map of the mixture), used only to report how far that map is from
+    the mixture; and the one the CoverageSystem times, holding the mixture sampled at cell
+    centres (swarmcover's and the other peers' map, as float32), so that every peer
+    integrates the same numbers. ComputeVoronoiCells' cost does not depend on the values.
+    """
+
+    def __init__(self, core, side, gaussians, p, truncation, grid):
         self.core = core
         par = core.Parameters()
         par.pWorldMapSize = side
@@ -159,26 +169,28 @@ class CC:
         for k in ("pUpdateRobotMap", "pUpdateSensorView", "pUpdateExplorationMap", "pUpdateSystemMap"):
             if hasattr(par, k):
                 setattr(par, k, False)
-        idf = core.WorldIDF(par)
+        mix = core.WorldIDF(par)
         for mx, my, s, a in gaussians:
-            idf.AddNormalDistribution(core.BivariateNormalDistribution(core.Point2(mx, my), s, a))
-        idf.GenerateMap()
-        self.scale = idf.GetNormalizationFactor()  # map = pixel integrals * scale (max 1)
+            mix.AddNormalDistribution(core.BivariateNormalDistribution(core.Point2(mx, my), s, a))
+        mix.GenerateMap()
+        # Its map holds each Gaussian integrated over each pixel, scaled to a maximum of 1, and
+        # is indexed [x][y]: transposed and unscaled, it is row-major psi * dA like ours.
+        self.mix_map = np.asarray(mix.GetWorldMap(), dtype=np.float64).T.ravel() / mix.GetNormalizationFactor()
+        del mix
+        ours = np.ascontiguousarray(grid.w.reshape(side, side).T.astype(np.float32))
+        idf = core.WorldIDF(par, ours)
+        self.map = np.asarray(idf.GetWorldMap(), dtype=np.float64).T.ravel()
         self.sys = core.CoverageSystem(par, idf, self.points(p))
 
     def points(self, p):
         return self.core.PointVector([self.core.Point2(float(x), float(y)) for x, y in p])
-
-    def set(self, p):
-        self.sys.SetGlobalRobotPositions(self.points(p))
 
     def step(self):
         self.sys.ComputeVoronoiCells()
 
     def result(self):
         cells = self.sys.GetVoronoiCells()
-        m = np.array([c.mass for c in cells]) / self.scale
-        return m, np.array([c.centroid for c in cells])
+        return np.array([c.mass for c in cells]), np.array([c.centroid for c in cells])
 
 
 def swarmcover_cells(exe, side, spec, csv, backend):
@@ -204,13 +216,21 @@ def swarmcover_bench(exe, side, spec, csv, backend, repeats):
     return r["ms_per_step"] / 1e3, r["backend_name"]
 
 
-def disagreement(ref, got):
-    """Largest relative mass error and centroid error (m = cells) over non-empty cells."""
+# Cells holding less than this fraction of the mean cell mass lie in the density's tails, where
+# float32 maps (CoverageControl's, swarmcover's GPU) keep few significant digits: their
+# errors are reported but do not decide agreement.
+SIGNIFICANT = 1e-3
+
+
+def disagreement(ref, got, significant=SIGNIFICANT):
+    """Largest relative mass error and centroid error (m = cells) over the significant cells,
+    and how many non-empty cells were left out as insignificant."""
     (m0, c0), (m1, c1) = ref, got
-    keep = m0 > 1e-12 * m0.sum()
+    nonempty = m0 > 0
+    keep = m0 >= significant * m0.sum() / len(m0)
     dm = np.max(np.abs(m1[keep] - m0[keep]) / m0[keep])
     dc = np.max(np.abs(c1[keep] - c0[keep]))
-    return dm, dc
+    return dm, dc, int(nonempty.sum() - keep.sum())
 
 
 def timed(f, repeats, budget):
@@ -270,14 +290,25 @@ def main():
             ref = swarmcover_cells(a.swarmcover, side, spec, csv, "cpu")
             row = dict(grid=side, n=n, peers={})
 
-            def record(name, step, check, tol, budget=a.budget):
-                dm, dc = disagreement(ref, check())
+            def record(name, step, check, tol, budget=a.budget, extra=None):
+                got = check()
+                dm, dc, left = disagreement(ref, got)
                 ok = dm <= tol["mass"] and dc <= tol["centroid"]
-                entry = dict(mass_rel_err=dm, centroid_err_cells=dc, agrees=bool(ok))
+                entry = dict(mass_rel_err=dm, centroid_err_cells=dc, insignificant_cells=left)
+                note = ""
+                if extra is not None:
+                    # The peer against the numpy reference on the peer's own density map,
+                    # every non-empty cell: the Voronoi step itself must be exact.
+                    em, ec, _ = disagreement(extra, got, significant=1e-300)
+                    entry.update(own_map_mass_rel_err=em, own_map_centroid_err_cells=ec)
+                    ok = ok and em <= TOL_OWN["mass"] and ec <= TOL_OWN["centroid"]
+                    note = f" (on its own map, every cell: mass {em:.2e}, centroid {ec:.2e})"
+                entry["agrees"] = bool(ok)
                 if ok:
                     entry["s_per_step"], entry["steps"] = timed(step, a.repeats, budget)
                 row["peers"][name] = entry
-                print(f"{side}^2 N={n} {name}: mass {dm:.2e}, centroid {dc:.2e} cells: "
+                print(f"{side}^2 N={n} {name}: mass {dm:.2e}, centroid {dc:.2e} cells "
+                      f"({left} insignificant cells left out){note}: "
                       f"{'agrees' if ok else 'DISAGREES (time not counted)'}"
                       + (f", {entry['s_per_step'] * 1e3:.2f} ms/step" if ok else ""), file=sys.stderr)
 
@@ -285,7 +316,7 @@ def main():
             record("ckdtree", lambda: ckdtree_step(grid, p), lambda: ckdtree_step(grid, p), TOL_EXACT)
             if core is not None and n <= a.cc_max_agents:
                 t = time.perf_counter()
-                cc = CC(core, side, gaussians, p, a.truncation)
+                cc = CC(core, side, gaussians, p, a.truncation, grid)
                 print(f"{side}^2 N={n} cc: CoverageSystem + map built in {time.perf_counter() - t:.1f} s (untimed)",
                       file=sys.stderr)
 
@@ -293,7 +324,19 @@ def main():
                     cc.step()
                     return cc.result()
 
-                record("cc", cc.step, cc_check, TOL_CC)
+                own = Grid(side, None, weights=cc.map)
+                _, own_labels = __import__("scipy.spatial", fromlist=["cKDTree"]).cKDTree(p).query(own.q)
+                record("cc", cc.step, cc_check, TOL_CC, extra=moments(own, own_labels, n))
+                # How far CoverageControl's own map of the mixture is from the mixture.
+                mix = Grid(side, None, weights=cc.mix_map)
+                mm, mc, left = disagreement(ref, moments(mix, own_labels, n))
+                peak = grid.w.max()
+                row["peers"]["cc"]["own_mixture_map"] = dict(
+                    max_err_over_peak=float(np.abs(cc.mix_map - grid.w).max() / peak),
+                    mass_rel_err=mm, centroid_err_cells=mc)
+                print(f"{side}^2 N={n} cc: its own GenerateMap() of the mixture differs from the mixture by up to "
+                      f"{np.abs(cc.mix_map - grid.w).max() / peak:.1e} of the peak; cells integrated on it would "
+                      f"differ by {mm:.2e} in mass, {mc:.2e} cells in centroid", file=sys.stderr)
                 del cc
             elif core is None:
                 row["peers"]["cc"] = dict(error=cc_error)
@@ -301,11 +344,14 @@ def main():
                 name = f"swarmcover-{backend}"
                 try:
                     if backend != "cpu":
-                        dm, dc = disagreement(ref, swarmcover_cells(a.swarmcover, side, spec, csv, backend))
+                        dm, dc, _ = disagreement(ref, swarmcover_cells(a.swarmcover, side, spec, csv, backend))
                         if dm > TOL_GPU["mass"] or dc > TOL_GPU["centroid"]:
                             raise RuntimeError(f"disagrees with cpu: mass {dm:.2e}, centroid {dc:.2e}")
+                        row["peers"][name] = dict(mass_rel_err=dm, centroid_err_cells=dc)
+                        print(f"{side}^2 N={n} {name}: vs cpu mass {dm:.2e}, centroid {dc:.2e} cells",
+                              file=sys.stderr)
                     s, where = swarmcover_bench(a.swarmcover, side, spec, csv, backend, a.repeats)
-                    row["peers"][name] = dict(s_per_step=s, where=where)
+                    row["peers"].setdefault(name, {}).update(s_per_step=s, where=where)
                     print(f"{side}^2 N={n} {name} ({where}): {s * 1e3:.2f} ms/step", file=sys.stderr)
                 except (subprocess.CalledProcessError, RuntimeError) as e:
                     msg = getattr(e, "stderr", None) or str(e)
