@@ -36,6 +36,7 @@ import time
 import types
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 # Tolerances of the agreement check, relative to swarmcover's f64 CPU result.
 # numpy / cKDTree evaluate the same density at the same cell centres: only label ties and
@@ -122,8 +123,6 @@ def numpy_step(grid, p):
 
 
 def ckdtree_step(grid, p):
-    from scipy.spatial import cKDTree
-
     _, labels = cKDTree(p).query(grid.q, workers=-1)
     return moments(grid, labels, len(p))
 
@@ -325,7 +324,7 @@ def main():
                     return cc.result()
 
                 own = Grid(side, None, weights=cc.map)
-                _, own_labels = __import__("scipy.spatial", fromlist=["cKDTree"]).cKDTree(p).query(own.q)
+                _, own_labels = cKDTree(p).query(own.q)
                 record("cc", cc.step, cc_check, TOL_CC, extra=moments(own, own_labels, n))
                 # How far CoverageControl's own map of the mixture is from the mixture.
                 mix = Grid(side, None, weights=cc.mix_map)
