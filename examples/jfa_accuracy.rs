@@ -18,12 +18,7 @@ fn main() -> Result<(), swarmcover::Error> {
         state ^= state << 17;
         (state >> 11) as f64 / (1u64 << 53) as f64
     };
-    let variants = [
-        JfaVariant::Plain,
-        JfaVariant::OnePlusJfa,
-        JfaVariant::JfaPlusOne,
-        JfaVariant::JfaPlusTwo,
-    ];
+    let variants = JfaVariant::ALL;
     println!("| grid | agents per cell | N | plain | 1+JFA | JFA+1 | JFA+2 |");
     println!("|---|---|---|---|---|---|---|");
     for side in [64u32, 256, 512] {

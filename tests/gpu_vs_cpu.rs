@@ -280,12 +280,7 @@ fn jfa_gpu_matches_cpu_twin_and_stays_near_exact() {
     for &(w, h) in &GRIDS {
         let grid = Grid::new(w, h).unwrap();
         let frame = Frame::new(world, grid).unwrap();
-        for variant in [
-            JfaVariant::Plain,
-            JfaVariant::OnePlusJfa,
-            JfaVariant::JfaPlusOne,
-            JfaVariant::JfaPlusTwo,
-        ] {
+        for variant in JfaVariant::ALL {
             let Some(mut gpu) = gpu_engine(world, grid, LabelMethod::Jfa(variant)) else {
                 return;
             };
@@ -320,12 +315,7 @@ fn jfa_never_empties_an_agent_with_four_exact_cells() {
     let world = world10();
     let grid = Grid::new(64, 64).unwrap();
     let frame = Frame::new(world, grid).unwrap();
-    for variant in [
-        JfaVariant::Plain,
-        JfaVariant::OnePlusJfa,
-        JfaVariant::JfaPlusOne,
-        JfaVariant::JfaPlusTwo,
-    ] {
+    for variant in JfaVariant::ALL {
         let Some(mut gpu) = gpu_engine(world, grid, LabelMethod::Jfa(variant)) else {
             return;
         };

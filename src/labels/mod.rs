@@ -43,6 +43,14 @@ pub enum JfaVariant {
 }
 
 impl JfaVariant {
+    /// Every variant, for comparisons.
+    pub const ALL: [JfaVariant; 4] = [
+        JfaVariant::Plain,
+        JfaVariant::OnePlusJfa,
+        JfaVariant::JfaPlusOne,
+        JfaVariant::JfaPlusTwo,
+    ];
+
     /// Whether the initial pass seeds from the 3x3 neighbourhood of bins.
     pub fn seeds_neighbourhood(self) -> bool {
         self == JfaVariant::OnePlusJfa
