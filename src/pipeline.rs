@@ -44,6 +44,10 @@ pub(crate) struct GpuPipeline {
     integrals: IntegralStage,
     neighbours: NeighbourStage,
     staging: Staging,
+    /// Pairs emitted by the last step: the next step reads back about that many, not the
+    /// whole pair buffer (which is sized for the worst case), and fetches the rest only if
+    /// more were emitted.
+    pairs_hint: u64,
 }
 
 /// Byte layout of one read-back: accumulators, pair counter (16 bytes), pairs, labels.
@@ -73,6 +77,7 @@ impl GpuPipeline {
             integrals: IntegralStage::new(&ctx)?,
             neighbours: NeighbourStage::new(&ctx)?,
             staging: Staging::new(&ctx, "read-back")?,
+            pairs_hint: 0,
             params,
             frame,
             ctx,
@@ -103,7 +108,8 @@ impl GpuPipeline {
     fn layout(&self, n: usize, config: &EngineConfig) -> Layout {
         let acc = IntegralStage::bytes(n);
         let pairs = if config.neighbours {
-            self.neighbours.capacity() as u64 * 8
+            let expected = self.pairs_hint + self.pairs_hint / 4 + 1024;
+            expected.min(self.neighbours.capacity() as u64) * 8
         } else {
             0
         };
@@ -192,6 +198,7 @@ impl GpuPipeline {
             .then(|| words[labels_at..labels_at + at(layout.labels)].to_vec());
         let neighbours = if config.neighbours {
             let emitted = words[at(layout.acc)] as u64;
+            self.pairs_hint = emitted;
             if emitted > self.neighbours.capacity() as u64 {
                 // Grow and re-run only the pair pass over the same labels.
                 self.neighbours.ensure(&self.ctx, emitted)?;
@@ -200,6 +207,9 @@ impl GpuPipeline {
                     .queue
                     .write_buffer(&self.params, 0, bytemuck::bytes_of(&params));
                 self.pairs_again(&frame)?
+            } else if emitted * 8 > layout.pairs {
+                // All pairs are on the device; only more of them than expected: fetch them.
+                self.read_pairs(emitted)?
             } else {
                 let flat = &words[pairs_at..pairs_at + 2 * emitted as usize];
                 let mut pairs: Vec<(u32, u32)> =
@@ -269,6 +279,26 @@ impl GpuPipeline {
         }
         self.ctx.queue.submit([encoder.finish()]);
         self.staging.read(&self.ctx, total)
+    }
+
+    /// Reads back the first `emitted` pairs of the pair buffer.
+    fn read_pairs(&mut self, emitted: u64) -> Result<Vec<(u32, u32)>> {
+        let bytes = emitted * 8;
+        self.staging.ensure(&self.ctx, bytes)?;
+        let mut encoder = self.ctx.device.create_command_encoder(&Default::default());
+        encoder.copy_buffer_to_buffer(
+            self.neighbours.buffers().1,
+            0,
+            self.staging.buffer(),
+            0,
+            bytes,
+        );
+        self.ctx.queue.submit([encoder.finish()]);
+        let data = self.staging.read(&self.ctx, bytes)?;
+        let words: &[u32] = bytemuck::cast_slice(&data);
+        let mut pairs: Vec<(u32, u32)> = words.chunks_exact(2).map(|p| (p[0], p[1])).collect();
+        crate::neighbours::sort_dedup(&mut pairs);
+        Ok(pairs)
     }
 
     fn pairs_again(&mut self, frame: &Frame) -> Result<Vec<(u32, u32)>> {
