@@ -171,6 +171,15 @@ impl Engine {
         }
     }
 
+    /// Destroys the GPU device as a driver reset or a removed card would; later calls must
+    /// fail with [`Error::Gpu`]. For tests of that path; does nothing on the CPU backend.
+    #[doc(hidden)]
+    pub fn simulate_device_loss(&mut self) {
+        if let Active::Gpu(p) = &self.active {
+            p.lose_device();
+        }
+    }
+
     /// Sets whether the label grid is read back from now on.
     pub fn set_read_labels(&mut self, on: bool) {
         self.config.read_labels = on;

@@ -91,6 +91,11 @@ impl GpuPipeline {
         &self.ctx.adapter
     }
 
+    /// Destroys the device, as a driver reset would (for tests of the error path).
+    pub fn lose_device(&self) {
+        self.ctx.device.destroy();
+    }
+
     fn ensure(&mut self, n: usize) -> Result<()> {
         let frame = self.frame;
         if self.density.ensure(&self.ctx, &frame)? {

@@ -316,3 +316,21 @@ fn auto_takes_a_hardware_gpu_or_the_cpu() {
         assert!(e.adapter().is_none_or(|a| !a.software));
     }
 }
+
+#[test]
+fn a_lost_device_is_an_error_not_a_hang_or_panic() {
+    let world = world10();
+    let Some(mut e) = gpu_engine(world, Grid::new(64, 64).unwrap(), LabelMethod::Auto) else {
+        return;
+    };
+    let d = Density::uniform(1.0).unwrap();
+    let p = [DVec2::new(2.0, 2.0), DVec2::new(7.0, 7.0)];
+    assert!(e.integrate(&d, 0.0, &p).is_ok());
+    e.simulate_device_loss();
+    let start = std::time::Instant::now();
+    match e.integrate(&d, 0.0, &p) {
+        Err(Error::Gpu(msg)) => assert!(!msg.is_empty()),
+        other => panic!("expected a GPU error after device loss, got {other:?}"),
+    }
+    assert!(start.elapsed().as_secs() < 30);
+}
