@@ -37,6 +37,7 @@ pub mod gpu;
 pub mod integrals;
 pub mod labels;
 pub mod neighbours;
+mod parallel;
 mod pipeline;
 pub mod plots;
 pub mod render;

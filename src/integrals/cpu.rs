@@ -8,7 +8,6 @@
 use super::{empty_threshold, AgentCell};
 use crate::world::Frame;
 use glam::DVec2;
-use rayon::prelude::*;
 
 /// One agent's running sums, in Psi units and cell-index coordinates (cell (i, j)'s centre
 /// at (i, j)): `sum Psi`, `sum Psi i`, `sum Psi j`, `sum Psi |c - p|^2` (m^2), cells.
@@ -38,20 +37,17 @@ pub(crate) fn banded(
     rows: usize,
     n: usize,
     work: usize,
-    add_row: impl Fn(usize, &mut [Acc]) + Sync,
+    add_row: impl Fn(usize, &mut [Acc]) + Sync + Send,
 ) -> Vec<Acc> {
     let bands = (work / n.max(1)).clamp(1, 16).min(rows.max(1));
     let per = rows.div_ceil(bands);
-    let partial: Vec<Vec<Acc>> = (0..bands)
-        .into_par_iter()
-        .map(|b| {
-            let mut acc = vec![Acc::default(); n];
-            for j in b * per..((b + 1) * per).min(rows) {
-                add_row(j, &mut acc);
-            }
-            acc
-        })
-        .collect();
+    let partial: Vec<Vec<Acc>> = crate::parallel::map_indexed(bands, work, |b| {
+        let mut acc = vec![Acc::default(); n];
+        for j in b * per..((b + 1) * per).min(rows) {
+            add_row(j, &mut acc);
+        }
+        acc
+    });
     let mut total = vec![Acc::default(); n];
     for band in &partial {
         for (t, a) in total.iter_mut().zip(band) {

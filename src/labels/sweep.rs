@@ -44,6 +44,20 @@ impl Runs {
         })
     }
 
+    /// Indices `a..b` of row `j`'s runs.
+    pub(crate) fn span(&self, j: usize) -> (usize, usize) {
+        (self.row_start[j] as usize, self.row_start[j + 1] as usize)
+    }
+
+    /// The end column (exclusive) of run `r` of a row whose runs end at index `row_end`.
+    pub(crate) fn end(&self, r: usize, row_end: usize) -> u32 {
+        if r + 1 < row_end {
+            self.start[r + 1]
+        } else {
+            self.width
+        }
+    }
+
     /// Number of rows.
     pub fn height(&self) -> usize {
         self.row_start.len() - 1
@@ -76,24 +90,34 @@ pub fn runs(frame: &Frame, positions: &[DVec2]) -> Runs {
             .total_cmp(&grid[b as usize].x)
             .then(a.cmp(&b))
     });
-    let rows: Vec<Vec<(u32, u32)>> = (0..h)
-        .into_par_iter()
-        .map_init(
-            || (Vec::new(), Vec::new()),
-            |(v, z), j| row_runs(frame, &grid, &order, d, j as u32, v, z),
-        )
-        .collect();
+    // Rows in chunks, each reusing its scratch space; chunks in row order.
+    const ROWS: usize = 32;
+    let chunks = crate::parallel::map_indexed(h.div_ceil(ROWS), h * positions.len(), |c| {
+        let (mut v, mut z) = (Vec::new(), Vec::new());
+        let mut lens = Vec::with_capacity(ROWS);
+        let mut runs = Vec::new();
+        for j in c * ROWS..((c + 1) * ROWS).min(h) {
+            let row = row_runs(frame, &grid, &order, d, j as u32, &mut v, &mut z);
+            lens.push(row.len() as u32);
+            runs.extend(row);
+        }
+        (lens, runs)
+    });
     let mut out = Runs {
         row_start: Vec::with_capacity(h + 1),
         start: Vec::new(),
         owner: Vec::new(),
         width: w,
     };
-    for row in rows {
-        out.row_start.push(out.start.len() as u32);
-        for (s, k) in row {
-            out.start.push(s);
-            out.owner.push(k);
+    for (lens, runs) in chunks {
+        let mut at = 0;
+        for len in lens {
+            out.row_start.push(out.start.len() as u32);
+            for &(s, k) in &runs[at..at + len as usize] {
+                out.start.push(s);
+                out.owner.push(k);
+            }
+            at += len as usize;
         }
     }
     out.row_start.push(out.start.len() as u32);

@@ -43,7 +43,11 @@ fn push_pair(out: &mut Vec<(u32, u32)>, a: u32, b: u32) {
 
 /// Sorts pairs and removes repeats.
 pub(crate) fn sort_dedup(pairs: &mut Vec<(u32, u32)>) {
-    pairs.par_sort_unstable();
+    if pairs.len() < crate::parallel::SMALL_WORK {
+        pairs.sort_unstable();
+    } else {
+        pairs.par_sort_unstable();
+    }
     pairs.dedup();
 }
 
@@ -51,34 +55,36 @@ pub(crate) fn sort_dedup(pairs: &mut Vec<(u32, u32)>) {
 /// in O(runs): consecutive runs of a row meet across a side, and so do overlapping runs of
 /// adjacent rows.
 pub fn pairs_from_runs(runs: &crate::labels::sweep::Runs) -> Vec<(u32, u32)> {
+    const ROWS: usize = 64;
     let h = runs.height();
-    let mut out: Vec<(u32, u32)> = (0..h)
-        .into_par_iter()
-        .flat_map_iter(|j| {
+    let mut out: Vec<(u32, u32)> =
+        crate::parallel::map_indexed(h.div_ceil(ROWS), runs.start.len(), |c| {
             let mut found = Vec::new();
-            let row: Vec<(u32, u32, u32)> = runs.row(j).collect();
-            for w in row.windows(2) {
-                push_pair(&mut found, w[0].2, w[1].2);
-            }
-            if j + 1 < h {
-                let up: Vec<(u32, u32, u32)> = runs.row(j + 1).collect();
-                let (mut p, mut q) = (0, 0);
-                while p < row.len() && q < up.len() {
-                    let (a0, a1, ka) = row[p];
-                    let (b0, b1, kb) = up[q];
-                    if a0.max(b0) < a1.min(b1) {
-                        push_pair(&mut found, ka, kb);
-                    }
-                    if a1 <= b1 {
-                        p += 1;
-                    } else {
-                        q += 1;
+            for j in c * ROWS..((c + 1) * ROWS).min(h) {
+                let (a, b) = runs.span(j);
+                for r in a + 1..b {
+                    push_pair(&mut found, runs.owner[r - 1], runs.owner[r]);
+                }
+                if j + 1 < h {
+                    let (c0, c1) = runs.span(j + 1);
+                    let (mut p, mut q) = (a, c0);
+                    while p < b && q < c1 {
+                        let (a0, a1) = (runs.start[p], runs.end(p, b));
+                        let (b0, b1) = (runs.start[q], runs.end(q, c1));
+                        if a0.max(b0) < a1.min(b1) {
+                            push_pair(&mut found, runs.owner[p], runs.owner[q]);
+                        }
+                        if a1 <= b1 {
+                            p += 1;
+                        } else {
+                            q += 1;
+                        }
                     }
                 }
             }
             found
         })
-        .collect();
+        .concat();
     sort_dedup(&mut out);
     out
 }
