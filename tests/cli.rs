@@ -103,3 +103,24 @@ fn bad_input_is_one_line_on_stderr_and_nothing_on_stdout() {
         assert!(err.contains(needle), "{args:?}: `{err}` lacks `{needle}`");
     }
 }
+
+#[test]
+fn info_lists_adapters_and_says_what_auto_takes() {
+    let out = Command::new(env!("CARGO_BIN_EXE_swarmcover"))
+        .arg("info")
+        .output()
+        .unwrap();
+    assert!(out.status.success());
+    let text = String::from_utf8(out.stdout).unwrap();
+    let auto = text
+        .lines()
+        .find(|l| l.starts_with("`--backend auto` takes"))
+        .unwrap_or_else(|| panic!("{text}"));
+    let hardware = swarmcover::gpu::list_adapters().iter().any(|a| !a.software);
+    if !swarmcover::gpu::adapter_chosen_by_env() {
+        assert_eq!(auto.contains("CPU backend"), !hardware, "{auto}");
+    }
+    for a in swarmcover::gpu::list_adapters() {
+        assert!(text.contains(&a.name), "{} missing from:\n{text}", a.name);
+    }
+}
