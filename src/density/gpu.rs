@@ -23,10 +23,15 @@ pub(crate) struct GpuTerm {
     p1: [f32; 4],
 }
 
-/// Encodes terms relative to the world's lower-left corner; returns terms and image texels.
-pub(crate) fn encode(density: &ResolvedDensity<'_>, frame: &Frame) -> (Vec<GpuTerm>, Vec<f32>) {
+/// Encodes terms relative to the world's lower-left corner; returns the terms and, in buffer
+/// order, the image planes they index (borrowed: copied to the device only when they change).
+pub(crate) fn encode<'a>(
+    density: &ResolvedDensity<'a>,
+    frame: &Frame,
+) -> (Vec<GpuTerm>, Vec<&'a [f32]>) {
     let (ox, oy) = (frame.world.x0, frame.world.y0);
-    let mut images: Vec<f32> = Vec::new();
+    let mut images: Vec<&'a [f32]> = Vec::new();
+    let mut texels = 0usize;
     let terms = density
         .terms
         .iter()
@@ -71,7 +76,7 @@ pub(crate) fn encode(density: &ResolvedDensity<'_>, frame: &Frame) -> (Vec<GpuTe
                     let w = img.world();
                     let (iw, ih) = img.size();
                     g.kind = 3;
-                    g.img_offset = images.len() as u32;
+                    g.img_offset = texels as u32;
                     g.img_w = iw;
                     g.img_h = ih;
                     g.p0 = [
@@ -81,7 +86,8 @@ pub(crate) fn encode(density: &ResolvedDensity<'_>, frame: &Frame) -> (Vec<GpuTe
                         w.height() as f32,
                     ];
                     g.p1 = [img.scale() as f32, 0.0, 0.0, 0.0];
-                    images.extend_from_slice(img.luminance());
+                    images.push(img.luminance());
+                    texels += img.luminance().len();
                 }
             }
             g
@@ -149,14 +155,8 @@ impl DensityStage {
     ) -> Result<()> {
         let (terms, images) = encode(density, frame);
         // An image's pixels never change after loading, so their address identifies them.
-        let image_ids: Vec<usize> = density
-            .terms
-            .iter()
-            .filter_map(|t| match t {
-                Resolved::Image(img) => Some(img.luminance().as_ptr() as usize),
-                _ => None,
-            })
-            .collect();
+        let image_ids: Vec<usize> = images.iter().map(|p| p.as_ptr() as usize).collect();
+        let texels: usize = images.iter().map(|p| p.len()).sum();
         let key = (
             terms.clone(),
             image_ids,
@@ -166,7 +166,8 @@ impl DensityStage {
             return Ok(());
         }
         let mut rebind = self.terms.ensure(ctx, (terms.len().max(1) * 48) as u64)?;
-        rebind |= self.images.ensure(ctx, (images.len().max(1) * 4) as u64)?;
+        let images_moved = self.images.ensure(ctx, (texels.max(1) * 4) as u64)?;
+        rebind |= images_moved;
         if rebind || self.group.is_none() {
             self.group = Some(bind_group(
                 ctx,
@@ -183,9 +184,13 @@ impl DensityStage {
             ctx.queue
                 .write_buffer(self.terms.buffer(), 0, bytemuck::cast_slice(&terms));
         }
-        if !images.is_empty() && self.last.as_ref().is_none_or(|l| l.1 != key.1) {
-            ctx.queue
-                .write_buffer(self.images.buffer(), 0, bytemuck::cast_slice(&images));
+        if images_moved || self.last.as_ref().is_none_or(|l| l.1 != key.1) {
+            let mut at = 0u64;
+            for plane in &images {
+                ctx.queue
+                    .write_buffer(self.images.buffer(), at, bytemuck::cast_slice(plane));
+                at += plane.len() as u64 * 4;
+            }
         }
         let groups = (
             frame.grid.width.div_ceil(16),
