@@ -2,8 +2,11 @@
 //!
 //! On the GPU every buffer stays on the device between calls and is reallocated only when the
 //! grid or the agent count grows; a step is one submit and one small read-back (per-agent
-//! results, and the label grid only when asked for). The density grid is re-evaluated only
-//! when the resolved density parameters change (a static density is evaluated once).
+//! results, and the label grid only when asked for). On the CPU small swarms are labelled by
+//! row sweeps and integrated from row prefix sums ([`crate::labels::sweep`],
+//! [`crate::integrals::rows`]), large ones cell by cell. On both, the density grid is
+//! re-evaluated only when the resolved density parameters change (a static density is
+//! evaluated once).
 
 use crate::density::Density;
 use crate::error::{Error, Result};
