@@ -320,6 +320,30 @@ pub(crate) enum Resolved<'a> {
     Image(&'a ImageField),
 }
 
+/// One resolved term at `q` (m).
+#[inline(always)]
+fn term_value(term: &Resolved<'_>, q: DVec2) -> f64 {
+    match term {
+        Resolved::Uniform(v) => *v,
+        Resolved::Ring {
+            centre,
+            radius,
+            sigma2,
+            peak,
+            floor,
+        } => {
+            let d = (q - *centre).length() - radius;
+            floor + peak * (-d * d / (2.0 * sigma2)).exp()
+        }
+        Resolved::Gaussian { mean, inv, peak } => {
+            let d = q - *mean;
+            let quad = inv[0] * d.x * d.x + 2.0 * inv[1] * d.x * d.y + inv[2] * d.y * d.y;
+            peak * (-0.5 * quad).exp()
+        }
+        Resolved::Image(img) => img.sample(q),
+    }
+}
+
 /// A density at one instant: the CPU twin of the density shader.
 #[derive(Clone, Debug)]
 pub struct ResolvedDensity<'a> {
@@ -329,28 +353,19 @@ pub struct ResolvedDensity<'a> {
 impl ResolvedDensity<'_> {
     /// Psi at `q` (m), in f64.
     pub fn value(&self, q: DVec2) -> f64 {
-        self.terms
-            .iter()
-            .map(|term| match term {
-                Resolved::Uniform(v) => *v,
-                Resolved::Ring {
-                    centre,
-                    radius,
-                    sigma2,
-                    peak,
-                    floor,
-                } => {
-                    let d = (q - *centre).length() - radius;
-                    floor + peak * (-d * d / (2.0 * sigma2)).exp()
-                }
-                Resolved::Gaussian { mean, inv, peak } => {
-                    let d = q - *mean;
-                    let quad = inv[0] * d.x * d.x + 2.0 * inv[1] * d.x * d.y + inv[2] * d.y * d.y;
-                    peak * (-0.5 * quad).exp()
-                }
-                Resolved::Image(img) => img.sample(q),
-            })
-            .sum()
+        self.terms.iter().map(|term| term_value(term, q)).sum()
+    }
+
+    /// Psi at the points `(x0 + (i + 0.5) dx, y)` for every `i` of `out`: the same values as
+    /// [`ResolvedDensity::value`] bit for bit (terms added in the same order), evaluated term
+    /// by term along the row so each term's loop is tight.
+    pub fn fill_row(&self, x0: f64, dx: f64, y: f64, out: &mut [f64]) {
+        out.fill(0.0);
+        for term in &self.terms {
+            for (i, o) in out.iter_mut().enumerate() {
+                *o += term_value(term, DVec2::new(x0 + (i as f64 + 0.5) * dx, y));
+            }
+        }
     }
 
     /// An upper bound of Psi over the plane (sum of each term's maximum).
@@ -419,11 +434,59 @@ impl ResolvedDensity<'_> {
         use rayon::prelude::*;
         let w = frame.grid.width as usize;
         let mut out = vec![0.0; frame.grid.cells()];
+        let d = frame.cell_size();
         out.par_chunks_mut(w).enumerate().for_each(|(j, row)| {
-            for (i, v) in row.iter_mut().enumerate() {
-                *v = self.value(frame.cell_centre(i as u32, j as u32));
-            }
+            self.fill_row(
+                frame.world.x0,
+                d.x,
+                frame.world.y0 + (j as f64 + 0.5) * d.y,
+                row,
+            );
         });
         out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::world::{Frame, Grid, World};
+
+    #[test]
+    fn row_evaluation_equals_pointwise_values_bit_for_bit() {
+        let world = World::new(-1.0, 0.5, 11.0, 9.5).unwrap();
+        let frame = Frame::new(world, Grid::new(37, 23).unwrap()).unwrap();
+        let img = ImageField::from_luminance(3, 2, vec![0.1, 0.5, 0.9, 0.3, 0.0, 1.0], 2.0, world)
+            .unwrap();
+        let d = Density::new(vec![
+            Term::always(Shape::Uniform(0.25)),
+            Term::always(Shape::Ring(Ring {
+                centre: DVec2::new(5.0, 5.0),
+                radius: Radius::Fixed(3.0),
+                sigma2: 0.05,
+                peak: 1.0,
+                floor: 1e-3,
+            })),
+            Term::always(Shape::Gaussian(Gaussian {
+                mean: DVec2::new(3.0, 4.0),
+                cov: [1.5, 0.6, 0.8],
+                weight: 2.0,
+            })),
+            Term::always(Shape::Image(img)),
+        ])
+        .unwrap();
+        let r = d.at(0.0);
+        let grid = r.sample_grid(&frame);
+        let mut sums = crate::integrals::rows::RowSums::empty();
+        let mut psi = Vec::new();
+        sums.sample(&r, &frame, &mut psi);
+        for j in 0..23u32 {
+            for i in 0..37u32 {
+                let v = r.value(frame.cell_centre(i, j));
+                let k = (j * 37 + i) as usize;
+                assert_eq!(grid[k].to_bits(), v.to_bits(), "cell ({i}, {j})");
+                assert_eq!(psi[k].to_bits(), v.to_bits(), "cell ({i}, {j})");
+            }
+        }
     }
 }

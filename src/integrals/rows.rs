@@ -53,10 +53,7 @@ impl RowSums {
         let (x0, y0) = (frame.world.x0, frame.world.y0);
         self.fill(frame.grid.width as usize, psi, |j, row| {
             // The same centres as Frame::cell_centre, without its per-call divisions.
-            let y = y0 + (j as f64 + 0.5) * d.y;
-            for (i, v) in row.iter_mut().enumerate() {
-                *v = density.value(DVec2::new(x0 + (i as f64 + 0.5) * d.x, y));
-            }
+            density.fill_row(x0, d.x, y0 + (j as f64 + 0.5) * d.y, row);
         });
     }
 
