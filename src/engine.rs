@@ -104,8 +104,12 @@ enum Active {
 }
 
 /// The CPU backend's cache: the sampled density and its row sums, kept while the resolved
-/// density stays the same.
+/// density stays the same. A density that changes every step (the paper's growing ring,
+/// [`crate::density::ResolvedDensity::is_moving`]) is sampled row by row and summed per run
+/// instead, on the row-sweep path: building the cache would write three grid-sized arrays
+/// to be read once.
 struct CpuState {
+    /// The density `psi` and `sums` hold.
     key: Option<Vec<u64>>,
     psi: Vec<f64>,
     sums: RowSums,
@@ -252,16 +256,25 @@ impl CpuState {
         density: &crate::density::ResolvedDensity<'_>,
         positions: &[DVec2],
     ) -> CellStats {
-        let key = density.key();
-        if self.key.as_ref() != Some(&key) {
-            self.sums.sample(density, frame, &mut self.psi);
-            self.key = Some(key);
-        }
         let bound = density.bound();
         let width = frame.grid.width as usize;
-        if positions.len() <= SWEEP_AGENTS_PER_COLUMN * width {
+        let sweep = positions.len() <= SWEEP_AGENTS_PER_COLUMN * width;
+        // The per-cell path always reads the sampled grid.
+        let fresh = sweep && density.is_moving();
+        if !fresh {
+            let key = density.key();
+            if self.key.as_ref() != Some(&key) {
+                self.sums.sample(density, frame, &mut self.psi);
+                self.key = Some(key);
+            }
+        }
+        if sweep {
             let runs = labels::sweep::runs(frame, positions);
-            let agents = integrals::rows::integrate(frame, &self.sums, &runs, positions, bound);
+            let agents = if fresh {
+                integrals::rows::integrate_sampled(frame, density, &runs, positions, bound)
+            } else {
+                integrals::rows::integrate(frame, &self.sums, &runs, positions, bound)
+            };
             let neighbours = if config.neighbours {
                 crate::neighbours::pairs_from_runs(&runs)
             } else {

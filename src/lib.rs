@@ -43,6 +43,7 @@ pub mod plots;
 pub mod render;
 pub mod scenario;
 pub mod sim;
+mod simd;
 pub mod world;
 
 pub use agents::{Agent, Command, Pose};

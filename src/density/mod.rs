@@ -9,6 +9,7 @@
 //! is an upper bound of Psi over the whole plane (the integral stage derives its fixed-point
 //! scale from it).
 
+mod exp;
 pub mod gpu;
 mod image_field;
 mod spec;
@@ -230,7 +231,14 @@ impl Density {
                 Shape::Image(img) => Resolved::Image(img),
             })
             .collect();
-        ResolvedDensity { terms }
+        let moving = self.terms.iter().any(|term| {
+            term.active(t)
+                && matches!(term.shape, Shape::Ring(Ring {
+                    radius: Radius::Growing { t0, duration, .. },
+                    ..
+                }) if duration > 0.0 && t >= t0 && t < t0 + duration)
+        });
+        ResolvedDensity { terms, moving }
     }
 }
 
@@ -320,6 +328,194 @@ pub(crate) enum Resolved<'a> {
     Image(&'a ImageField),
 }
 
+/// Lanes of the row loops: four SSE2 register pairs of independent `exp` chains.
+const LANES: usize = 8;
+
+/// The exponent of the ring's Gaussian at offset `(ex, ey)` (m) from its centre, `s` =
+/// `-1 / (2 sigma2)`; its value is `floor + peak * exp(..)`. Written once so that pointwise
+/// and row-wise sampling round alike.
+#[inline(always)]
+fn ring_arg(ex: f64, ey: f64, radius: f64, s: f64) -> f64 {
+    let d = (ex * ex + ey * ey).sqrt() - radius;
+    d * d * s
+}
+
+/// The exponent of a Gaussian at offset `(dx, dy)` (m) from its mean, `inv` the inverse
+/// covariance; its value is `peak * exp(..)`.
+#[inline(always)]
+fn gaussian_arg(dx: f64, dy: f64, inv: &[f64; 3]) -> f64 {
+    -0.5 * (inv[0] * dx * dx + 2.0 * inv[1] * dx * dy + inv[2] * dy * dy)
+}
+
+/// Where along one row a ring's value can differ from its floor: offsets `e` from the centre
+/// along the row with `inner <= |e| <= outer` (m), an empty band when `outer < 0`. Outside
+/// it, `floor + peak * exp(..)` rounds to `floor` exactly, so the row loop adds the floor
+/// without evaluating `exp` (bit-identical to [`ResolvedDensity::value`]; the paper's ring
+/// has most of the world in its flat floor while it is small).
+#[derive(Clone, Copy, Debug)]
+struct RingBand {
+    inner: f64,
+    outer: f64,
+}
+
+/// The [`RingBand`] of a ring for the row at offset `ey` (m) from its centre.
+///
+/// `floor + peak * e` rounds to `floor` when `peak * e < floor * 2^-54` (half an ulp of
+/// `floor`); with `e = exp(a)` good to 2 ulp, `a < ln(floor / peak) - 56 ln 2` is enough.
+/// Below `a = -708`, `exp` returns exactly 0 whatever the floor. With `a = -(d - r)^2 /
+/// (2 sigma2)`, the band is `|d - r| <= sqrt(-2 sigma2 a_min)`, widened by a relative
+/// 1e-9 and 1e-9 m against rounding (the column bounds add one more cell).
+fn ring_band(radius: f64, sigma2: f64, peak: f64, floor: f64, ey: f64) -> RingBand {
+    let a_min = if peak <= 0.0 {
+        0.0
+    } else if floor > 0.0 {
+        ((floor / peak).ln() - 56.0 * std::f64::consts::LN_2).max(-708.0)
+    } else {
+        -708.0
+    };
+    if a_min >= 0.0 {
+        return RingBand {
+            inner: 0.0,
+            outer: -1.0,
+        };
+    }
+    let half = (-2.0 * sigma2 * a_min).sqrt() * (1.0 + 1e-9) + 1e-9;
+    let (d_in, d_out) = (radius - half, radius + half);
+    let ey2 = ey * ey;
+    let outer = if d_out * d_out >= ey2 {
+        (d_out * d_out - ey2).sqrt()
+    } else {
+        -1.0
+    };
+    let inner = if d_in > 0.0 && d_in * d_in > ey2 {
+        (d_in * d_in - ey2).sqrt()
+    } else {
+        0.0
+    };
+    RingBand { inner, outer }
+}
+
+impl RingBand {
+    /// The column ranges `[lo, hi)`, in order, of a row of `n` cells whose centre `i` is at
+    /// offset `e0 + (i + 0.5) dx` (m) from the ring's centre, that must be evaluated; every
+    /// column outside them is at the floor. Each bound is pushed out by a whole cell.
+    fn columns(self, e0: f64, dx: f64, n: usize) -> impl Iterator<Item = (usize, usize)> {
+        // The column whose centre sits at offset e, as a real number.
+        let col = |e: f64| (e - e0) / dx - 0.5;
+        let clamp = |c: f64| c.clamp(0.0, n as f64) as usize;
+        let (mut first, mut second) = ((0, 0), (0, 0));
+        if self.outer >= 0.0 {
+            let lo = clamp(col(-self.outer).floor() - 1.0);
+            let hi = clamp(col(self.outer).ceil() + 2.0);
+            let (hole_lo, hole_hi) = if self.inner > 0.0 {
+                (
+                    clamp(col(-self.inner).ceil() + 1.0),
+                    clamp(col(self.inner).floor() - 1.0),
+                )
+            } else {
+                (0, 0)
+            };
+            if hole_lo < hole_hi && lo <= hole_lo && hole_hi <= hi {
+                first = (lo, hole_lo);
+                second = (hole_hi, hi);
+            } else {
+                first = (lo, hi);
+            }
+        }
+        [first, second].into_iter().filter(|(lo, hi)| lo < hi)
+    }
+}
+
+/// `store(&mut out[i], exp(arg(i)))` for every `i`, `LANES` values at a time.
+#[inline(always)]
+fn exp_row(out: &mut [f64], arg: impl Fn(usize) -> f64, store: impl Fn(&mut f64, f64)) {
+    let mut chunks = out.chunks_exact_mut(LANES);
+    let mut base = 0;
+    for chunk in &mut chunks {
+        let mut lanes: [f64; LANES] = std::array::from_fn(|l| arg(base + l));
+        exp::exp_lanes(&mut lanes);
+        for (o, e) in chunk.iter_mut().zip(lanes) {
+            store(o, e);
+        }
+        base += LANES;
+    }
+    // The tail through the same vector code, padded (one scalar `exp` costs about as
+    // much as a whole vector of them).
+    let tail = chunks.into_remainder();
+    if !tail.is_empty() {
+        let mut lanes: [f64; LANES] =
+            std::array::from_fn(|l| if l < tail.len() { arg(base + l) } else { 0.0 });
+        exp::exp_lanes(&mut lanes);
+        for (o, e) in tail.iter_mut().zip(lanes) {
+            store(o, e);
+        }
+    }
+}
+
+/// Whether offsets `ex(i)` of a row of `n` columns are symmetric bit for bit:
+/// `ex(n - 1 - i) == -ex(i)` for every `i`. Without an early exit, so the check vectorises.
+#[inline(always)]
+fn is_mirrored(n: usize, ex: impl Fn(usize) -> f64) -> bool {
+    n > 1 && (0..n / 2).fold(true, |ok, i| ok & (ex(n - 1 - i) == -ex(i)))
+}
+
+/// Columns per block of [`add_ring_row`]'s stack buffer.
+const BLOCK: usize = 128;
+
+/// Adds a ring's values to the row `out`, whose column `i` sits at offset `ex(i)` (m) from
+/// the ring's centre along the row and `ey` across. Only the ring's band is evaluated (see
+/// [`RingBand`]); and when the row is mirror-symmetric about the centre (`ex(n - 1 - i) ==
+/// -ex(i)` bit for bit, as for a ring centred in the world), only its left half, each value
+/// added to both mirror columns: the values are bit-identical since only `ex^2` enters.
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn add_ring_row(
+    out: &mut [f64],
+    ex: impl Fn(usize) -> f64,
+    e0: f64,
+    dx: f64,
+    ey: f64,
+    radius: f64,
+    sigma2: f64,
+    peak: f64,
+    floor: f64,
+) {
+    let n = out.len();
+    let s = -0.5 / sigma2;
+    let bands: Vec<(usize, usize)> = ring_band(radius, sigma2, peak, floor, ey)
+        .columns(e0, dx, n)
+        .collect();
+    let mirrored = is_mirrored(n, &ex);
+    let half = if mirrored { n.div_ceil(2) } else { n };
+    let mut block = [0.0; BLOCK];
+    for start in (0..half).step_by(BLOCK) {
+        let end = (start + BLOCK).min(half);
+        let vals = &mut block[..end - start];
+        vals.fill(floor);
+        for &(lo, hi) in &bands {
+            let (a, b) = (lo.max(start), hi.min(end));
+            if a < b {
+                exp_row(
+                    &mut vals[a - start..b - start],
+                    |i| ring_arg(ex(a + i), ey, radius, s),
+                    |o, e| *o = floor + peak * e,
+                );
+            }
+        }
+        for (o, v) in out[start..end].iter_mut().zip(vals.iter()) {
+            *o += v;
+        }
+        if mirrored {
+            // Column `start + k` mirrors to `n - 1 - start - k`; the middle column of an odd
+            // row is its own mirror and already added.
+            let (lo, hi) = ((n - end).max(half), n - start);
+            for (o, v) in out[lo..hi].iter_mut().rev().zip(vals.iter()) {
+                *o += v;
+            }
+        }
+    }
+}
+
 /// One resolved term at `q` (m).
 #[inline(always)]
 fn term_value(term: &Resolved<'_>, q: DVec2) -> f64 {
@@ -332,13 +528,11 @@ fn term_value(term: &Resolved<'_>, q: DVec2) -> f64 {
             peak,
             floor,
         } => {
-            let d = (q - *centre).length() - radius;
-            floor + peak * (-d * d / (2.0 * sigma2)).exp()
+            let arg = ring_arg(q.x - centre.x, q.y - centre.y, *radius, -0.5 / sigma2);
+            floor + peak * exp::exp(arg)
         }
         Resolved::Gaussian { mean, inv, peak } => {
-            let d = q - *mean;
-            let quad = inv[0] * d.x * d.x + 2.0 * inv[1] * d.x * d.y + inv[2] * d.y * d.y;
-            peak * (-0.5 * quad).exp()
+            peak * exp::exp(gaussian_arg(q.x - mean.x, q.y - mean.y, inv))
         }
         Resolved::Image(img) => img.sample(q),
     }
@@ -348,6 +542,7 @@ fn term_value(term: &Resolved<'_>, q: DVec2) -> f64 {
 #[derive(Clone, Debug)]
 pub struct ResolvedDensity<'a> {
     pub(crate) terms: Vec<Resolved<'a>>,
+    moving: bool,
 }
 
 impl ResolvedDensity<'_> {
@@ -360,10 +555,52 @@ impl ResolvedDensity<'_> {
     /// [`ResolvedDensity::value`] bit for bit (terms added in the same order), evaluated term
     /// by term along the row so each term's loop is tight.
     pub fn fill_row(&self, x0: f64, dx: f64, y: f64, out: &mut [f64]) {
+        crate::simd::vectorised(
+            #[inline(always)]
+            || self.fill_row_portable(x0, dx, y, out),
+        );
+    }
+
+    #[inline(always)]
+    fn fill_row_portable(&self, x0: f64, dx: f64, y: f64, out: &mut [f64]) {
         out.fill(0.0);
+        // Column centres through i32 so the conversion vectorises (rows are far narrower).
+        let x = |i: usize| x0 + ((i as i32) as f64 + 0.5) * dx;
         for term in &self.terms {
-            for (i, o) in out.iter_mut().enumerate() {
-                *o += term_value(term, DVec2::new(x0 + (i as f64 + 0.5) * dx, y));
+            match term {
+                Resolved::Uniform(v) => out.iter_mut().for_each(|o| *o += v),
+                Resolved::Ring {
+                    centre,
+                    radius,
+                    sigma2,
+                    peak,
+                    floor,
+                } => {
+                    add_ring_row(
+                        out,
+                        |i| x(i) - centre.x,
+                        x0 - centre.x,
+                        dx,
+                        y - centre.y,
+                        *radius,
+                        *sigma2,
+                        *peak,
+                        *floor,
+                    );
+                }
+                Resolved::Gaussian { mean, inv, peak } => {
+                    let dy = y - mean.y;
+                    exp_row(
+                        out,
+                        |i| gaussian_arg(x(i) - mean.x, dy, inv),
+                        |o, e| *o += peak * e,
+                    );
+                }
+                Resolved::Image(img) => {
+                    for (i, o) in out.iter_mut().enumerate() {
+                        *o += img.sample(DVec2::new(x(i), y));
+                    }
+                }
             }
         }
     }
@@ -424,6 +661,14 @@ impl ResolvedDensity<'_> {
         key
     }
 
+    /// Whether a term changes continuously at this instant (a ring in its growth phase), so
+    /// that the next step's field will differ: the CPU backend then samples it afresh each
+    /// step instead of caching it. A property of the density and the instant alone, so the
+    /// backend's results do not depend on the calls before.
+    pub fn is_moving(&self) -> bool {
+        self.moving
+    }
+
     /// Whether no term is active at this instant (Psi = 0 everywhere).
     pub fn is_empty(&self) -> bool {
         self.terms.is_empty()
@@ -451,6 +696,90 @@ impl ResolvedDensity<'_> {
 mod tests {
     use super::*;
     use crate::world::{Frame, Grid, World};
+
+    fn uniform(seed: &mut u64) -> f64 {
+        *seed ^= *seed << 13;
+        *seed ^= *seed >> 7;
+        *seed ^= *seed << 17;
+        (*seed >> 11) as f64 / (1u64 << 53) as f64
+    }
+
+    /// The row loops skip `exp` outside each ring's band and evaluate mirror-symmetric rows
+    /// by halves; neither may change a single bit against the pointwise values. Random
+    /// rings, narrow to wide, with and without floor, centred (mirrored rows) or not,
+    /// inside the world or outside, after another term or first.
+    #[test]
+    fn ring_shortcuts_equal_pointwise_values_bit_for_bit() {
+        let mut seed = 0x2545_f491_4f6c_dd1du64;
+        let mut mirrored_cases = 0;
+        for case in 0..400 {
+            let u = |s: &mut u64| uniform(s);
+            let w = [16, 32, 64, 256, 7, 33, 100][case % 7];
+            let h = 1 + (u(&mut seed) * 12.0) as u32;
+            let centred = case % 2 == 0;
+            let world = if centred {
+                World::new(0.0, 0.0, 10.0, 10.0).unwrap()
+            } else {
+                let x0 = -3.0 + 6.0 * u(&mut seed);
+                World::new(x0, -1.0, x0 + 0.5 + 20.0 * u(&mut seed), 4.0).unwrap()
+            };
+            let frame = Frame::new(world, Grid::new(w, h).unwrap()).unwrap();
+            let centre = if centred {
+                DVec2::new(5.0, 10.0 * u(&mut seed))
+            } else {
+                DVec2::new(-10.0 + 30.0 * u(&mut seed), -5.0 + 14.0 * u(&mut seed))
+            };
+            let ring = Ring {
+                centre,
+                radius: Radius::Fixed(8.0 * u(&mut seed)),
+                sigma2: 10f64.powf(-3.0 + 4.0 * u(&mut seed)),
+                peak: [0.0, 1.0, 10f64.powf(-3.0 + 6.0 * u(&mut seed))][case % 3],
+                floor: [0.0, 1e-3, 10f64.powf(-8.0 + 8.0 * u(&mut seed)), 5.0][case % 4],
+            };
+            let mut terms = vec![Term::always(Shape::Ring(ring))];
+            if case % 5 == 0 {
+                terms.insert(
+                    0,
+                    Term::always(Shape::Gaussian(Gaussian::isotropic(centre, 2.0, 1.0))),
+                );
+            }
+            let d = Density::new(terms).unwrap();
+            let r = d.at(0.0);
+            let dx = frame.cell_size().x;
+            let ex = |i: usize| frame.world.x0 + ((i as i32) as f64 + 0.5) * dx - centre.x;
+            mirrored_cases += usize::from(is_mirrored(w as usize, ex));
+            let grid = r.sample_grid(&frame);
+            let mut row = vec![0.0; w as usize];
+            for j in 0..h {
+                let y = frame.world.y0 + (j as f64 + 0.5) * frame.cell_size().y;
+                r.fill_row_portable(frame.world.x0, dx, y, &mut row);
+                for i in 0..w {
+                    let v = r.value(frame.cell_centre(i, j));
+                    let k = (j * w + i) as usize;
+                    assert_eq!(
+                        grid[k].to_bits(),
+                        v.to_bits(),
+                        "case {case}, cell ({i}, {j})"
+                    );
+                    assert_eq!(
+                        row[i as usize].to_bits(),
+                        v.to_bits(),
+                        "case {case}, portable"
+                    );
+                }
+            }
+        }
+        // The power-of-two widths of a 10 m world centred at 5 m are exactly symmetric.
+        assert!(mirrored_cases >= 100, "{mirrored_cases} mirrored cases");
+    }
+
+    #[test]
+    fn mirror_check_needs_exact_symmetry() {
+        let ex = |c: f64| move |i: usize| ((i as f64) + 0.5) * (10.0 / 256.0) - c;
+        assert!(is_mirrored(256, ex(5.0)));
+        assert!(!is_mirrored(256, ex(5.01)));
+        assert!(!is_mirrored(1, ex(0.5 * 10.0 / 256.0)));
+    }
 
     #[test]
     fn row_evaluation_equals_pointwise_values_bit_for_bit() {

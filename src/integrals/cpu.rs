@@ -39,12 +39,25 @@ pub(crate) fn banded(
     work: usize,
     add_row: impl Fn(usize, &mut [Acc]) + Sync + Send,
 ) -> Vec<Acc> {
+    banded_with(rows, n, work, || (), |j, acc, _| add_row(j, acc))
+}
+
+/// [`banded`] with per-band scratch space `S` made by `scratch()` and handed to every row of
+/// the band.
+pub(crate) fn banded_with<S>(
+    rows: usize,
+    n: usize,
+    work: usize,
+    scratch: impl Fn() -> S + Sync + Send,
+    add_row: impl Fn(usize, &mut [Acc], &mut S) + Sync + Send,
+) -> Vec<Acc> {
     let bands = (work / n.max(1)).clamp(1, 16).min(rows.max(1));
     let per = rows.div_ceil(bands);
     let partial: Vec<Vec<Acc>> = crate::parallel::map_indexed(bands, work, |b| {
         let mut acc = vec![Acc::default(); n];
+        let mut s = scratch();
         for j in b * per..((b + 1) * per).min(rows) {
-            add_row(j, &mut acc);
+            add_row(j, &mut acc, &mut s);
         }
         acc
     });

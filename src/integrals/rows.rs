@@ -7,7 +7,7 @@
 //! about 1e-16 of a row's total, i.e. relative 1e-12 for all but the lightest runs of heavy
 //! rows (`tests/cpu_paths.rs`).
 
-use super::cpu::{banded, finish};
+use super::cpu::{banded, banded_with, finish};
 use super::AgentCell;
 use crate::density::ResolvedDensity;
 use crate::labels::sweep::Runs;
@@ -15,13 +15,12 @@ use crate::world::Frame;
 use glam::DVec2;
 use rayon::prelude::*;
 
-/// Row prefix sums of Psi, Psi i and Psi i^2 (i the column), `width + 1` per row.
+/// Row prefix sums of Psi, Psi i and Psi i^2 (i the column), `width + 1` per row,
+/// interleaved so one run's lookups touch two cache lines rather than six.
 #[derive(Clone, Debug)]
 pub struct RowSums {
     width: usize,
-    s0: Vec<f64>,
-    s1: Vec<f64>,
-    s2: Vec<f64>,
+    sums: Vec<[f64; 3]>,
 }
 
 impl RowSums {
@@ -39,9 +38,7 @@ impl RowSums {
     pub fn empty() -> RowSums {
         RowSums {
             width: 0,
-            s0: Vec::new(),
-            s1: Vec::new(),
-            s2: Vec::new(),
+            sums: Vec::new(),
         }
     }
 
@@ -61,28 +58,20 @@ impl RowSums {
     fn fill(&mut self, width: usize, psi: &mut [f64], row: impl Fn(usize, &mut [f64]) + Sync) {
         let n = (width + 1) * (psi.len() / width);
         self.width = width;
-        for v in [&mut self.s0, &mut self.s1, &mut self.s2] {
-            v.resize(n, 0.0);
-        }
+        self.sums.resize(n, [0.0; 3]);
         psi.par_chunks_mut(width)
-            .zip(self.s0.par_chunks_mut(width + 1))
-            .zip(self.s1.par_chunks_mut(width + 1))
-            .zip(self.s2.par_chunks_mut(width + 1))
+            .zip(self.sums.par_chunks_mut(width + 1))
             .enumerate()
-            .for_each(|(j, (((p, a), b), c))| {
+            .for_each(|(j, (p, sums))| {
                 row(j, p);
                 let (mut t0, mut t1, mut t2) = (0.0, 0.0, 0.0);
-                a[0] = 0.0;
-                b[0] = 0.0;
-                c[0] = 0.0;
+                sums[0] = [0.0; 3];
                 for (i, &v) in p.iter().enumerate() {
                     let x = i as f64;
                     t0 += v;
                     t1 += v * x;
                     t2 += v * x * x;
-                    a[i + 1] = t0;
-                    b[i + 1] = t1;
-                    c[i + 1] = t2;
+                    sums[i + 1] = [t0, t1, t2];
                 }
             });
     }
@@ -92,9 +81,9 @@ impl RowSums {
         let row = j * (self.width + 1);
         let (a, b) = (row + a as usize, row + b as usize);
         (
-            self.s0[b] - self.s0[a],
-            self.s1[b] - self.s1[a],
-            self.s2[b] - self.s2[a],
+            self.sums[b][0] - self.sums[a][0],
+            self.sums[b][1] - self.sums[a][1],
+            self.sums[b][2] - self.sums[a][2],
         )
     }
 }
@@ -108,28 +97,111 @@ pub fn integrate(
     positions: &[DVec2],
     bound: f64,
 ) -> Vec<AgentCell> {
+    let grid = grid_positions(frame, positions);
     let d = frame.cell_size();
-    // Agent positions in cell-index units, where cell (i, j) has its centre at (i, j).
-    let grid: Vec<DVec2> = positions.iter().map(|&p| frame.to_grid(p)).collect();
     let acc = banded(
         runs.height(),
         positions.len(),
         runs.start.len(),
         |j, acc| {
             for (a, e, k) in runs.row(j) {
-                let (s0, s1, s2) = sums.span(j, a, e);
-                let g = grid[k as usize];
-                let t = &mut acc[k as usize];
-                // sum Psi (i - gx)^2 about the agent from the moments; the row offset is constant.
-                let along = s2 - 2.0 * g.x * s1 + g.x * g.x * s0;
-                let across = j as f64 - g.y;
-                t.mass += s0;
-                t.mi += s1;
-                t.mj += s0 * j as f64;
-                t.cost += d.x * d.x * along + d.y * d.y * across * across * s0;
-                t.cells += e - a;
+                add_run(acc, j, a, e, k, sums.span(j, a, e), &grid, d);
             }
         },
     );
     finish(frame, acc, positions, bound)
+}
+
+/// Per-agent integrals of a density sampled row by row into a scratch row, each run summed
+/// straight from the samples: for a density that changes every step, where building (and
+/// then using once) the prefix sums of [`RowSums::sample`] would write three grid-sized
+/// arrays for nothing. Equal to [`integrate`] up to rounding.
+pub fn integrate_sampled(
+    frame: &Frame,
+    density: &ResolvedDensity<'_>,
+    runs: &Runs,
+    positions: &[DVec2],
+    bound: f64,
+) -> Vec<AgentCell> {
+    let grid = grid_positions(frame, positions);
+    let d = frame.cell_size();
+    let (x0, y0) = (frame.world.x0, frame.world.y0);
+    let width = frame.grid.width as usize;
+    let acc = banded_with(
+        runs.height(),
+        positions.len(),
+        frame.grid.cells(),
+        || vec![0.0; width],
+        |j, acc, row| {
+            density.fill_row(x0, d.x, y0 + (j as f64 + 0.5) * d.y, row);
+            for (a, e, k) in runs.row(j) {
+                let s = crate::simd::vectorised(
+                    #[inline(always)]
+                    || run_moments(&row[a as usize..e as usize], a),
+                );
+                add_run(acc, j, a, e, k, s, &grid, d);
+            }
+        },
+    );
+    finish(frame, acc, positions, bound)
+}
+
+/// Agent positions in cell-index units, where cell (i, j) has its centre at (i, j).
+fn grid_positions(frame: &Frame, positions: &[DVec2]) -> Vec<DVec2> {
+    positions.iter().map(|&p| frame.to_grid(p)).collect()
+}
+
+/// `(sum Psi, sum Psi i, sum Psi i^2)` over the samples `psi` of columns `a..`, in four
+/// interleaved partial sums (a fixed order, so the result is deterministic) so the loop is
+/// not bound by one chain of dependent additions.
+#[inline(always)]
+fn run_moments(psi: &[f64], a: u32) -> (f64, f64, f64) {
+    const L: usize = 4;
+    let (mut s0, mut s1, mut s2) = ([0.0; L], [0.0; L], [0.0; L]);
+    let mut chunks = psi.chunks_exact(L);
+    let mut i = a as f64;
+    for chunk in &mut chunks {
+        for l in 0..L {
+            let x = i + l as f64;
+            let v = chunk[l];
+            s0[l] += v;
+            s1[l] += v * x;
+            s2[l] += v * x * x;
+        }
+        i += L as f64;
+    }
+    let total = |s: [f64; L]| (s[0] + s[1]) + (s[2] + s[3]);
+    let (mut t0, mut t1, mut t2) = (total(s0), total(s1), total(s2));
+    for (l, &v) in chunks.remainder().iter().enumerate() {
+        let x = i + l as f64;
+        t0 += v;
+        t1 += v * x;
+        t2 += v * x * x;
+    }
+    (t0, t1, t2)
+}
+
+/// Adds run `[a, e)` of row `j`, owned by agent `k`, with moments `(s0, s1, s2)` to `acc`.
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn add_run(
+    acc: &mut [super::cpu::Acc],
+    j: usize,
+    a: u32,
+    e: u32,
+    k: u32,
+    (s0, s1, s2): (f64, f64, f64),
+    grid: &[DVec2],
+    d: DVec2,
+) {
+    let g = grid[k as usize];
+    let t = &mut acc[k as usize];
+    // sum Psi (i - gx)^2 about the agent from the moments; the row offset is constant.
+    let along = s2 - 2.0 * g.x * s1 + g.x * g.x * s0;
+    let across = j as f64 - g.y;
+    t.mass += s0;
+    t.mi += s1;
+    t.mj += s0 * j as f64;
+    t.cost += d.x * d.x * along + d.y * d.y * across * across * s0;
+    t.cells += e - a;
 }

@@ -93,13 +93,13 @@ pub fn runs(frame: &Frame, positions: &[DVec2]) -> Runs {
     // Rows in chunks, each reusing its scratch space; chunks in row order.
     const ROWS: usize = 32;
     let chunks = crate::parallel::map_indexed(h.div_ceil(ROWS), h * positions.len(), |c| {
-        let (mut v, mut z) = (Vec::new(), Vec::new());
+        let mut scratch = Scratch::default();
         let mut lens = Vec::with_capacity(ROWS);
         let mut runs = Vec::new();
         for j in c * ROWS..((c + 1) * ROWS).min(h) {
-            let row = row_runs(frame, &grid, &order, d, j as u32, &mut v, &mut z);
-            lens.push(row.len() as u32);
-            runs.extend(row);
+            let before = runs.len();
+            row_runs(frame, &grid, &order, d, j as u32, &mut scratch, &mut runs);
+            lens.push((runs.len() - before) as u32);
         }
         (lens, runs)
     });
@@ -124,16 +124,26 @@ pub fn runs(frame: &Frame, positions: &[DVec2]) -> Runs {
     out
 }
 
-#[allow(clippy::too_many_arguments)]
+/// Space one chunk of rows reuses: the envelope's parabolas and breakpoints, and the runs
+/// before their fix-up.
+#[derive(Default)]
+struct Scratch {
+    v: Vec<u32>,
+    z: Vec<f64>,
+    runs: Vec<(u32, u32)>,
+}
+
+/// Appends row `j`'s runs `(first column, owner)` to `out`.
 fn row_runs(
     frame: &Frame,
     grid: &[DVec2],
     order: &[u32],
     d: DVec2,
     j: u32,
-    v: &mut Vec<u32>,
-    z: &mut Vec<f64>,
-) -> Vec<(u32, u32)> {
+    scratch: &mut Scratch,
+    out: &mut Vec<(u32, u32)>,
+) {
+    let Scratch { v, z, runs } = scratch;
     let a = d.x * d.x;
     // Offset of each parabola: the squared distance across rows (m^2).
     let c = |k: u32| {
@@ -177,7 +187,7 @@ fn row_runs(
     }
     // Walk the columns through the envelope.
     let w = frame.grid.width;
-    let mut runs: Vec<(u32, u32)> = Vec::new();
+    runs.clear();
     let mut m = 0usize;
     let mut i = 0u32;
     while i < w {
@@ -186,11 +196,14 @@ fn row_runs(
         }
         // This envelope piece owns columns up to (not including) the next breakpoint.
         let end = if m + 1 < v.len() {
-            let b = z[m + 1].ceil();
+            // z[m + 1] > i >= 0 here, so truncation is floor; `f64::ceil` is a library call
+            // on baseline x86-64.
+            let b = z[m + 1];
             if b >= w as f64 {
                 w
             } else {
-                (b as u32).max(i + 1)
+                let t = b as u32;
+                (t + u32::from((t as f64) < b)).max(i + 1)
             }
         } else {
             w
@@ -226,18 +239,17 @@ fn row_runs(
         }
     }
     // Drop runs emptied by the fix-up and merge equal neighbours.
-    let mut clean: Vec<(u32, u32)> = Vec::with_capacity(runs.len());
+    let first = out.len();
     for (k, run) in runs.iter().enumerate() {
         let end = runs.get(k + 1).map_or(w, |n| n.0);
         if run.0 >= end {
             continue;
         }
-        match clean.last() {
+        match out[first..].last() {
             Some(last) if last.1 == run.1 => {}
-            _ => clean.push(*run),
+            _ => out.push(*run),
         }
     }
-    clean
 }
 
 #[cfg(test)]

@@ -32,10 +32,15 @@ pub fn pairs(labels: &[u32], width: usize) -> Vec<(u32, u32)> {
     out
 }
 
+/// How many of the latest pairs [`push_pair`] checks before appending: neighbouring rows
+/// repeat the same few pairs, so this keeps the list to sort short (the final sort and
+/// dedup make the result independent of it).
+const RECENT: usize = 8;
+
 fn push_pair(out: &mut Vec<(u32, u32)>, a: u32, b: u32) {
     if a != b {
         let pair = (a.min(b), a.max(b));
-        if out.last() != Some(&pair) {
+        if !out[out.len().saturating_sub(RECENT)..].contains(&pair) {
             out.push(pair);
         }
     }
