@@ -32,7 +32,9 @@ impl Acc {
 
 /// Sums `n` agents' [`Acc`]s over `rows` rows: `add_row(j, accs)` adds row `j`. `work` (the
 /// number of items per step, cells or runs) sizes the bands: enough to keep both cores busy,
-/// few enough that per-band accumulators stay within a few times the input's memory.
+/// few enough that the per-band accumulators (40 B per agent each, freshly allocated) stay
+/// within about a quarter of the items' count: at 10^5 agents on 1024^2 cells, 2 bands
+/// rather than 10 (whose 40 MB of first-touch page faults cost more than the sums).
 pub(crate) fn banded(
     rows: usize,
     n: usize,
@@ -51,7 +53,7 @@ pub(crate) fn banded_with<S>(
     scratch: impl Fn() -> S + Sync + Send,
     add_row: impl Fn(usize, &mut [Acc], &mut S) + Sync + Send,
 ) -> Vec<Acc> {
-    let bands = (work / n.max(1)).clamp(1, 16).min(rows.max(1));
+    let bands = (work / (4 * n.max(1))).clamp(1, 16).min(rows.max(1));
     let per = rows.div_ceil(bands);
     let partial: Vec<Vec<Acc>> = crate::parallel::map_indexed(bands, work, |b| {
         let mut acc = vec![Acc::default(); n];

@@ -17,11 +17,21 @@ pub fn exact_labels(frame: &Frame, positions: &[DVec2]) -> Vec<u32> {
     let mut out = vec![0u32; frame.grid.cells()];
     let locator = Locator::new(positions);
     out.par_chunks_mut(w).enumerate().for_each(|(j, row)| {
+        let mut near = Neighbourhood::default();
         for (i, label) in row.iter_mut().enumerate() {
-            *label = locator.nearest(frame.cell_centre(i as u32, j as u32));
+            *label = locator.nearest_cached(frame.cell_centre(i as u32, j as u32), &mut near);
         }
     });
     out
+}
+
+/// The agents of the 3x3 buckets around one bucket, reused while queries stay in it
+/// (consecutive cells of a row usually do).
+#[derive(Default)]
+pub(crate) struct Neighbourhood {
+    bucket: Option<(i64, i64)>,
+    items: Vec<u32>,
+    points: Vec<DVec2>,
 }
 
 /// Exact nearest-agent queries with the lower-index tie rule.
@@ -36,7 +46,20 @@ struct Buckets {
     nx: i64,
     ny: i64,
     start: Vec<u32>,
+    /// Agent indices in bucket order.
     items: Vec<u32>,
+    /// Their positions in the same order, so a query reads memory sequentially instead of
+    /// jumping through `positions` (16 MB at a million agents).
+    points: Vec<DVec2>,
+}
+
+impl Buckets {
+    /// The bucket column or row of coordinate `v` on an axis starting at `origin` with `n`
+    /// buckets: floor by truncation (after clamping below at 0; `f64::floor` is a library
+    /// call on baseline x86-64), clamped to the grid.
+    fn index(&self, v: f64, origin: f64, n: i64) -> i64 {
+        (((v - origin) / self.size).max(0.0) as i64).min(n - 1)
+    }
 }
 
 impl<'a> Locator<'a> {
@@ -57,55 +80,119 @@ impl<'a> Locator<'a> {
         let size = extent / side;
         let nx = (((hi.x - lo.x) / size).floor() as i64 + 1).clamp(1, 4096);
         let ny = (((hi.y - lo.y) / size).floor() as i64 + 1).clamp(1, 4096);
-        let cell = |p: &DVec2| {
-            let bx = (((p.x - lo.x) / size).floor() as i64).clamp(0, nx - 1);
-            let by = (((p.y - lo.y) / size).floor() as i64).clamp(0, ny - 1);
-            (by * nx + bx) as usize
+        let mut b = Buckets {
+            origin: lo,
+            size,
+            nx,
+            ny,
+            start: vec![0u32; (nx * ny) as usize + 1],
+            items: vec![0u32; positions.len()],
+            points: vec![DVec2::ZERO; positions.len()],
         };
-        let mut start = vec![0u32; (nx * ny) as usize + 1];
-        for p in positions {
-            start[cell(p) + 1] += 1;
+        let cells: Vec<u32> = positions
+            .iter()
+            .map(|p| {
+                let (bx, by) = (b.index(p.x, lo.x, nx), b.index(p.y, lo.y, ny));
+                (by * nx + bx) as u32
+            })
+            .collect();
+        for &c in &cells {
+            b.start[c as usize + 1] += 1;
         }
-        for b in 0..(nx * ny) as usize {
-            start[b + 1] += start[b];
+        for c in 0..(nx * ny) as usize {
+            b.start[c + 1] += b.start[c];
         }
-        let mut fill = start.clone();
-        let mut items = vec![0u32; positions.len()];
-        for (k, p) in positions.iter().enumerate() {
-            let b = cell(p);
-            items[fill[b] as usize] = k as u32;
-            fill[b] += 1;
+        let mut fill = b.start.clone();
+        for (k, (&c, p)) in cells.iter().zip(positions).enumerate() {
+            let at = fill[c as usize] as usize;
+            b.items[at] = k as u32;
+            b.points[at] = *p;
+            fill[c as usize] += 1;
         }
         Locator {
             positions,
-            buckets: Some(Buckets {
-                origin: lo,
-                size,
-                nx,
-                ny,
-                start,
-                items,
-            }),
+            buckets: Some(b),
+        }
+    }
+
+    /// [`Locator::nearest`], first trying the agents of the 3x3 buckets around `q`'s bucket
+    /// (kept in `near` between calls): every other agent is at least the distance from `q`
+    /// to that block's border away, so a candidate nearer than that (less a relative 1e-9
+    /// of a bucket against rounding) is the answer. Otherwise the full ring search decides.
+    pub(crate) fn nearest_cached(&self, q: DVec2, near: &mut Neighbourhood) -> u32 {
+        let Some(b) = &self.buckets else {
+            return self.nearest(q);
+        };
+        let (bx, by) = (
+            b.index(q.x, b.origin.x, b.nx),
+            b.index(q.y, b.origin.y, b.ny),
+        );
+        if near.bucket != Some((bx, by)) {
+            near.bucket = Some((bx, by));
+            near.items.clear();
+            near.points.clear();
+            for y in (by - 1).max(0)..=(by + 1).min(b.ny - 1) {
+                let row = y * b.nx;
+                let lo = b.start[(row + (bx - 1).max(0)) as usize] as usize;
+                let hi = b.start[(row + (bx + 1).min(b.nx - 1) + 1) as usize] as usize;
+                near.items.extend_from_slice(&b.items[lo..hi]);
+                near.points.extend_from_slice(&b.points[lo..hi]);
+            }
+        }
+        // The nearest distance, then the lowest index at it: two branch-free passes (a
+        // compare-and-branch per candidate mispredicts about half the time).
+        let d_min = near
+            .points
+            .iter()
+            .fold(f64::INFINITY, |m, &p| m.min((q - p).length_squared()));
+        let k_min = near
+            .items
+            .iter()
+            .zip(&near.points)
+            .fold(u32::MAX, |m, (&k, &p)| {
+                if (q - p).length_squared() == d_min {
+                    m.min(k)
+                } else {
+                    m
+                }
+            });
+        let best = (d_min, k_min);
+        // Distance from q to the border of the block; negative when q lies outside it
+        // (beyond the agents' bounding box, where indices clamp).
+        let (ox, oy) = (b.origin.x, b.origin.y);
+        let reach = [
+            q.x - (ox + (bx - 1) as f64 * b.size),
+            (ox + (bx + 2) as f64 * b.size) - q.x,
+            q.y - (oy + (by - 1) as f64 * b.size),
+            (oy + (by + 2) as f64 * b.size) - q.y,
+        ]
+        .into_iter()
+        .fold(f64::INFINITY, f64::min)
+            - 1e-9 * b.size;
+        if best.1 != u32::MAX && reach > 0.0 && best.0 < reach * reach {
+            best.1
+        } else {
+            self.nearest(q)
         }
     }
 
     /// Index of the agent nearest to `q`; ties go to the lower index.
     pub fn nearest(&self, q: DVec2) -> u32 {
         let mut best = (f64::INFINITY, u32::MAX);
-        let consider = |k: u32, best: &mut (f64, u32)| {
-            let d = (q - self.positions[k as usize]).length_squared();
+        let consider = |k: u32, p: DVec2, best: &mut (f64, u32)| {
+            let d = (q - p).length_squared();
             if d < best.0 || (d == best.0 && k < best.1) {
                 *best = (d, k);
             }
         };
         let Some(b) = &self.buckets else {
-            for k in 0..self.positions.len() as u32 {
-                consider(k, &mut best);
+            for (k, p) in self.positions.iter().enumerate() {
+                consider(k as u32, *p, &mut best);
             }
             return best.1;
         };
-        let bx = (((q.x - b.origin.x) / b.size).floor() as i64).clamp(0, b.nx - 1);
-        let by = (((q.y - b.origin.y) / b.size).floor() as i64).clamp(0, b.ny - 1);
+        let bx = b.index(q.x, b.origin.x, b.nx);
+        let by = b.index(q.y, b.origin.y, b.ny);
         let max_ring = b.nx.max(b.ny);
         for r in 0..=max_ring {
             // Every agent outside rings 0..r is at least r bucket sides from q's projection
@@ -122,8 +209,9 @@ impl<'a> Locator<'a> {
                 let mut x = x0.max(0);
                 while x <= x1.min(b.nx - 1) {
                     let bucket = (y * b.nx + x) as usize;
-                    for &k in &b.items[b.start[bucket] as usize..b.start[bucket + 1] as usize] {
-                        consider(k, &mut best);
+                    let span = b.start[bucket] as usize..b.start[bucket + 1] as usize;
+                    for (&k, &p) in b.items[span.clone()].iter().zip(&b.points[span]) {
+                        consider(k, p, &mut best);
                     }
                     x = if on_edge_row || x == x1 { x + 1 } else { x1 };
                 }
@@ -164,6 +252,41 @@ mod tests {
                 })
                 .unwrap();
             assert_eq!(loc.nearest(q), brute, "query {q:?}");
+        }
+    }
+
+    #[test]
+    fn cached_neighbourhoods_match_brute_force_along_rows() {
+        let mut s = 99u64;
+        let mut rnd = || {
+            s = s
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (s >> 11) as f64 / (1u64 << 53) as f64
+        };
+        for (n, clustered) in [(30, false), (500, false), (2000, false), (800, true)] {
+            let mut pts: Vec<DVec2> = (0..n)
+                .map(|_| {
+                    if clustered {
+                        DVec2::new(4.0 + rnd() * 0.5, 4.0 + rnd() * 0.5)
+                    } else {
+                        DVec2::new(rnd() * 10.0, rnd() * 6.0)
+                    }
+                })
+                .collect();
+            pts.push(pts[3]);
+            // Agents on bucket borders of a regular lattice.
+            pts.extend((0..20).map(|k| DVec2::new(k as f64 * 0.5, 3.0)));
+            let loc = Locator::new(&pts);
+            let mut near = Neighbourhood::default();
+            for j in 0..60 {
+                // Rows reaching beyond the agents' box on every side.
+                let y = -2.0 + j as f64 * 0.17;
+                for i in 0..140 {
+                    let q = DVec2::new(-2.0 + i as f64 * 0.1, y);
+                    assert_eq!(loc.nearest_cached(q, &mut near), loc.nearest(q), "{q:?}");
+                }
+            }
         }
     }
 }
