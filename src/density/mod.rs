@@ -605,6 +605,25 @@ impl ResolvedDensity<'_> {
         }
     }
 
+    /// Whether the rows at heights `ya` and `yb` (m) hold the same values bit for bit,
+    /// [`Self::fill_row`] for one standing for the other: every term depends on the height
+    /// only through its offset from the term's centre squared, and the two offsets are
+    /// equal or exact negatives (a ring or axis-aligned Gaussian centred between them).
+    pub fn same_rows(&self, ya: f64, yb: f64) -> bool {
+        let mirror = |c: f64| {
+            let (a, b) = (ya - c, yb - c);
+            a == b || a == -b
+        };
+        self.terms.iter().all(|term| match term {
+            Resolved::Uniform(_) => true,
+            Resolved::Ring { centre, .. } => mirror(centre.y),
+            // With no cross term, dy enters as dy * dy only (the cross product is +-0 and
+            // leaves the sum unchanged).
+            Resolved::Gaussian { mean, inv, .. } => inv[1] == 0.0 && mirror(mean.y),
+            Resolved::Image(_) => ya == yb,
+        })
+    }
+
     /// An upper bound of Psi over the plane (sum of each term's maximum).
     pub fn bound(&self) -> f64 {
         self.terms
@@ -771,6 +790,53 @@ mod tests {
         }
         // The power-of-two widths of a 10 m world centred at 5 m are exactly symmetric.
         assert!(mirrored_cases >= 100, "{mirrored_cases} mirrored cases");
+    }
+
+    /// `same_rows` may only claim rows whose samples are bit-identical; for densities
+    /// centred in the world it finds the mirror pairs.
+    #[test]
+    fn same_rows_means_bit_identical_rows() {
+        let world = World::new(0.0, 0.0, 10.0, 10.0).unwrap();
+        let mut seed = 0x853c_49e6_748f_ea9bu64;
+        let mut paired = 0;
+        for case in 0..60 {
+            let h = [64u32, 100, 33, 256][case % 4];
+            let frame = Frame::new(world, Grid::new(48, h).unwrap()).unwrap();
+            let cy = if case % 3 == 0 {
+                5.0
+            } else {
+                10.0 * uniform(&mut seed)
+            };
+            let ring = Shape::Ring(Ring {
+                centre: DVec2::new(3.0, cy),
+                radius: Radius::Fixed(4.0 * uniform(&mut seed)),
+                sigma2: 0.05 + uniform(&mut seed),
+                peak: 1.0,
+                floor: 1e-3,
+            });
+            let sxy = if case % 2 == 0 { 0.0 } else { 0.3 };
+            let gauss = Shape::Gaussian(Gaussian {
+                mean: DVec2::new(7.0, cy),
+                cov: [1.0, sxy, 2.0],
+                weight: 1.0,
+            });
+            let d = Density::new(vec![Term::always(ring), Term::always(gauss)]).unwrap();
+            let r = d.at(0.0);
+            let dy = frame.cell_size().y;
+            let y = |j: u32| (j as f64 + 0.5) * dy;
+            let (mut a, mut b) = (vec![0.0; 48], vec![0.0; 48]);
+            for j in 0..h {
+                let m = h - 1 - j;
+                if r.same_rows(y(j), y(m)) {
+                    paired += usize::from(j != m);
+                    r.fill_row(0.0, frame.cell_size().x, y(j), &mut a);
+                    r.fill_row(0.0, frame.cell_size().x, y(m), &mut b);
+                    let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+                    assert_eq!(bits(&a), bits(&b), "case {case}: rows {j} and {m}");
+                }
+            }
+        }
+        assert!(paired >= 200, "{paired} mirror pairs found");
     }
 
     #[test]

@@ -133,13 +133,25 @@ pub fn integrate_sampled(
         frame.grid.cells(),
         || vec![0.0; width],
         |j, acc, row| {
-            density.fill_row(x0, d.x, y0 + (j as f64 + 0.5) * d.y, row);
-            for (a, e, k) in runs.row(j) {
-                let s = crate::simd::vectorised(
-                    #[inline(always)]
-                    || run_moments(&row[a as usize..e as usize], a),
-                );
-                add_run(acc, j, a, e, k, s, &grid, d);
+            // A row whose mirror row (about the middle of the grid) holds the same samples
+            // bit for bit, as under a density centred in the world, is sampled once for
+            // both, by the lower of the two.
+            let h = runs.height();
+            let y = |j: usize| y0 + (j as f64 + 0.5) * d.y;
+            let m = h - 1 - j;
+            let paired = m != j && density.same_rows(y(j), y(m));
+            if paired && m < j {
+                return;
+            }
+            density.fill_row(x0, d.x, y(j), row);
+            for r in std::iter::once(j).chain(paired.then_some(m)) {
+                for (a, e, k) in runs.row(r) {
+                    let s = crate::simd::vectorised(
+                        #[inline(always)]
+                        || run_moments(&row[a as usize..e as usize], a),
+                    );
+                    add_run(acc, r, a, e, k, s, &grid, d);
+                }
             }
         },
     );
