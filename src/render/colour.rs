@@ -63,7 +63,8 @@ pub fn viridis(t: f32) -> [f32; 3] {
 pub(crate) fn lut_lookup(n: usize, entry: impl Fn(usize) -> [f32; 3], t: f32) -> [f32; 3] {
     let t = if t.is_nan() { 0.0 } else { t.clamp(0.0, 1.0) };
     let x = t * (n - 1) as f32;
-    let i = (x.floor() as usize).min(n - 2);
+    // x >= 0, so truncation is the shader's floor (without `f32::floor`'s library call).
+    let i = (x as usize).min(n - 2);
     let f = x - i as f32;
     let (a, b) = (entry(i), entry(i + 1));
     [

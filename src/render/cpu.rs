@@ -121,7 +121,9 @@ fn shade(enc: &Encoded, density: &[f32], labels: &[u32], px: u32, py: u32) -> [u
         let a = prim.colour[3] * coverage(prim, x, y);
         c = mix(c, rgb(prim.colour), a);
     }
-    let q = |v: f32| (v.clamp(0.0, 1.0) * 255.0 + 0.5).floor() as u8;
+    // `as` truncates, which is the shader's floor for these non-negative values (and not a
+    // library call, as `f32::floor` is on baseline x86-64: a quarter of the frame time).
+    let q = |v: f32| (v.clamp(0.0, 1.0) * 255.0 + 0.5) as u8;
     [q(c[0]), q(c[1]), q(c[2]), 255]
 }
 
