@@ -65,6 +65,32 @@ fn init(@builtin(global_invocation_id) id: vec3<u32>) {
 }
 
 @compute @workgroup_size(16, 16)
+fn init_warm(@builtin(global_invocation_id) id: vec3<u32>) {
+    if id.x >= params.width || id.y >= params.height {
+        return;
+    }
+    var best = Best(3.4e38, NO_LABEL);
+    let r = i32(pass_info.reach);
+    for (var dj = -r; dj <= r; dj++) {
+        for (var di = -r; di <= r; di++) {
+            let x = i32(id.x) + di;
+            let y = i32(id.y) + dj;
+            if x >= 0 && y >= 0 && x < i32(params.width) && y < i32(params.height) {
+                consider_bin(u32(y) * params.width + u32(x), id.x, id.y, &best);
+            }
+        }
+    }
+    let prev = src[id.y * params.width + id.x];
+    if prev < params.n_agents {
+        let d = dist2(id.x, id.y, agents[prev]);
+        if d < best.d || (d == best.d && prev < best.k) {
+            best = Best(d, prev);
+        }
+    }
+    dst[id.y * params.width + id.x] = best.k;
+}
+
+@compute @workgroup_size(16, 16)
 fn flood(@builtin(global_invocation_id) id: vec3<u32>) {
     if id.x >= params.width || id.y >= params.height {
         return;

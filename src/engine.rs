@@ -58,10 +58,15 @@ pub struct EngineConfig {
     pub neighbours: bool,
     /// Whether to read the label grid back every step (for rendering).
     pub read_labels: bool,
+    /// Whether the GPU's jump flood may start from the previous step's labels when the
+    /// agents moved at most a cell (a few short passes instead of log2(grid side) + 1; see
+    /// [`crate::labels::gpu`]). Off, every step floods from scratch.
+    pub warm_start: bool,
 }
 
 impl EngineConfig {
-    /// Defaults: `Backend::Auto`, `LabelMethod::Auto`, neighbours on, labels not read back.
+    /// Defaults: `Backend::Auto`, `LabelMethod::Auto`, neighbours on, labels not read back,
+    /// warm-started floods.
     pub fn new(world: World, grid: Grid) -> EngineConfig {
         EngineConfig {
             world,
@@ -70,7 +75,14 @@ impl EngineConfig {
             labels: LabelMethod::Auto,
             neighbours: true,
             read_labels: false,
+            warm_start: true,
         }
+    }
+
+    /// Sets whether the GPU flood may warm start from the previous labels.
+    pub fn warm_start(mut self, on: bool) -> EngineConfig {
+        self.warm_start = on;
+        self
     }
 
     /// Sets the backend.
@@ -184,6 +196,16 @@ impl Engine {
     pub fn simulate_device_loss(&mut self) {
         if let Active::Gpu(p) = &self.active {
             p.lose_device();
+        }
+    }
+
+    /// GPU label passes of the last step (exact: 1; flood: bins, init and flood passes);
+    /// `None` on the CPU backend. For tests and benchmarks of the warm start.
+    #[doc(hidden)]
+    pub fn label_passes(&self) -> Option<usize> {
+        match &self.active {
+            Active::Gpu(p) => Some(p.label_passes()),
+            Active::Cpu(_) => None,
         }
     }
 

@@ -92,6 +92,11 @@ impl GpuPipeline {
     }
 
     /// Destroys the device, as a driver reset would (for tests of the error path).
+    /// Label passes of the last step (see [`crate::labels::gpu::LabelStage::passes`]).
+    pub fn label_passes(&self) -> usize {
+        self.labels.passes()
+    }
+
     pub fn lose_device(&self) {
         self.ctx.device.destroy();
     }
@@ -171,8 +176,15 @@ impl GpuPipeline {
             let mut pass = encoder.begin_compute_pass(&Default::default());
             self.density
                 .encode(&self.ctx, &mut pass, &self.params, density, &frame)?;
-            self.labels
-                .encode(&self.ctx, &mut pass, &self.params, &frame, n, method);
+            self.labels.encode(
+                &self.ctx,
+                &mut pass,
+                &self.params,
+                &frame,
+                &grid_pos,
+                method,
+                config.warm_start,
+            );
             let labels = self.labels.output().clone();
             self.integrals.encode(
                 &self.ctx,

@@ -410,3 +410,89 @@ fn gpu_results_are_bit_identical_between_runs_and_engines() {
         assert!(rel(g.mass, c.mass) < 1e-4, "{g:?} vs {c:?}");
     }
 }
+
+/// A jump flood warm-started from the previous labels, over simulated motion (every agent
+/// moving up to 0.6 cells a step), stays as close to the exact labels as the flood from
+/// scratch; a move beyond a cell falls back to the full flood, equal bit for bit to an
+/// engine that never warm starts.
+#[test]
+fn warm_started_jfa_tracks_moving_agents() {
+    use swarmcover::{Backend, Engine, EngineConfig};
+    let world = world10();
+    let method = LabelMethod::Jfa(JfaVariant::OnePlusJfa);
+    let density = Density::uniform(1.0).unwrap();
+    for (w, h, n) in [
+        (128u32, 128u32, 600usize),
+        (257, 129, 3000),
+        (256, 256, 20000),
+    ] {
+        let grid = Grid::new(w, h).unwrap();
+        let frame = Frame::new(world, grid).unwrap();
+        let Some(mut warm) = gpu_engine(world, grid, method) else {
+            return;
+        };
+        let mut cold = Engine::new(
+            EngineConfig::new(world, grid)
+                .backend(Backend::Gpu)
+                .labels(method)
+                .read_labels(true)
+                .warm_start(false),
+        )
+        .unwrap();
+        let mut r = rng(n as u64 + 17);
+        let mut positions = random_positions(&mut r, &world, n);
+        let cell = frame.cell_size();
+        warm.integrate(&density, 0.0, &positions).unwrap();
+        let full_passes = warm.label_passes().unwrap();
+        let mut warm_steps = 0;
+        let drift = DVec2::new(0.3 * cell.x, -0.2 * cell.y);
+        for step in 0..24 {
+            for p in &mut positions {
+                let noise = DVec2::new(
+                    r.random_range(-0.3..0.3) * cell.x,
+                    r.random_range(-0.3..0.3) * cell.y,
+                );
+                *p = (*p + drift + noise).clamp(DVec2::splat(0.01), DVec2::splat(9.99));
+            }
+            let a = warm.integrate(&density, 0.0, &positions).unwrap();
+            let b = cold.integrate(&density, 0.0, &positions).unwrap();
+            assert_eq!(
+                cold.label_passes(),
+                Some(full_passes),
+                "cold engines never warm start"
+            );
+            warm_steps += usize::from(warm.label_passes() < Some(full_passes));
+            let (la, lb) = (a.labels.unwrap(), b.labels.unwrap());
+            let exact = cpu_labels::exact_labels(&frame, &positions);
+            let frac = |x: &[u32], y: &[u32]| {
+                x.iter().zip(y).filter(|(p, q)| p != q).count() as f64 / x.len() as f64
+            };
+            let (wrong, cold_wrong) = (frac(&la, &exact), frac(&lb, &exact));
+            assert!(
+                wrong <= swarmcover::labels::JFA_MISLABEL_BOUND,
+                "{w}x{h} N={n} step {step}: warm start mislabels {wrong} (cold {cold_wrong})"
+            );
+            assert!(
+                frac(&la, &lb) <= swarmcover::labels::JFA_MISLABEL_BOUND,
+                "{w}x{h} N={n} step {step}: warm and cold floods differ"
+            );
+        }
+        // 24 steps with a full flood after every 16 warm ones.
+        assert!(
+            warm_steps >= 22,
+            "{w}x{h} N={n}: only {warm_steps} warm starts"
+        );
+        positions[0].x = (positions[0].x + 2.5 * cell.x).min(9.99);
+        let a = warm.integrate(&density, 0.0, &positions).unwrap();
+        let b = cold.integrate(&density, 0.0, &positions).unwrap();
+        assert_eq!(
+            warm.label_passes(),
+            Some(full_passes),
+            "a 2.5-cell move floods from scratch"
+        );
+        assert!(
+            a.labels == b.labels,
+            "{w}x{h} N={n}: the fallback equals the full flood"
+        );
+    }
+}

@@ -69,6 +69,10 @@ pub struct BenchArgs {
     /// Skip neighbour-pair extraction (on by default, as in a simulation step).
     #[arg(long)]
     pub no_neighbours: bool,
+    /// Flood from scratch every step on the GPU, instead of warm starting from the previous
+    /// labels (the agents move a quarter cell between timed steps).
+    #[arg(long)]
+    pub cold_flood: bool,
     /// Print JSON instead of the markdown table.
     #[arg(long)]
     pub json: bool,
@@ -236,7 +240,8 @@ pub fn measure(args: &BenchArgs, progress: &mut dyn Write) -> Result<Vec<BenchRo
         for &grid in &p.grids {
             let config = EngineConfig::new(p.world, grid)
                 .backend(backend)
-                .neighbours(!args.no_neighbours);
+                .neighbours(!args.no_neighbours)
+                .warm_start(!args.cold_flood);
             let mut engine = match Engine::new(config) {
                 Ok(e) => Some(e),
                 Err(e @ (Error::LimitExceeded { .. } | Error::NoAdapter { .. })) => {

@@ -4,6 +4,14 @@
 //! Buffers: agent positions in grid units and their bin cells (uploaded each step), the
 //! per-cell list heads and per-agent links, and two label grids that the flood ping-pongs
 //! between. [`LabelStage::output`] names the one holding the final labels.
+//!
+//! Warm start: when the agents are the same in number and each moved at most
+//! [`WARM_MAX_MOVE`] cells (L-infinity) since the previous step, the flood starts from the
+//! previous labels (`init_warm`: each cell's previous label against the agents binned within
+//! one cell) and runs only the steps [`WARM_STEPS`], instead of log2(n) + 1 passes. Every
+//! [`WARM_MAX_RUN`] warm steps, after a larger move, a change of N or a regrown buffer, it
+//! floods from scratch. Tested against the exact labels and the full flood over simulated
+//! motion (`tests/gpu_vs_cpu.rs`).
 
 use super::JfaVariant;
 use crate::error::Result;
@@ -15,12 +23,28 @@ use crate::world::Frame;
 const STEP_STRIDE: u64 = 256;
 /// Room for the init pass and up to 31 flood passes (grids up to 2^29 cells on a side).
 const MAX_PASSES: u64 = 32;
+/// Largest per-agent move (grid cells, L-infinity) since the previous step that still
+/// starts the flood from the previous labels.
+pub const WARM_MAX_MOVE: f32 = 1.0;
+/// The flood steps of a warm start. Boundaries between neighbours shift by about the agents'
+/// move, more where a long boundary swings about a close pair; 4 + 2 + 1 reaches 7 cells.
+pub const WARM_STEPS: [u32; 3] = [4, 2, 1];
+/// Consecutive warm starts before a full flood, so no residue outlives a few steps.
+pub const WARM_MAX_RUN: u32 = 16;
+
+/// What the previous encode left in the output label grid.
+struct Previous {
+    n: usize,
+    grid_pos: Vec<[f32; 2]>,
+    warm_run: u32,
+}
 
 /// Owns the labelling pipelines and buffers.
 pub struct LabelStage {
     exact: wgpu::ComputePipeline,
     bins: wgpu::ComputePipeline,
     init: wgpu::ComputePipeline,
+    init_warm: wgpu::ComputePipeline,
     /// `flood[0]` looks at single agents, `flood[1]` walks bins (`EXPAND_BINS`).
     flood: [wgpu::ComputePipeline; 2],
     agents: GrowBuffer,
@@ -31,12 +55,16 @@ pub struct LabelStage {
     steps: wgpu::Buffer,
     groups: Option<Groups>,
     output: usize,
+    previous: Option<Previous>,
+    passes: usize,
 }
 
 struct Groups {
     exact: wgpu::BindGroup,
     bins: wgpu::BindGroup,
     init: wgpu::BindGroup,
+    /// `init_warm[p]`: read labels[p] (the previous output), write labels[1 - p].
+    init_warm: [wgpu::BindGroup; 2],
     /// `flood[e][p][k]`: pipeline `flood[e]`, read labels[p], write labels[1 - p], pass
     /// uniform slot k + 1.
     flood: [[Vec<wgpu::BindGroup>; 2]; 2],
@@ -63,6 +91,7 @@ impl LabelStage {
                 "main",
             ),
             init: ctx.pipeline("jfa init", &init_src, "init"),
+            init_warm: ctx.pipeline("jfa warm init", &init_src, "init_warm"),
             flood: [false, true].map(|expand| {
                 let src = format!("const EXPAND_BINS: bool = {expand};\n{jfa}");
                 ctx.pipeline(
@@ -91,6 +120,8 @@ impl LabelStage {
             }),
             groups: None,
             output: 0,
+            previous: None,
+            passes: 0,
         })
     }
 
@@ -105,8 +136,27 @@ impl LabelStage {
         grown |= self.labels[1].ensure(ctx, cells)?;
         if grown {
             self.groups = None;
+            self.previous = None;
         }
         Ok(())
+    }
+
+    /// Passes the last [`LabelStage::encode`] recorded (bins and init included): for tests
+    /// and benchmarks of the warm start.
+    pub fn passes(&self) -> usize {
+        self.passes
+    }
+
+    /// Whether the flood for `grid_pos` may start from the previous labels.
+    fn can_warm_start(&self, grid_pos: &[[f32; 2]]) -> bool {
+        let Some(prev) = &self.previous else {
+            return false;
+        };
+        prev.n == grid_pos.len()
+            && prev.warm_run < WARM_MAX_RUN
+            && prev.grid_pos.iter().zip(grid_pos).all(|(a, b)| {
+                (a[0] - b[0]).abs() <= WARM_MAX_MOVE && (a[1] - b[1]).abs() <= WARM_MAX_MOVE
+            })
     }
 
     /// Uploads agent positions (grid units) and bin cells for this step.
@@ -190,35 +240,71 @@ impl LabelStage {
                         (7, slot(0)),
                     ],
                 ),
+                init_warm: [0, 1].map(|p| {
+                    bind_group(
+                        ctx,
+                        &self.init_warm,
+                        &[
+                            (0, params.as_entire_binding()),
+                            (1, self.agents.buffer().as_entire_binding()),
+                            (3, self.head.buffer().as_entire_binding()),
+                            (4, self.next.buffer().as_entire_binding()),
+                            (5, self.labels[p].buffer().as_entire_binding()),
+                            (6, self.labels[1 - p].buffer().as_entire_binding()),
+                            (7, slot(0)),
+                        ],
+                    )
+                }),
                 flood: [[flood(0, 0), flood(0, 1)], [flood(1, 0), flood(1, 1)]],
             });
         }
     }
 
-    /// Records the labelling passes: exact when `method` is `None`, else the flood.
+    /// Records the labelling passes: exact when `method` is `None`, else the flood, warm
+    /// started from the previous labels when `warm` allows and the agents (`grid_pos`, grid
+    /// units, as uploaded) moved little enough.
+    #[allow(clippy::too_many_arguments)]
     pub fn encode(
         &mut self,
         ctx: &GpuContext,
         pass: &mut wgpu::ComputePass<'_>,
         params: &wgpu::Buffer,
         frame: &Frame,
-        n: usize,
+        grid_pos: &[[f32; 2]],
         method: Option<JfaVariant>,
+        warm: bool,
     ) {
+        let n = grid_pos.len();
         let cells = (
             frame.grid.width.div_ceil(16),
             frame.grid.height.div_ceil(16),
         );
+        let warm_run = match &self.previous {
+            Some(prev) if warm && method.is_some() && self.can_warm_start(grid_pos) => {
+                Some(prev.warm_run + 1)
+            }
+            _ => None,
+        };
+        self.previous = Some(Previous {
+            n,
+            grid_pos: grid_pos.to_vec(),
+            warm_run: warm_run.unwrap_or(0),
+        });
         let Some(variant) = method else {
             self.bind(ctx, params);
             let groups = self.groups.as_ref().expect("bound above");
             dispatch(pass, &self.exact, &groups.exact, cells);
             self.output = 0;
+            self.passes = 1;
             return;
         };
-        let steps = variant.steps(frame.grid.width, frame.grid.height);
+        let steps = if warm_run.is_some() {
+            WARM_STEPS.to_vec()
+        } else {
+            variant.steps(frame.grid.width, frame.grid.height)
+        };
         let mut uniforms = vec![0u8; (STEP_STRIDE * MAX_PASSES) as usize];
-        let reach = u32::from(variant.seeds_neighbourhood());
+        let reach = u32::from(warm_run.is_some() || variant.seeds_neighbourhood());
         uniforms[4..8].copy_from_slice(&reach.to_le_bytes());
         for (k, step) in steps.iter().enumerate() {
             let at = (k + 1) * STEP_STRIDE as usize;
@@ -229,14 +315,22 @@ impl LabelStage {
         self.bind(ctx, params);
         let groups = self.groups.as_ref().expect("bound above");
         dispatch(pass, &self.bins, &groups.bins, agent_groups);
-        dispatch(pass, &self.init, &groups.init, cells);
-        let e = usize::from(variant.expands_bins());
-        let mut src = 0;
+        let mut src = if warm_run.is_some() {
+            // From the previous output into the other grid.
+            dispatch(pass, &self.init_warm, &groups.init_warm[self.output], cells);
+            1 - self.output
+        } else {
+            dispatch(pass, &self.init, &groups.init, cells);
+            0
+        };
+        // A warm init seeds from the 3x3 bins, so single agents suffice, as after 1+JFA.
+        let e = usize::from(warm_run.is_none() && variant.expands_bins());
         for k in 0..steps.len() {
             dispatch(pass, &self.flood[e], &groups.flood[e][src][k], cells);
             src = 1 - src;
         }
         self.output = src;
+        self.passes = 2 + steps.len();
     }
 
     /// The label grid written by the last [`LabelStage::encode`].
