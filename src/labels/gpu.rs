@@ -27,8 +27,11 @@ const MAX_PASSES: u64 = 32;
 /// starts the flood from the previous labels.
 pub const WARM_MAX_MOVE: f32 = 1.0;
 /// The flood steps of a warm start. Boundaries between neighbours shift by about the agents'
-/// move, more where a long boundary swings about a close pair; 4 + 2 + 1 reaches 7 cells.
-pub const WARM_STEPS: [u32; 3] = [4, 2, 1];
+/// move, more where a long boundary swings about a close pair; 8 + 4 + 2 + 1 reaches 15
+/// cells. Measured over 32 steps of motion (`tests/gpu_vs_cpu.rs` has the bound): as
+/// accurate as the full 1+JFA flood (mean mislabelled fraction 9e-6 against 7e-6 at 0.01
+/// agents per cell, 7e-5 against 1.1e-4 at 0.1); steps 4, 2, 1 alone left 1e-4 at 0.01.
+pub const WARM_STEPS: [u32; 4] = [8, 4, 2, 1];
 /// Consecutive warm starts before a full flood, so no residue outlives a few steps.
 pub const WARM_MAX_RUN: u32 = 16;
 
