@@ -48,12 +48,45 @@ fn push_pair(out: &mut Vec<(u32, u32)>, a: u32, b: u32) {
 
 /// Sorts pairs and removes repeats.
 pub(crate) fn sort_dedup(pairs: &mut Vec<(u32, u32)>) {
-    if pairs.len() < crate::parallel::SMALL_WORK {
+    let labels = pairs.iter().map(|p| p.0 as usize + 1).max().unwrap_or(0);
+    if pairs.len() < crate::parallel::SMALL_WORK || labels > 4 * pairs.len() {
         pairs.sort_unstable();
+        pairs.dedup();
     } else {
-        pairs.par_sort_unstable();
+        group_dedup(pairs, labels);
     }
-    pairs.dedup();
+}
+
+/// [`sort_dedup`] for long lists over labels below `labels`: a counting sort by the first
+/// label, then each first label's short list of second labels sorted and deduplicated.
+/// O(pairs + labels) instead of O(pairs log pairs): at a million agents the comparison sort
+/// of about three million pairs was a fifth of a CPU step.
+fn group_dedup(pairs: &mut Vec<(u32, u32)>, labels: usize) {
+    let mut start = vec![0u32; labels + 1];
+    for &(a, _) in pairs.iter() {
+        start[a as usize + 1] += 1;
+    }
+    for a in 0..labels {
+        start[a + 1] += start[a];
+    }
+    let mut fill = start.clone();
+    let mut seconds = vec![0u32; pairs.len()];
+    for &(a, b) in pairs.iter() {
+        seconds[fill[a as usize] as usize] = b;
+        fill[a as usize] += 1;
+    }
+    pairs.clear();
+    for a in 0..labels {
+        let group = &mut seconds[start[a] as usize..start[a + 1] as usize];
+        group.sort_unstable();
+        let mut last = None;
+        for &b in group.iter() {
+            if last != Some(b) {
+                pairs.push((a as u32, b));
+                last = Some(b);
+            }
+        }
+    }
 }
 
 /// All neighbour pairs from label runs (the same pairs as [`pairs`] over the label grid),
@@ -92,4 +125,32 @@ pub fn pairs_from_runs(runs: &crate::labels::sweep::Runs) -> Vec<(u32, u32)> {
         .concat();
     sort_dedup(&mut out);
     out
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn grouped_dedup_equals_sort_and_dedup() {
+        let mut state = 0x1234_5678u64;
+        let mut next = |m: u32| {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state % m as u64) as u32
+        };
+        for (len, labels) in [(200_000usize, 5000u32), (70_000, 70_000), (100_000, 3)] {
+            let pairs: Vec<(u32, u32)> = (0..len)
+                .map(|_| {
+                    let a = next(labels);
+                    (a, a + 1 + next(labels))
+                })
+                .collect();
+            let mut want = pairs.clone();
+            want.sort_unstable();
+            want.dedup();
+            let mut got = pairs;
+            super::sort_dedup(&mut got);
+            assert_eq!(got, want, "{len} pairs over {labels} labels");
+        }
+    }
 }
