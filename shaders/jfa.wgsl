@@ -45,23 +45,28 @@ fn consider_bin(bin: u32, i: u32, j: u32, best: ptr<function, Best>) {
     }
 }
 
+// The best agent binned within `pass_info.reach` cells of cell (i, j).
+fn best_nearby(i: u32, j: u32) -> Best {
+    var best = Best(3.4e38, NO_LABEL);
+    let r = i32(pass_info.reach);
+    for (var dj = -r; dj <= r; dj++) {
+        for (var di = -r; di <= r; di++) {
+            let x = i32(i) + di;
+            let y = i32(j) + dj;
+            if x >= 0 && y >= 0 && x < i32(params.width) && y < i32(params.height) {
+                consider_bin(u32(y) * params.width + u32(x), i, j, &best);
+            }
+        }
+    }
+    return best;
+}
+
 @compute @workgroup_size(16, 16)
 fn init(@builtin(global_invocation_id) id: vec3<u32>) {
     if id.x >= params.width || id.y >= params.height {
         return;
     }
-    var best = Best(3.4e38, NO_LABEL);
-    let r = i32(pass_info.reach);
-    for (var dj = -r; dj <= r; dj++) {
-        for (var di = -r; di <= r; di++) {
-            let x = i32(id.x) + di;
-            let y = i32(id.y) + dj;
-            if x >= 0 && y >= 0 && x < i32(params.width) && y < i32(params.height) {
-                consider_bin(u32(y) * params.width + u32(x), id.x, id.y, &best);
-            }
-        }
-    }
-    dst[id.y * params.width + id.x] = best.k;
+    dst[id.y * params.width + id.x] = best_nearby(id.x, id.y).k;
 }
 
 @compute @workgroup_size(16, 16)
@@ -69,17 +74,7 @@ fn init_warm(@builtin(global_invocation_id) id: vec3<u32>) {
     if id.x >= params.width || id.y >= params.height {
         return;
     }
-    var best = Best(3.4e38, NO_LABEL);
-    let r = i32(pass_info.reach);
-    for (var dj = -r; dj <= r; dj++) {
-        for (var di = -r; di <= r; di++) {
-            let x = i32(id.x) + di;
-            let y = i32(id.y) + dj;
-            if x >= 0 && y >= 0 && x < i32(params.width) && y < i32(params.height) {
-                consider_bin(u32(y) * params.width + u32(x), id.x, id.y, &best);
-            }
-        }
-    }
+    var best = best_nearby(id.x, id.y);
     let prev = src[id.y * params.width + id.x];
     if prev < params.n_agents {
         let d = dist2(id.x, id.y, agents[prev]);

@@ -225,17 +225,21 @@ impl<'a> Locator<'a> {
 mod tests {
     use super::*;
 
-    #[test]
-    fn bucket_search_matches_brute_force() {
-        // Clustered, coincident and far-away agents.
-        let mut pts = Vec::new();
-        let mut s = 12345u64;
-        let mut rnd = || {
+    /// Uniform numbers in [0, 1) from a 64-bit LCG seeded with `s`.
+    fn lcg(mut s: u64) -> impl FnMut() -> f64 {
+        move || {
             s = s
                 .wrapping_mul(6364136223846793005)
                 .wrapping_add(1442695040888963407);
             (s >> 11) as f64 / (1u64 << 53) as f64
-        };
+        }
+    }
+
+    #[test]
+    fn bucket_search_matches_brute_force() {
+        // Clustered, coincident and far-away agents.
+        let mut pts = Vec::new();
+        let mut rnd = lcg(12345);
         for _ in 0..300 {
             pts.push(DVec2::new(rnd() * 10.0, rnd() * 3.0));
         }
@@ -257,13 +261,7 @@ mod tests {
 
     #[test]
     fn cached_neighbourhoods_match_brute_force_along_rows() {
-        let mut s = 99u64;
-        let mut rnd = || {
-            s = s
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            (s >> 11) as f64 / (1u64 << 53) as f64
-        };
+        let mut rnd = lcg(99);
         for (n, clustered) in [(30, false), (500, false), (2000, false), (800, true)] {
             let mut pts: Vec<DVec2> = (0..n)
                 .map(|_| {
