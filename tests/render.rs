@@ -237,8 +237,10 @@ fn busy_scene_data() -> (Frame, Vec<f32>, Vec<u32>, Vec<Pose>) {
 fn gpu_and_cpu_renderers_agree() {
     let Some(mut gpu) = gpu() else { return };
     let mut cpu = CpuRenderer::new();
-    // Sizes vary so buffers grow and are reused; 160 x 120 letterboxes the square world.
-    for (w, h) in [(64, 48), (160, 120), (64, 48), (97, 131)] {
+    // Sizes vary so buffers grow and are reused; 160 x 120 letterboxes the square world;
+    // 40 x 30 has fewer pixels than the 48 x 40 grid has cells (the CPU renderer then
+    // colours pixel by pixel instead of cell by cell).
+    for (w, h) in [(64, 48), (160, 120), (64, 48), (97, 131), (40, 30)] {
         let (fr, density, labels, agents) = busy_scene_data();
         let trails: Vec<Vec<DVec2>> = agents
             .iter()

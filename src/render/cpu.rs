@@ -79,23 +79,65 @@ pub(crate) fn coverage(p: &Prim, x: f32, y: f32) -> f32 {
     (0.5 - d).clamp(0.0, 1.0)
 }
 
-/// One pixel, as the shader's `main()`.
-fn shade(enc: &Encoded, density: &[f32], labels: &[u32], px: u32, py: u32) -> [u8; 4] {
+/// A pixel's colour before borders and primitives: the heat map of its grid cell, tinted by
+/// the cell's owner; with that label. Background (and no label) outside the grid.
+fn cell_colour(enc: &Encoded, density: &[f32], labels: &[u32], ci: u32, cj: u32) -> (Rgb, u32) {
+    let p = &enc.params;
+    if ci == NO_CELL || cj == NO_CELL {
+        return (rgb(p.background), NO_CELL);
+    }
+    let cell = (cj * p.grid_w + ci) as usize;
+    let t = ((density[cell] - p.cmin) * p.inv_range).clamp(0.0, 1.0);
+    let mut c = lut(enc, t);
+    let label = labels[cell];
+    if p.tint != 0 {
+        let tint = rgb(enc.colours[(p.lut_len + label % p.palette_len) as usize]);
+        c = mix(c, tint, p.tint_alpha);
+    }
+    (c, label)
+}
+
+/// RGBA8 of a colour: `as` truncates, which is the shader's floor for these non-negative
+/// values (and not a library call, as `f32::floor` is on baseline x86-64).
+fn quantise(c: Rgb) -> [u8; 4] {
+    let q = |v: f32| (v.clamp(0.0, 1.0) * 255.0 + 0.5) as u8;
+    [q(c[0]), q(c[1]), q(c[2]), 255]
+}
+
+/// A grid cell's colour ([`cell_colour`]), its label and the colour quantised.
+#[derive(Clone, Copy)]
+struct CellPaint {
+    colour: Rgb,
+    label: u32,
+    rgba: [u8; 4],
+}
+
+fn cell_paint(enc: &Encoded, density: &[f32], labels: &[u32], ci: u32, cj: u32) -> CellPaint {
+    let (colour, label) = cell_colour(enc, density, labels, ci, cj);
+    CellPaint {
+        colour,
+        label,
+        rgba: quantise(colour),
+    }
+}
+
+/// One pixel, as the shader's `main()`; `paint(ci, cj)` gives its cell's [`CellPaint`].
+fn shade(
+    enc: &Encoded,
+    labels: &[u32],
+    px: u32,
+    py: u32,
+    paint: impl Fn(u32, u32) -> CellPaint,
+) -> [u8; 4] {
     let p = &enc.params;
     let ci = enc.pixel_cells[px as usize];
     let cj = enc.pixel_cells[(p.width + py) as usize];
-    let mut c: Rgb;
-    if ci == NO_CELL || cj == NO_CELL {
-        c = rgb(p.background);
-    } else {
-        let cell = (cj * p.grid_w + ci) as usize;
-        let t = ((density[cell] - p.cmin) * p.inv_range).clamp(0.0, 1.0);
-        c = lut(enc, t);
-        let label = labels[cell];
-        if p.tint != 0 {
-            let tint = rgb(enc.colours[(p.lut_len + label % p.palette_len) as usize]);
-            c = mix(c, tint, p.tint_alpha);
-        }
+    let cell = paint(ci, cj);
+    let mut c = cell.colour;
+    // Whether anything was mixed in: if not, the pixel is the cached colour exactly.
+    let mut touched = false;
+    if ci != NO_CELL && cj != NO_CELL {
+        let label = cell.label;
         let mut border = false;
         if px + 1 < p.width {
             let ci2 = enc.pixel_cells[(px + 1) as usize];
@@ -107,6 +149,7 @@ fn shade(enc: &Encoded, density: &[f32], labels: &[u32], px: u32, py: u32) -> [u
         }
         if border {
             c = mix(c, [1.0; 3], p.border_alpha);
+            touched = true;
         }
     }
     let (x, y) = (px as f32 + 0.5, py as f32 + 0.5);
@@ -119,23 +162,42 @@ fn shade(enc: &Encoded, density: &[f32], labels: &[u32], px: u32, py: u32) -> [u
             continue;
         }
         let a = prim.colour[3] * coverage(prim, x, y);
-        c = mix(c, rgb(prim.colour), a);
+        // Mixing with a = 0 returns c bit for bit (c + 0 * (..)), so it can be skipped.
+        if a > 0.0 {
+            c = mix(c, rgb(prim.colour), a);
+            touched = true;
+        }
     }
-    // `as` truncates, which is the shader's floor for these non-negative values (and not a
-    // library call, as `f32::floor` is on baseline x86-64: a quarter of the frame time).
-    let q = |v: f32| (v.clamp(0.0, 1.0) * 255.0 + 0.5) as u8;
-    [q(c[0]), q(c[1]), q(c[2]), 255]
+    if touched {
+        quantise(c)
+    } else {
+        cell.rgba
+    }
 }
 
 /// Rasterises an encoded scene.
 pub(crate) fn rasterise(enc: &Encoded, density: &[f32], labels: &[u32]) -> image::RgbaImage {
     let (w, h) = (enc.params.width, enc.params.height);
     let mut out = vec![0u8; w as usize * h as usize * 4];
+    // Each grid cell's colour once, when the grid has no more cells than the frame has
+    // pixels (several pixels then share a cell); else per pixel.
+    let (gw, gh) = (enc.params.grid_w, enc.params.grid_h);
+    let table: Option<Vec<CellPaint>> = (gw as u64 * gh as u64 <= w as u64 * h as u64).then(|| {
+        (0..gw * gh)
+            .into_par_iter()
+            .map(|k| cell_paint(enc, density, labels, k % gw, k / gw))
+            .collect()
+    });
+    let background = cell_paint(enc, density, labels, NO_CELL, NO_CELL);
     out.par_chunks_mut(w as usize * 4)
         .enumerate()
         .for_each(|(py, row)| {
             for px in 0..w {
-                let c = shade(enc, density, labels, px, py as u32);
+                let c = shade(enc, labels, px, py as u32, |ci, cj| match &table {
+                    _ if ci == NO_CELL || cj == NO_CELL => background,
+                    Some(t) => t[(cj * gw + ci) as usize],
+                    None => cell_paint(enc, density, labels, ci, cj),
+                });
                 row[px as usize * 4..px as usize * 4 + 4].copy_from_slice(&c);
             }
         });
