@@ -60,7 +60,10 @@ pub struct EngineConfig {
     pub read_labels: bool,
     /// Whether the GPU's jump flood may start from the previous step's labels when the
     /// agents moved at most a cell (a few short passes instead of log2(grid side) + 1; see
-    /// [`crate::labels::gpu`]). Off, every step floods from scratch.
+    /// [`crate::labels::gpu`]). A warm-started step's labels then depend on the previous
+    /// call's as well as on this one's input: the same sequence of calls gives the same
+    /// results, but one call in isolation may differ from a cold flood within the JFA bound.
+    /// Off, every step floods from scratch.
     pub warm_start: bool,
 }
 
