@@ -398,8 +398,9 @@ fn ring_band(radius: f64, sigma2: f64, peak: f64, floor: f64, ey: f64) -> RingBa
 impl RingBand {
     /// The column ranges `[lo, hi)`, in order, of a row of `n` cells whose centre `i` is at
     /// offset `e0 + (i + 0.5) dx` (m) from the ring's centre, that must be evaluated; every
-    /// column outside them is at the floor. Each bound is pushed out by a whole cell.
-    fn columns(self, e0: f64, dx: f64, n: usize) -> impl Iterator<Item = (usize, usize)> {
+    /// column outside them is at the floor. Each bound is pushed out by a whole cell;
+    /// an unused range is empty.
+    fn columns(self, e0: f64, dx: f64, n: usize) -> [(usize, usize); 2] {
         // The column whose centre sits at offset e, as a real number.
         let col = |e: f64| (e - e0) / dx - 0.5;
         let clamp = |c: f64| c.clamp(0.0, n as f64) as usize;
@@ -422,7 +423,7 @@ impl RingBand {
                 first = (lo, hi);
             }
         }
-        [first, second].into_iter().filter(|(lo, hi)| lo < hi)
+        [first, second]
     }
 }
 
@@ -482,9 +483,7 @@ fn add_ring_row(
 ) {
     let n = out.len();
     let s = -0.5 / sigma2;
-    let bands: Vec<(usize, usize)> = ring_band(radius, sigma2, peak, floor, ey)
-        .columns(e0, dx, n)
-        .collect();
+    let bands = ring_band(radius, sigma2, peak, floor, ey).columns(e0, dx, n);
     let mirrored = is_mirrored(n, &ex);
     let half = if mirrored { n.div_ceil(2) } else { n };
     let mut block = [0.0; BLOCK];
