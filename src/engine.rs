@@ -19,17 +19,8 @@ use crate::world::{validate_positions, Frame, Grid, World};
 use glam::DVec2;
 
 /// Where the numerics run.
-#[derive(
-    Clone,
-    Copy,
-    Debug,
-    Default,
-    PartialEq,
-    Eq,
-    serde::Serialize,
-    serde::Deserialize,
-    clap::ValueEnum,
-)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[cfg_attr(feature = "cli", derive(clap::ValueEnum))]
 #[serde(rename_all = "lowercase")]
 pub enum Backend {
     /// A hardware GPU, else the CPU backend (faster than software adapters on every size
