@@ -25,6 +25,8 @@ enum Command {
     Bench(cli::bench::BenchArgs),
     /// Redraw a run's plots (DIR/plots/*.png) from its metrics.csv.
     Plot(cli::plot::PlotArgs),
+    /// Regenerate the measured tables in docs/ (or check them with --check).
+    Docs(cli::docs::DocsArgs),
 }
 
 fn main() {
@@ -36,6 +38,7 @@ fn main() {
         Some(Command::Compare(args)) => cli::compare::run(&args, &mut std::io::stdout().lock()),
         Some(Command::Bench(args)) => cli::bench::run(&args, &mut std::io::stdout().lock()),
         Some(Command::Plot(args)) => cli::plot::run(&args, &mut std::io::stdout().lock()),
+        Some(Command::Docs(args)) => cli::docs::run(&args, &mut std::io::stdout().lock()),
         // No subcommand: the paper preset with BGF into ./out.
         None => cli::run::run(&cli::run::RunArgs::default(), &mut std::io::stdout().lock()),
     };

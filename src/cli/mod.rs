@@ -3,6 +3,7 @@
 pub mod bench;
 pub mod cells;
 pub mod compare;
+pub mod docs;
 pub mod frames;
 pub mod info;
 pub mod plot;

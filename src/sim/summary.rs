@@ -1,10 +1,17 @@
 //! The run summary (`summary.json`) and the observer that accumulates it.
 //!
-//! Per trigger window `[t_i, t_{i+1})` (the last one ends with the run): the settling time,
-//! i.e. the time after `t_i` from which `max_k e_k < 0.1 m` holds at every step until the
-//! window ends (`None` when it never does), and the integral of `sum_k e_k^2 dt` (m^2 s,
-//! left Riemann sum over steps). Overall: the same integral, the final max `|a_hat - a|`
-//! and consensus error, the largest applied |u| and |w|, the number of forward/backward
+//! Per trigger window `[t_i, t_{i+1})` (the last one ends with the run): two settling times
+//! and the integral of `sum_k e_k^2 dt` (m^2 s, left Riemann sum over steps).
+//!
+//! - `settling_time`, our rule: the time after `t_i` from which `max_k e_k < 0.1 m` holds at
+//!   every step until the window ends (`None` when it never does). It asks that the swarm
+//!   stays settled for the rest of the window, so a late excursion resets it.
+//! - `settling_time_hold`, the stricter textbook rule the paper's figures suggest: the first
+//!   time after `t_i` from which `max_k e_k < 0.1 m` holds for [`SETTLE_HOLD`] (2 s) in a row
+//!   (`None` when no such stretch starts and completes inside the window). It is never later
+//!   than `settling_time` when that stretch fits before the window's end.
+//!
+//! Overall: the same integral, the final max `|a_hat - a|` and consensus error, the largest applied |u| and |w|, the number of forward/backward
 //! reversals, wall time and steps per second.
 
 use super::{Observer, StepView};
@@ -19,6 +26,10 @@ pub const REVERSAL_MIN_SPEED: f64 = 1e-3;
 /// Distance (m) below which every agent must stay for a window to count as settled.
 pub const SETTLE_THRESHOLD: f64 = 0.1;
 
+/// How long (s) the errors must stay below [`SETTLE_THRESHOLD`] for
+/// [`TriggerSummary::settling_time_hold`].
+pub const SETTLE_HOLD: f64 = 2.0;
+
 /// Figures of one trigger window.
 #[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct TriggerSummary {
@@ -28,6 +39,10 @@ pub struct TriggerSummary {
     pub until: f64,
     /// Seconds after `at` from which `max_k e_k < 0.1 m` until `until`; `None` if never.
     pub settling_time: Option<f64>,
+    /// Seconds after `at` of the first step from which `max_k e_k < 0.1 m` holds for
+    /// [`SETTLE_HOLD`] seconds in a row inside the window; `None` if never.
+    #[serde(default)]
+    pub settling_time_hold: Option<f64>,
     /// Integral of `sum_k e_k^2 dt` over the window (m^2 s).
     pub integral_e2: f64,
 }
@@ -69,7 +84,7 @@ pub struct Summary {
 /// Accumulates a [`Summary`] step by step.
 pub struct Accumulator {
     windows: Vec<TriggerSummary>,
-    candidate: Vec<Option<f64>>,
+    settling: Vec<Settling>,
     current: usize,
     integral: f64,
     last_aerr: f64,
@@ -92,11 +107,12 @@ impl Accumulator {
                 at,
                 until: starts.get(i + 1).copied().unwrap_or(scenario.duration),
                 settling_time: None,
+                settling_time_hold: None,
                 integral_e2: 0.0,
             })
             .collect();
         Accumulator {
-            candidate: vec![None; windows.len()],
+            settling: vec![Settling::default(); windows.len()],
             windows,
             current: 0,
             integral: 0.0,
@@ -115,9 +131,10 @@ impl Accumulator {
         let windows = self
             .windows
             .into_iter()
-            .zip(self.candidate)
-            .map(|(w, c)| TriggerSummary {
-                settling_time: c.map(|t| t - w.at),
+            .zip(self.settling)
+            .map(|(w, s)| TriggerSummary {
+                settling_time: s.settled.map(|t| t - w.at),
+                settling_time_hold: s.held.map(|t| t - w.at),
                 ..w
             })
             .collect();
@@ -140,6 +157,31 @@ impl Accumulator {
     }
 }
 
+/// The two settling rules of one window, fed one step at a time.
+#[derive(Clone, Copy, Debug, Default)]
+struct Settling {
+    /// Start of the current stretch of steps with `max_e < SETTLE_THRESHOLD` (`None` after a
+    /// step at or above it): at the window's end, the `settling_time` instant.
+    settled: Option<f64>,
+    /// The first stretch start that lasted [`SETTLE_HOLD`].
+    held: Option<f64>,
+}
+
+impl Settling {
+    fn update(&mut self, t: f64, dt: f64, max_e: f64) {
+        if max_e >= SETTLE_THRESHOLD {
+            self.settled = None;
+            return;
+        }
+        let start = *self.settled.get_or_insert(t);
+        // Steps start..t cover [start, t + dt); the tolerance absorbs accumulated rounding
+        // of t.
+        if self.held.is_none() && t + dt - start >= SETTLE_HOLD - 1e-6 * dt {
+            self.held = Some(start);
+        }
+    }
+}
+
 impl Observer for Accumulator {
     fn observe(&mut self, v: &StepView<'_>) -> Result<()> {
         let sum_e2: f64 = v.errors.iter().map(|p| p.e * p.e).sum();
@@ -154,11 +196,7 @@ impl Observer for Accumulator {
         if v.t >= self.windows[0].at - 1e-9 * v.dt {
             let i = self.current;
             self.windows[i].integral_e2 += sum_e2 * v.dt;
-            if max_e >= SETTLE_THRESHOLD {
-                self.candidate[i] = None;
-            } else if self.candidate[i].is_none() {
-                self.candidate[i] = Some(v.t);
-            }
+            self.settling[i].update(v.t, v.dt, max_e);
         }
         self.last_max_e = max_e;
         self.last_consensus = v.consensus_error;
@@ -184,5 +222,60 @@ impl Observer for Accumulator {
             }
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Feeds `max_e(t)` at steps of `dt` from 0 to `until`.
+    fn settle(dt: f64, until: f64, max_e: impl Fn(f64) -> f64) -> Settling {
+        let mut s = Settling::default();
+        let steps = (until / dt).round() as u64;
+        for n in 0..steps {
+            let t = n as f64 * dt;
+            s.update(t, dt, max_e(t));
+        }
+        s
+    }
+
+    #[test]
+    fn both_rules_agree_on_a_monotone_decay() {
+        // Below 0.1 m from t = 3 s on.
+        let s = settle(0.01, 30.0, |t| if t < 3.0 { 1.0 } else { 0.05 });
+        assert!((s.settled.unwrap() - 3.0).abs() < 1e-9);
+        assert!((s.held.unwrap() - 3.0).abs() < 1e-9);
+    }
+
+    #[test]
+    fn a_late_excursion_resets_our_rule_but_not_the_hold_rule() {
+        // Settled from 3 s, out again over [10, 11) s, settled from 11 s.
+        let s = settle(0.01, 30.0, |t| {
+            if t < 3.0 || (10.0..11.0).contains(&t) {
+                1.0
+            } else {
+                0.0
+            }
+        });
+        assert!((s.settled.unwrap() - 11.0).abs() < 1e-9);
+        assert!((s.held.unwrap() - 3.0).abs() < 1e-9);
+    }
+
+    #[test]
+    fn a_dip_shorter_than_the_hold_does_not_count() {
+        // Below 0.1 m over [3, 4.5) only, then from 20 s on.
+        let s = settle(0.01, 30.0, |t| {
+            if (3.0..4.5).contains(&t) || t >= 20.0 {
+                0.0
+            } else {
+                1.0
+            }
+        });
+        assert!((s.held.unwrap() - 20.0).abs() < 1e-9);
+        // A final stretch shorter than the hold: our rule settles, the hold rule does not.
+        let s = settle(0.01, 30.0, |t| if t >= 29.0 { 0.0 } else { 1.0 });
+        assert!((s.settled.unwrap() - 29.0).abs() < 1e-9);
+        assert!(s.held.is_none());
     }
 }
