@@ -65,7 +65,6 @@ pub mod integrals;
 pub mod labels;
 pub mod neighbours;
 mod parallel;
-mod pipeline;
 #[cfg(feature = "plots")]
 pub mod plots;
 #[cfg(feature = "render")]

@@ -44,11 +44,6 @@ impl NeighbourStage {
         Ok(())
     }
 
-    /// Forgets bind groups (the label buffer was replaced).
-    pub fn invalidate(&mut self) {
-        self.groups.clear();
-    }
-
     /// Records the counter reset (outside any compute pass).
     pub fn clear(&self, encoder: &mut wgpu::CommandEncoder) {
         encoder.clear_buffer(self.counter.buffer(), 0, None);

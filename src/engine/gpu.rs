@@ -1,11 +1,11 @@
-//! The GPU step: density -> labels -> integrals -> neighbours in one submit and one read-back.
+//! The GPU backend of [`crate::Engine`]: density -> labels -> integrals -> neighbours in one submit and one read-back.
 //!
 //! Owns the shared uniform block and the four stages; every buffer persists across steps and
 //! grows only when the grid or the agent count does.
 
+use super::plan::StepPlan;
 use crate::density::gpu::DensityStage;
 use crate::density::ResolvedDensity;
-use crate::engine::EngineConfig;
 use crate::error::Result;
 use crate::gpu::buffers::Staging;
 use crate::gpu::{AdapterSummary, GpuContext};
@@ -35,7 +35,7 @@ struct Params {
 }
 
 /// The GPU backend of [`crate::Engine`].
-pub(crate) struct GpuPipeline {
+pub(crate) struct GpuBackend {
     ctx: GpuContext,
     frame: Frame,
     params: wgpu::Buffer,
@@ -51,15 +51,15 @@ pub(crate) struct GpuPipeline {
 }
 
 /// Byte layout of one read-back: accumulators, pair counter (16 bytes), pairs, labels.
-struct Layout {
+struct ReadbackLayout {
     acc: u64,
     counter: u64,
     pairs: u64,
     labels: u64,
 }
 
-impl GpuPipeline {
-    pub fn new(ctx: GpuContext, frame: Frame) -> Result<GpuPipeline> {
+impl GpuBackend {
+    pub fn new(ctx: GpuContext, frame: Frame) -> Result<GpuBackend> {
         let cells = frame.grid.cells() as u64 * 4;
         ctx.check_storage_size(
             &format!("a {}x{} grid of f32", frame.grid.width, frame.grid.height),
@@ -71,7 +71,7 @@ impl GpuPipeline {
             usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
             mapped_at_creation: false,
         });
-        let mut pipeline = GpuPipeline {
+        let mut pipeline = GpuBackend {
             density: DensityStage::new(&ctx)?,
             labels: LabelStage::new(&ctx)?,
             integrals: IntegralStage::new(&ctx)?,
@@ -91,12 +91,12 @@ impl GpuPipeline {
         &self.ctx.adapter
     }
 
-    /// Destroys the device, as a driver reset would (for tests of the error path).
     /// Label passes of the last step (see [`crate::labels::gpu::LabelStage::passes`]).
     pub fn label_passes(&self) -> usize {
         self.labels.passes()
     }
 
+    /// Destroys the device, as a driver reset would (for tests of the error path).
     pub fn lose_device(&self) {
         self.ctx.device.destroy();
     }
@@ -115,20 +115,20 @@ impl GpuPipeline {
         Ok(())
     }
 
-    fn layout(&self, n: usize, config: &EngineConfig) -> Layout {
+    fn layout(&self, n: usize, plan: &StepPlan) -> ReadbackLayout {
         let acc = IntegralStage::bytes(n);
-        let pairs = if config.neighbours {
+        let pairs = if plan.neighbours {
             let expected = self.pairs_hint + self.pairs_hint / 4 + 1024;
             expected.min(self.neighbours.capacity() as u64) * 8
         } else {
             0
         };
-        let labels = if config.read_labels {
+        let labels = if plan.read_labels {
             self.frame.grid.cells() as u64 * 4
         } else {
             0
         };
-        Layout {
+        ReadbackLayout {
             acc,
             counter: 16,
             pairs,
@@ -138,14 +138,14 @@ impl GpuPipeline {
 
     pub fn integrate(
         &mut self,
-        config: &EngineConfig,
+        plan: &StepPlan,
         density: &ResolvedDensity<'_>,
         positions: &[DVec2],
     ) -> Result<CellStats> {
         let n = positions.len();
         self.ensure(n)?;
         let frame = self.frame;
-        let method = config.labels.resolve(n);
+        let method = plan.labels.resolve(n);
         let (grid_pos, bin_of) = seed_cells(&frame, positions);
         self.labels.upload(&self.ctx, &grid_pos, &bin_of);
         let scale = fixed::scale_for_bound(density.bound());
@@ -169,7 +169,7 @@ impl GpuPipeline {
         let mut encoder = self.ctx.device.create_command_encoder(&Default::default());
         self.labels.clear(&mut encoder, &frame, method);
         self.integrals.clear(&mut encoder, n);
-        if config.neighbours {
+        if plan.neighbours {
             self.neighbours.clear(&mut encoder);
         }
         {
@@ -183,7 +183,7 @@ impl GpuPipeline {
                 &frame,
                 &grid_pos,
                 method,
-                config.warm_start,
+                plan.warm_start,
             );
             let labels = self.labels.output().clone();
             self.integrals.encode(
@@ -194,12 +194,12 @@ impl GpuPipeline {
                 &labels,
                 &frame,
             );
-            if config.neighbours {
+            if plan.neighbours {
                 self.neighbours
                     .encode(&self.ctx, &mut pass, &self.params, &labels, &frame);
             }
         }
-        let layout = self.layout(n, config);
+        let layout = self.layout(n, plan);
         let data = self.read_back(encoder, &layout)?;
         let words: &[u32] = bytemuck::cast_slice(&data);
         let at = |bytes: u64| (bytes / 4) as usize;
@@ -210,10 +210,10 @@ impl GpuPipeline {
             .collect();
         let pairs_at = at(layout.acc + layout.counter);
         let labels_at = pairs_at + at(layout.pairs);
-        let labels = config
+        let labels = plan
             .read_labels
             .then(|| words[labels_at..labels_at + at(layout.labels)].to_vec());
-        let neighbours = if config.neighbours {
+        let neighbours = if plan.neighbours {
             let emitted = words[at(layout.acc)] as u64;
             self.pairs_hint = emitted;
             if emitted > self.neighbours.capacity() as u64 {
@@ -275,7 +275,11 @@ impl GpuPipeline {
     }
 
     /// Copies what `layout` names into the staging buffer, submits, and maps it.
-    fn read_back(&mut self, mut encoder: wgpu::CommandEncoder, layout: &Layout) -> Result<Vec<u8>> {
+    fn read_back(
+        &mut self,
+        mut encoder: wgpu::CommandEncoder,
+        layout: &ReadbackLayout,
+    ) -> Result<Vec<u8>> {
         let total = layout.acc + layout.counter + layout.pairs + layout.labels;
         self.staging.ensure(&self.ctx, total)?;
         let dst = self.staging.buffer();
@@ -327,7 +331,7 @@ impl GpuPipeline {
             self.neighbours
                 .encode(&self.ctx, &mut pass, &self.params, &labels, frame);
         }
-        let layout = Layout {
+        let layout = ReadbackLayout {
             acc: 0,
             counter: 16,
             pairs: self.neighbours.capacity() as u64 * 8,

@@ -11,11 +11,18 @@
 use crate::density::Density;
 use crate::error::{Error, Result};
 use crate::gpu::{AdapterSummary, GpuContext};
-use crate::integrals::rows::RowSums;
-use crate::integrals::{self, CellStats};
+use crate::integrals::CellStats;
 use crate::labels::{self, LabelMethod};
-use crate::pipeline::GpuPipeline;
 use crate::world::{validate_positions, Frame, Grid, World};
+use cpu::CpuBackend;
+use gpu::GpuBackend;
+use plan::StepPlan;
+
+mod cpu;
+mod gpu;
+mod plan;
+
+pub use cpu::SWEEP_AGENTS_PER_COLUMN;
 use glam::DVec2;
 
 /// Where the numerics run.
@@ -102,28 +109,22 @@ impl EngineConfig {
         self.read_labels = on;
         self
     }
+
+    /// What a step asks of the backend.
+    fn plan(&self) -> StepPlan {
+        StepPlan {
+            labels: self.labels,
+            neighbours: self.neighbours,
+            read_labels: self.read_labels,
+            warm_start: self.warm_start,
+        }
+    }
 }
 
 enum Active {
-    Cpu(CpuState),
-    Gpu(Box<GpuPipeline>),
+    Cpu(CpuBackend),
+    Gpu(Box<GpuBackend>),
 }
-
-/// The CPU backend's cache: the sampled density and its row sums, kept while the resolved
-/// density stays the same. A density that changes every step (the paper's growing ring,
-/// [`crate::density::ResolvedDensity::is_moving`]) is sampled row by row and summed per run
-/// instead, on the row-sweep path: building the cache would write three grid-sized arrays
-/// to be read once.
-struct CpuState {
-    /// The density `psi` and `sums` hold.
-    key: Option<Vec<u64>>,
-    psi: Vec<f64>,
-    sums: RowSums,
-}
-
-/// The CPU backend labels by row sweeps while `N <= SWEEP_AGENTS_PER_COLUMN * width` (cost
-/// O(height * N)), and by the per-cell bucket search above (cost O(cells)).
-pub const SWEEP_AGENTS_PER_COLUMN: usize = 2;
 
 /// Computes [`CellStats`] for a density and a set of agent positions, step after step.
 pub struct Engine {
@@ -138,15 +139,15 @@ impl Engine {
     pub fn new(config: EngineConfig) -> Result<Engine> {
         let frame = Frame::new(config.world, config.grid)?;
         let active = match config.backend {
-            Backend::Cpu => Active::Cpu(CpuState::default()),
-            Backend::Gpu => Active::Gpu(Box::new(GpuPipeline::new(GpuContext::new()?, frame)?)),
+            Backend::Cpu => Active::Cpu(CpuBackend::default()),
+            Backend::Gpu => Active::Gpu(Box::new(GpuBackend::new(GpuContext::new()?, frame)?)),
             Backend::Auto => {
                 // A software adapter only when the environment asks for one: on a CPU-only
                 // machine the CPU backend measured faster than lavapipe and llvmpipe.
                 let hardware_only = !crate::gpu::adapter_chosen_by_env();
                 match GpuContext::open(hardware_only) {
-                    Ok(ctx) => Active::Gpu(Box::new(GpuPipeline::new(ctx, frame)?)),
-                    Err(Error::NoAdapter { .. }) => Active::Cpu(CpuState::default()),
+                    Ok(ctx) => Active::Gpu(Box::new(GpuBackend::new(ctx, frame)?)),
+                    Err(Error::NoAdapter { .. }) => Active::Cpu(CpuBackend::default()),
                     Err(e) => return Err(e),
                 }
             }
@@ -247,68 +248,9 @@ impl Engine {
         let resolved = density.at(t);
         match &mut self.active {
             Active::Cpu(state) => {
-                Ok(state.integrate(&self.frame, &self.config, &resolved, positions))
+                Ok(state.integrate(&self.frame, &self.config.plan(), &resolved, positions))
             }
-            Active::Gpu(p) => p.integrate(&self.config, &resolved, positions),
+            Active::Gpu(p) => p.integrate(&self.config.plan(), &resolved, positions),
         }
-    }
-}
-
-impl Default for CpuState {
-    fn default() -> CpuState {
-        CpuState {
-            key: None,
-            psi: Vec::new(),
-            sums: RowSums::empty(),
-        }
-    }
-}
-
-impl CpuState {
-    fn integrate(
-        &mut self,
-        frame: &Frame,
-        config: &EngineConfig,
-        density: &crate::density::ResolvedDensity<'_>,
-        positions: &[DVec2],
-    ) -> CellStats {
-        let bound = density.bound();
-        let width = frame.grid.width as usize;
-        let sweep = positions.len() <= SWEEP_AGENTS_PER_COLUMN * width;
-        // The per-cell path always reads the sampled grid.
-        let fresh = sweep && density.is_moving();
-        if !fresh {
-            let key = density.key();
-            if self.key.as_ref() != Some(&key) {
-                self.sums.sample(density, frame, &mut self.psi);
-                self.key = Some(key);
-            }
-        }
-        if sweep {
-            let runs = labels::sweep::runs(frame, positions);
-            let agents = if fresh {
-                integrals::rows::integrate_sampled(frame, density, &runs, positions, bound)
-            } else {
-                integrals::rows::integrate(frame, &self.sums, &runs, positions, bound)
-            };
-            let neighbours = if config.neighbours {
-                crate::neighbours::pairs_from_runs(&runs)
-            } else {
-                Vec::new()
-            };
-            return integrals::finish(
-                agents,
-                neighbours,
-                config.read_labels.then(|| runs.to_labels()),
-            );
-        }
-        let labels = labels::cpu::exact_labels(frame, positions);
-        let agents = integrals::cpu::integrate(frame, &self.psi, &labels, positions, bound);
-        let neighbours = if config.neighbours {
-            crate::neighbours::pairs(&labels, width)
-        } else {
-            Vec::new()
-        };
-        integrals::finish(agents, neighbours, config.read_labels.then_some(labels))
     }
 }

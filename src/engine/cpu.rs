@@ -1,0 +1,90 @@
+//! The CPU backend of [`crate::Engine`]: the exact f64 reference, multi-threaded with rayon.
+//!
+//! Inputs: the frame, the step's [`StepPlan`], the density resolved at t, agent positions.
+//! Outputs: [`CellStats`] (labels exact, ties to the lower index). Small swarms are labelled
+//! by row sweeps and integrated from row prefix sums ([`crate::labels::sweep`],
+//! [`crate::integrals::rows`]), large ones cell by cell; the sampled density is cached while
+//! the resolved density stays the same.
+
+use super::plan::StepPlan;
+use crate::density::ResolvedDensity;
+use crate::integrals::rows::RowSums;
+use crate::integrals::{self, CellStats};
+use crate::labels;
+use crate::world::Frame;
+use glam::DVec2;
+
+/// The CPU backend's cache: the sampled density and its row sums, kept while the resolved
+/// density stays the same. A density that changes every step (the paper's growing ring,
+/// [`crate::density::ResolvedDensity::is_moving`]) is sampled row by row and summed per run
+/// instead, on the row-sweep path: building the cache would write three grid-sized arrays
+/// to be read once.
+pub(super) struct CpuBackend {
+    /// The density `psi` and `sums` hold.
+    key: Option<Vec<u64>>,
+    psi: Vec<f64>,
+    sums: RowSums,
+}
+
+/// The CPU backend labels by row sweeps while `N <= SWEEP_AGENTS_PER_COLUMN * width` (cost
+/// O(height * N)), and by the per-cell bucket search above (cost O(cells)).
+pub const SWEEP_AGENTS_PER_COLUMN: usize = 2;
+
+impl Default for CpuBackend {
+    fn default() -> CpuBackend {
+        CpuBackend {
+            key: None,
+            psi: Vec::new(),
+            sums: RowSums::empty(),
+        }
+    }
+}
+
+impl CpuBackend {
+    pub(super) fn integrate(
+        &mut self,
+        frame: &Frame,
+        plan: &StepPlan,
+        density: &ResolvedDensity<'_>,
+        positions: &[DVec2],
+    ) -> CellStats {
+        let bound = density.bound();
+        let width = frame.grid.width as usize;
+        let sweep = positions.len() <= SWEEP_AGENTS_PER_COLUMN * width;
+        // The per-cell path always reads the sampled grid.
+        let fresh = sweep && density.is_moving();
+        if !fresh {
+            let key = density.key();
+            if self.key.as_ref() != Some(&key) {
+                self.sums.sample(density, frame, &mut self.psi);
+                self.key = Some(key);
+            }
+        }
+        if sweep {
+            let runs = labels::sweep::runs(frame, positions);
+            let agents = if fresh {
+                integrals::rows::integrate_sampled(frame, density, &runs, positions, bound)
+            } else {
+                integrals::rows::integrate(frame, &self.sums, &runs, positions, bound)
+            };
+            let neighbours = if plan.neighbours {
+                crate::neighbours::pairs_from_runs(&runs)
+            } else {
+                Vec::new()
+            };
+            return integrals::finish(
+                agents,
+                neighbours,
+                plan.read_labels.then(|| runs.to_labels()),
+            );
+        }
+        let labels = labels::cpu::exact_labels(frame, positions);
+        let agents = integrals::cpu::integrate(frame, &self.psi, &labels, positions, bound);
+        let neighbours = if plan.neighbours {
+            crate::neighbours::pairs(&labels, width)
+        } else {
+            Vec::new()
+        };
+        integrals::finish(agents, neighbours, plan.read_labels.then_some(labels))
+    }
+}
