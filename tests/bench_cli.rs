@@ -137,3 +137,41 @@ fn bad_flags_are_one_line_errors() {
         }
     }
 }
+
+#[test]
+fn gpu_without_an_adapter_is_an_error_not_an_empty_table() {
+    let run = |backend: &str| {
+        let out = Command::new(env!("CARGO_BIN_EXE_swarmcover"))
+            .args([
+                "bench",
+                "--backend",
+                backend,
+                "--grid",
+                "16",
+                "--agents",
+                "2",
+            ])
+            .args(["--repeats", "1"])
+            .env("WGPU_ADAPTER_NAME", "no-such-adapter")
+            .output()
+            .unwrap();
+        (
+            out.status.code().unwrap_or(-1),
+            String::from_utf8(out.stdout).unwrap(),
+            String::from_utf8(out.stderr).unwrap(),
+        )
+    };
+    let (code, out, err) = run("gpu");
+    assert_ne!(code, 0, "{out}");
+    assert!(out.is_empty(), "{out}");
+    assert_eq!(err.trim().lines().count(), 1, "{err}");
+    assert!(
+        err.contains("no GPU adapter") && err.contains("no-such-adapter"),
+        "{err}"
+    );
+    // `all` still times the CPU and lists the GPU as skipped.
+    let (code, out, err) = run("all");
+    assert_eq!(code, 0, "{err}");
+    assert!(out.lines().any(|l| l.starts_with("| cpu")), "{out}");
+    assert!(out.contains("no GPU adapter"), "{out}");
+}

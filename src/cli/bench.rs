@@ -7,6 +7,8 @@
 //! configuration whose warm-up alone exceeds the per-configuration `--budget` is reported as
 //! skipped, and so is every larger one (same backend, grid and N both at least as big);
 //! when the warm-up fits, the repeats are cut so that the timed steps fit the budget too.
+//! `--backend gpu` without an adapter is an error ([`Error::NoAdapter`]); `--backend all`
+//! then times the CPU and lists the GPU rows as skipped.
 
 use crate::error::{Error, Result};
 use crate::{Backend, Density, Engine, EngineConfig, Grid, World};
@@ -244,6 +246,11 @@ pub fn measure(args: &BenchArgs, progress: &mut dyn Write) -> Result<Vec<BenchRo
                 .warm_start(!args.cold_flood);
             let mut engine = match Engine::new(config) {
                 Ok(e) => Some(e),
+                // Asked for the GPU alone, no adapter means nothing to time: an error, not an
+                // empty table (`--backend all` times the CPU and notes the missing GPU).
+                Err(e @ Error::NoAdapter { .. }) if args.backend == BenchBackend::Gpu => {
+                    return Err(e)
+                }
                 Err(e @ (Error::LimitExceeded { .. } | Error::NoAdapter { .. })) => {
                     for set in &p.sets {
                         rows.push(skipped(label, label, grid, set.len(), e.to_string()));
