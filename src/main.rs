@@ -35,7 +35,9 @@ fn main() {
         Some(Command::Run(args)) => cli::run::run(&args, &mut std::io::stdout().lock()),
         Some(Command::Compare(args)) => cli::compare::run(&args, &mut std::io::stdout().lock()),
         Some(Command::Bench(args)) => cli::bench::run(&args, &mut std::io::stdout().lock()),
-        Some(Command::Plot(args)) => cli::plot::run(&args, &mut std::io::stdout().lock()),
+        Some(Command::Plot(args)) => {
+            cli::plot::run(&args, &mut std::io::stdout().lock(), &mut std::io::stderr())
+        }
         // No subcommand: the paper preset with BGF into ./out.
         None => cli::run::run(&cli::run::RunArgs::default(), &mut std::io::stdout().lock()),
     };

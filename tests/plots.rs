@@ -160,13 +160,53 @@ fn triggers_are_read_from_summary_json() {
         r#"{"triggers":[{"t":0.0,"settling_time":3.2},{"t":30.0,"settling_time":null}]}"#,
     )
     .unwrap();
-    assert_eq!(plots::read_triggers(&dir), vec![0.0, 30.0]);
+    assert_eq!(plots::read_triggers(&dir).unwrap(), vec![0.0, 30.0]);
     std::fs::write(
         dir.join("summary.json"),
         r#"{"scenario":{"triggers":[0,30,60]}}"#,
     )
     .unwrap();
-    assert_eq!(plots::read_triggers(&dir), vec![0.0, 30.0, 60.0]);
+    assert_eq!(plots::read_triggers(&dir).unwrap(), vec![0.0, 30.0, 60.0]);
+    // Corrupt or unfit summaries are errors naming the file, for the caller to warn about.
+    for bad in ["{\"triggers\": [0, 3", "{}", r#"{"triggers":[{"x":1}]}"#] {
+        std::fs::write(dir.join("summary.json"), bad).unwrap();
+        let e = plots::read_triggers(&dir).unwrap_err().to_string();
+        assert!(e.contains("summary.json"), "{bad}: {e}");
+    }
     std::fs::remove_dir_all(&dir).unwrap();
-    assert!(plots::read_triggers(&dir).is_empty());
+    assert!(plots::read_triggers(&dir).unwrap().is_empty());
+}
+
+#[test]
+fn plot_warns_about_a_corrupt_summary_and_draws_anyway() {
+    let dir = temp_dir("plots-corrupt-summary");
+    std::fs::write(dir.join("metrics.csv"), synthetic_csv(1.0)).unwrap();
+    std::fs::write(dir.join("summary.json"), "{\"triggers\": [0, 3").unwrap();
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_swarmcover"))
+        .arg("plot")
+        .arg(&dir)
+        .output()
+        .unwrap();
+    assert!(out.status.success());
+    let err = String::from_utf8(out.stderr).unwrap();
+    assert_eq!(err.trim().lines().count(), 1, "{err}");
+    assert!(
+        err.contains("warning") && err.contains("summary.json") && err.contains("not valid JSON"),
+        "{err}"
+    );
+    let printed = String::from_utf8(out.stdout).unwrap();
+    assert_eq!(
+        printed.lines().filter(|l| l.starts_with("wrote ")).count(),
+        4
+    );
+    assert_png(&dir.join("plots/distance_errors.png"));
+    // A good summary gives no warning.
+    std::fs::write(dir.join("summary.json"), r#"{"triggers":[{"at":0.0}]}"#).unwrap();
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_swarmcover"))
+        .arg("plot")
+        .arg(&dir)
+        .output()
+        .unwrap();
+    assert!(out.status.success() && out.stderr.is_empty());
+    std::fs::remove_dir_all(&dir).unwrap();
 }

@@ -20,12 +20,20 @@ pub struct PlotArgs {
     pub triggers: Option<Vec<f64>>,
 }
 
-/// Draws the plots and lists what was written on `out`.
-pub fn run(args: &PlotArgs, out: &mut impl Write) -> Result<()> {
-    let triggers = args
-        .triggers
-        .clone()
-        .unwrap_or_else(|| plots::read_triggers(&args.dir));
+/// Draws the plots and lists what was written on `out`. A summary.json that cannot be
+/// read for the trigger times is one warning on `warn` (stderr), and the plots are drawn
+/// without trigger lines.
+pub fn run(args: &PlotArgs, out: &mut impl Write, warn: &mut dyn Write) -> Result<()> {
+    let triggers = match &args.triggers {
+        Some(t) => t.clone(),
+        None => plots::read_triggers(&args.dir).unwrap_or_else(|e| {
+            let _ = writeln!(
+                warn,
+                "swarmcover: warning: {e}; drawing without trigger lines"
+            );
+            Vec::new()
+        }),
+    };
     let report = plots::plot_dir(&args.dir, &triggers)?;
     let io = |e| crate::error::Error::Io {
         path: "stdout".into(),

@@ -453,31 +453,40 @@ pub fn plot_compare(runs: &[(&str, &Path)], triggers: &[f64], path: &Path) -> Re
     plot_overlay(&pairs, triggers, path)
 }
 
-/// Trigger times recorded in `dir/summary.json`, if any: a top-level (or `scenario.`)
-/// `triggers` array of numbers or of objects with a numeric `t`, `time` or `at`.
-pub fn read_triggers(dir: &Path) -> Vec<f64> {
-    let Ok(text) = std::fs::read_to_string(dir.join("summary.json")) else {
-        return Vec::new();
+/// Trigger times recorded in `dir/summary.json`: a top-level (or `scenario.`) `triggers`
+/// array of numbers or of objects with a numeric `t`, `time` or `at`. No summary.json gives
+/// none; one that cannot be read, is not JSON or has no such array is an [`Error::Input`]
+/// naming the file, for the caller to warn about (the plots can still be drawn without).
+pub fn read_triggers(dir: &Path) -> Result<Vec<f64>> {
+    let path = dir.join("summary.json");
+    let text = match std::fs::read_to_string(&path) {
+        Ok(t) => t,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(Vec::new()),
+        Err(e) => {
+            return Err(Error::Io {
+                path: path.display().to_string(),
+                source: e,
+            })
+        }
     };
-    let Ok(json) = serde_json::from_str::<serde_json::Value>(&text) else {
-        return Vec::new();
-    };
+    let bad = |why: &str| Error::Input(format!("{}: {why}", path.display()));
+    let json = serde_json::from_str::<serde_json::Value>(&text)
+        .map_err(|e| bad(&format!("not valid JSON ({e})")))?;
     let list = json
         .get("triggers")
         .or_else(|| json.get("scenario").and_then(|s| s.get("triggers")))
-        .and_then(|v| v.as_array());
-    list.map_or_else(Vec::new, |items| {
-        items
-            .iter()
-            .filter_map(|v| {
-                v.as_f64().or_else(|| {
-                    ["t", "time", "at"]
-                        .iter()
-                        .find_map(|k| v.get(k).and_then(|x| x.as_f64()))
-                })
+        .and_then(|v| v.as_array())
+        .ok_or_else(|| bad("has no `triggers` array"))?;
+    list.iter()
+        .map(|v| {
+            v.as_f64().or_else(|| {
+                ["t", "time", "at"]
+                    .iter()
+                    .find_map(|k| v.get(k).and_then(|x| x.as_f64()))
             })
-            .collect()
-    })
+        })
+        .collect::<Option<Vec<f64>>>()
+        .ok_or_else(|| bad("a `triggers` entry holds no time"))
 }
 
 #[cfg(test)]
