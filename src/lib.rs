@@ -28,6 +28,7 @@
 //! ```
 
 pub mod agents;
+pub mod atomic_file;
 pub mod cli;
 pub mod control;
 pub mod density;

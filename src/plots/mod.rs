@@ -20,6 +20,7 @@ mod text;
 
 pub use metrics::Metrics;
 
+use crate::atomic_file::{io_error, AtomicFile};
 use crate::error::{Error, Result};
 use plotters::prelude::*;
 use std::path::{Path, PathBuf};
@@ -227,26 +228,17 @@ fn draw_chart(
     image::RgbImage::from_raw(w, h, buf).ok_or_else(|| err(&"buffer size"))
 }
 
-/// Writes a PNG atomically (a temporary name in the same folder, then a rename), creating
-/// the folder if needed.
+/// Writes a PNG atomically ([`AtomicFile`]: a temporary name in the same folder, then a
+/// rename), creating the folder if needed.
 fn save_png(path: &Path, picture: &image::RgbImage) -> Result<()> {
-    let file_name = path.file_name().and_then(|n| n.to_str()).unwrap_or("plot");
-    let tmp = path.with_file_name(format!(".{file_name}.tmp"));
-    let io = |p: &Path, e| Error::Io {
-        path: p.display().to_string(),
-        source: e,
-    };
     if let Some(parent) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
-        std::fs::create_dir_all(parent).map_err(|e| io(parent, e))?;
+        std::fs::create_dir_all(parent).map_err(io_error(parent))?;
     }
-    let result = picture
-        .save_with_format(&tmp, image::ImageFormat::Png)
-        .map_err(|e| Error::Render(format!("{}: {e}", tmp.display())))
-        .and_then(|_| std::fs::rename(&tmp, path).map_err(|e| io(path, e)));
-    if result.is_err() {
-        let _ = std::fs::remove_file(&tmp);
-    }
-    result
+    let mut file = AtomicFile::create(path)?;
+    picture
+        .write_to(&mut file, image::ImageFormat::Png)
+        .map_err(|e| Error::Render(format!("{}: {e}", path.display())))?;
+    file.commit()
 }
 
 fn agent_lines<'a>(m: &'a Metrics, quantity: &str, symbol: &str) -> Vec<Line<'a>> {

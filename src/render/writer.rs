@@ -7,11 +7,13 @@
 //! runs ahead of the encoder otherwise.
 //!
 //! Invariant: a file named `frame_NNNNN.png` is always a whole PNG. Each worker writes to
-//! `.frame_NNNNN.png.tmp` in the same directory and renames it when it is complete (a rename
-//! within one directory is atomic), so a run stopped at any point, even killed, leaves only
-//! whole PNGs under the final names (plus at most a few hidden `.tmp` files, which the next
-//! writer on that directory removes).
+//! `.frame_NNNNN.png.tmp` in the same directory and renames it when it is complete
+//! ([`crate::atomic_file`]), so a run stopped at any point, even killed, leaves only whole
+//! PNGs under the final names (plus at most a few hidden `.tmp` files, which the next writer
+//! on that directory removes). The video is written the same way: ffmpeg writes
+//! `.run.mp4.tmp`, renamed to `run.mp4` once ffmpeg has succeeded.
 
+use crate::atomic_file::{temp_path, AtomicFile};
 use crate::error::{Error, Result};
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -29,10 +31,6 @@ pub const VIDEO_FPS: u32 = 25;
 /// Path of frame `index` inside a frames folder.
 pub fn frame_path(frames_dir: &Path, index: u64) -> PathBuf {
     frames_dir.join(format!("frame_{index:05}.png"))
-}
-
-fn temp_path(frames_dir: &Path, index: u64) -> PathBuf {
-    frames_dir.join(format!(".frame_{index:05}.png.tmp"))
 }
 
 struct Job {
@@ -158,22 +156,12 @@ fn worker(rx: &Mutex<Receiver<Job>>, errors: &Mutex<Vec<Error>>, dir: &Path) {
 }
 
 fn write_frame(dir: &Path, job: Job) -> Result<()> {
-    let tmp = temp_path(dir, job.index);
     let dest = frame_path(dir, job.index);
-    let result = (|| {
-        let file = std::fs::File::create(&tmp).map_err(|e| io_error(&tmp, e))?;
-        let mut w = std::io::BufWriter::new(file);
-        job.image
-            .write_to(&mut w, image::ImageFormat::Png)
-            .map_err(|e| Error::Render(format!("{}: encoding PNG: {e}", tmp.display())))?;
-        let file = w.into_inner().map_err(|e| io_error(&tmp, e.into_error()))?;
-        drop(file);
-        std::fs::rename(&tmp, &dest).map_err(|e| io_error(&dest, e))
-    })();
-    if result.is_err() {
-        let _ = std::fs::remove_file(&tmp);
-    }
-    result
+    let mut file = AtomicFile::create(&dest)?;
+    job.image
+        .write_to(&mut file, image::ImageFormat::Png)
+        .map_err(|e| Error::Render(format!("{}: encoding PNG: {e}", dest.display())))?;
+    file.commit()
 }
 
 fn io_error(path: &Path, source: std::io::Error) -> Error {
@@ -232,6 +220,7 @@ pub fn assemble_video(out_dir: &Path, path: Option<&std::ffi::OsStr>) -> Result<
         )));
     }
     let video = out_dir.join(VIDEO_FILE);
+    let tmp = temp_path(&video);
     let output = Command::new(&ffmpeg)
         .args(["-y", "-loglevel", "error", "-framerate"])
         .arg(VIDEO_FPS.to_string())
@@ -247,10 +236,13 @@ pub fn assemble_video(out_dir: &Path, path: Option<&std::ffi::OsStr>) -> Result<
             "-r",
         ])
         .arg(VIDEO_FPS.to_string())
-        .arg(&video)
+        // The temporary name has no .mp4 extension for ffmpeg to go by.
+        .args(["-f", "mp4"])
+        .arg(&tmp)
         .output()
         .map_err(|e| io_error(&ffmpeg, e))?;
     if !output.status.success() {
+        let _ = std::fs::remove_file(&tmp);
         let msg = String::from_utf8_lossy(&output.stderr);
         let line = msg.lines().last().unwrap_or("no message").trim();
         return Err(Error::Render(format!(
@@ -258,6 +250,10 @@ pub fn assemble_video(out_dir: &Path, path: Option<&std::ffi::OsStr>) -> Result<
             output.status,
             video.display()
         )));
+    }
+    if let Err(e) = std::fs::rename(&tmp, &video) {
+        let _ = std::fs::remove_file(&tmp);
+        return Err(io_error(&video, e));
     }
     Ok(VideoOutcome::Written(video))
 }
