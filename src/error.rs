@@ -114,12 +114,53 @@ pub enum Error {
         /// Some of what is in it.
         found: String,
     },
+    /// Another run holds the output directory's lock.
+    #[error("{dir} is in use by another swarmcover run ({holder}); wait for it to end or use --out for another directory")]
+    OutputLocked {
+        /// The directory.
+        dir: String,
+        /// What the lock file says about the other run (process id, start time).
+        holder: String,
+    },
+    /// With `--force`, a path the run would write holds a file no earlier run recorded.
+    #[error("{dir} holds {found}, which no earlier run recorded in its manifest; --force replaces only recorded outputs, so move them away or use --out for another directory")]
+    OutputUnrecorded {
+        /// The directory.
+        dir: String,
+        /// Some of the files (relative to the directory).
+        found: String,
+    },
+    /// A run stopped by a signal (Ctrl-C is SIGINT) after writing its outputs for the part
+    /// that ran; the process should exit with `exit_code`.
+    #[error("interrupted at t = {t:.2} s by {signal}; {dir} holds metrics.csv, summary.json, scenario.toml and the plots of the part that ran")]
+    Stopped {
+        /// The signal's name, e.g. `SIGINT`.
+        signal: String,
+        /// Simulated time reached (s).
+        t: f64,
+        /// The run's output directory.
+        dir: String,
+        /// The conventional exit status, 128 + the signal number (130 for SIGINT).
+        exit_code: i32,
+    },
     /// Malformed input data, such as a bad CSV row.
     #[error("{0}")]
     Input(String),
     /// A frame or plot could not be drawn or written.
     #[error("render: {0}")]
     Render(String),
+}
+
+impl Error {
+    /// The exit status for a command that ends with this error: the signal's status for a
+    /// run stopped by a signal ([`Error::Stopped`]; 130 for [`Error::Interrupted`]), else 1.
+    pub fn exit_code(&self) -> i32 {
+        match self {
+            Error::Stopped { exit_code, .. } => *exit_code,
+            Error::Interrupted { .. } => 130,
+            _ => 1,
+        }
+    }
 }
 
 /// Shorthand for `std::result::Result<T, swarmcover::Error>`.

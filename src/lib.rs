@@ -10,8 +10,8 @@
 //! 4. [`neighbours`]: the pairs of agents whose cells touch.
 //!
 //! On top of it the closed loop: [`agents`] (unicycles, RK4), [`control`] (baseline, FL,
-//! BGF, Lloyd), [`scenario`] (TOML files and presets) and [`sim`] (the runner, metrics and
-//! summary).
+//! BGF, Lloyd), [`scenario`] (TOML files and presets) and [`sim`] (the runner, metrics,
+//! summary, and [`sim::outputs`]: a run written to a directory, which every front end calls).
 //!
 //! [`Engine`] runs the four stages on a GPU through wgpu ([`gpu`]) or on the CPU, whose f64
 //! implementation is the reference the GPU is tested against.

@@ -43,6 +43,6 @@ fn main() {
     };
     if let Err(e) = result {
         eprintln!("swarmcover: {e}");
-        std::process::exit(1);
+        std::process::exit(e.exit_code());
     }
 }

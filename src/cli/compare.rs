@@ -1,10 +1,20 @@
 //! `swarmcover compare`: the same scenario under several controllers, one table.
 //!
-//! Each run writes into `DIR/<controller>/` exactly what `swarmcover run` writes.
+//! Each run writes into `DIR/<controller>/` exactly what `swarmcover run` writes, through
+//! [`crate::sim::outputs`]; `DIR` itself gets the overlay `plots/compare_distance_errors.png`.
+//! Every directory is locked and checked before any run starts.
 
-use super::run::{prepare_dir, run_into, table, RunOutputs, ScenarioArgs};
+use super::progress::{stopped, CliHooks};
+use super::run::ScenarioArgs;
+use crate::atomic_file::io_error;
 use crate::control::ControllerKind;
 use crate::error::{Error, Result};
+use crate::sim::outputs::{self, RunDir, RunState};
+use crate::sim::summary::table;
+use std::path::{Path, PathBuf};
+
+/// The overlay figure, relative to the comparison's directory.
+pub const OVERLAY: &str = "plots/compare_distance_errors.png";
 
 /// Arguments of `swarmcover compare`.
 #[derive(Debug, clap::Args)]
@@ -26,42 +36,33 @@ pub fn run(args: &CompareArgs, out: &mut dyn std::io::Write) -> Result<()> {
     }
     let base = args.scenario.load(None)?;
     let dir = args.scenario.out_dir(&base);
-    // Refuse before running anything if any run's directory holds another run.
-    for kind in &args.controllers {
-        prepare_dir(&dir.join(kind.name()), args.scenario.force)?;
+    let force = args.scenario.force;
+    // Lock and check every directory before running anything.
+    let mut top = RunDir::prepare_shared(&dir, force, &[OVERLAY])?;
+    let mut runs = Vec::new();
+    for &kind in &args.controllers {
+        runs.push((kind, RunDir::prepare(&dir.join(kind.name()), force)?));
     }
-    let overlay = dir.join("plots").join("compare_distance_errors.png");
-    if overlay.exists() && !args.scenario.force {
-        return Err(Error::OutputExists {
-            dir: dir.display().to_string(),
-            found: "plots/compare_distance_errors.png".into(),
-        });
-    }
+    let options = args.scenario.run_options();
     let mut names = Vec::new();
     let mut summaries = Vec::new();
     let mut notes = Vec::new();
-    for &kind in &args.controllers {
+    for (kind, run_dir) in runs {
         let s = args.scenario.load(Some(kind))?;
-        let sub = dir.join(kind.name());
-        let title = format!("{} / {}", s.name, kind.name());
-        let outputs = RunOutputs::from_args(&args.scenario, s.dt, title);
-        summaries.push(run_into(
-            s,
-            args.scenario.backend,
-            &sub,
-            &outputs,
-            &mut notes,
-        )?);
+        let mut hooks = CliHooks::new(
+            &format!("{} / {}", s.name, kind.name()),
+            !args.scenario.quiet,
+        );
+        let outcome = outputs::run_in(run_dir, s, &options, &mut hooks)?;
+        if let Some(e) = stopped(&outcome.summary, &outcome.dir) {
+            return Err(e);
+        }
+        notes.extend(outcome.notes);
+        summaries.push(outcome.summary);
         names.push(kind.name().to_string());
     }
-    let dirs: Vec<std::path::PathBuf> = names.iter().map(|n| dir.join(n)).collect();
-    let runs: Vec<(&str, &std::path::Path)> = names
-        .iter()
-        .map(String::as_str)
-        .zip(dirs.iter().map(|d| d.as_path()))
-        .collect();
-    let triggers: Vec<f64> = summaries[0].triggers.iter().map(|w| w.at).collect();
-    crate::plots::plot_compare(&runs, &triggers, &overlay)?;
+    let overlay = dir.join(OVERLAY);
+    draw_overlay(&mut top, &dir, &names, &summaries, &overlay)?;
     notes.push(format!("wrote {}", overlay.display()));
     let text = format!(
         "{} on {} (runs under {}/<controller>/)\n{}{}",
@@ -71,8 +72,33 @@ pub fn run(args: &CompareArgs, out: &mut dyn std::io::Write) -> Result<()> {
         table(&names, &summaries),
         notes.iter().map(|n| format!("{n}\n")).collect::<String>(),
     );
-    out.write_all(text.as_bytes()).map_err(|e| Error::Io {
-        path: "stdout".into(),
-        source: e,
-    })
+    out.write_all(text.as_bytes())
+        .map_err(io_error(Path::new("stdout")))
+}
+
+/// Draws the overlay of the runs `names` under `dir` and records it in `top`'s manifest.
+fn draw_overlay(
+    top: &mut RunDir,
+    dir: &Path,
+    names: &[String],
+    summaries: &[crate::sim::summary::Summary],
+    overlay: &Path,
+) -> Result<()> {
+    top.manifest_mut().add_dir("plots");
+    top.manifest_mut().add_file(OVERLAY);
+    top.save(RunState::Running)?;
+    let dirs: Vec<PathBuf> = names.iter().map(|n| dir.join(n)).collect();
+    let runs: Vec<(&str, &Path)> = names
+        .iter()
+        .map(String::as_str)
+        .zip(dirs.iter().map(PathBuf::as_path))
+        .collect();
+    let triggers: Vec<f64> = summaries[0].triggers.iter().map(|w| w.at).collect();
+    let drawn = crate::plots::plot_compare(&runs, &triggers, overlay);
+    top.save(if drawn.is_ok() {
+        RunState::Complete
+    } else {
+        RunState::Failed
+    })?;
+    drawn
 }

@@ -3,7 +3,8 @@
 //! Flatten [`FrameArgs`] into a command's arguments with `#[command(flatten)]`.
 
 use crate::render::recorder::RecorderConfig;
-use crate::render::{RenderOptions, MAX_FRAME_SIDE};
+use crate::render::MAX_FRAME_SIDE;
+use crate::sim::outputs::FrameSettings;
 
 /// A picture size in pixels.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -75,20 +76,19 @@ impl Default for FrameArgs {
 }
 
 impl FrameArgs {
-    /// The recorder settings for time step `dt` (s), or `None` with `--no-frames`.
-    pub fn recorder_config(&self, dt: f64) -> Option<RecorderConfig> {
-        if self.no_frames {
-            return None;
-        }
-        let mut c = RecorderConfig::for_dt(dt);
-        c.every = self.frames_every.unwrap_or(c.every);
-        c.options = RenderOptions {
+    /// The library's frame settings, or `None` with `--no-frames`.
+    pub fn settings(&self) -> Option<FrameSettings> {
+        (!self.no_frames).then_some(FrameSettings {
+            every: self.frames_every,
             width: self.frame_size.width,
             height: self.frame_size.height,
             tint: self.tint,
-            show_time: true,
-        };
-        Some(c)
+        })
+    }
+
+    /// The recorder settings for time step `dt` (s), or `None` with `--no-frames`.
+    pub fn recorder_config(&self, dt: f64) -> Option<RecorderConfig> {
+        self.settings().map(|s| s.recorder_config(dt))
     }
 }
 

@@ -43,7 +43,6 @@ pub mod cpu;
 pub mod encode;
 pub mod font;
 pub mod gpu;
-pub mod observer;
 pub mod recorder;
 pub mod writer;
 

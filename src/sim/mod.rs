@@ -15,6 +15,7 @@
 //! `metrics.csv`. Invariant: identical scenario, seed and backend give identical runs.
 
 pub mod metrics;
+pub mod outputs;
 pub mod summary;
 
 use crate::agents::{Agent, Command, Model, Pose};
@@ -147,6 +148,12 @@ impl Simulation {
         &self.scenario
     }
 
+    /// The density the run integrates (built once, from the scenario, in
+    /// [`Simulation::new`]).
+    pub fn density(&self) -> &Density {
+        &self.density
+    }
+
     /// The engine (e.g. for [`Engine::backend_name`]).
     pub fn engine(&self) -> &Engine {
         &self.engine
@@ -242,11 +249,28 @@ impl Simulation {
     /// Runs all remaining steps of the scenario and summarises them (see
     /// [`summary::Summary`]); observers see every step and are finished at the end.
     pub fn run(&mut self, observers: &mut [&mut dyn Observer]) -> Result<summary::Summary> {
+        self.run_until(observers, &mut |_| false)
+    }
+
+    /// Like [`Simulation::run`], but before every step `stop(steps_done)` is asked whether to
+    /// stop there (a progress report can ride on it too). A run stopped that way still
+    /// finishes its observers and returns the summary of the steps it ran, with
+    /// `interrupted` set and `time_reached` the simulated time it got to.
+    pub fn run_until(
+        &mut self,
+        observers: &mut [&mut dyn Observer],
+        stop: &mut dyn FnMut(u64) -> bool,
+    ) -> Result<summary::Summary> {
         let start = std::time::Instant::now();
         let first = self.step;
         let mut acc = summary::Accumulator::new(&self.scenario);
         let total = self.scenario.steps();
+        let mut interrupted = false;
         while self.step < total {
+            if stop(self.step) {
+                interrupted = true;
+                break;
+            }
             let mut all: Vec<&mut dyn Observer> = Vec::with_capacity(observers.len() + 1);
             all.push(&mut acc);
             for o in observers.iter_mut() {
@@ -258,11 +282,14 @@ impl Simulation {
             o.finish()?;
         }
         let wall = start.elapsed().as_secs_f64();
-        Ok(acc.finish(
+        let mut summary = acc.finish(
             &self.scenario,
             self.engine.backend_name(),
             self.step - first,
             wall,
-        ))
+        );
+        summary.interrupted = interrupted;
+        summary.time_reached = self.step as f64 * self.scenario.dt;
+        Ok(summary)
     }
 }

@@ -5,7 +5,8 @@
 //! window ends (`None` when it never does), and the integral of `sum_k e_k^2 dt` (m^2 s,
 //! left Riemann sum over steps). Overall: the same integral, the final max `|a_hat - a|`
 //! and consensus error, the largest applied |u| and |w|, the number of forward/backward
-//! reversals, wall time and steps per second.
+//! reversals, wall time and steps per second; whether the run was interrupted and the
+//! simulated time it reached. [`table`] prints summaries side by side.
 
 use super::{Observer, StepView};
 use crate::agents::Command;
@@ -43,6 +44,13 @@ pub struct Summary {
     pub adapter: String,
     /// Steps run.
     pub steps: u64,
+    /// Whether the run was stopped before its end (Ctrl-C, SIGTERM); the figures then cover
+    /// the part that ran, up to `time_reached`.
+    #[serde(default)]
+    pub interrupted: bool,
+    /// Simulated time reached (s): the steps run times `dt`, the duration for a whole run.
+    #[serde(default)]
+    pub time_reached: f64,
     /// One entry per trigger window.
     pub triggers: Vec<TriggerSummary>,
     /// Integral of `sum_k e_k^2 dt` over the whole run (m^2 s).
@@ -126,6 +134,8 @@ impl Accumulator {
             controller: scenario.controller.kind.name().to_string(),
             adapter,
             steps,
+            interrupted: false,
+            time_reached: steps as f64 * scenario.dt,
             triggers: windows,
             integral_e2: self.integral,
             final_max_aerr: self.last_aerr,
@@ -138,6 +148,72 @@ impl Accumulator {
             steps_per_second: if wall > 0.0 { steps as f64 / wall } else { 0.0 },
         }
     }
+}
+
+fn fmt_opt(v: Option<f64>) -> String {
+    v.map_or_else(|| "never".to_string(), |t| format!("{t:.2}"))
+}
+
+/// The figures of a summary as (label, value) rows, for the printed tables.
+pub fn rows(s: &Summary) -> Vec<(String, String)> {
+    let mut r = vec![(
+        "integral sum e^2 dt (m^2 s)".to_string(),
+        format!("{:.3}", s.integral_e2),
+    )];
+    for w in &s.triggers {
+        r.push((
+            format!("  trigger {:>5.1} s: integral", w.at),
+            format!("{:.3}", w.integral_e2),
+        ));
+        r.push((
+            format!("  trigger {:>5.1} s: settling (s)", w.at),
+            fmt_opt(w.settling_time),
+        ));
+    }
+    r.extend([
+        (
+            "final max |a_hat - a|".to_string(),
+            format!("{:.4}", s.final_max_aerr),
+        ),
+        (
+            "final consensus error".to_string(),
+            format!("{:.4}", s.final_consensus_error),
+        ),
+        (
+            "final max e (m)".to_string(),
+            format!("{:.4}", s.final_max_e),
+        ),
+        ("max |u| (m/s)".to_string(), format!("{:.3}", s.max_abs_u)),
+        ("max |w| (rad/s)".to_string(), format!("{:.3}", s.max_abs_w)),
+        ("reversals".to_string(), s.reversals.to_string()),
+        ("wall time (s)".to_string(), format!("{:.2}", s.wall_time_s)),
+        ("steps/s".to_string(), format!("{:.0}", s.steps_per_second)),
+    ]);
+    r
+}
+
+/// Formats summaries side by side: one column per summary, headed by `names`.
+pub fn table(names: &[String], summaries: &[Summary]) -> String {
+    let columns: Vec<Vec<(String, String)>> = summaries.iter().map(rows).collect();
+    let labels: Vec<&String> = columns
+        .first()
+        .map(|c| c.iter().map(|(l, _)| l).collect())
+        .unwrap_or_default();
+    let lw = labels.iter().map(|l| l.len()).max().unwrap_or(0).max(6);
+    let mut out = format!("{:<lw$}", "metric");
+    for n in names {
+        out.push_str(&format!("  {n:>12}"));
+    }
+    out.push('\n');
+    for (i, l) in labels.iter().enumerate() {
+        out.push_str(&format!("{l:<lw$}"));
+        for c in &columns {
+            let v = c.get(i).map_or("", |(_, v)| v.as_str());
+            out.push_str(&format!("  {v:>12}"));
+        }
+        out.push('\n');
+    }
+    out
 }
 
 impl Observer for Accumulator {

@@ -1,11 +1,12 @@
-//! The run loop's frame hook: a [`Recorder`] as a [`crate::sim::Observer`].
+//! The run loop's frame hook: a [`Recorder`] as an [`Observer`].
 //!
 //! It asks for the label grid only on the steps that get a frame, so runs with frames every
-//! K steps read labels back on 1 step in K.
+//! K steps read labels back on 1 step in K. It lives with the run orchestration (not in
+//! `render/`) so that the renderer knows nothing of the simulation.
 
-use super::recorder::Recorder;
 use crate::density::Density;
 use crate::error::Result;
+use crate::render::recorder::Recorder;
 use crate::sim::{Observer, StepView};
 
 /// Draws a frame on every due step of a simulation.
@@ -36,6 +37,13 @@ impl FrameObserver {
             self.written = r.finish()?;
         }
         Ok(self.written)
+    }
+
+    /// Frames queued so far (all of them written once [`FrameObserver::close`] returned).
+    pub fn queued(&self) -> u64 {
+        self.recorder
+            .as_ref()
+            .map_or(self.written, Recorder::frames)
     }
 
     /// Which renderer draws.
