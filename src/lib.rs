@@ -19,8 +19,8 @@
 //! 4. [`neighbours`]: the pairs of agents whose cells touch.
 //!
 //! On top of it the closed loop: [`agents`] (unicycles, RK4), [`control`] (baseline, FL,
-//! BGF, Lloyd), [`scenario`] (TOML files and presets) and [`sim`] (the runner, metrics and
-//! summary).
+//! BGF, Lloyd), [`scenario`] (TOML files and presets) and [`sim`] (the runner, metrics,
+//! summary, and [`sim::outputs`]: a run written to a directory, which every front end calls).
 //!
 //! [`Engine`] runs the four stages on a GPU through wgpu ([`gpu`]) or on the CPU, whose f64
 //! implementation is the reference the GPU is tested against.
@@ -45,7 +45,7 @@
 //!
 //! | feature | default | what it adds |
 //! |---|---|---|
-//! | `cli` | yes | the `swarmcover` binary and `cli` (clap, indicatif, ctrlc); implies `render` and `plots` |
+//! | `cli` | yes | the `swarmcover` binary and `cli` (clap, indicatif, signal-hook); implies `render` and `plots` |
 //! | `render` | yes | off-screen frames: `render` (CPU and wgpu renderers, PNG writer) |
 //! | `plots` | yes | metric plots: `plots` (plotters with an embedded font) |
 //!
@@ -54,6 +54,7 @@
 #![cfg_attr(docsrs, feature(doc_cfg))]
 
 pub mod agents;
+pub mod atomic_file;
 #[cfg(feature = "cli")]
 pub mod cli;
 pub mod control;

@@ -37,13 +37,15 @@ fn main() {
         Some(Command::Run(args)) => cli::run::run(&args, &mut std::io::stdout().lock()),
         Some(Command::Compare(args)) => cli::compare::run(&args, &mut std::io::stdout().lock()),
         Some(Command::Bench(args)) => cli::bench::run(&args, &mut std::io::stdout().lock()),
-        Some(Command::Plot(args)) => cli::plot::run(&args, &mut std::io::stdout().lock()),
+        Some(Command::Plot(args)) => {
+            cli::plot::run(&args, &mut std::io::stdout().lock(), &mut std::io::stderr())
+        }
         Some(Command::Docs(args)) => cli::docs::run(&args, &mut std::io::stdout().lock()),
         // No subcommand: the paper preset with BGF into ./out.
         None => cli::run::run(&cli::run::RunArgs::default(), &mut std::io::stdout().lock()),
     };
     if let Err(e) = result {
         eprintln!("swarmcover: {e}");
-        std::process::exit(1);
+        std::process::exit(e.exit_code());
     }
 }

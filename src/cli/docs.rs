@@ -295,20 +295,6 @@ fn read(path: &Path) -> Result<String> {
     })
 }
 
-/// Writes `text` under a temporary name beside `path`, then renames it over `path`.
-fn write_whole(path: &Path, text: &str) -> Result<()> {
-    let tmp = path.with_extension("md.tmp");
-    std::fs::write(&tmp, text)
-        .and_then(|_| std::fs::rename(&tmp, path))
-        .map_err(|e| {
-            let _ = std::fs::remove_file(&tmp);
-            Error::Io {
-                path: path.display().to_string(),
-                source: e,
-            }
-        })
-}
-
 /// Each file of [`FILES`] as the code would write it now: `(path, committed, regenerated)`.
 pub fn regenerate(root: &Path) -> Result<Vec<(PathBuf, String, String)>> {
     let results = Results::measure()?;
@@ -363,7 +349,7 @@ pub fn run(args: &DocsArgs, out: &mut dyn std::io::Write) -> Result<()> {
             say(out, format!("{}: up to date", path.display()))?;
             continue;
         }
-        write_whole(&path, &text)?;
+        crate::atomic_file::write_atomic(&path, text.as_bytes())?;
         say(out, format!("{}: rewritten", path.display()))?;
     }
     Ok(())
