@@ -10,6 +10,7 @@
 //! never a hang.
 
 pub mod buffers;
+pub mod shader;
 
 use crate::error::{Error, Result};
 use std::sync::{Arc, Mutex};

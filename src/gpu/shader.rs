@@ -1,0 +1,167 @@
+//! Every WGSL module the crate compiles, declared in one place.
+//!
+//! A stage's source is `shaders/common.wgsl` (the `Params` block, `NO_LABEL`, `dist2`)
+//! followed by the stage's file; a variant prepends `const NAME: TYPE = VALUE;` lines (WGSL
+//! `override` constants were ignored on the lavapipe path, so variants are plain constants).
+//! The stages build their pipelines from these declarations through
+//! [`crate::gpu::GpuContext::stage_pipeline`], and `tests/shaders.rs` parses and validates
+//! every one of them with naga on any machine, no adapter needed, and checks that the
+//! constants and struct layouts the Rust side relies on agree with the WGSL.
+
+/// One `const` line prepended to a variant.
+#[derive(Clone, Copy, Debug)]
+pub struct Define {
+    /// The constant's name in WGSL.
+    pub name: &'static str,
+    /// Its WGSL type (`bool`, `u32`, ...).
+    pub ty: &'static str,
+    /// Its value as WGSL source.
+    pub value: &'static str,
+}
+
+/// One compiled module: a stage's file, whether it takes the common prelude, its variant
+/// constants and the entry points the Rust side builds pipelines for.
+#[derive(Clone, Copy, Debug)]
+pub struct ShaderModule {
+    /// A label for wgpu objects and error messages.
+    pub label: &'static str,
+    /// The file under `shaders/`, for messages.
+    pub file: &'static str,
+    /// The file's text.
+    pub body: &'static str,
+    /// Whether `shaders/common.wgsl` is prepended.
+    pub common: bool,
+    /// Variant constants, prepended first.
+    pub defines: &'static [Define],
+    /// The compute entry points used.
+    pub entries: &'static [&'static str],
+}
+
+impl ShaderModule {
+    /// The full WGSL source: defines, then the prelude (when used), then the body.
+    pub fn source(&self) -> String {
+        let mut s = String::new();
+        for d in self.defines {
+            s.push_str(&format!("const {}: {} = {};\n", d.name, d.ty, d.value));
+        }
+        if self.common {
+            s.push_str(COMMON);
+        }
+        s.push_str(self.body);
+        s
+    }
+}
+
+/// The prelude every coverage stage shares.
+pub const COMMON: &str = include_str!("../../shaders/common.wgsl");
+
+/// Side of the square workgroups of the per-cell passes (`@workgroup_size(16, 16)`).
+pub const TILE_2D: u32 = 16;
+/// Workgroup size of the per-agent binning pass (`@workgroup_size(256)`).
+pub const BINS_WORKGROUP: u32 = 256;
+/// Workgroup width of the reduction, in row segments (`@workgroup_size(64, 1)`).
+pub const INTEGRALS_WORKGROUP: u32 = 64;
+
+/// Psi at every cell centre.
+pub const DENSITY: ShaderModule = ShaderModule {
+    label: "density",
+    file: "density.wgsl",
+    body: include_str!("../../shaders/density.wgsl"),
+    common: true,
+    defines: &[],
+    entries: &["main"],
+};
+
+/// Brute-force exact labels (small N).
+pub const LABELS_EXACT: ShaderModule = ShaderModule {
+    label: "labels exact",
+    file: "labels_exact.wgsl",
+    body: include_str!("../../shaders/labels_exact.wgsl"),
+    common: true,
+    defines: &[],
+    entries: &["main"],
+};
+
+/// Agents binned by grid cell (linked lists).
+pub const BINS: ShaderModule = ShaderModule {
+    label: "bins",
+    file: "bins.wgsl",
+    body: include_str!("../../shaders/bins.wgsl"),
+    common: true,
+    defines: &[],
+    entries: &["main"],
+};
+
+const JFA: &str = include_str!("../../shaders/jfa.wgsl");
+
+/// Jump flooding, single agents per candidate: the init passes and the flood after a
+/// reach-1 init.
+pub const JFA_SINGLE: ShaderModule = ShaderModule {
+    label: "jfa",
+    file: "jfa.wgsl",
+    body: JFA,
+    common: true,
+    defines: &[Define {
+        name: "EXPAND_BINS",
+        ty: "bool",
+        value: "false",
+    }],
+    entries: &["init", "init_warm", "flood"],
+};
+
+/// Jump flooding where each candidate brings in every agent of its bin (after a reach-0
+/// init).
+pub const JFA_EXPAND_BINS: ShaderModule = ShaderModule {
+    label: "jfa (bins)",
+    file: "jfa.wgsl",
+    body: JFA,
+    common: true,
+    defines: &[Define {
+        name: "EXPAND_BINS",
+        ty: "bool",
+        value: "true",
+    }],
+    entries: &["flood"],
+};
+
+/// The exact fixed-point reduction.
+pub const INTEGRALS: ShaderModule = ShaderModule {
+    label: "integrals",
+    file: "integrals.wgsl",
+    body: include_str!("../../shaders/integrals.wgsl"),
+    common: true,
+    defines: &[],
+    entries: &["main"],
+};
+
+/// Neighbour pairs from the label grid.
+pub const NEIGHBOURS: ShaderModule = ShaderModule {
+    label: "neighbours",
+    file: "neighbours.wgsl",
+    body: include_str!("../../shaders/neighbours.wgsl"),
+    common: true,
+    defines: &[],
+    entries: &["main"],
+};
+
+/// The frame renderer (its own bindings; no coverage prelude).
+pub const RENDER: ShaderModule = ShaderModule {
+    label: "render",
+    file: "render.wgsl",
+    body: include_str!("../../shaders/render.wgsl"),
+    common: false,
+    defines: &[],
+    entries: &["main"],
+};
+
+/// Every module, every variant.
+pub const ALL: &[ShaderModule] = &[
+    DENSITY,
+    LABELS_EXACT,
+    BINS,
+    JFA_SINGLE,
+    JFA_EXPAND_BINS,
+    INTEGRALS,
+    NEIGHBOURS,
+    RENDER,
+];

@@ -1,0 +1,154 @@
+//! Every WGSL module and variant parses and validates with naga, on any machine (no adapter),
+//! and the constants and layouts shared by Rust and WGSL agree. Until this test, only
+//! comments kept them in step.
+
+use swarmcover::gpu::shader::{self, ShaderModule};
+use wgpu::naga;
+
+fn parse(m: &ShaderModule) -> naga::Module {
+    naga::front::wgsl::parse_str(&m.source()).unwrap_or_else(|e| {
+        panic!(
+            "{} ({}): {}",
+            m.label,
+            m.file,
+            e.emit_to_string(&m.source())
+        )
+    })
+}
+
+fn validate(m: &ShaderModule, module: &naga::Module) {
+    naga::valid::Validator::new(
+        naga::valid::ValidationFlags::all(),
+        naga::valid::Capabilities::empty(),
+    )
+    .validate(module)
+    .unwrap_or_else(|e| {
+        panic!(
+            "{} ({}) fails validation: {}",
+            m.label,
+            m.file,
+            e.emit_to_string(&m.source())
+        )
+    });
+}
+
+/// The value of the scalar `const NAME` of `module`, as u64.
+fn const_u64(module: &naga::Module, name: &str) -> Option<u64> {
+    let (_, c) = module
+        .constants
+        .iter()
+        .find(|(_, c)| c.name.as_deref() == Some(name))?;
+    match module.global_expressions[c.init] {
+        naga::Expression::Literal(naga::Literal::U32(v)) => Some(v as u64),
+        naga::Expression::Literal(naga::Literal::I32(v)) => Some(v as u64),
+        naga::Expression::Literal(naga::Literal::AbstractInt(v)) => Some(v as u64),
+        ref other => panic!("const {name} is not an integer literal: {other:?}"),
+    }
+}
+
+fn module_named(label: &str) -> (ShaderModule, naga::Module) {
+    let m = *shader::ALL
+        .iter()
+        .find(|m| m.label == label)
+        .unwrap_or_else(|| panic!("no shader module {label}"));
+    let parsed = parse(&m);
+    (m, parsed)
+}
+
+#[test]
+fn every_module_and_variant_parses_and_validates() {
+    assert!(shader::ALL.len() >= 8, "modules: {}", shader::ALL.len());
+    for m in shader::ALL {
+        let module = parse(m);
+        validate(m, &module);
+        for entry in m.entries {
+            let ep = module
+                .entry_points
+                .iter()
+                .find(|ep| ep.name == *entry)
+                .unwrap_or_else(|| panic!("{}: no entry point {entry}", m.label));
+            assert_eq!(ep.stage, naga::ShaderStage::Compute, "{}::{entry}", m.label);
+        }
+    }
+}
+
+#[test]
+fn every_shader_file_is_declared() {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("shaders");
+    for entry in std::fs::read_dir(&dir).unwrap() {
+        let name = entry.unwrap().file_name().into_string().unwrap();
+        if name == "common.wgsl" || !name.ends_with(".wgsl") {
+            continue;
+        }
+        assert!(
+            shader::ALL.iter().any(|m| m.file == name),
+            "shaders/{name} is not declared in src/gpu/shader.rs, so nothing validates it"
+        );
+    }
+}
+
+#[test]
+fn a_broken_module_is_caught() {
+    // The checks above must be able to fail: an undefined identifier is a parse error and a
+    // type mismatch a validation error.
+    let broken = ShaderModule {
+        body: "@compute @workgroup_size(1) fn main() { let x: u32 = undefined_name; }",
+        ..shader::BINS
+    };
+    assert!(naga::front::wgsl::parse_str(&broken.source()).is_err());
+    let mismatched = ShaderModule {
+        body: "@compute @workgroup_size(1) fn main() { var x: u32 = 1u; x = 1.5; }",
+        ..shader::BINS
+    };
+    let parsed = naga::front::wgsl::parse_str(&mismatched.source());
+    assert!(
+        parsed.is_err()
+            || naga::valid::Validator::new(
+                naga::valid::ValidationFlags::all(),
+                naga::valid::Capabilities::empty()
+            )
+            .validate(&parsed.unwrap())
+            .is_err()
+    );
+}
+
+#[test]
+fn shared_constants_agree() {
+    let (_, integrals) = module_named("integrals");
+    assert_eq!(
+        const_u64(&integrals, "RUN"),
+        Some(swarmcover::integrals::gpu::RUN as u64),
+        "RUN"
+    );
+    assert_eq!(
+        const_u64(&integrals, "WORDS"),
+        Some(swarmcover::integrals::fixed::WORDS_PER_AGENT as u64),
+        "WORDS / WORDS_PER_AGENT"
+    );
+    for m in shader::ALL.iter().filter(|m| m.common) {
+        assert_eq!(
+            const_u64(&parse(m), "NO_LABEL"),
+            Some(swarmcover::labels::NO_LABEL as u64),
+            "NO_LABEL in {}",
+            m.label
+        );
+    }
+}
+
+#[test]
+fn workgroup_sizes_agree_with_the_dispatches() {
+    for m in shader::ALL {
+        let module = parse(m);
+        for ep in &module.entry_points {
+            if !m.entries.contains(&ep.name.as_str()) {
+                continue;
+            }
+            let expected = match m.label {
+                "bins" => [shader::BINS_WORKGROUP, 1, 1],
+                "integrals" => [shader::INTEGRALS_WORKGROUP, 1, 1],
+                _ => [shader::TILE_2D, shader::TILE_2D, 1],
+            };
+            assert_eq!(ep.workgroup_size, expected, "{}::{}", m.label, ep.name);
+        }
+    }
+}
