@@ -74,11 +74,30 @@ pub fn seed_cells(frame: &Frame, positions: &[DVec2]) -> (Vec<[f32; 2]>, Vec<u32
         .unzip()
 }
 
-/// Jump-flood labels with `variant`, row-major.
+/// Jump-flood labels with `variant`, row-major: the twin of the shader's `init` pass (reach 1
+/// for `OnePlusJfa`, own bins otherwise) and its `flood` passes of [`JfaVariant::steps`].
 pub fn jfa_labels(frame: &Frame, seeds: &Seeds, variant: JfaVariant) -> Vec<u32> {
+    let reach = if variant.seeds_neighbourhood() { 1 } else { 0 };
+    let init = init_labels(frame, seeds, reach, None);
+    let steps = variant.steps(frame.grid.width, frame.grid.height);
+    flood(frame, seeds, init, &steps, variant.expands_bins())
+}
+
+/// The warm-started flood, the twin of the shader's `init_warm` pass and the short flood
+/// after it: each cell starts from the best of its `previous` label (the last step's output,
+/// for agents that moved at most a cell) and the agents binned within one cell of it, then
+/// floods with `steps` (the GPU uses [`super::gpu::WARM_STEPS`]).
+pub fn jfa_labels_warm(frame: &Frame, seeds: &Seeds, previous: &[u32], steps: &[u32]) -> Vec<u32> {
+    let init = init_labels(frame, seeds, 1, Some(previous));
+    flood(frame, seeds, init, steps, false)
+}
+
+/// The best agent binned within `reach` cells of each cell, or its `previous` label when that
+/// is nearer (ties to the lower index).
+fn init_labels(frame: &Frame, seeds: &Seeds, reach: i64, previous: Option<&[u32]>) -> Vec<u32> {
     let (w, h) = (frame.grid.width, frame.grid.height);
+    let n = seeds.grid_pos.len() as u32;
     let mut cur = vec![NO_LABEL; frame.grid.cells()];
-    let reach: i64 = if variant.seeds_neighbourhood() { 1 } else { 0 };
     cur.par_chunks_mut(w as usize)
         .enumerate()
         .for_each(|(j, row)| {
@@ -94,11 +113,34 @@ pub fn jfa_labels(frame: &Frame, seeds: &Seeds, variant: JfaVariant) -> Vec<u32>
                         }
                     }
                 }
+                if let Some(prev) = previous {
+                    let l = prev[(j * w + i) as usize];
+                    if l < n {
+                        let d = seeds.dist2(i, j, l);
+                        if d < best.0 || (d == best.0 && l < best.1) {
+                            best = (d, l);
+                        }
+                    }
+                }
                 *label = best.1;
             }
         });
+    cur
+}
+
+/// Flood passes of the given steps over `cur`: each cell takes the best of the labels held by
+/// itself and its eight neighbours `step` away (with `expand_bins`, of every agent in those
+/// labels' bins).
+fn flood(
+    frame: &Frame,
+    seeds: &Seeds,
+    mut cur: Vec<u32>,
+    steps: &[u32],
+    expand_bins: bool,
+) -> Vec<u32> {
+    let (w, h) = (frame.grid.width, frame.grid.height);
     let mut next = vec![NO_LABEL; cur.len()];
-    for step in variant.steps(w, h) {
+    for &step in steps {
         let s = step as i64;
         next.par_chunks_mut(w as usize)
             .enumerate()
@@ -117,7 +159,7 @@ pub fn jfa_labels(frame: &Frame, seeds: &Seeds, variant: JfaVariant) -> Vec<u32>
                             if l == NO_LABEL {
                                 continue;
                             }
-                            if variant.expands_bins() {
+                            if expand_bins {
                                 seeds.consider_bin(seeds.bin_of[l as usize], i, j, &mut best);
                             } else {
                                 let d = seeds.dist2(i, j, l);
