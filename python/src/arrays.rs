@@ -61,9 +61,10 @@ pub fn f64_values(
         )));
     }
     let ro = arr.readonly();
+    // `as_slice` also accepts Fortran order, whose memory order is not the logical one.
     let values = match ro.as_slice() {
-        Ok(s) => s.to_vec(),
-        Err(_) => ro.as_array().iter().copied().collect(),
+        Ok(s) if arr.is_c_contiguous() => s.to_vec(),
+        _ => ro.as_array().iter().copied().collect(),
     };
     Ok((shape, values))
 }
