@@ -47,6 +47,10 @@ pub fn parse_grid(obj: &Bound<'_, PyAny>) -> PyResult<Grid> {
 
 /// A density field Psi: parsed once from a SPEC string or built from an image array, then
 /// reused by any number of `Engine.integrate` calls.
+///
+/// `Density(spec, world=None)`: terms joined with `+` (`uniform`, `ring:...`, `gauss:...`,
+/// `image:PATH`, each with optional `from=,until=`); `world` (default 10 x 10 m) is what
+/// image terms are stretched over. `Density.from_image(array, world=None, scale=1.0)`.
 #[pyclass(name = "Density", module = "swarmcover", frozen)]
 pub struct PyDensity {
     pub density: Density,
@@ -252,6 +256,11 @@ impl PyCellResult {
 }
 
 /// Density -> Voronoi labels -> per-cell mass, centroid and cost, on a GPU or the CPU.
+///
+/// `Engine(world=(x0, y0, x1, y1), grid=(W, H) or N, backend="auto"|"cpu"|"gpu",
+/// labels="auto"|"exact"|"jfa", neighbours=True, keep_labels=True)`: `"auto"` takes a
+/// hardware GPU, else the CPU; `"gpu"` any wgpu adapter (software ones included) or
+/// `NoAdapterError`; `"cpu"` the exact f64 reference. Defaults: a 10 x 10 m world, 256^2.
 #[pyclass(name = "Engine", module = "swarmcover")]
 pub struct PyEngine {
     engine: Engine,

@@ -134,6 +134,10 @@ impl State {
 }
 
 /// A closed-loop run of one scenario (agents, controllers, engine), stepped from Python.
+///
+/// `Simulation(preset="paper"|"paper-tuned"|"swarm", *, scenario=PATH, controller=,
+/// agents=, grid=, duration=, dt=, seed=, gains=(b1, b2), backend="auto")`: the CLI's
+/// scenario selection and overrides (None keeps the scenario's value).
 #[pyclass(name = "Simulation", module = "swarmcover")]
 pub struct PySimulation {
     state: Mutex<State>,
