@@ -3,7 +3,8 @@
 //! Bad input of any kind (a SPEC, NaN positions, no agents, a wrong shape, an inverted world,
 //! a scenario key) is a `ValueError` carrying the library's one-line message, the same text
 //! the CLI prints; a missing adapter is `NoAdapterError` (a `RuntimeError`), a GPU failure
-//! `GpuError` (a `RuntimeError`), a file problem `OSError`.
+//! `GpuError` (a `RuntimeError`), a file problem `OSError`, an output directory locked by
+//! another run `RuntimeError`.
 
 use pyo3::exceptions::{PyKeyboardInterrupt, PyOSError, PyRuntimeError, PyValueError};
 use pyo3::{create_exception, PyErr};
@@ -31,7 +32,9 @@ pub fn to_py(e: Error) -> PyErr {
             GpuError::new_err(msg)
         }
         Error::Io { .. } => PyOSError::new_err(msg),
-        Error::Interrupted { .. } => PyKeyboardInterrupt::new_err(msg),
+        // Not bad input: another run holds the directory right now.
+        Error::OutputLocked { .. } => PyRuntimeError::new_err(msg),
+        Error::Interrupted { .. } | Error::Stopped { .. } => PyKeyboardInterrupt::new_err(msg),
         _ => PyValueError::new_err(msg),
     }
 }

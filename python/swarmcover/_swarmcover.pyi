@@ -122,7 +122,7 @@ def run(
     preset: str | None = None,
     *,
     scenario: str | PathLike[str] | None = None,
-    out: str | PathLike[str] = "out",
+    out: str | PathLike[str] | None = None,
     frames: bool = False,
     duration: float | None = None,
     controller: str | None = None,
@@ -134,6 +134,7 @@ def run(
     dt: float | None = None,
     record_every: int | None = None,
     force: bool = False,
+    video: bool = False,
 ) -> dict[str, Any]: ...
 def presets() -> list[str]: ...
 
