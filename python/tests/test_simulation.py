@@ -124,3 +124,33 @@ def test_simulation_estimates_converge_and_seeds_reproduce():
         s.step(10)
     np.testing.assert_array_equal(s1.poses, s2.poses)
     assert not np.array_equal(s1.poses, s3.poses)
+
+
+def test_ctrl_c_stops_a_run_with_whole_files(tmp_path):
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    out = tmp_path / "long"
+    code = (
+        "import signal, swarmcover as sc\n"
+        "sc.run(preset='paper', out=r'%s', duration=0.2, backend='cpu')\n"
+        "assert signal.getsignal(signal.SIGINT) is signal.default_int_handler\n"
+        "print('ready', flush=True)\n"
+        "sc.run(preset='paper', out=r'%s', duration=3000.0, backend='cpu', record_every=10)\n"
+    ) % (tmp_path / "short", out)
+    p = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    assert p.stdout.readline().strip() == "ready"
+    deadline = time.time() + 60
+    # metrics.csv is written under a temporary name until the run ends
+    while not (out / ".swarmcover-manifest.json").exists() and time.time() < deadline:
+        time.sleep(0.02)
+    time.sleep(0.5)
+    p.send_signal(signal.SIGINT)
+    _, err = p.communicate(timeout=60)
+    assert p.returncode != 0 and "KeyboardInterrupt" in err, err
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["interrupted"] is True and 0 < summary["steps"] < 300000
+    rows = (out / "metrics.csv").read_text().splitlines()
+    assert len(rows) >= 2 and all(r.count(",") == rows[0].count(",") for r in rows)
