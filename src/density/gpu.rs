@@ -8,7 +8,7 @@
 use super::{Resolved, ResolvedDensity};
 use crate::error::Result;
 use crate::gpu::buffers::{bind_group, dispatch, GrowBuffer};
-use crate::gpu::GpuContext;
+use crate::gpu::{shader, GpuContext};
 use crate::world::Frame;
 
 /// One term as the shader reads it (48 bytes).
@@ -113,13 +113,8 @@ pub struct DensityStage {
 impl DensityStage {
     /// Compiles the shader; buffers start small and grow with the grid.
     pub fn new(ctx: &GpuContext) -> Result<DensityStage> {
-        let src = format!(
-            "{}{}",
-            include_str!("../../shaders/common.wgsl"),
-            include_str!("../../shaders/density.wgsl")
-        );
         Ok(DensityStage {
-            pipeline: ctx.pipeline("density", &src, "main"),
+            pipeline: ctx.stage_pipeline(&shader::DENSITY, "main"),
             terms: GrowBuffer::storage(ctx, "density terms", 48)?,
             images: GrowBuffer::storage(ctx, "density images", 16)?,
             psi: GrowBuffer::storage(ctx, "psi grid", 16)?,
@@ -193,8 +188,8 @@ impl DensityStage {
             }
         }
         let groups = (
-            frame.grid.width.div_ceil(16),
-            frame.grid.height.div_ceil(16),
+            frame.grid.width.div_ceil(shader::TILE_2D),
+            frame.grid.height.div_ceil(shader::TILE_2D),
         );
         dispatch(
             pass,

@@ -9,10 +9,11 @@
 //! is an upper bound of Psi over the whole plane (the integral stage derives its fixed-point
 //! scale from it).
 
-//! Files, one job each: [`model`] the terms, their validation and [`Density::at`];
-//! [`resolved`] a density at one instant ([`ResolvedDensity`], the CPU twin of the shader);
-//! `rows` the vectorised row kernels it samples with; [`spec`](Density::parse) the SPEC
-//! grammar; `exp` the vectorisable exponential; [`gpu`] the density shader's stage.
+//! Files, one job each: `model.rs` the terms, their validation and [`Density::at`];
+//! `resolved.rs` a density at one instant ([`ResolvedDensity`], the CPU twin of the shader);
+//! `rows.rs` the vectorised row kernels it samples with; `spec.rs` the SPEC grammar
+//! ([`Density::parse`]); `exp.rs` the vectorisable exponential; [`gpu`] the density shader's
+//! stage.
 
 mod exp;
 pub mod gpu;

@@ -220,6 +220,16 @@ impl GpuContext {
             })
     }
 
+    /// The compute pipeline of `entry` in a declared module ([`shader::ShaderModule`]).
+    pub fn stage_pipeline(
+        &self,
+        module: &shader::ShaderModule,
+        entry: &str,
+    ) -> wgpu::ComputePipeline {
+        debug_assert!(module.entries.contains(&entry), "{}: {entry}", module.label);
+        self.pipeline(module.label, &module.source(), entry)
+    }
+
     /// Errors with the limit's name if a buffer of `bytes` cannot be bound as storage.
     pub fn check_storage_size(&self, what: &str, bytes: u64) -> Result<()> {
         let max_binding = self.limits.max_storage_buffer_binding_size;

@@ -4,7 +4,7 @@
 use super::fixed::WORDS_PER_AGENT;
 use crate::error::Result;
 use crate::gpu::buffers::{bind_group, dispatch, BindCache, GrowBuffer};
-use crate::gpu::GpuContext;
+use crate::gpu::{shader, GpuContext};
 use crate::world::Frame;
 
 /// Cells each invocation walks along its row (must match `RUN` in the shader).
@@ -20,13 +20,8 @@ pub struct IntegralStage {
 impl IntegralStage {
     /// Compiles the shader.
     pub fn new(ctx: &GpuContext) -> Result<IntegralStage> {
-        let src = format!(
-            "{}{}",
-            include_str!("../../shaders/common.wgsl"),
-            include_str!("../../shaders/integrals.wgsl")
-        );
         Ok(IntegralStage {
-            pipeline: ctx.pipeline("integrals", &src, "main"),
+            pipeline: ctx.stage_pipeline(&shader::INTEGRALS, "main"),
             acc: GrowBuffer::storage(ctx, "cell integrals", 64)?,
             groups: BindCache::default(),
         })
@@ -82,7 +77,10 @@ impl IntegralStage {
             pass,
             &self.pipeline,
             group,
-            (segs.div_ceil(64), frame.grid.height),
+            (
+                segs.div_ceil(shader::INTEGRALS_WORKGROUP),
+                frame.grid.height,
+            ),
         );
     }
 

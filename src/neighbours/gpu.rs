@@ -4,7 +4,7 @@
 
 use crate::error::Result;
 use crate::gpu::buffers::{bind_group, dispatch, BindCache, GrowBuffer};
-use crate::gpu::GpuContext;
+use crate::gpu::{shader, GpuContext};
 use crate::world::Frame;
 
 /// Owns the pair pipeline, the emission counter and the pair list.
@@ -18,13 +18,8 @@ pub struct NeighbourStage {
 impl NeighbourStage {
     /// Compiles the shader.
     pub fn new(ctx: &GpuContext) -> Result<NeighbourStage> {
-        let src = format!(
-            "{}{}",
-            include_str!("../../shaders/common.wgsl"),
-            include_str!("../../shaders/neighbours.wgsl")
-        );
         Ok(NeighbourStage {
-            pipeline: ctx.pipeline("neighbours", &src, "main"),
+            pipeline: ctx.stage_pipeline(&shader::NEIGHBOURS, "main"),
             counter: GrowBuffer::storage(ctx, "pair counter", 16)?,
             pairs: GrowBuffer::storage(ctx, "pairs", 1024 * 8)?,
             groups: BindCache::default(),
@@ -75,8 +70,8 @@ impl NeighbourStage {
             &self.pipeline,
             group,
             (
-                frame.grid.width.div_ceil(16),
-                frame.grid.height.div_ceil(16),
+                frame.grid.width.div_ceil(shader::TILE_2D),
+                frame.grid.height.div_ceil(shader::TILE_2D),
             ),
         );
     }
