@@ -20,10 +20,16 @@ struct Params {
 
 const NO_LABEL: u32 = 0xffffffffu;
 
+// Squared distance in m^2 from offsets in grid units: the one formula for agents and for
+// boxes of agents (src/labels/tree.rs relies on both using the same operations).
+fn dist2_offsets(ox: f32, oy: f32) -> f32 {
+    let dx = ox * params.cell_w;
+    let dy = oy * params.cell_h;
+    return dx * dx + dy * dy;
+}
+
 // Squared distance in m^2 from the centre of cell (i, j) to an agent at grid position g.
 fn dist2(i: u32, j: u32, g: vec2<f32>) -> f32 {
-    let dx = (f32(i) - g.x) * params.cell_w;
-    let dy = (f32(j) - g.y) * params.cell_h;
-    return dx * dx + dy * dy;
+    return dist2_offsets(f32(i) - g.x, f32(j) - g.y);
 }
 

@@ -212,6 +212,26 @@ impl Engine {
         }
     }
 
+    /// Cells of the last GPU step that the exact labelling could not decide in f32 alone
+    /// (queued for its exact pass) and that ran out of iteration budget (labelled by its
+    /// brute-force fallback); `None` on the CPU backend. For tests and benchmarks.
+    #[doc(hidden)]
+    pub fn label_queues(&self) -> Option<[u32; 2]> {
+        match &self.active {
+            Active::Gpu(p) => Some(p.label_queues()),
+            Active::Cpu(_) => None,
+        }
+    }
+
+    /// Sets the GPU exact labelling's per-cell iteration budget (tests use a tiny one to
+    /// exercise the fallback); does nothing on the CPU backend.
+    #[doc(hidden)]
+    pub fn set_certify_budget(&mut self, budget: u32) {
+        if let Active::Gpu(p) = &mut self.active {
+            p.set_certify_budget(budget);
+        }
+    }
+
     /// Sets whether the label grid is read back from now on.
     pub fn set_read_labels(&mut self, on: bool) {
         self.config.read_labels = on;

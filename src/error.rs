@@ -120,6 +120,10 @@ pub enum Error {
     /// A frame or plot could not be drawn or written.
     #[error("render: {0}")]
     Render(String),
+    /// An input the GPU backend cannot compute exactly in its f32 / fixed-point arithmetic
+    /// (the CPU backend may still take it); the message names the value and the limit.
+    #[error("beyond the GPU backend's range: {0}")]
+    BeyondGpuRange(String),
 }
 
 /// Shorthand for `std::result::Result<T, swarmcover::Error>`.

@@ -48,14 +48,19 @@ pub(crate) struct GpuPipeline {
     /// whole pair buffer (which is sized for the worst case), and fetches the rest only if
     /// more were emitted.
     pairs_hint: u64,
+    /// Cells the last step's exact labelling queued for its exact pass and for its
+    /// brute-force fallback.
+    label_queues: [u32; 2],
 }
 
-/// Byte layout of one read-back: accumulators, pair counter (16 bytes), pairs, labels.
+/// Byte layout of one read-back: accumulators, pair counter (16 bytes), pairs, labels, the
+/// tree query's queue header (16 bytes, when it ran).
 struct Layout {
     acc: u64,
     counter: u64,
     pairs: u64,
     labels: u64,
+    queue: u64,
 }
 
 impl GpuPipeline {
@@ -78,6 +83,7 @@ impl GpuPipeline {
             neighbours: NeighbourStage::new(&ctx)?,
             staging: Staging::new(&ctx, "read-back")?,
             pairs_hint: 0,
+            label_queues: [0; 2],
             params,
             frame,
             ctx,
@@ -95,6 +101,17 @@ impl GpuPipeline {
     /// Label passes of the last step (see [`crate::labels::gpu::LabelStage::passes`]).
     pub fn label_passes(&self) -> usize {
         self.labels.passes()
+    }
+
+    /// Cells of the last step that the exact labelling queued for its exact pass and for
+    /// its brute-force fallback.
+    pub fn label_queues(&self) -> [u32; 2] {
+        self.label_queues
+    }
+
+    /// Sets the tree query's per-cell iteration budget (for tests of the fallback).
+    pub fn set_certify_budget(&mut self, budget: u32) {
+        self.labels.set_certify_budget(budget);
     }
 
     pub fn lose_device(&self) {
@@ -115,7 +132,7 @@ impl GpuPipeline {
         Ok(())
     }
 
-    fn layout(&self, n: usize, config: &EngineConfig) -> Layout {
+    fn layout(&self, n: usize, config: &EngineConfig, tree: bool) -> Layout {
         let acc = IntegralStage::bytes(n);
         let pairs = if config.neighbours {
             let expected = self.pairs_hint + self.pairs_hint / 4 + 1024;
@@ -133,6 +150,7 @@ impl GpuPipeline {
             counter: 16,
             pairs,
             labels,
+            queue: if tree { 16 } else { 0 },
         }
     }
 
@@ -145,9 +163,11 @@ impl GpuPipeline {
         let n = positions.len();
         self.ensure(n)?;
         let frame = self.frame;
-        let method = config.labels.resolve(n);
+        let plan = config.labels.resolve(n);
         let (grid_pos, bin_of) = seed_cells(&frame, positions);
         self.labels.upload(&self.ctx, &grid_pos, &bin_of);
+        self.labels
+            .prepare(&self.ctx, &frame, positions, &grid_pos, plan)?;
         let scale = fixed::scale_for_bound(density.bound());
         let cell = frame.cell_size();
         let mut params = Params {
@@ -167,7 +187,7 @@ impl GpuPipeline {
             .write_buffer(&self.params, 0, bytemuck::bytes_of(&params));
 
         let mut encoder = self.ctx.device.create_command_encoder(&Default::default());
-        self.labels.clear(&mut encoder, &frame, method);
+        self.labels.clear(&mut encoder, &frame, plan);
         self.integrals.clear(&mut encoder, n);
         if config.neighbours {
             self.neighbours.clear(&mut encoder);
@@ -182,7 +202,7 @@ impl GpuPipeline {
                 &self.params,
                 &frame,
                 &grid_pos,
-                method,
+                plan,
                 config.warm_start,
             );
             let labels = self.labels.output().clone();
@@ -199,10 +219,14 @@ impl GpuPipeline {
                     .encode(&self.ctx, &mut pass, &self.params, &labels, &frame);
             }
         }
-        let layout = self.layout(n, config);
+        let layout = self.layout(n, config, plan.is_exact());
         let data = self.read_back(encoder, &layout)?;
         let words: &[u32] = bytemuck::cast_slice(&data);
         let at = |bytes: u64| (bytes / 4) as usize;
+        if layout.queue > 0 {
+            let at_queue = at(layout.acc + layout.counter + layout.pairs + layout.labels);
+            self.label_queues = [words[at_queue], words[at_queue + 1]];
+        }
         let agents = words[..at(layout.acc)]
             .chunks_exact(WORDS_PER_AGENT)
             .zip(positions)
@@ -276,7 +300,7 @@ impl GpuPipeline {
 
     /// Copies what `layout` names into the staging buffer, submits, and maps it.
     fn read_back(&mut self, mut encoder: wgpu::CommandEncoder, layout: &Layout) -> Result<Vec<u8>> {
-        let total = layout.acc + layout.counter + layout.pairs + layout.labels;
+        let total = layout.acc + layout.counter + layout.pairs + layout.labels + layout.queue;
         self.staging.ensure(&self.ctx, total)?;
         let dst = self.staging.buffer();
         encoder.copy_buffer_to_buffer(self.integrals.accumulators(), 0, dst, 0, layout.acc);
@@ -293,6 +317,12 @@ impl GpuPipeline {
                 layout.acc + layout.counter + layout.pairs,
                 layout.labels,
             );
+        }
+        if layout.queue > 0 {
+            for (k, queue) in self.labels.certify_queues().into_iter().enumerate() {
+                let at = total - layout.queue + 4 * k as u64;
+                encoder.copy_buffer_to_buffer(queue, 0, dst, at, 4);
+            }
         }
         self.ctx.queue.submit([encoder.finish()]);
         self.staging.read(&self.ctx, total)
@@ -332,6 +362,7 @@ impl GpuPipeline {
             counter: 16,
             pairs: self.neighbours.capacity() as u64 * 8,
             labels: 0,
+            queue: 0,
         };
         let data = self.read_back(encoder, &layout)?;
         let words: &[u32] = bytemuck::cast_slice(&data);

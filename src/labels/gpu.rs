@@ -1,5 +1,5 @@
-//! GPU stage 2: labels by brute force (`shaders/labels_exact.wgsl`) or by jump flooding
-//! (`shaders/bins.wgsl` + `shaders/jfa.wgsl`).
+//! GPU stage 2: exact labels ([`super::gpu_certify`]: a tree query or brute force) or jump
+//! flooding (`shaders/bins.wgsl` + `shaders/jfa.wgsl`), certified by the tree query or not.
 //!
 //! Buffers: agent positions in grid units and their bin cells (uploaded each step), the
 //! per-cell list heads and per-agent links, and two label grids that the flood ping-pongs
@@ -13,11 +13,13 @@
 //! floods from scratch. Tested against the exact labels and the full flood over simulated
 //! motion (`tests/gpu_vs_cpu.rs`).
 
-use super::JfaVariant;
+use super::gpu_certify::CertifyStage;
+use super::LabelPlan;
 use crate::error::Result;
 use crate::gpu::buffers::{bind_group, dispatch, GrowBuffer};
 use crate::gpu::GpuContext;
 use crate::world::Frame;
+use glam::DVec2;
 
 /// Byte stride of the per-pass uniforms (the WebGPU minimum uniform offset alignment).
 const STEP_STRIDE: u64 = 256;
@@ -44,7 +46,6 @@ struct Previous {
 
 /// Owns the labelling pipelines and buffers.
 pub struct LabelStage {
-    exact: wgpu::ComputePipeline,
     bins: wgpu::ComputePipeline,
     init: wgpu::ComputePipeline,
     init_warm: wgpu::ComputePipeline,
@@ -60,10 +61,12 @@ pub struct LabelStage {
     output: usize,
     previous: Option<Previous>,
     passes: usize,
+    certify: CertifyStage,
+    /// Whether the output label grid holds labels of the current grid.
+    has_labels: bool,
 }
 
 struct Groups {
-    exact: wgpu::BindGroup,
     bins: wgpu::BindGroup,
     init: wgpu::BindGroup,
     /// `init_warm[p]`: read labels[p] (the previous output), write labels[1 - p].
@@ -83,11 +86,6 @@ impl LabelStage {
         let jfa = source(include_str!("../../shaders/jfa.wgsl"));
         let init_src = format!("const EXPAND_BINS: bool = false;\n{jfa}");
         Ok(LabelStage {
-            exact: ctx.pipeline(
-                "labels exact",
-                &source(include_str!("../../shaders/labels_exact.wgsl")),
-                "main",
-            ),
             bins: ctx.pipeline(
                 "bins",
                 &source(include_str!("../../shaders/bins.wgsl")),
@@ -125,6 +123,8 @@ impl LabelStage {
             output: 0,
             previous: None,
             passes: 0,
+            certify: CertifyStage::new(ctx)?,
+            has_labels: false,
         })
     }
 
@@ -140,7 +140,10 @@ impl LabelStage {
         if grown {
             self.groups = None;
             self.previous = None;
+            self.has_labels = false;
+            self.certify.invalidate();
         }
+        self.certify.ensure(ctx, frame, n)?;
         Ok(())
     }
 
@@ -170,16 +173,47 @@ impl LabelStage {
             .write_buffer(self.bin_of.buffer(), 0, bytemuck::cast_slice(bin_of));
     }
 
-    /// Records the clears the flood needs (outside any compute pass).
-    pub fn clear(
-        &self,
-        encoder: &mut wgpu::CommandEncoder,
-        frame: &Frame,
-        method: Option<JfaVariant>,
-    ) {
-        if method.is_some() {
+    /// Records the clears the flood and the tree query need (outside any compute pass).
+    pub fn clear(&self, encoder: &mut wgpu::CommandEncoder, frame: &Frame, plan: LabelPlan) {
+        if plan.flood().is_some() {
             encoder.clear_buffer(self.head.buffer(), 0, Some(frame.grid.cells() as u64 * 4));
         }
+        if plan.is_exact() {
+            self.certify.clear(encoder);
+        }
+    }
+
+    /// Prepares the exact plans' fixed-point coordinates and tree for this step's agents
+    /// (`positions` in metres, `grid_pos` as uploaded); refuses agents the GPU cannot label
+    /// exactly.
+    pub fn prepare(
+        &mut self,
+        ctx: &GpuContext,
+        frame: &Frame,
+        positions: &[DVec2],
+        grid_pos: &[[f32; 2]],
+        plan: LabelPlan,
+    ) -> Result<()> {
+        if plan.is_exact() {
+            // The tree query reads the current output as its hint: a previous step's labels
+            // unless the buffers were just (re)made, or a flood's.
+            let hinted = self.has_labels || plan.flood().is_some();
+            self.certify
+                .prepare(ctx, frame, positions, grid_pos, plan.uses_tree(), hinted)?;
+        }
+        Ok(())
+    }
+
+    /// Sets the exact search's per-cell iteration budget (see
+    /// [`super::gpu_certify::DEFAULT_BUDGET`]); takes effect from the next step.
+    pub fn set_certify_budget(&mut self, budget: u32) {
+        self.certify.set_budget(budget);
+    }
+
+    /// The exact labelling's queues (exact pass, brute-force fallback): the first word of
+    /// each counts the cells the last step queued.
+    pub fn certify_queues(&self) -> [&wgpu::Buffer; 2] {
+        self.certify.queues()
     }
 
     fn bind(&mut self, ctx: &GpuContext, params: &wgpu::Buffer) {
@@ -212,15 +246,6 @@ impl LabelStage {
                     .collect()
             };
             self.groups = Some(Groups {
-                exact: bind_group(
-                    ctx,
-                    &self.exact,
-                    &[
-                        (0, params.as_entire_binding()),
-                        (1, self.agents.buffer().as_entire_binding()),
-                        (2, self.labels[0].buffer().as_entire_binding()),
-                    ],
-                ),
                 bins: bind_group(
                     ctx,
                     &self.bins,
@@ -263,9 +288,10 @@ impl LabelStage {
         }
     }
 
-    /// Records the labelling passes: exact when `method` is `None`, else the flood, warm
-    /// started from the previous labels when `warm` allows and the agents (`grid_pos`, grid
-    /// units, as uploaded) moved little enough.
+    /// Records the labelling passes of `plan`: brute force, the tree query from the previous
+    /// labels, or the flood (warm started from the previous labels when `warm` allows and the
+    /// agents, `grid_pos` in grid units as uploaded, moved little enough), certified by the
+    /// tree query when the plan says so.
     #[allow(clippy::too_many_arguments)]
     pub fn encode(
         &mut self,
@@ -274,7 +300,7 @@ impl LabelStage {
         params: &wgpu::Buffer,
         frame: &Frame,
         grid_pos: &[[f32; 2]],
-        method: Option<JfaVariant>,
+        plan: LabelPlan,
         warm: bool,
     ) {
         let n = grid_pos.len();
@@ -283,7 +309,7 @@ impl LabelStage {
             frame.grid.height.div_ceil(16),
         );
         let warm_run = match &self.previous {
-            Some(prev) if warm && method.is_some() && self.can_warm_start(grid_pos) => {
+            Some(prev) if warm && plan.flood().is_some() && self.can_warm_start(grid_pos) => {
                 Some(prev.warm_run + 1)
             }
             _ => None,
@@ -293,21 +319,53 @@ impl LabelStage {
             grid_pos: grid_pos.to_vec(),
             warm_run: warm_run.unwrap_or(0),
         });
-        let Some(variant) = method else {
-            self.bind(ctx, params);
-            let groups = self.groups.as_ref().expect("bound above");
-            dispatch(pass, &self.exact, &groups.exact, cells);
-            self.output = 0;
-            self.passes = 1;
-            return;
-        };
-        let steps = if warm_run.is_some() {
+        self.bind(ctx, params);
+        self.passes = 0;
+        if let Some(variant) = plan.flood() {
+            self.encode_flood(ctx, pass, frame, n, variant, warm_run.is_some());
+        }
+        if plan.is_exact() {
+            // Brute force writes labels[0]; the tree query reads the current output as its
+            // hint and writes the other grid.
+            let src = if plan.uses_tree() { self.output } else { 1 };
+            let labels = [self.labels[0].buffer(), self.labels[1].buffer()];
+            self.certify.encode(
+                ctx,
+                pass,
+                params,
+                self.agents.buffer(),
+                labels,
+                src,
+                plan.uses_tree(),
+                cells,
+            );
+            self.output = 1 - src;
+            self.passes += 5;
+        }
+        self.has_labels = true;
+    }
+
+    /// Records the bins, the flood's first pass (cold or warm) and its steps.
+    fn encode_flood(
+        &mut self,
+        ctx: &GpuContext,
+        pass: &mut wgpu::ComputePass<'_>,
+        frame: &Frame,
+        n: usize,
+        variant: super::JfaVariant,
+        warm_start: bool,
+    ) {
+        let cells = (
+            frame.grid.width.div_ceil(16),
+            frame.grid.height.div_ceil(16),
+        );
+        let steps = if warm_start {
             WARM_STEPS.to_vec()
         } else {
             variant.steps(frame.grid.width, frame.grid.height)
         };
         let mut uniforms = vec![0u8; (STEP_STRIDE * MAX_PASSES) as usize];
-        let reach = u32::from(warm_run.is_some() || variant.seeds_neighbourhood());
+        let reach = u32::from(warm_start || variant.seeds_neighbourhood());
         uniforms[4..8].copy_from_slice(&reach.to_le_bytes());
         for (k, step) in steps.iter().enumerate() {
             let at = (k + 1) * STEP_STRIDE as usize;
@@ -315,10 +373,9 @@ impl LabelStage {
         }
         ctx.queue.write_buffer(&self.steps, 0, &uniforms);
         let agent_groups = ctx.dispatch_2d(n as u32, 256);
-        self.bind(ctx, params);
         let groups = self.groups.as_ref().expect("bound above");
         dispatch(pass, &self.bins, &groups.bins, agent_groups);
-        let mut src = if warm_run.is_some() {
+        let mut src = if warm_start {
             // From the previous output into the other grid.
             dispatch(pass, &self.init_warm, &groups.init_warm[self.output], cells);
             1 - self.output
@@ -327,7 +384,7 @@ impl LabelStage {
             0
         };
         // A warm init seeds from the 3x3 bins, so single agents suffice, as after 1+JFA.
-        let e = usize::from(warm_run.is_none() && variant.expands_bins());
+        let e = usize::from(!warm_start && variant.expands_bins());
         for k in 0..steps.len() {
             dispatch(pass, &self.flood[e], &groups.flood[e][src][k], cells);
             src = 1 - src;

@@ -4,18 +4,28 @@
 //! index of the agent nearest to the cell centre (ties go to the lower index).
 //!
 //! Methods:
-//! - exact: every cell compares every candidate agent. On the GPU a brute-force pass over all
-//!   agents (used for small N); on the CPU ([`cpu`]) an exact bucket-grid search, the reference.
-//! - jump flooding ([`jfa`] on the CPU, `shaders/jfa.wgsl` on the GPU): agents are binned by
-//!   the grid cell they fall in (a linked list per cell) and the first pass gives each cell the
+//! - exact on the CPU ([`cpu`]: a bucket-grid search in f64, the reference; [`sweep`]: row
+//!   sweeps).
+//! - exact on the GPU ([`gpu_certify`]): each cell's nearest agent by a k-d tree query
+//!   ([`tree`]), or by brute force for small N, in f32 with an error bound per comparison and
+//!   the exact fixed-point metric of [`exact`] wherever the bounds overlap. The answer is the
+//!   nearest agent between the very f64 points the CPU compares, so the backends agree except
+//!   where two agents are equally near to within the CPU's own rounding (about 1e-16
+//!   relative).
+//! - jump flooding ([`jfa`] on the CPU, `shaders/jfa.wgsl` on the GPU), approximate unless
+//!   certified by the tree query ([`LabelMethod::JfaCertified`]): agents are binned by the
+//!   grid cell they fall in (a linked list per cell) and the first pass gives each cell the
 //!   best agent of nearby bins, so agents sharing a grid cell all start with cells; labels are
-//!   then ping-ponged between two buffers with steps n/2, n/4, ..., 1. See [`JfaVariant`] for the
-//!   correction passes and the docs for the measured mislabelled fraction.
+//!   then ping-ponged between two buffers with steps n/2, n/4, ..., 1. See [`JfaVariant`] for
+//!   the correction passes and the docs for the measured mislabelled fraction.
 
 pub mod cpu;
+pub mod exact;
 pub mod gpu;
+pub mod gpu_certify;
 pub mod jfa;
 pub mod sweep;
+pub mod tree;
 
 /// The label value of a cell no agent has reached (only seen mid-flood).
 pub const NO_LABEL: u32 = u32::MAX;
@@ -84,29 +94,82 @@ impl JfaVariant {
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum LabelMethod {
-    /// Exact for N up to [`EXACT_MAX_AGENTS`], jump flooding ([`JfaVariant::default`]) above.
+    /// Brute force for N up to [`EXACT_MAX_AGENTS`], [`LabelMethod::Certified`] above: exact
+    /// either way.
     #[default]
     Auto,
-    /// Always exact (brute force on the GPU: cost grows with N).
+    /// Always brute force on the GPU (every cell compares every agent: cost grows with N).
     Exact,
-    /// Always jump flooding with the given variant.
+    /// Exact labels for any N: each cell's nearest agent by a k-d tree query ([`tree`]),
+    /// started from the previous step's label of the cell (which only speeds it up).
+    Certified,
+    /// Always jump flooding with the given variant, uncertified: approximate (see
+    /// [`JFA_MISLABEL_BOUND`]); for comparison.
     Jfa(JfaVariant),
+    /// The jump flood with the given variant, then every cell certified by the tree query
+    /// started from the flood's label: exact, for comparing costs with
+    /// [`LabelMethod::Certified`].
+    JfaCertified(JfaVariant),
 }
 
-/// Largest N for which [`LabelMethod::Auto`] labels exactly on the GPU. Picked by measurement
-/// on lavapipe (`cargo bench --bench integrate -- labels_threshold`, see README): one
-/// brute-force pass over N agents costs about as much as the log2(n) + 1 flood passes at
-/// N = 512-1024 on 512^2 and 1024^2 grids, and less below.
-pub const EXACT_MAX_AGENTS: usize = 512;
+/// Largest N for which [`LabelMethod::Auto`] labels by brute force on the GPU. Picked by
+/// measurement on lavapipe (`cargo bench --bench integrate -- labels_threshold`, see README).
+pub const EXACT_MAX_AGENTS: usize = 32;
+
+/// What the GPU runs for one step, resolved from a [`LabelMethod`] and N.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum LabelPlan {
+    /// Brute force over all agents.
+    BruteForce,
+    /// A jump flood; `certify` adds the tree query after it.
+    Flood {
+        /// The flood's variant.
+        variant: JfaVariant,
+        /// Whether the tree query certifies the flood's labels.
+        certify: bool,
+    },
+    /// The tree query alone, from the previous labels.
+    Tree,
+}
+
+impl LabelPlan {
+    /// Whether the labels are exact (in the GPU's f32 metric).
+    pub fn is_exact(self) -> bool {
+        !matches!(self, LabelPlan::Flood { certify: false, .. })
+    }
+
+    /// Whether the tree query runs.
+    pub fn uses_tree(self) -> bool {
+        matches!(
+            self,
+            LabelPlan::Tree | LabelPlan::Flood { certify: true, .. }
+        )
+    }
+
+    /// The flood's variant, if a flood runs.
+    pub fn flood(self) -> Option<JfaVariant> {
+        match self {
+            LabelPlan::Flood { variant, .. } => Some(variant),
+            _ => None,
+        }
+    }
+}
 
 impl LabelMethod {
-    /// The concrete method for `n` agents: `None` for exact, `Some(variant)` for JFA.
-    pub fn resolve(self, n: usize) -> Option<JfaVariant> {
+    /// The plan for `n` agents.
+    pub fn resolve(self, n: usize) -> LabelPlan {
         match self {
-            LabelMethod::Auto if n <= EXACT_MAX_AGENTS => None,
-            LabelMethod::Auto => Some(JfaVariant::default()),
-            LabelMethod::Exact => None,
-            LabelMethod::Jfa(v) => Some(v),
+            LabelMethod::Auto if n <= EXACT_MAX_AGENTS => LabelPlan::BruteForce,
+            LabelMethod::Auto | LabelMethod::Certified => LabelPlan::Tree,
+            LabelMethod::Exact => LabelPlan::BruteForce,
+            LabelMethod::Jfa(variant) => LabelPlan::Flood {
+                variant,
+                certify: false,
+            },
+            LabelMethod::JfaCertified(variant) => LabelPlan::Flood {
+                variant,
+                certify: true,
+            },
         }
     }
 }

@@ -1,0 +1,309 @@
+//! GPU stage 2, exact for any N (`shaders/certify.wgsl`): each cell's nearest agent in the
+//! exact metric ([`super::exact`]), ties to the lower index.
+//!
+//! Input: the agents in grid units (the label stage's f32 buffer), their fixed-point frame
+//! (uploaded each step), the k-d tree ([`super::tree`]) and, for the tree query, a label grid
+//! to start from (any content: an entry that is not an agent index is ignored). Output: the
+//! exact labels in the other label grid, and per step the numbers of cells the exact pass and
+//! the fallback took (the first word of each of [`CertifyStage::queues`]).
+//!
+//! Passes, in one compute pass: the tree query in f32 (or brute force for small N) labels
+//! every cell whose comparisons its error bounds decide; an exact pass repeats the query for
+//! the rest, comparing fixed-point distances where the bounds overlap; a brute-force fallback,
+//! one workgroup per cell, takes cells whose query exceeded its iteration budget. The budget
+//! exists because lavapipe ends every invocation's loops after 65535 iterations in total; a
+//! hardware GPU has no such limit, and the budget costs nothing there. The later passes are
+//! dispatched indirectly (their sizes computed on the device), so a step stays one submit.
+//!
+//! The tree is built on the host; while the set of agents that can own cells stays the same,
+//! later steps refit its boxes to the new positions instead (O(N)), and rebuild it every
+//! [`REBUILD_EVERY`] steps so that drift does not slow the queries down.
+
+use super::exact::ExactFrame;
+use super::tree::{split, AgentTree};
+use crate::error::Result;
+use crate::gpu::buffers::{bind_group, dispatch, GrowBuffer};
+use crate::gpu::GpuContext;
+use crate::world::Frame;
+use glam::DVec2;
+
+/// Loop iterations (node visits plus agent comparisons) a cell may use before it is handed
+/// to the brute-force fallback; well below lavapipe's 65535.
+pub const DEFAULT_BUDGET: u32 = 16384;
+
+/// Steps a tree is refitted before it is rebuilt.
+pub const REBUILD_EVERY: u32 = 16;
+
+/// The query's uniform block (`QueryInfo` in the shader).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, bytemuck::Pod, bytemuck::Zeroable)]
+struct QueryInfo {
+    budget: u32,
+    depth: u32,
+    centre_base: u32,
+    g_floor: f32,
+    metric: [f32; 2],
+    hinted: u32,
+    pad: u32,
+}
+
+/// Owns the exact-label pipelines, the tree and fixed-point buffers and the fallback queue.
+pub struct CertifyStage {
+    certify: wgpu::ComputePipeline,
+    brute: wgpu::ComputePipeline,
+    exact_args: wgpu::ComputePipeline,
+    exact_query: wgpu::ComputePipeline,
+    overflow_args: wgpu::ComputePipeline,
+    overflow: wgpu::ComputePipeline,
+    nodes: GrowBuffer,
+    boxes: GrowBuffer,
+    tree_agents: GrowBuffer,
+    exact: GrowBuffer,
+    queue_exact: GrowBuffer,
+    queue_fallback: GrowBuffer,
+    sizes: GrowBuffer,
+    info: wgpu::Buffer,
+    query: QueryInfo,
+    tree: Option<AgentTree>,
+    refits: u32,
+    /// Bind groups for labels[p] as hint and labels[1 - p] as output.
+    groups: Option<[Groups; 2]>,
+}
+
+struct Groups {
+    certify: wgpu::BindGroup,
+    brute: wgpu::BindGroup,
+    exact_args: wgpu::BindGroup,
+    exact_query: wgpu::BindGroup,
+    overflow_args: wgpu::BindGroup,
+    overflow: wgpu::BindGroup,
+}
+
+impl CertifyStage {
+    /// Compiles the shaders; buffers start small and grow.
+    pub fn new(ctx: &GpuContext) -> Result<CertifyStage> {
+        let src = format!(
+            "{}{}{}",
+            include_str!("../../shaders/common.wgsl"),
+            include_str!("../../shaders/wide.wgsl"),
+            include_str!("../../shaders/certify.wgsl")
+        );
+        Ok(CertifyStage {
+            certify: ctx.pipeline("certify", &src, "certify"),
+            brute: ctx.pipeline("labels brute force", &src, "brute"),
+            exact_args: ctx.pipeline("exact pass size", &src, "exact_args"),
+            exact_query: ctx.pipeline("exact pass", &src, "exact_query"),
+            overflow_args: ctx.pipeline("fallback size", &src, "overflow_args"),
+            overflow: ctx.pipeline("fallback", &src, "overflow"),
+            nodes: GrowBuffer::storage(ctx, "agent tree nodes", 32)?,
+            boxes: GrowBuffer::storage(ctx, "agent tree fixed-point boxes", 32)?,
+            tree_agents: GrowBuffer::storage(ctx, "agent tree leaves", 16)?,
+            exact: GrowBuffer::storage(ctx, "fixed-point coordinates", 16)?,
+            queue_exact: GrowBuffer::storage(ctx, "exact pass queue", 16)?,
+            queue_fallback: GrowBuffer::storage(ctx, "fallback queue", 16)?,
+            sizes: GrowBuffer::new(
+                ctx,
+                "exact pass and fallback sizes",
+                32,
+                wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::INDIRECT,
+            )?,
+            info: ctx.device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some("exact label info"),
+                size: std::mem::size_of::<QueryInfo>() as u64,
+                usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
+                mapped_at_creation: false,
+            }),
+            query: QueryInfo {
+                budget: DEFAULT_BUDGET,
+                depth: 0,
+                centre_base: 0,
+                g_floor: 1.0,
+                metric: [1.0, 1.0],
+                hinted: 0,
+                pad: 0,
+            },
+            tree: None,
+            refits: 0,
+            groups: None,
+        })
+    }
+
+    /// Sets the per-cell iteration budget (tests use a tiny one to exercise the fallback).
+    pub fn set_budget(&mut self, budget: u32) {
+        self.query.budget = budget;
+    }
+
+    /// Makes room for `n` agents on `frame`'s grid.
+    pub fn ensure(&mut self, ctx: &GpuContext, frame: &Frame, n: usize) -> Result<()> {
+        let (nodes, agents) = AgentTree::sizes(n);
+        let centres = (frame.grid.width + frame.grid.height) as u64;
+        let mut grown = self.nodes.ensure(ctx, nodes as u64 * 32)?;
+        grown |= self.boxes.ensure(ctx, nodes as u64 * 32)?;
+        grown |= self.tree_agents.ensure(ctx, agents as u64 * 16)?;
+        grown |= self.exact.ensure(ctx, (4 * n as u64 + centres) * 8)?;
+        let queue = (frame.grid.cells() as u64 + 1) * 4;
+        grown |= self.queue_exact.ensure(ctx, queue)?;
+        grown |= self.queue_fallback.ensure(ctx, queue)?;
+        if grown {
+            self.groups = None;
+        }
+        Ok(())
+    }
+
+    /// Forgets bind groups (a buffer they use was replaced).
+    pub fn invalidate(&mut self) {
+        self.groups = None;
+    }
+
+    /// Computes and uploads this step's fixed-point frame and, when `tree`, the agent tree
+    /// (refitted where it can be). `hinted` says whether the label grid the tree query will
+    /// read as its hint holds labels of this grid (a previous step's). Refuses agents the
+    /// GPU cannot label exactly.
+    #[allow(clippy::too_many_arguments)]
+    pub fn prepare(
+        &mut self,
+        ctx: &GpuContext,
+        frame: &Frame,
+        positions: &[DVec2],
+        grid_pos: &[[f32; 2]],
+        tree: bool,
+        hinted: bool,
+    ) -> Result<()> {
+        let exact = ExactFrame::new(frame, positions)?;
+        if tree {
+            let refitted = match &mut self.tree {
+                Some(t) if self.refits < REBUILD_EVERY => t.refit(grid_pos, &exact),
+                _ => false,
+            };
+            if refitted {
+                self.refits += 1;
+            } else {
+                self.tree = Some(AgentTree::build(grid_pos, &exact));
+                self.refits = 0;
+            }
+            let t = self.tree.as_ref().expect("built above");
+            self.query.depth = t.depth;
+            ctx.queue
+                .write_buffer(self.nodes.buffer(), 0, bytemuck::cast_slice(&t.nodes));
+            ctx.queue
+                .write_buffer(self.boxes.buffer(), 0, bytemuck::cast_slice(&t.boxes));
+            ctx.queue.write_buffer(
+                self.tree_agents.buffer(),
+                0,
+                bytemuck::cast_slice(&t.agents),
+            );
+        }
+        let leaf_of = |k: usize| match &self.tree {
+            Some(t) if tree => t.leaf_of[k],
+            _ => super::NO_LABEL,
+        };
+        let mut words: Vec<[u32; 2]> =
+            Vec::with_capacity(4 * positions.len() + exact.centres.len());
+        for (k, (a, g)) in exact.agents.iter().zip(grid_pos).enumerate() {
+            words.extend([
+                split(a[0]),
+                split(a[1]),
+                [leaf_of(k), g[0].to_bits()],
+                [g[1].to_bits(), 0],
+            ]);
+        }
+        words.extend(exact.centres.iter().map(|&v| split(v)));
+        ctx.queue
+            .write_buffer(self.exact.buffer(), 0, bytemuck::cast_slice(&words));
+        self.query.centre_base = 4 * positions.len() as u32;
+        self.query.g_floor = exact.g_floor;
+        self.query.metric = exact.metric;
+        self.query.hinted = u32::from(hinted);
+        ctx.queue
+            .write_buffer(&self.info, 0, bytemuck::bytes_of(&self.query));
+        Ok(())
+    }
+
+    /// Records the clear of the queues' counts (outside any compute pass).
+    pub fn clear(&self, encoder: &mut wgpu::CommandEncoder) {
+        encoder.clear_buffer(self.queue_exact.buffer(), 0, Some(4));
+        encoder.clear_buffer(self.queue_fallback.buffer(), 0, Some(4));
+    }
+
+    fn bind(
+        &mut self,
+        ctx: &GpuContext,
+        params: &wgpu::Buffer,
+        agents: &wgpu::Buffer,
+        labels: [&wgpu::Buffer; 2],
+    ) {
+        if self.groups.is_some() {
+            return;
+        }
+        let make = |p: usize| {
+            let entry = |b: u32| -> (u32, wgpu::BindingResource<'_>) {
+                let buffer = match b {
+                    0 => params,
+                    1 => agents,
+                    2 => self.nodes.buffer(),
+                    3 => self.boxes.buffer(),
+                    4 => self.tree_agents.buffer(),
+                    5 => labels[p],
+                    6 => labels[1 - p],
+                    7 => self.queue_exact.buffer(),
+                    8 => self.exact.buffer(),
+                    9 => &self.info,
+                    10 => self.sizes.buffer(),
+                    _ => self.queue_fallback.buffer(),
+                };
+                (b, buffer.as_entire_binding())
+            };
+            let group = |pipeline: &wgpu::ComputePipeline, bindings: &[u32]| {
+                let entries: Vec<_> = bindings.iter().map(|&b| entry(b)).collect();
+                bind_group(ctx, pipeline, &entries)
+            };
+            // The bindings each entry point uses (its layout is derived from them).
+            Groups {
+                certify: group(&self.certify, &[0, 2, 3, 4, 5, 6, 7, 8, 9]),
+                brute: group(&self.brute, &[0, 1, 6, 9, 11]),
+                exact_args: group(&self.exact_args, &[7, 10]),
+                exact_query: group(&self.exact_query, &[0, 2, 3, 4, 5, 6, 7, 8, 9, 11]),
+                overflow_args: group(&self.overflow_args, &[10, 11]),
+                overflow: group(&self.overflow, &[0, 1, 6, 8, 9, 11]),
+            }
+        };
+        self.groups = Some([make(0), make(1)]);
+    }
+
+    /// Records the labelling of every cell into `labels[1 - src]`: by the tree query from the
+    /// hint `labels[src]`, or by brute force when `tree` is false; then the fallback.
+    #[allow(clippy::too_many_arguments)]
+    pub fn encode(
+        &mut self,
+        ctx: &GpuContext,
+        pass: &mut wgpu::ComputePass<'_>,
+        params: &wgpu::Buffer,
+        agents: &wgpu::Buffer,
+        labels: [&wgpu::Buffer; 2],
+        src: usize,
+        tree: bool,
+        cell_groups: (u32, u32),
+    ) {
+        self.bind(ctx, params, agents, labels);
+        let groups = &self.groups.as_ref().expect("bound above")[src];
+        if tree {
+            dispatch(pass, &self.certify, &groups.certify, cell_groups);
+        } else {
+            dispatch(pass, &self.brute, &groups.brute, cell_groups);
+        }
+        dispatch(pass, &self.exact_args, &groups.exact_args, (1, 1));
+        pass.set_pipeline(&self.exact_query);
+        pass.set_bind_group(0, &groups.exact_query, &[]);
+        pass.dispatch_workgroups_indirect(self.sizes.buffer(), 0);
+        dispatch(pass, &self.overflow_args, &groups.overflow_args, (1, 1));
+        pass.set_pipeline(&self.overflow);
+        pass.set_bind_group(0, &groups.overflow, &[]);
+        pass.dispatch_workgroups_indirect(self.sizes.buffer(), 16);
+    }
+
+    /// The queues of the exact pass and of the brute-force fallback; the first word of each
+    /// counts the cells the last step queued.
+    pub fn queues(&self) -> [&wgpu::Buffer; 2] {
+        [self.queue_exact.buffer(), self.queue_fallback.buffer()]
+    }
+}
