@@ -77,7 +77,8 @@ fn every_shader_file_is_declared() {
     let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("shaders");
     for entry in std::fs::read_dir(&dir).unwrap() {
         let name = entry.unwrap().file_name().into_string().unwrap();
-        if name == "common.wgsl" || !name.ends_with(".wgsl") {
+        // common.wgsl is every stage's prelude; wide.wgsl is part of the certify module.
+        if name == "common.wgsl" || name == "wide.wgsl" || !name.ends_with(".wgsl") {
             continue;
         }
         assert!(
@@ -143,9 +144,13 @@ fn workgroup_sizes_agree_with_the_dispatches() {
             if !m.entries.contains(&ep.name.as_str()) {
                 continue;
             }
-            let expected = match m.label {
-                "bins" => [shader::BINS_WORKGROUP, 1, 1],
-                "integrals" => [shader::INTEGRALS_WORKGROUP, 1, 1],
+            let expected = match (m.label, ep.name.as_str()) {
+                ("bins", _) => [shader::BINS_WORKGROUP, 1, 1],
+                ("integrals", _) => [shader::INTEGRALS_WORKGROUP, 1, 1],
+                // One invocation writing indirect dispatch arguments.
+                ("certify", "exact_args" | "overflow_args") => [1, 1, 1],
+                ("certify", "exact_query") => [shader::EXACT_QUERY_WORKGROUP, 1, 1],
+                ("certify", "overflow") => [shader::OVERFLOW_WORKGROUP, 1, 1],
                 _ => [shader::TILE_2D, shader::TILE_2D, 1],
             };
             assert_eq!(ep.workgroup_size, expected, "{}::{}", m.label, ep.name);

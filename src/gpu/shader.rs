@@ -61,6 +61,10 @@ pub const TILE_2D: u32 = 16;
 pub const BINS_WORKGROUP: u32 = 256;
 /// Workgroup width of the reduction, in row segments (`@workgroup_size(64, 1)`).
 pub const INTEGRALS_WORKGROUP: u32 = 64;
+/// Workgroup size of the exact pass over queued cells (`certify.wgsl`'s `exact_query`).
+pub const EXACT_QUERY_WORKGROUP: u32 = 64;
+/// Workgroup size of the brute-force fallback over queued cells (`overflow`).
+pub const OVERFLOW_WORKGROUP: u32 = 256;
 
 /// Psi at every cell centre.
 pub const DENSITY: ShaderModule = ShaderModule {
@@ -72,14 +76,26 @@ pub const DENSITY: ShaderModule = ShaderModule {
     entries: &["main"],
 };
 
-/// Brute-force exact labels (small N).
-pub const LABELS_EXACT: ShaderModule = ShaderModule {
-    label: "labels exact",
-    file: "labels_exact.wgsl",
-    body: include_str!("../../shaders/labels_exact.wgsl"),
+/// Exact labels: the k-d tree query with error bounds, the exact fixed-point pass for the
+/// cells it cannot decide, and the brute-force fallback (with the wide-integer helpers of
+/// `wide.wgsl` before it).
+pub const CERTIFY: ShaderModule = ShaderModule {
+    label: "certify",
+    file: "certify.wgsl",
+    body: concat!(
+        include_str!("../../shaders/wide.wgsl"),
+        include_str!("../../shaders/certify.wgsl")
+    ),
     common: true,
     defines: &[],
-    entries: &["main"],
+    entries: &[
+        "certify",
+        "brute",
+        "exact_args",
+        "exact_query",
+        "overflow_args",
+        "overflow",
+    ],
 };
 
 /// Agents binned by grid cell (linked lists).
@@ -157,7 +173,7 @@ pub const RENDER: ShaderModule = ShaderModule {
 /// Every module, every variant.
 pub const ALL: &[ShaderModule] = &[
     DENSITY,
-    LABELS_EXACT,
+    CERTIFY,
     BINS,
     JFA_SINGLE,
     JFA_EXPAND_BINS,
