@@ -40,6 +40,7 @@ pub mod neighbours;
 mod parallel;
 mod pipeline;
 pub mod plots;
+mod pow2;
 pub mod render;
 pub mod scenario;
 pub mod sim;

@@ -6,10 +6,10 @@
 use crate::density::gpu::DensityStage;
 use crate::density::ResolvedDensity;
 use crate::engine::EngineConfig;
-use crate::error::Result;
+use crate::error::{Error, Result};
 use crate::gpu::buffers::Staging;
 use crate::gpu::{AdapterSummary, GpuContext};
-use crate::integrals::fixed::{self, Moments, WORDS_PER_AGENT};
+use crate::integrals::fixed::{Moments, Quantisation, WORDS_PER_AGENT};
 use crate::integrals::gpu::{IntegralStage, RUN};
 use crate::integrals::{self, CellStats};
 use crate::labels::gpu::LabelStage;
@@ -168,7 +168,7 @@ impl GpuPipeline {
         self.labels.upload(&self.ctx, &grid_pos, &bin_of);
         self.labels
             .prepare(&self.ctx, &frame, positions, &grid_pos, plan)?;
-        let scale = fixed::scale_for_bound(density.bound());
+        let quant = Quantisation::for_bound(density.bound());
         let cell = frame.cell_size();
         let mut params = Params {
             width: frame.grid.width,
@@ -177,7 +177,7 @@ impl GpuPipeline {
             n_terms: density.terms.len() as u32,
             cell_w: cell.x as f32,
             cell_h: cell.y as f32,
-            weight_scale: scale,
+            weight_scale: quant.scale,
             seg_per_row: frame.grid.width.div_ceil(RUN),
             pair_capacity: self.neighbours.capacity(),
             _pad: [0; 3],
@@ -194,8 +194,14 @@ impl GpuPipeline {
         }
         {
             let mut pass = encoder.begin_compute_pass(&Default::default());
-            self.density
-                .encode(&self.ctx, &mut pass, &self.params, density, &frame)?;
+            self.density.encode(
+                &self.ctx,
+                &mut pass,
+                &self.params,
+                density,
+                &frame,
+                quant.prescale(),
+            )?;
             self.labels.encode(
                 &self.ctx,
                 &mut pass,
@@ -230,8 +236,21 @@ impl GpuPipeline {
         let agents = words[..at(layout.acc)]
             .chunks_exact(WORDS_PER_AGENT)
             .zip(positions)
-            .map(|(w, &p)| Moments::from_words(w).finish(&frame, scale, p))
-            .collect();
+            .map(|(w, &p)| Moments::from_words(w).finish(&frame, &quant, p))
+            .collect::<Vec<_>>();
+        if let Some((k, a)) = agents
+            .iter()
+            .enumerate()
+            .find(|(_, a)| !(a.mass.is_finite() && a.cost.is_finite()))
+        {
+            return Err(Error::BeyondGpuRange(format!(
+                "agent {k}'s cell integrates to mass {:e}, cost {:e}: the density (bound {:e}) \
+                 is too large for f64",
+                a.mass,
+                a.cost,
+                density.bound()
+            )));
+        }
         let pairs_at = at(layout.acc + layout.counter);
         let labels_at = pairs_at + at(layout.pairs);
         let labels = config
@@ -264,9 +283,12 @@ impl GpuPipeline {
         Ok(integrals::finish(agents, neighbours, labels))
     }
 
-    /// Psi at every cell centre as the GPU evaluates it (f32, row-major).
+    /// Psi at every cell centre as the GPU evaluates it (f32, row-major): evaluated from the
+    /// prescaled terms as in a step, then scaled back (so magnitudes beyond f32's range come
+    /// out infinite or zero here, though a step integrates them).
     pub fn sample_density(&mut self, density: &ResolvedDensity<'_>) -> Result<Vec<f32>> {
         self.ensure(1)?;
+        let quant = Quantisation::for_bound(density.bound());
         let frame = self.frame;
         let cell = frame.cell_size();
         let params = Params {
@@ -287,15 +309,25 @@ impl GpuPipeline {
         let mut encoder = self.ctx.device.create_command_encoder(&Default::default());
         {
             let mut pass = encoder.begin_compute_pass(&Default::default());
-            self.density
-                .encode(&self.ctx, &mut pass, &self.params, density, &frame)?;
+            self.density.encode(
+                &self.ctx,
+                &mut pass,
+                &self.params,
+                density,
+                &frame,
+                quant.prescale(),
+            )?;
         }
         let bytes = frame.grid.cells() as u64 * 4;
         self.staging.ensure(&self.ctx, bytes)?;
         encoder.copy_buffer_to_buffer(self.density.psi(), 0, self.staging.buffer(), 0, bytes);
         self.ctx.queue.submit([encoder.finish()]);
         let data = self.staging.read(&self.ctx, bytes)?;
-        Ok(bytemuck::cast_slice(&data).to_vec())
+        let unscale = 1.0 / quant.prescale();
+        Ok(bytemuck::cast_slice::<u8, f32>(&data)
+            .iter()
+            .map(|&v| (v as f64 * unscale) as f32)
+            .collect())
     }
 
     /// Copies what `layout` names into the staging buffer, submits, and maps it.

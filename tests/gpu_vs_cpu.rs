@@ -125,13 +125,19 @@ fn check_integrals(
     bound: f64,
     gpu: &swarmcover::CellStats,
 ) -> Result<(), String> {
-    let scale = fixed::scale_for_bound(bound);
-    let twin = fixed::moments(frame, psi, labels, scale, positions.len());
+    let quant = fixed::Quantisation::for_bound(bound);
+    let scale = quant.scale;
+    // The shader's values: Psi from terms prescaled by a power of two (exact in f32 here).
+    let prescaled: Vec<f32> = psi
+        .iter()
+        .map(|&v| (v as f64 * quant.prescale()) as f32)
+        .collect();
+    let twin = fixed::moments(frame, &prescaled, labels, scale, positions.len());
     let psi64: Vec<f64> = psi.iter().map(|&v| v as f64).collect();
     let reference = cpu_integrals::integrate(frame, &psi64, labels, positions, bound);
     let dx = frame.cell_size().x.min(frame.cell_size().y);
     for (k, a) in gpu.agents.iter().enumerate() {
-        let exact = twin[k].finish(frame, scale, positions[k]);
+        let exact = twin[k].finish(frame, &quant, positions[k]);
         if *a != exact {
             return Err(format!(
                 "agent {k}: GPU {a:?} differs from the integer twin {exact:?}"
@@ -154,7 +160,7 @@ fn check_integrals(
         // Relative 1e-6 in mass and 1e-4 cell widths in centroid, plus the fixed-point
         // rounding itself: at most half a quantum per cell (only visible for cells whose mass
         // is within ~10^6 quanta per cell of zero, e.g. in a Gaussian's far tail).
-        let rounding = 0.5 * r.cells as f64 * frame.cell_area() / scale as f64;
+        let rounding = 0.5 * r.cells as f64 * frame.cell_area() * quant.per_weight();
         let diag = frame.world.width().hypot(frame.world.height());
         if (a.mass - r.mass).abs() > 1e-6 * r.mass + rounding {
             return Err(format!(

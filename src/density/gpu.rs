@@ -23,11 +23,14 @@ pub(crate) struct GpuTerm {
     p1: [f32; 4],
 }
 
-/// Encodes terms relative to the world's lower-left corner; returns the terms and, in buffer
-/// order, the image planes they index (borrowed: copied to the device only when they change).
+/// Encodes terms relative to the world's lower-left corner, every amplitude multiplied by
+/// `prescale` (a power of two that brings the density's bound into f32's range, see
+/// [`crate::integrals::fixed::Quantisation`]); returns the terms and, in buffer order, the
+/// image planes they index (borrowed: copied to the device only when they change).
 pub(crate) fn encode<'a>(
     density: &ResolvedDensity<'a>,
     frame: &Frame,
+    prescale: f64,
 ) -> (Vec<GpuTerm>, Vec<&'a [f32]>) {
     let (ox, oy) = (frame.world.x0, frame.world.y0);
     let mut images: Vec<&'a [f32]> = Vec::new();
@@ -45,7 +48,7 @@ pub(crate) fn encode<'a>(
                 p1: [0.0; 4],
             };
             match t {
-                Resolved::Uniform(v) => g.p0[0] = *v as f32,
+                Resolved::Uniform(v) => g.p0[0] = (v * prescale) as f32,
                 Resolved::Ring {
                     centre,
                     radius,
@@ -60,7 +63,12 @@ pub(crate) fn encode<'a>(
                         *radius as f32,
                         *sigma2 as f32,
                     ];
-                    g.p1 = [*peak as f32, *floor as f32, 0.0, 0.0];
+                    g.p1 = [
+                        (peak * prescale) as f32,
+                        (floor * prescale) as f32,
+                        0.0,
+                        0.0,
+                    ];
                 }
                 Resolved::Gaussian { mean, inv, peak } => {
                     g.kind = 2;
@@ -70,7 +78,7 @@ pub(crate) fn encode<'a>(
                         inv[0] as f32,
                         inv[1] as f32,
                     ];
-                    g.p1 = [inv[2] as f32, *peak as f32, 0.0, 0.0];
+                    g.p1 = [inv[2] as f32, (peak * prescale) as f32, 0.0, 0.0];
                 }
                 Resolved::Image(img) => {
                     let w = img.world();
@@ -85,7 +93,7 @@ pub(crate) fn encode<'a>(
                         w.width() as f32,
                         w.height() as f32,
                     ];
-                    g.p1 = [img.scale() as f32, 0.0, 0.0, 0.0];
+                    g.p1 = [(img.scale() * prescale) as f32, 0.0, 0.0, 0.0];
                     images.push(img.luminance());
                     texels += img.luminance().len();
                 }
@@ -143,8 +151,9 @@ impl DensityStage {
         Ok(grown)
     }
 
-    /// Uploads the terms and records the evaluation pass, unless the grid already holds
-    /// exactly this density on this frame. `params` is the shared uniform buffer.
+    /// Uploads the terms, amplitudes multiplied by `prescale`, and records the evaluation
+    /// pass, unless the grid already holds exactly this density on this frame. `params` is
+    /// the shared uniform buffer.
     pub fn encode(
         &mut self,
         ctx: &GpuContext,
@@ -152,8 +161,9 @@ impl DensityStage {
         params: &wgpu::Buffer,
         density: &ResolvedDensity<'_>,
         frame: &Frame,
+        prescale: f64,
     ) -> Result<()> {
-        let (terms, images) = encode(density, frame);
+        let (terms, images) = encode(density, frame, prescale);
         // An image's pixels never change after loading, so their address identifies them.
         let image_ids: Vec<usize> = images.iter().map(|p| p.as_ptr() as usize).collect();
         let texels: usize = images.iter().map(|p| p.len()).sum();

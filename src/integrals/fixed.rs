@@ -1,13 +1,15 @@
 //! The exact integer arithmetic of the GPU reduction, and its f64 finalisation.
 //!
-//! A cell's weight is `w = min(round(Psi * s), 2^31)` (ties to even) computed in f32 exactly
+//! A cell's weight is `w = min(round(Psi' * s), 2^31)` (ties to even) computed in f32 exactly
 //! as the shader does (one rounded product and one rounding, so no FMA contraction can change
-//! it), with `s = 2^31 / bound`. Per agent the shader accumulates, in 96-bit
+//! it), where `Psi'` is Psi evaluated from terms prescaled by a power of two and
+//! `s = 2^31 / bound'` ([`Quantisation`]). Per agent the shader accumulates, in 96-bit
 //! unsigned integers, `S0 = sum w`, `Si = sum w i`, `Sj = sum w j`, `Sii = sum w i^2`,
 //! `Sjj = sum w j^2` (i, j the cell's column and row) and the cell count. With sides up to
 //! 16384 cells and at most 2^28 cells, every sum stays below 2^31 * 2^28 * 2^28 = 2^87.
 
 use super::AgentCell;
+use crate::pow2::{exponent_above, scale_pow2};
 use crate::world::Frame;
 use glam::DVec2;
 
@@ -17,12 +19,40 @@ pub const WEIGHT_ONE: f64 = 2147483648.0;
 /// u32 words per agent in the GPU accumulator: five 96-bit sums and a count.
 pub const WORDS_PER_AGENT: usize = 16;
 
-/// The quantisation scale `s` for a density bound (0 when the density is identically 0).
-pub fn scale_for_bound(bound: f64) -> f32 {
-    if bound > 0.0 && bound.is_finite() {
-        (WEIGHT_ONE / bound) as f32
-    } else {
-        0.0
+/// How one step's Psi becomes integer weights. The density's terms are multiplied by
+/// `2^-exp` before the f32 evaluation, with `exp` chosen so that the scaled bound lies in
+/// `[0.5, 1)`: any finite magnitude, 1e-300 or 1e300, is then evaluated in f32's range and
+/// quantised with the same relative resolution; weights are `min(round(Psi' * scale), 2^31)`
+/// for the scaled values `Psi'`, and each unit of weight stands for `2^exp / scale` of Psi.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Quantisation {
+    /// The power of two the terms are divided by.
+    pub exp: i32,
+    /// The weight scale the shader multiplies the scaled Psi by (0: the density is zero).
+    pub scale: f32,
+}
+
+impl Quantisation {
+    /// The quantisation for a density bound (scale 0 when the density is identically 0).
+    pub fn for_bound(bound: f64) -> Quantisation {
+        if !(bound > 0.0 && bound.is_finite()) {
+            return Quantisation { exp: 0, scale: 0.0 };
+        }
+        let exp = exponent_above(bound);
+        Quantisation {
+            exp,
+            scale: (WEIGHT_ONE / scale_pow2(bound, -exp)) as f32,
+        }
+    }
+
+    /// The factor the density's terms are multiplied by before the f32 evaluation.
+    pub fn prescale(&self) -> f64 {
+        scale_pow2(1.0, -self.exp)
+    }
+
+    /// Psi (physical) per unit of weight.
+    pub fn per_weight(&self) -> f64 {
+        scale_pow2(1.0 / self.scale as f64, self.exp)
     }
 }
 
@@ -79,9 +109,9 @@ impl Moments {
         }
     }
 
-    /// The physical integrals for the agent at `p`, with weights at `scale`.
-    pub fn finish(&self, frame: &Frame, scale: f32, p: DVec2) -> AgentCell {
-        let empty = self.cells == 0 || self.s0 == 0 || scale <= 0.0;
+    /// The physical integrals for the agent at `p`, with weights quantised by `q`.
+    pub fn finish(&self, frame: &Frame, q: &Quantisation, p: DVec2) -> AgentCell {
+        let empty = self.cells == 0 || self.s0 == 0 || q.scale <= 0.0;
         if empty {
             return AgentCell {
                 mass: 0.0,
@@ -94,7 +124,7 @@ impl Moments {
         let d = frame.cell_size();
         let area = d.x * d.y;
         let s0 = self.s0 as f64;
-        let per_weight = area / scale as f64;
+        let per_weight = area * q.per_weight();
         // Means in cell-index units, then second moments about the mean (no cancellation
         // against the agent's offset).
         let mi = self.si as f64 / s0;
@@ -163,7 +193,7 @@ mod tests {
             my += c.y * wm;
             cells.push((c, wm));
         }
-        let a = m.finish(&frame, scale, p);
+        let a = m.finish(&frame, &Quantisation { exp: 0, scale }, p);
         let cost: f64 = cells
             .iter()
             .map(|(c, wm)| (*c - p).length_squared() * wm)

@@ -21,6 +21,7 @@
 //! candidates whose intervals overlap are compared exactly.
 
 use crate::error::{Error, Result};
+use crate::pow2::{exponent_above, scale_pow2};
 use crate::world::Frame;
 use glam::DVec2;
 
@@ -46,25 +47,6 @@ pub struct ExactFrame {
     /// The error bound's constant position magnitude (cells): 1 plus the f64 rounding of
     /// the world's coordinates relative to the cell, scaled to f32's epsilon.
     pub g_floor: f32,
-}
-
-/// `v * 2^k`, exactly where the result is representable (two steps keep each factor finite).
-fn scale_pow2(v: f64, k: i32) -> f64 {
-    let half = k / 2;
-    v * 2f64.powi(half) * 2f64.powi(k - half)
-}
-
-/// The exponent `e` with `2^(e-1) <= x < 2^e` for finite `x > 0`.
-fn exponent_above(x: f64) -> i32 {
-    let mut e = x.log2().floor() as i32 + 1;
-    // log2 can round across a power of two: correct by one either way.
-    while scale_pow2(1.0, e) <= x {
-        e += 1;
-    }
-    while e > -1100 && scale_pow2(1.0, e - 1) > x {
-        e -= 1;
-    }
-    e
 }
 
 impl ExactFrame {
