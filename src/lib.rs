@@ -68,6 +68,7 @@ pub mod neighbours;
 mod parallel;
 #[cfg(feature = "plots")]
 pub mod plots;
+mod pow2;
 #[cfg(feature = "render")]
 pub mod render;
 pub mod scenario;
