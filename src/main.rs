@@ -44,3 +44,45 @@ fn main() {
         std::process::exit(1);
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::Cli;
+    use clap::CommandFactory;
+
+    /// Every flag that takes a number or a list of numbers accepts a value that starts with
+    /// `-` after a space (`--world -5,-5,5,5`, `--gains -0.7,1.3`, `--time -1`), so a
+    /// negative number is parsed and judged by the flag's own parser instead of being taken
+    /// for an unknown flag. Paths, enums and the free-text `--preset` / `--density` are left
+    /// strict, so `--out --force` stays an error rather than a directory named `--force`.
+    #[test]
+    fn every_numeric_flag_accepts_a_leading_minus() {
+        let text_flags = ["preset", "density"];
+        let mut checked = 0;
+        let mut cli = Cli::command();
+        cli.build();
+        for sub in cli.get_subcommands() {
+            for arg in sub.get_arguments() {
+                let takes_value = arg.get_action().takes_values();
+                if arg.is_positional() || !takes_value {
+                    continue;
+                }
+                let path = arg.get_value_parser().type_id()
+                    == std::any::TypeId::of::<std::path::PathBuf>();
+                let choices = !arg.get_possible_values().is_empty();
+                let text = text_flags.contains(&arg.get_id().as_str());
+                if path || choices || text {
+                    continue;
+                }
+                assert!(
+                    arg.is_allow_hyphen_values_set(),
+                    "`{} --{}` takes numbers but rejects a value starting with `-`",
+                    sub.get_name(),
+                    arg.get_id()
+                );
+                checked += 1;
+            }
+        }
+        assert!(checked >= 10, "only {checked} numeric flags found");
+    }
+}

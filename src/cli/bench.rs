@@ -40,10 +40,15 @@ pub enum BenchBackend {
     swarmcover bench --backend cpu --world 0,0,1024,1024 --grid 1024 --positions agents.csv --json")]
 pub struct BenchArgs {
     /// Grid sizes, comma-separated: N (an N x N grid) or WxH.
-    #[arg(long, default_value = "256,512,1024")]
+    #[arg(long, default_value = "256,512,1024", allow_hyphen_values = true)]
     pub grid: String,
     /// Agent counts, comma-separated (agents placed uniformly at random, seeded).
-    #[arg(long, default_value = "5,32,1000", conflicts_with = "positions")]
+    #[arg(
+        long,
+        default_value = "5,32,1000",
+        conflicts_with = "positions",
+        allow_hyphen_values = true
+    )]
     pub agents: String,
     /// CSV file of agent positions `x,y` (header optional), instead of random ones.
     #[arg(long)]
@@ -52,19 +57,19 @@ pub struct BenchArgs {
     #[arg(long, value_enum, default_value_t = BenchBackend::Auto)]
     pub backend: BenchBackend,
     /// Timed steps per configuration (the median is reported).
-    #[arg(long, default_value_t = 5)]
+    #[arg(long, default_value_t = 5, allow_hyphen_values = true)]
     pub repeats: usize,
     /// Time budget per configuration in seconds (warm-up plus timed steps).
-    #[arg(long, default_value_t = 10.0, allow_negative_numbers = true)]
+    #[arg(long, default_value_t = 10.0, allow_hyphen_values = true)]
     pub budget: f64,
     /// Density SPEC (see `swarmcover cells --help`).
     #[arg(long, default_value = DEFAULT_DENSITY)]
     pub density: String,
     /// World rectangle in metres: x0,y0,x1,y1.
-    #[arg(long, default_value = "0,0,10,10")]
+    #[arg(long, default_value = "0,0,10,10", allow_hyphen_values = true)]
     pub world: String,
     /// Seed of the random agent placement.
-    #[arg(long, default_value_t = 1)]
+    #[arg(long, default_value_t = 1, allow_hyphen_values = true)]
     pub seed: u64,
     /// Skip neighbour-pair extraction (on by default, as in a simulation step).
     #[arg(long)]

@@ -13,16 +13,16 @@ use std::io::{BufRead, Write};
     swarmcover cells --world 0,0,10,10 --grid 512 --density uniform --agents agents.csv --neighbours")]
 pub struct CellsArgs {
     /// World rectangle in metres: x0,y0,x1,y1.
-    #[arg(long, default_value = "0,0,10,10")]
+    #[arg(long, default_value = "0,0,10,10", allow_hyphen_values = true)]
     pub world: String,
     /// Grid size: WxH cells (or N for NxN).
-    #[arg(long, default_value = "256x256")]
+    #[arg(long, default_value = "256x256", allow_hyphen_values = true)]
     pub grid: String,
     /// Density SPEC: uniform | ring:... | gauss:... | image:PATH[,scale=..], joined with `+`.
     #[arg(long, default_value = "uniform")]
     pub density: String,
     /// Time (s) at which to evaluate time-dependent densities.
-    #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
+    #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
     pub time: f64,
     /// Where to compute.
     #[arg(long, value_enum, default_value_t = Backend::Auto)]

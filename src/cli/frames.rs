@@ -42,10 +42,10 @@ pub fn parse_frame_size(s: &str) -> std::result::Result<FrameSize, String> {
 #[derive(Clone, Debug, PartialEq, clap::Args)]
 pub struct FrameArgs {
     /// Draw a frame every K steps [default: 25 frames per simulated second].
-    #[arg(long, value_name = "K", value_parser = clap::value_parser!(u64).range(1..))]
+    #[arg(long, value_name = "K", value_parser = clap::value_parser!(u64).range(1..), allow_hyphen_values = true)]
     pub frames_every: Option<u64>,
     /// Frame size in pixels, WxH (any aspect; the world is fitted and centred).
-    #[arg(long, value_name = "WxH", default_value = "800x800", value_parser = parse_frame_size)]
+    #[arg(long, value_name = "WxH", default_value = "800x800", value_parser = parse_frame_size, allow_hyphen_values = true)]
     pub frame_size: FrameSize,
     /// Write no frames (DIR/frames stays absent).
     #[arg(long, conflicts_with_all = ["frames_every", "video"])]

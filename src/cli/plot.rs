@@ -16,7 +16,7 @@ pub struct PlotArgs {
     /// A run's output directory, holding metrics.csv.
     pub dir: PathBuf,
     /// Trigger times (s) to mark, comma-separated; default: those in DIR/summary.json.
-    #[arg(long, value_delimiter = ',', allow_negative_numbers = true)]
+    #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
     pub triggers: Option<Vec<f64>>,
 }
 

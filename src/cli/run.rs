@@ -25,22 +25,22 @@ pub struct ScenarioArgs {
     #[arg(long, conflicts_with = "scenario")]
     pub preset: Option<String>,
     /// Number of agents (drops listed poses of another count: random placement).
-    #[arg(long)]
+    #[arg(long, allow_hyphen_values = true)]
     pub agents: Option<usize>,
     /// Grid side N (an N x N grid).
-    #[arg(long)]
+    #[arg(long, allow_hyphen_values = true)]
     pub grid: Option<u32>,
     /// Simulated time (s).
-    #[arg(long, allow_negative_numbers = true)]
+    #[arg(long, allow_hyphen_values = true)]
     pub duration: Option<f64>,
     /// Step (s).
-    #[arg(long, allow_negative_numbers = true)]
+    #[arg(long, allow_hyphen_values = true)]
     pub dt: Option<f64>,
     /// Seed of the random initial placement.
-    #[arg(long)]
+    #[arg(long, allow_hyphen_values = true)]
     pub seed: Option<u64>,
     /// True actuator gains of every agent: b1,b2 (unknown to the controllers).
-    #[arg(long, allow_negative_numbers = true)]
+    #[arg(long, allow_hyphen_values = true)]
     pub gains: Option<String>,
     /// Where the grid numerics run.
     #[arg(long, value_enum, default_value_t = Backend::Auto)]
@@ -49,7 +49,7 @@ pub struct ScenarioArgs {
     #[arg(long)]
     pub out: Option<PathBuf>,
     /// Record one metrics row every K steps.
-    #[arg(long)]
+    #[arg(long, allow_hyphen_values = true)]
     pub record_every: Option<u64>,
     /// Replace the outputs of an earlier run in the output directory.
     #[arg(long)]
