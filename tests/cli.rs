@@ -85,7 +85,7 @@ fn bad_input_is_one_line_on_stderr_and_nothing_on_stdout() {
         (&["--density", "wobble"], "1,1\n", "unknown density term"),
         (&[], "1,1\n2,x\n", "stdin:2"),
         (&[], "1,1\nnan,2\n", "not finite"),
-        (&[], "1,1,1\n", "expected `x,y`"),
+        (&[], "1,1,1\n", "expected two numbers `x,y`"),
         (&[], "", "no agents"),
         (&["--grid", "0x10"], "1,1\n", "zero side"),
         (&["--world", "0,0,-1,10"], "1,1\n", "x0 < x1"),

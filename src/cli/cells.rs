@@ -2,8 +2,9 @@
 
 use crate::error::{Error, Result};
 use crate::{Backend, Density, Engine, EngineConfig, LabelMethod};
-use glam::DVec2;
-use std::io::{BufRead, Write};
+use std::io::Write;
+
+pub use super::positions_csv::read_positions;
 
 /// Arguments of `swarmcover cells`.
 #[derive(Debug, clap::Args)]
@@ -30,51 +31,13 @@ pub struct CellsArgs {
     /// Labelling: auto, exact, or jfa.
     #[arg(long, default_value = "auto", value_parser = ["auto", "exact", "jfa"])]
     pub labels: String,
-    /// CSV file of agent positions `x,y` (header optional); stdin when omitted.
+    /// CSV file of agent positions `x,y` (an optional header line, quoted fields allowed);
+    /// stdin when omitted.
     #[arg(long)]
     pub agents: Option<std::path::PathBuf>,
     /// Also print the neighbour pairs `k,l` after the agent rows.
     #[arg(long)]
     pub neighbours: bool,
-}
-
-/// Reads `x,y` rows; an optional first header row is skipped; errors name the line.
-pub fn read_positions(reader: impl BufRead, source: &str) -> Result<Vec<DVec2>> {
-    let mut out = Vec::new();
-    for (n, line) in reader.lines().enumerate() {
-        let line = line.map_err(|e| Error::Io {
-            path: source.to_string(),
-            source: e,
-        })?;
-        let text = line.trim();
-        if text.is_empty() || text.starts_with('#') {
-            continue;
-        }
-        let fields: Vec<&str> = text.split(',').map(str::trim).collect();
-        let parsed: Option<Vec<f64>> = fields.iter().map(|f| f.parse().ok()).collect();
-        match (parsed, fields.len()) {
-            (Some(v), 2) => {
-                if !v[0].is_finite() || !v[1].is_finite() {
-                    return Err(Error::Input(format!(
-                        "{source}:{}: position `{text}` is not finite",
-                        n + 1
-                    )));
-                }
-                out.push(DVec2::new(v[0], v[1]));
-            }
-            (None, 2) if out.is_empty() && fields.iter().all(|f| f.parse::<f64>().is_err()) => {}
-            _ => {
-                return Err(Error::Input(format!(
-                    "{source}:{}: expected `x,y`, got `{text}`",
-                    n + 1
-                )))
-            }
-        }
-    }
-    if out.is_empty() {
-        return Err(Error::NoAgents);
-    }
-    Ok(out)
 }
 
 /// Runs the command, writing CSV to `out`. Nothing is written unless everything succeeded.

@@ -6,6 +6,7 @@ pub mod compare;
 pub mod frames;
 pub mod info;
 pub mod plot;
+pub mod positions_csv;
 pub mod progress;
 pub mod run;
 
