@@ -15,7 +15,7 @@ use crate::integrals::rows::RowSums;
 use crate::integrals::{self, CellStats};
 use crate::labels::{self, LabelMethod};
 use crate::pipeline::GpuPipeline;
-use crate::world::{validate_positions, Frame, Grid, World};
+use crate::world::{validate_agents, Frame, Grid, World};
 use glam::DVec2;
 
 /// Where the numerics run.
@@ -236,7 +236,13 @@ impl Engine {
 
     /// Mass, centroid, cost and cell count of every agent's Voronoi cell for `density` at time
     /// `t` (s), plus neighbour pairs and totals. `positions` are in metres and may lie
-    /// outside the world.
+    /// outside the world, up to [`crate::world::MAX_AGENT_REACH`] times its larger side.
+    ///
+    /// Refused before any work, with the error named: no agents or a non-finite position
+    /// ([`Error::NoAgents`], [`Error::NonFiniteAgent`]), an agent too far outside the world
+    /// ([`Error::AgentTooFar`]), a non-finite `t`, and a density whose masses or costs could
+    /// exceed the largest f64 ([`crate::integrals::check_magnitudes`]). Every number
+    /// returned is finite.
     pub fn integrate(
         &mut self,
         density: &Density,
@@ -246,7 +252,7 @@ impl Engine {
         if !t.is_finite() {
             return Err(Error::NonFiniteTime(t));
         }
-        validate_positions(positions)?;
+        validate_agents(&self.frame.world, positions)?;
         if positions.len() >= labels::NO_LABEL as usize {
             return Err(Error::Input(format!(
                 "too many agents: {}",
@@ -254,6 +260,7 @@ impl Engine {
             )));
         }
         let resolved = density.at(t);
+        integrals::check_magnitudes(&self.frame, resolved.bound(), positions)?;
         match &mut self.active {
             Active::Cpu(state) => {
                 Ok(state.integrate(&self.frame, &self.config, &resolved, positions))

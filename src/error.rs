@@ -120,6 +120,22 @@ pub enum Error {
     /// A frame or plot could not be drawn or written.
     #[error("render: {0}")]
     Render(String),
+    /// An agent lies farther outside the world than
+    /// [`crate::world::MAX_AGENT_REACH`] times the world's larger side.
+    #[error(
+        "agent {index} at ({x}, {y}) lies more than {reach} m outside the world \
+         (1024 times its larger side); agents must be within that distance of it"
+    )]
+    AgentTooFar {
+        /// Index of the agent in the input order.
+        index: usize,
+        /// The x coordinate as given.
+        x: f64,
+        /// The y coordinate as given.
+        y: f64,
+        /// The largest distance allowed outside the world on each axis (m).
+        reach: f64,
+    },
 }
 
 /// Shorthand for `std::result::Result<T, swarmcover::Error>`.

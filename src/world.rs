@@ -5,6 +5,13 @@
 //! - the grid has `width x height` cells; cell `(i, j)` (column `i`, row `j`, row 0 at `y0`)
 //!   is sampled at its centre `(x0 + (i + 0.5) dx, y0 + (j + 0.5) dy)`;
 //! - cells are stored row-major: index `j * width + i`.
+//!
+//! Accepted ranges, so that every f64 the stages compute stays finite and meaningful (the
+//! README's "Bad input" section lists them with their messages):
+//! - world sides from [`MIN_WORLD_SIDE`] to [`MAX_WORLD_SIDE`] m;
+//! - a cell side of at least 2^-36 of the world's largest edge coordinate
+//!   ([`CELL_RESOLUTION`]), so cell centres and agents are resolved to about 2^-16 of a cell;
+//! - agents at most [`MAX_AGENT_REACH`] times the world's larger side outside it.
 
 use crate::error::{Error, Result};
 use glam::DVec2;
@@ -23,8 +30,8 @@ pub struct World {
 }
 
 impl World {
-    /// A validated world rectangle; errors when an edge is not finite or the rectangle is
-    /// empty or inverted.
+    /// A validated world rectangle; errors when an edge is not finite, the rectangle is
+    /// empty or inverted, or a side lies outside [`MIN_WORLD_SIDE`]..=[`MAX_WORLD_SIDE`].
     pub fn new(x0: f64, y0: f64, x1: f64, y1: f64) -> Result<World> {
         let w = World { x0, y0, x1, y1 };
         w.validate()?;
@@ -44,7 +51,26 @@ impl World {
                 "need x0 < x1 and y0 < y1, got x0={x0}, y0={y0}, x1={x1}, y1={y1}"
             )));
         }
+        let (w, h) = (self.width(), self.height());
+        if !(w.min(h) >= MIN_WORLD_SIDE && w.max(h) <= MAX_WORLD_SIDE) {
+            return Err(Error::InvalidWorld(format!(
+                "sides {w} x {h} m: each side must be {MIN_WORLD_SIDE:e} to {MAX_WORLD_SIDE:e} m \
+                 (choose other units)"
+            )));
+        }
         Ok(())
+    }
+
+    /// The larger side (m): the unit of [`MAX_AGENT_REACH`].
+    pub fn size(&self) -> f64 {
+        self.width().max(self.height())
+    }
+
+    /// The largest magnitude of an edge coordinate (m).
+    fn extent(&self) -> f64 {
+        [self.x0, self.y0, self.x1, self.y1]
+            .into_iter()
+            .fold(0.0, |m, v| m.max(v.abs()))
     }
 
     /// Width in metres.
@@ -112,6 +138,25 @@ impl Grid {
     }
 }
 
+/// Smallest world side (m). With at most [`MAX_GRID_SIDE`] cells a side, cell areas and
+/// squared distances stay normal f64 numbers.
+pub const MIN_WORLD_SIDE: f64 = 1e-100;
+
+/// Largest world side (m). Squared distances over [`MAX_AGENT_REACH`] world sizes, summed over
+/// every cell of the largest grid, stay below the largest f64 with a wide margin.
+pub const MAX_WORLD_SIDE: f64 = 1e100;
+
+/// A cell side must be at least this fraction of the world's largest edge coordinate, so that
+/// f64 cell centres (and agents within [`MAX_AGENT_REACH`]) are resolved to about 2^-16 of a
+/// cell: a 10 m world at 1e17 m from the origin would put several cell centres on one number.
+pub const CELL_RESOLUTION: f64 = 1.0 / (1u64 << 36) as f64;
+
+/// How far outside the world an agent may lie, in multiples of the world's larger side
+/// ([`World::size`]). Beyond it squared distances to the grid lose the sub-cell resolution
+/// the labels need (and, at about 1e154 m, overflow f64): such input is almost always a
+/// units mistake, and [`validate_agents`] refuses it with [`Error::AgentTooFar`].
+pub const MAX_AGENT_REACH: f64 = 1024.0;
+
 /// A world and a grid together: the sampling frame every stage shares.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Frame {
@@ -122,11 +167,24 @@ pub struct Frame {
 }
 
 impl Frame {
-    /// Validates both parts.
+    /// Validates both parts, and that the cells are resolved at the world's coordinates
+    /// ([`CELL_RESOLUTION`]).
     pub fn new(world: World, grid: Grid) -> Result<Frame> {
         world.validate()?;
         grid.validate()?;
-        Ok(Frame { world, grid })
+        let frame = Frame { world, grid };
+        let cell = frame.cell_size();
+        if cell.min_element() < CELL_RESOLUTION * world.extent() {
+            return Err(Error::InvalidWorld(format!(
+                "cells of {} x {} m are too small to resolve at coordinates as large as {} m \
+                 (a cell side must be at least 2^-36 of the largest edge coordinate); \
+                 shift the world nearer the origin or use a coarser grid",
+                cell.x,
+                cell.y,
+                world.extent()
+            )));
+        }
+        Ok(frame)
     }
 
     /// Cell width and height in metres.
@@ -169,6 +227,25 @@ impl Frame {
         let j = g.y.round().clamp(0.0, (self.grid.height - 1) as f64) as u32;
         (i, j)
     }
+}
+
+/// Checks agent positions for `world`: at least one, all finite ([`validate_positions`]),
+/// and none more than [`MAX_AGENT_REACH`] world sizes outside the world.
+pub fn validate_agents(world: &World, positions: &[DVec2]) -> Result<()> {
+    validate_positions(positions)?;
+    let reach = MAX_AGENT_REACH * world.size();
+    let inside = |v: f64, lo: f64, hi: f64| v >= lo - reach && v <= hi + reach;
+    for (index, p) in positions.iter().enumerate() {
+        if !(inside(p.x, world.x0, world.x1) && inside(p.y, world.y0, world.y1)) {
+            return Err(Error::AgentTooFar {
+                index,
+                x: p.x,
+                y: p.y,
+                reach,
+            });
+        }
+    }
+    Ok(())
 }
 
 /// Checks agent positions: at least one, all finite.

@@ -4,12 +4,17 @@
 //! Rows are split into a fixed number of bands that depends only on the grid and the agent
 //! count, each band is summed in row-major order on its own thread and the bands are added
 //! in order, so the result does not depend on the thread count or scheduling.
+//!
+//! Psi is summed scaled by a power of two ([`super::sum_scale`]) so no sum overflows, and
+//! the emptiness rule counts a zero mass as empty (a density that is zero everywhere, where
+//! the threshold is zero too, gives every agent its own position, not 0/0).
 
 use super::{empty_threshold, AgentCell};
 use crate::world::Frame;
 use glam::DVec2;
 
-/// One agent's running sums, in Psi units and cell-index coordinates (cell (i, j)'s centre
+/// One agent's running sums, in scaled Psi units (`Psi * s`, [`super::sum_scale`]) and
+/// cell-index coordinates (cell (i, j)'s centre
 /// at (i, j)): `sum Psi`, `sum Psi i`, `sum Psi j`, `sum Psi |c - p|^2` (m^2), cells.
 #[derive(Clone, Copy, Debug, Default)]
 pub(crate) struct Acc {
@@ -72,21 +77,25 @@ pub(crate) fn banded_with<S>(
     total
 }
 
-/// The physical integrals from the sums, with the emptiness rule both backends share.
+/// The physical integrals from sums of `Psi * scale`, with the emptiness rule both backends
+/// share. The rule is applied to the scaled mass against the scaled threshold, which is exact
+/// (powers of two), so it does not depend on the scale.
 pub(crate) fn finish(
     frame: &Frame,
     sums: Vec<Acc>,
     positions: &[DVec2],
     bound: f64,
+    scale: f64,
 ) -> Vec<AgentCell> {
     let d = frame.cell_size();
     let area = d.x * d.y;
-    let threshold = empty_threshold(bound, area);
+    let threshold = empty_threshold(bound * scale, area);
+    let unscale = 1.0 / scale;
     sums.into_iter()
         .zip(positions)
         .map(|(a, &p)| {
             let mass = a.mass * area;
-            if a.cells == 0 || mass < threshold {
+            if a.cells == 0 || mass <= 0.0 || mass < threshold {
                 AgentCell {
                     mass: 0.0,
                     centroid: p,
@@ -96,12 +105,12 @@ pub(crate) fn finish(
                 }
             } else {
                 AgentCell {
-                    mass,
+                    mass: mass * unscale,
                     centroid: DVec2::new(
                         frame.world.x0 + (a.mi / a.mass + 0.5) * d.x,
                         frame.world.y0 + (a.mj / a.mass + 0.5) * d.y,
                     ),
-                    cost: (a.cost * area).max(0.0),
+                    cost: (a.cost * area).max(0.0) * unscale,
                     cells: a.cells,
                     empty: false,
                 }
@@ -120,6 +129,7 @@ pub fn integrate(
     bound: f64,
 ) -> Vec<AgentCell> {
     let w = frame.grid.width as usize;
+    let scale = super::sum_scale(bound);
     let sums = banded(
         frame.grid.height as usize,
         positions.len(),
@@ -129,7 +139,7 @@ pub fn integrate(
                 let idx = j * w + i;
                 let k = labels[idx] as usize;
                 let Some(a) = acc.get_mut(k) else { continue };
-                let m = psi[idx];
+                let m = psi[idx] * scale;
                 a.mass += m;
                 a.mi += m * i as f64;
                 a.mj += m * j as f64;
@@ -139,5 +149,5 @@ pub fn integrate(
             }
         },
     );
-    finish(frame, sums, positions, bound)
+    finish(frame, sums, positions, bound, scale)
 }

@@ -14,14 +14,19 @@
 //!   holds the CPU twin of that exact arithmetic and the f64 finalisation both backends share.
 //!
 //! Invariants: masses sum to the total mass; an empty agent (mass below one quantum of one
-//! cell, `bound * 2^-32 * dA`, or no cells) has `empty = true` and its own position as
-//! centroid.
+//! cell, `bound * 2^-32 * dA`, zero mass, or no cells) has `empty = true` and its own
+//! position as centroid, so a density that is zero everywhere gives every agent its own
+//! position. Every result is finite: [`check_magnitudes`] refuses, before any work, a
+//! density whose masses or costs could exceed the largest f64, and the CPU paths sum Psi
+//! scaled by a power of two ([`sum_scale`]) so that no partial sum overflows on the way.
 
 pub mod cpu;
 pub mod fixed;
 pub mod gpu;
 pub mod rows;
 
+use crate::error::{Error, Result};
+use crate::world::Frame;
 use glam::DVec2;
 
 /// The integrals of one agent's Voronoi cell.
@@ -70,6 +75,55 @@ impl CellStats {
         }
         adj
     }
+}
+
+/// A power of two `s` with `bound * s` in about [1, 4) (1 for a zero bound): the CPU paths
+/// sum `Psi * s` and multiply the finished mass and cost by `1 / s`. Multiplying by a power of
+/// two is exact, so the results are bit for bit those of unscaled sums whenever those do not
+/// overflow, and a density of 1e308 (whose sums over a row would) integrates the same way as
+/// one of 1. The exponent is kept within the normal range, so `1 / s` is exact too.
+pub(crate) fn sum_scale(bound: f64) -> f64 {
+    if !(bound > 0.0 && bound.is_finite()) {
+        return 1.0;
+    }
+    let e = (bound.log2().floor() as i32).clamp(-1022, 1022);
+    f64::from_bits(((1023 - e) as u64) << 52)
+}
+
+/// Refuses, with [`Error::InvalidDensity`], a density whose bound `Psi <= bound` (from
+/// [`crate::density::ResolvedDensity::bound`]) is not finite, or whose masses
+/// (`<= bound * world area`) or costs (`<=` that times the largest squared distance from an
+/// agent to the world) could exceed the largest f64 (by a factor 2 margin against rounding).
+/// The agents must already have passed [`crate::world::validate_agents`].
+pub fn check_magnitudes(frame: &Frame, bound: f64, positions: &[DVec2]) -> Result<()> {
+    if !bound.is_finite() {
+        return Err(Error::InvalidDensity(format!(
+            "its terms add up to more than the largest f64 (bound {bound}); scale it down"
+        )));
+    }
+    let w = frame.world;
+    let area = w.width() * w.height();
+    let far = positions.iter().fold(0.0f64, |m, p| {
+        let dx = (p.x - w.x0).abs().max((p.x - w.x1).abs());
+        let dy = (p.y - w.y0).abs().max((p.y - w.y1).abs());
+        m.max(dx * dx + dy * dy)
+    });
+    let limit = 0.5 * f64::MAX;
+    if bound * area > limit {
+        return Err(Error::InvalidDensity(format!(
+            "values up to {bound:e} over a world of {area:e} m^2 give masses beyond the \
+             largest f64; scale the density down"
+        )));
+    }
+    if bound * area * far > limit {
+        return Err(Error::InvalidDensity(format!(
+            "values up to {bound:e} over a world of {area:e} m^2, with agents up to \
+             {:e} m from its far corner, give costs beyond the largest f64; scale the \
+             density down",
+            far.sqrt()
+        )));
+    }
+    Ok(())
 }
 
 /// Threshold below which a mass counts as empty: one quantum of one cell.

@@ -5,7 +5,8 @@
 //! so a step costs O(number of runs) instead of O(cells). The run moments give the same f64
 //! integrals as [`super::cpu::integrate`] up to rounding: the prefix differences are good to
 //! about 1e-16 of a row's total, i.e. relative 1e-12 for all but the lightest runs of heavy
-//! rows (`tests/cpu_paths.rs`).
+//! rows (`tests/cpu_paths.rs`). Both paths sum Psi scaled by a power of two
+//! ([`super::sum_scale`]), so sums of huge densities do not overflow.
 
 use super::cpu::{banded, banded_with, finish};
 use super::AgentCell;
@@ -16,10 +17,12 @@ use glam::DVec2;
 use rayon::prelude::*;
 
 /// Row prefix sums of Psi, Psi i and Psi i^2 (i the column), `width + 1` per row,
-/// interleaved so one run's lookups touch two cache lines rather than six.
+/// interleaved so one run's lookups touch two cache lines rather than six; all of
+/// `Psi * scale` for a power of two `scale` ([`super::sum_scale`] of the largest Psi).
 #[derive(Clone, Debug)]
 pub struct RowSums {
     width: usize,
+    scale: f64,
     sums: Vec<[f64; 3]>,
 }
 
@@ -28,7 +31,8 @@ impl RowSums {
     pub fn new(psi: &[f64], width: usize) -> RowSums {
         let mut sums = RowSums::empty();
         let mut copy = psi.to_vec();
-        sums.fill(width, &mut copy, |j, row| {
+        let largest = psi.iter().fold(0.0f64, |m, &v| m.max(v));
+        sums.fill(width, super::sum_scale(largest), &mut copy, |j, row| {
             row.copy_from_slice(&psi[j * width..(j + 1) * width])
         });
         sums
@@ -38,6 +42,7 @@ impl RowSums {
     pub fn empty() -> RowSums {
         RowSums {
             width: 0,
+            scale: 1.0,
             sums: Vec::new(),
         }
     }
@@ -48,16 +53,25 @@ impl RowSums {
         psi.resize(frame.grid.cells(), 0.0);
         let d = frame.cell_size();
         let (x0, y0) = (frame.world.x0, frame.world.y0);
-        self.fill(frame.grid.width as usize, psi, |j, row| {
+        let scale = super::sum_scale(density.bound());
+        self.fill(frame.grid.width as usize, scale, psi, |j, row| {
             // The same centres as Frame::cell_centre, without its per-call divisions.
             density.fill_row(x0, d.x, y0 + (j as f64 + 0.5) * d.y, row);
         });
     }
 
-    /// Fills `psi` row by row with `row(j, psi_row)` and builds the prefix sums.
-    fn fill(&mut self, width: usize, psi: &mut [f64], row: impl Fn(usize, &mut [f64]) + Sync) {
+    /// Fills `psi` row by row with `row(j, psi_row)` and builds the prefix sums of
+    /// `psi * scale`.
+    fn fill(
+        &mut self,
+        width: usize,
+        scale: f64,
+        psi: &mut [f64],
+        row: impl Fn(usize, &mut [f64]) + Sync,
+    ) {
         let n = (width + 1) * (psi.len() / width);
         self.width = width;
+        self.scale = scale;
         self.sums.resize(n, [0.0; 3]);
         psi.par_chunks_mut(width)
             .zip(self.sums.par_chunks_mut(width + 1))
@@ -68,6 +82,7 @@ impl RowSums {
                 sums[0] = [0.0; 3];
                 for (i, &v) in p.iter().enumerate() {
                     let x = i as f64;
+                    let v = v * scale;
                     t0 += v;
                     t1 += v * x;
                     t2 += v * x * x;
@@ -109,7 +124,7 @@ pub fn integrate(
             }
         },
     );
-    finish(frame, acc, positions, bound)
+    finish(frame, acc, positions, bound, sums.scale)
 }
 
 /// Per-agent integrals of a density sampled row by row into a scratch row, each run summed
@@ -127,6 +142,7 @@ pub fn integrate_sampled(
     let d = frame.cell_size();
     let (x0, y0) = (frame.world.x0, frame.world.y0);
     let width = frame.grid.width as usize;
+    let scale = super::sum_scale(bound);
     let acc = banded_with(
         runs.height(),
         positions.len(),
@@ -148,14 +164,14 @@ pub fn integrate_sampled(
                 for (a, e, k) in runs.row(r) {
                     let s = crate::simd::vectorised(
                         #[inline(always)]
-                        || run_moments(&row[a as usize..e as usize], a),
+                        || run_moments(&row[a as usize..e as usize], a, scale),
                     );
                     add_run(acc, r, a, e, k, s, &grid, d);
                 }
             }
         },
     );
-    finish(frame, acc, positions, bound)
+    finish(frame, acc, positions, bound, scale)
 }
 
 /// Agent positions in cell-index units, where cell (i, j) has its centre at (i, j).
@@ -163,11 +179,12 @@ fn grid_positions(frame: &Frame, positions: &[DVec2]) -> Vec<DVec2> {
     positions.iter().map(|&p| frame.to_grid(p)).collect()
 }
 
-/// `(sum Psi, sum Psi i, sum Psi i^2)` over the samples `psi` of columns `a..`, in four
+/// `(sum Psi, sum Psi i, sum Psi i^2)` of `Psi * scale` over the samples `psi` of columns
+/// `a..`, in four
 /// interleaved partial sums (a fixed order, so the result is deterministic) so the loop is
 /// not bound by one chain of dependent additions.
 #[inline(always)]
-fn run_moments(psi: &[f64], a: u32) -> (f64, f64, f64) {
+fn run_moments(psi: &[f64], a: u32, scale: f64) -> (f64, f64, f64) {
     const L: usize = 4;
     let (mut s0, mut s1, mut s2) = ([0.0; L], [0.0; L], [0.0; L]);
     let mut chunks = psi.chunks_exact(L);
@@ -175,7 +192,7 @@ fn run_moments(psi: &[f64], a: u32) -> (f64, f64, f64) {
     for chunk in &mut chunks {
         for l in 0..L {
             let x = i + l as f64;
-            let v = chunk[l];
+            let v = chunk[l] * scale;
             s0[l] += v;
             s1[l] += v * x;
             s2[l] += v * x * x;
@@ -186,6 +203,7 @@ fn run_moments(psi: &[f64], a: u32) -> (f64, f64, f64) {
     let (mut t0, mut t1, mut t2) = (total(s0), total(s1), total(s2));
     for (l, &v) in chunks.remainder().iter().enumerate() {
         let x = i + l as f64;
+        let v = v * scale;
         t0 += v;
         t1 += v * x;
         t2 += v * x * x;
