@@ -1,7 +1,10 @@
 //! One `Engine::integrate` call (density + labels + integrals + neighbours) per iteration,
 //! over grids x agent counts, on every backend available here; the adapter is named in the
 //! benchmark ids. `labels_threshold` times exact against jump-flood labelling by N, which is
-//! how `labels::EXACT_MAX_AGENTS` was picked.
+//! how `labels::EXACT_MAX_AGENTS` was picked. `degenerate` times the CPU backend on swarms
+//! that once fell off a cliff (1e5 agents at one point: 54 s against 0.1 s for random ones):
+//! coincident, clustered, collinear, on a ring, on a lattice and outside the world, beside
+//! random agents (`cargo bench --bench integrate -- degenerate`).
 //!
 //! `cargo bench --bench integrate` (set `SWARMCOVER_BENCH_QUICK=1` for the small sizes only).
 
@@ -9,6 +12,9 @@ use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
 use glam::DVec2;
 use std::time::Duration;
 use swarmcover::{Backend, Density, Engine, EngineConfig, Grid, JfaVariant, LabelMethod, World};
+
+#[path = "../tests/common/swarms.rs"]
+mod swarms;
 
 fn positions(n: usize, world: &World) -> Vec<DVec2> {
     let mut s = 0x2545_f491_4f6c_dd1du64;
@@ -117,5 +123,38 @@ fn labels_threshold(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, integrate, labels_threshold);
+fn degenerate(c: &mut Criterion) {
+    let world = World::new(0.0, 0.0, 10.0, 10.0).unwrap();
+    let density = Density::parse(
+        "ring:cx=5,cy=5,r=3.5,sigma2=0.05,peak=1,floor=0.001",
+        &world,
+    )
+    .unwrap();
+    let mut group = c.benchmark_group("degenerate");
+    group
+        .sample_size(10)
+        .warm_up_time(Duration::from_millis(300))
+        .measurement_time(Duration::from_secs(1));
+    let sides: &[u32] = if quick() { &[256] } else { &[256, 1024] };
+    for &side in sides {
+        for shape in swarms::Shape::ALL {
+            let n = 100_000;
+            let Some(mut e) = engine(world, side, Backend::Cpu, LabelMethod::Auto) else {
+                continue;
+            };
+            let p = shape.positions(n, &world, side, 1);
+            group.bench_with_input(
+                BenchmarkId::new(
+                    format!("cpu/{}", shape.name()),
+                    format!("{side}x{side}/N={n}"),
+                ),
+                &p,
+                |b, p| b.iter(|| e.integrate(&density, 0.0, p).unwrap()),
+            );
+        }
+    }
+    group.finish();
+}
+
+criterion_group!(benches, integrate, labels_threshold, degenerate);
 criterion_main!(benches);

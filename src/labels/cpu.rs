@@ -1,15 +1,37 @@
 //! Exact labels on the CPU: the reference every other labelling is compared against.
 //!
 //! Small swarms are labelled by brute force. Larger ones use a uniform bucket grid over the
-//! agents' bounding box and a ring search that stops once no unsearched bucket can hold a
-//! nearer agent; distances are f64 and ties go to the lower index, so the result is exact.
+//! agents' bounding box: a query whose nearest agent among the 3x3 buckets around it is
+//! nearer than that block's border (the common case for agents spread over the world) is
+//! answered from those few agents; near the edge of such a swarm a short ring search of the
+//! buckets around settles the rest. Every other query (far outside the agents' box, among
+//! empty buckets, or where the block holds more than [`CROWDED`] agents: coincident,
+//! clustered, collinear or curved swarms) goes to an exact k-d tree ([`kdtree`]), started
+//! from the best candidate so far. Distances are f64 and ties go to the lower index, so the
+//! result is exact, and degenerate swarms cost within a small factor of random ones instead
+//! of a thousand times more (`cargo bench --bench integrate -- degenerate`, BENCHMARKS.md).
+
+mod kdtree;
 
 use crate::world::Frame;
 use glam::DVec2;
+use kdtree::KdTree;
 use rayon::prelude::*;
+use std::sync::OnceLock;
 
 /// Agents below this count are labelled by brute force.
 const BRUTE_FORCE_MAX: usize = 24;
+
+/// A 3x3 block of buckets holding more agents than this is not scanned: its queries go to
+/// the tree. Uniform agents average 9 per block (one per bucket).
+const CROWDED: usize = 48;
+
+/// A query the block cannot certify first searches rings of buckets around it (near the
+/// edge of a spread swarm a ring or two settle it) unless that takes more rings or agents
+/// than these; then, and for every later query of the same block, the tree decides. So a
+/// spread swarm rarely builds the tree at all (building it costs more than its few queries).
+const RING_SEARCH_RINGS: i64 = 4;
+const RING_SEARCH_AGENTS: usize = 4 * CROWDED;
 
 /// The exact label of every cell, row-major, multi-threaded over rows.
 pub fn exact_labels(frame: &Frame, positions: &[DVec2]) -> Vec<u32> {
@@ -26,18 +48,26 @@ pub fn exact_labels(frame: &Frame, positions: &[DVec2]) -> Vec<u32> {
 }
 
 /// The agents of the 3x3 buckets around one bucket, reused while queries stay in it
-/// (consecutive cells of a row usually do).
+/// (consecutive cells of a row usually do), and the last answer, which starts the tree
+/// search of the next query.
 #[derive(Default)]
 pub(crate) struct Neighbourhood {
     bucket: Option<(i64, i64)>,
+    /// More than [`CROWDED`] agents in the block: `items` is left empty.
+    crowded: bool,
+    /// A ring search from this block ran out of its budget: go to the tree.
+    rings_failed: bool,
     items: Vec<u32>,
     points: Vec<DVec2>,
+    last: Option<u32>,
 }
 
 /// Exact nearest-agent queries with the lower-index tie rule.
 pub struct Locator<'a> {
     positions: &'a [DVec2],
     buckets: Option<Buckets>,
+    /// Built on the first query the buckets cannot answer (spread swarms may need none).
+    tree: OnceLock<KdTree>,
 }
 
 struct Buckets {
@@ -54,6 +84,15 @@ struct Buckets {
 }
 
 impl Buckets {
+    /// Whether `q` lies so far outside the bucket grid that a ring search within
+    /// [`RING_SEARCH_RINGS`] rings cannot settle it (its stopping distance would not reach
+    /// past the grid's border).
+    fn beyond_ring_search(&self, q: DVec2) -> bool {
+        let end = self.origin + DVec2::new(self.nx as f64, self.ny as f64) * self.size;
+        let out = (self.origin - q).max(q - end).max(DVec2::ZERO).length();
+        out >= (RING_SEARCH_RINGS - 1) as f64 * self.size
+    }
+
     /// The bucket column or row of coordinate `v` on an axis starting at `origin` with `n`
     /// buckets: floor by truncation (after clamping below at 0; `f64::floor` is a library
     /// call on baseline x86-64), clamped to the grid.
@@ -69,6 +108,7 @@ impl<'a> Locator<'a> {
             return Locator {
                 positions,
                 buckets: None,
+                tree: OnceLock::new(),
             };
         }
         let (lo, hi) = positions.iter().fold(
@@ -112,13 +152,30 @@ impl<'a> Locator<'a> {
         Locator {
             positions,
             buckets: Some(b),
+            tree: OnceLock::new(),
         }
+    }
+
+    fn tree(&self) -> &KdTree {
+        self.tree.get_or_init(|| {
+            KdTree::new(
+                (0..self.positions.len() as u32)
+                    .zip(self.positions.iter().copied())
+                    .collect(),
+            )
+        })
+    }
+
+    /// The tree's answer for `q`, started from agent `hint` when there is one.
+    fn nearest_from(&self, q: DVec2, hint: Option<u32>) -> u32 {
+        self.tree().nearest(q, self.start(q, hint)).1
     }
 
     /// [`Locator::nearest`], first trying the agents of the 3x3 buckets around `q`'s bucket
     /// (kept in `near` between calls): every other agent is at least the distance from `q`
     /// to that block's border away, so a candidate nearer than that (less a relative 1e-9
-    /// of a bucket against rounding) is the answer. Otherwise the full ring search decides.
+    /// of a bucket against rounding) is the answer. Otherwise a short ring search or the tree
+    /// decides, started from that candidate or the previous answer.
     pub(crate) fn nearest_cached(&self, q: DVec2, near: &mut Neighbourhood) -> u32 {
         let Some(b) = &self.buckets else {
             return self.nearest(q);
@@ -129,16 +186,107 @@ impl<'a> Locator<'a> {
         );
         if near.bucket != Some((bx, by)) {
             near.bucket = Some((bx, by));
+            near.rings_failed = false;
             near.items.clear();
             near.points.clear();
-            for y in (by - 1).max(0)..=(by + 1).min(b.ny - 1) {
+            // The block's agents lie in one contiguous span per bucket row.
+            let rows = ((by - 1).max(0)..=(by + 1).min(b.ny - 1)).map(|y| {
                 let row = y * b.nx;
                 let lo = b.start[(row + (bx - 1).max(0)) as usize] as usize;
                 let hi = b.start[(row + (bx + 1).min(b.nx - 1) + 1) as usize] as usize;
-                near.items.extend_from_slice(&b.items[lo..hi]);
-                near.points.extend_from_slice(&b.points[lo..hi]);
+                lo..hi
+            });
+            near.crowded = rows.clone().map(|r| r.len()).sum::<usize>() > CROWDED;
+            if !near.crowded {
+                for r in rows {
+                    near.items.extend_from_slice(&b.items[r.clone()]);
+                    near.points.extend_from_slice(&b.points[r]);
+                }
             }
         }
+        let answer = if near.crowded {
+            self.nearest_from(q, near.last)
+        } else if near.items.is_empty() {
+            self.rings_or_tree(q, b, near.last, near)
+        } else {
+            let (d, k) = Self::block_nearest(q, near);
+            if Self::within_block(q, b, (bx, by), d) {
+                k
+            } else {
+                self.rings_or_tree(q, b, Some(k), near)
+            }
+        };
+        near.last = Some(answer);
+        answer
+    }
+
+    /// The ring search from `hint`, else (out of budget, now or before in this block) the
+    /// tree's answer.
+    fn rings_or_tree(
+        &self,
+        q: DVec2,
+        b: &Buckets,
+        hint: Option<u32>,
+        near: &mut Neighbourhood,
+    ) -> u32 {
+        if !near.rings_failed && !b.beyond_ring_search(q) {
+            if let Some(k) = self.ring_search(q, b, self.start(q, hint)) {
+                return k;
+            }
+            near.rings_failed = true;
+        }
+        self.nearest_from(q, hint)
+    }
+
+    /// `(squared distance, index)` of agent `hint` from `q`, or a start with no candidate.
+    fn start(&self, q: DVec2, hint: Option<u32>) -> (f64, u32) {
+        hint.map_or((f64::INFINITY, u32::MAX), |k| {
+            ((q - self.positions[k as usize]).length_squared(), k)
+        })
+    }
+
+    /// Searches rings of buckets around `q`'s from `best` until no unsearched bucket can
+    /// hold a nearer agent; `None` when that needs more than [`RING_SEARCH_RINGS`] rings or
+    /// [`RING_SEARCH_AGENTS`] agents.
+    fn ring_search(&self, q: DVec2, b: &Buckets, mut best: (f64, u32)) -> Option<u32> {
+        let bx = b.index(q.x, b.origin.x, b.nx);
+        let by = b.index(q.y, b.origin.y, b.ny);
+        let mut examined = 0;
+        for r in 0..=b.nx.max(b.ny) {
+            // Every agent outside rings 0..r is at least r - 1 bucket sides from q's
+            // projection onto the box, hence from q: stop once the best is strictly nearer.
+            if best.1 != u32::MAX {
+                let reach = (r as f64 - 1.0).max(0.0) * b.size;
+                if r > 0 && best.0 < reach * reach {
+                    return Some(best.1);
+                }
+            }
+            if r > RING_SEARCH_RINGS || examined > RING_SEARCH_AGENTS {
+                return None;
+            }
+            let (x0, x1, y0, y1) = (bx - r, bx + r, by - r, by + r);
+            for y in y0.max(0)..=y1.min(b.ny - 1) {
+                let on_edge_row = y == y0 || y == y1;
+                let mut x = x0.max(0);
+                while x <= x1.min(b.nx - 1) {
+                    let bucket = (y * b.nx + x) as usize;
+                    let span = b.start[bucket] as usize..b.start[bucket + 1] as usize;
+                    examined += span.len();
+                    for (&k, &p) in b.items[span.clone()].iter().zip(&b.points[span]) {
+                        let d = (q - p).length_squared();
+                        if d < best.0 || (d == best.0 && k < best.1) {
+                            best = (d, k);
+                        }
+                    }
+                    x = if on_edge_row || x == x1 { x + 1 } else { x1 };
+                }
+            }
+        }
+        Some(best.1)
+    }
+
+    /// `(squared distance, index)` of the nearest of the block's agents (at least one).
+    fn block_nearest(q: DVec2, near: &Neighbourhood) -> (f64, u32) {
         // The nearest distance, then the lowest index at it: two branch-free passes (a
         // compare-and-branch per candidate mispredicts about half the time).
         let d_min = near
@@ -156,7 +304,12 @@ impl<'a> Locator<'a> {
                     m
                 }
             });
-        let best = (d_min, k_min);
+        (d_min, k_min)
+    }
+
+    /// Whether every agent outside the block around bucket `(bx, by)` is farther from `q`
+    /// than squared distance `d`.
+    fn within_block(q: DVec2, b: &Buckets, (bx, by): (i64, i64), d: f64) -> bool {
         // Distance from q to the border of the block; negative when q lies outside it
         // (beyond the agents' bounding box, where indices clamp).
         let (ox, oy) = (b.origin.x, b.origin.y);
@@ -169,52 +322,19 @@ impl<'a> Locator<'a> {
         .into_iter()
         .fold(f64::INFINITY, f64::min)
             - 1e-9 * b.size;
-        if best.1 != u32::MAX && reach > 0.0 && best.0 < reach * reach {
-            best.1
-        } else {
-            self.nearest(q)
-        }
+        reach > 0.0 && d < reach * reach
     }
 
     /// Index of the agent nearest to `q`; ties go to the lower index.
     pub fn nearest(&self, q: DVec2) -> u32 {
+        if self.buckets.is_some() {
+            return self.nearest_from(q, None);
+        }
         let mut best = (f64::INFINITY, u32::MAX);
-        let consider = |k: u32, p: DVec2, best: &mut (f64, u32)| {
-            let d = (q - p).length_squared();
-            if d < best.0 || (d == best.0 && k < best.1) {
-                *best = (d, k);
-            }
-        };
-        let Some(b) = &self.buckets else {
-            for (k, p) in self.positions.iter().enumerate() {
-                consider(k as u32, *p, &mut best);
-            }
-            return best.1;
-        };
-        let bx = b.index(q.x, b.origin.x, b.nx);
-        let by = b.index(q.y, b.origin.y, b.ny);
-        let max_ring = b.nx.max(b.ny);
-        for r in 0..=max_ring {
-            // Every agent outside rings 0..r is at least r bucket sides from q's projection
-            // onto the box, hence from q: stop once the best is strictly nearer.
-            if best.1 != u32::MAX {
-                let reach = (r as f64 - 1.0).max(0.0) * b.size;
-                if r > 0 && best.0 < reach * reach {
-                    break;
-                }
-            }
-            let (x0, x1, y0, y1) = (bx - r, bx + r, by - r, by + r);
-            for y in y0.max(0)..=y1.min(b.ny - 1) {
-                let on_edge_row = y == y0 || y == y1;
-                let mut x = x0.max(0);
-                while x <= x1.min(b.nx - 1) {
-                    let bucket = (y * b.nx + x) as usize;
-                    let span = b.start[bucket] as usize..b.start[bucket + 1] as usize;
-                    for (&k, &p) in b.items[span.clone()].iter().zip(&b.points[span]) {
-                        consider(k, p, &mut best);
-                    }
-                    x = if on_edge_row || x == x1 { x + 1 } else { x1 };
-                }
+        for (k, p) in self.positions.iter().enumerate() {
+            let d = (q - *p).length_squared();
+            if d < best.0 || (d == best.0 && (k as u32) < best.1) {
+                best = (d, k as u32);
             }
         }
         best.1
