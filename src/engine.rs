@@ -146,6 +146,19 @@ impl Engine {
     /// `Backend::Gpu` errors then, saying how to get one.
     pub fn new(config: EngineConfig) -> Result<Engine> {
         let frame = Frame::new(config.world, config.grid)?;
+        // The CPU backend's grid buffers are the larger: checked for every backend, as Auto
+        // may fall back to it.
+        let cells = config.grid.cells();
+        let cpu = config.backend != Backend::Gpu;
+        crate::memory::check(
+            &format!(
+                "a {}x{} grid on the {} backend",
+                config.grid.width,
+                config.grid.height,
+                if cpu { "CPU" } else { "GPU" }
+            ),
+            crate::memory::engine_bytes(cells, cpu),
+        )?;
         let active = match config.backend {
             Backend::Cpu => Active::Cpu(CpuState::default()),
             Backend::Gpu => Active::Gpu(Box::new(GpuPipeline::new(GpuContext::new()?, frame)?)),

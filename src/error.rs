@@ -136,6 +136,23 @@ pub enum Error {
         /// The largest distance allowed outside the world on each axis (m).
         reach: f64,
     },
+    /// A command needs more host memory than is available ([`crate::memory`]).
+    #[error(
+        "{what} needs about {} MiB but only {} MiB are available ({origin}); use a smaller \
+         grid, or set SWARMCOVER_MEMORY_LIMIT to change the limit",
+        needed >> 20,
+        available >> 20
+    )]
+    OutOfMemory {
+        /// What needs the memory.
+        what: String,
+        /// Bytes needed (estimated).
+        needed: u64,
+        /// Bytes available.
+        available: u64,
+        /// Where the available figure comes from.
+        origin: String,
+    },
 }
 
 /// Shorthand for `std::result::Result<T, swarmcover::Error>`.

@@ -36,6 +36,7 @@ pub mod error;
 pub mod gpu;
 pub mod integrals;
 pub mod labels;
+pub mod memory;
 pub mod neighbours;
 mod parallel;
 mod pipeline;

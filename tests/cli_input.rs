@@ -173,3 +173,37 @@ fn csv_rows_are_read_or_refused_by_line() {
         assert!(err.contains(needle), "{stdin:?}: `{err}` lacks `{needle}`");
     }
 }
+
+#[test]
+fn a_grid_too_big_for_memory_is_refused_up_front() {
+    let limit = [("SWARMCOVER_MEMORY_LIMIT", "3G")];
+    let dir = tempfile::tempdir().unwrap();
+    let run_dir = dir.path().join("run");
+    let run_dir = run_dir.to_str().unwrap();
+    let common = ["--grid", "16384", "--backend", "cpu"];
+    let run = ["--no-frames", "--quiet", "--out", run_dir];
+    for cmd in ["cells", "run"] {
+        let args = [&[cmd][..], &common, if cmd == "run" { &run } else { &[] }].concat();
+        let out = swarmcover(&args, "2,2\n", &limit);
+        let err = text(&out.stderr);
+        assert!(!out.status.success(), "{cmd}");
+        assert!(out.stdout.is_empty() || cmd == "run", "{cmd}");
+        assert_eq!(err.trim().lines().count(), 1, "{cmd}: {err}");
+        assert!(
+            err.contains("a 16384x16384 grid on the CPU backend needs about 14400 MiB")
+                && err.contains("only 3072 MiB are available (SWARMCOVER_MEMORY_LIMIT=3G)"),
+            "{cmd}: {err}"
+        );
+        assert!(
+            !err.contains("panicked") && !err.contains("backtrace"),
+            "{err}"
+        );
+    }
+    // Under the same limit a small grid is answered.
+    let out = swarmcover(
+        &["cells", "--grid", "64", "--backend", "cpu"],
+        "2,2\n",
+        &limit,
+    );
+    assert!(out.status.success(), "{}", text(&out.stderr));
+}
