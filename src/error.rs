@@ -153,6 +153,39 @@ pub enum Error {
     /// (the CPU backend may still take it); the message names the value and the limit.
     #[error("beyond the GPU backend's range: {0}")]
     BeyondGpuRange(String),
+    /// An agent lies farther outside the world than
+    /// [`crate::world::MAX_AGENT_REACH`] times the world's larger side.
+    #[error(
+        "agent {index} at ({x}, {y}) lies more than {reach} m outside the world \
+         (1024 times its larger side); agents must be within that distance of it"
+    )]
+    AgentTooFar {
+        /// Index of the agent in the input order.
+        index: usize,
+        /// The x coordinate as given.
+        x: f64,
+        /// The y coordinate as given.
+        y: f64,
+        /// The largest distance allowed outside the world on each axis (m).
+        reach: f64,
+    },
+    /// A command needs more host memory than is available ([`crate::memory`]).
+    #[error(
+        "{what} needs about {} MiB but only {} MiB are available ({origin}); use a smaller \
+         grid, or set SWARMCOVER_MEMORY_LIMIT to change the limit",
+        needed >> 20,
+        available >> 20
+    )]
+    OutOfMemory {
+        /// What needs the memory.
+        what: String,
+        /// Bytes needed (estimated).
+        needed: u64,
+        /// Bytes available.
+        available: u64,
+        /// Where the available figure comes from.
+        origin: String,
+    },
 }
 
 impl Error {

@@ -64,6 +64,7 @@ pub mod error;
 pub mod gpu;
 pub mod integrals;
 pub mod labels;
+pub mod memory;
 pub mod neighbours;
 mod parallel;
 #[cfg(feature = "plots")]

@@ -7,6 +7,7 @@ pub mod docs;
 pub mod frames;
 pub mod info;
 pub mod plot;
+pub mod positions_csv;
 pub mod progress;
 pub mod run;
 

@@ -13,7 +13,7 @@ use crate::error::{Error, Result};
 use crate::gpu::{AdapterSummary, GpuContext};
 use crate::integrals::CellStats;
 use crate::labels::{self, LabelMethod};
-use crate::world::{validate_positions, Frame, Grid, World};
+use crate::world::{validate_agents, Frame, Grid, World};
 use cpu::CpuBackend;
 use gpu::GpuBackend;
 use plan::StepPlan;
@@ -138,6 +138,19 @@ impl Engine {
     /// `Backend::Gpu` errors then, saying how to get one.
     pub fn new(config: EngineConfig) -> Result<Engine> {
         let frame = Frame::new(config.world, config.grid)?;
+        // The CPU backend's grid buffers are the larger: checked for every backend, as Auto
+        // may fall back to it.
+        let cells = config.grid.cells();
+        let cpu = config.backend != Backend::Gpu;
+        crate::memory::check(
+            &format!(
+                "a {}x{} grid on the {} backend",
+                config.grid.width,
+                config.grid.height,
+                if cpu { "CPU" } else { "GPU" }
+            ),
+            crate::memory::engine_bytes(cells, cpu),
+        )?;
         let active = match config.backend {
             Backend::Cpu => Active::Cpu(CpuBackend::default()),
             Backend::Gpu => Active::Gpu(Box::new(GpuBackend::new(GpuContext::new()?, frame)?)),
@@ -248,7 +261,13 @@ impl Engine {
 
     /// Mass, centroid, cost and cell count of every agent's Voronoi cell for `density` at time
     /// `t` (s), plus neighbour pairs and totals. `positions` are in metres and may lie
-    /// outside the world.
+    /// outside the world, up to [`crate::world::MAX_AGENT_REACH`] times its larger side.
+    ///
+    /// Refused before any work, with the error named: no agents or a non-finite position
+    /// ([`Error::NoAgents`], [`Error::NonFiniteAgent`]), an agent too far outside the world
+    /// ([`Error::AgentTooFar`]), a non-finite `t`, and a density whose masses or costs could
+    /// exceed the largest f64 ([`crate::integrals::check_magnitudes`]). Every number
+    /// returned is finite.
     pub fn integrate(
         &mut self,
         density: &Density,
@@ -258,7 +277,7 @@ impl Engine {
         if !t.is_finite() {
             return Err(Error::NonFiniteTime(t));
         }
-        validate_positions(positions)?;
+        validate_agents(&self.frame.world, positions)?;
         if positions.len() >= labels::NO_LABEL as usize {
             return Err(Error::Input(format!(
                 "too many agents: {}",
@@ -266,6 +285,7 @@ impl Engine {
             )));
         }
         let resolved = density.at(t);
+        crate::integrals::check_magnitudes(&self.frame, resolved.bound(), positions)?;
         match &mut self.active {
             Active::Cpu(state) => {
                 Ok(state.integrate(&self.frame, &self.config.plan(), &resolved, positions))
