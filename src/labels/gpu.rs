@@ -17,7 +17,7 @@ use super::gpu_certify::CertifyStage;
 use super::LabelPlan;
 use crate::error::Result;
 use crate::gpu::buffers::{bind_group, dispatch, GrowBuffer};
-use crate::gpu::GpuContext;
+use crate::gpu::{shader, GpuContext};
 use crate::world::Frame;
 use glam::DVec2;
 
@@ -76,35 +76,17 @@ struct Groups {
     flood: [[Vec<wgpu::BindGroup>; 2]; 2],
 }
 
-fn source(stage: &str) -> String {
-    format!("{}{}", include_str!("../../shaders/common.wgsl"), stage)
-}
-
 impl LabelStage {
     /// Compiles the shaders; buffers start small and grow.
     pub fn new(ctx: &GpuContext) -> Result<LabelStage> {
-        let jfa = source(include_str!("../../shaders/jfa.wgsl"));
-        let init_src = format!("const EXPAND_BINS: bool = false;\n{jfa}");
         Ok(LabelStage {
-            bins: ctx.pipeline(
-                "bins",
-                &source(include_str!("../../shaders/bins.wgsl")),
-                "main",
-            ),
-            init: ctx.pipeline("jfa init", &init_src, "init"),
-            init_warm: ctx.pipeline("jfa warm init", &init_src, "init_warm"),
-            flood: [false, true].map(|expand| {
-                let src = format!("const EXPAND_BINS: bool = {expand};\n{jfa}");
-                ctx.pipeline(
-                    if expand {
-                        "jfa flood (bins)"
-                    } else {
-                        "jfa flood"
-                    },
-                    &src,
-                    "flood",
-                )
-            }),
+            bins: ctx.stage_pipeline(&shader::BINS, "main"),
+            init: ctx.stage_pipeline(&shader::JFA_SINGLE, "init"),
+            init_warm: ctx.stage_pipeline(&shader::JFA_SINGLE, "init_warm"),
+            flood: [
+                ctx.stage_pipeline(&shader::JFA_SINGLE, "flood"),
+                ctx.stage_pipeline(&shader::JFA_EXPAND_BINS, "flood"),
+            ],
             agents: GrowBuffer::storage(ctx, "agent grid positions", 16)?,
             bin_of: GrowBuffer::storage(ctx, "agent bins", 16)?,
             head: GrowBuffer::storage(ctx, "bin heads", 16)?,
@@ -305,8 +287,8 @@ impl LabelStage {
     ) {
         let n = grid_pos.len();
         let cells = (
-            frame.grid.width.div_ceil(16),
-            frame.grid.height.div_ceil(16),
+            frame.grid.width.div_ceil(shader::TILE_2D),
+            frame.grid.height.div_ceil(shader::TILE_2D),
         );
         let warm_run = match &self.previous {
             Some(prev) if warm && plan.flood().is_some() && self.can_warm_start(grid_pos) => {
@@ -356,8 +338,8 @@ impl LabelStage {
         warm_start: bool,
     ) {
         let cells = (
-            frame.grid.width.div_ceil(16),
-            frame.grid.height.div_ceil(16),
+            frame.grid.width.div_ceil(shader::TILE_2D),
+            frame.grid.height.div_ceil(shader::TILE_2D),
         );
         let steps = if warm_start {
             WARM_STEPS.to_vec()
@@ -372,7 +354,7 @@ impl LabelStage {
             uniforms[at..at + 4].copy_from_slice(&step.to_le_bytes());
         }
         ctx.queue.write_buffer(&self.steps, 0, &uniforms);
-        let agent_groups = ctx.dispatch_2d(n as u32, 256);
+        let agent_groups = ctx.dispatch_2d(n as u32, shader::BINS_WORKGROUP);
         let groups = self.groups.as_ref().expect("bound above");
         dispatch(pass, &self.bins, &groups.bins, agent_groups);
         let mut src = if warm_start {

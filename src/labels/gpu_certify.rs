@@ -23,7 +23,7 @@ use super::exact::ExactFrame;
 use super::tree::{split, AgentTree};
 use crate::error::Result;
 use crate::gpu::buffers::{bind_group, dispatch, GrowBuffer};
-use crate::gpu::GpuContext;
+use crate::gpu::{shader, GpuContext};
 use crate::world::Frame;
 use glam::DVec2;
 
@@ -82,19 +82,14 @@ struct Groups {
 impl CertifyStage {
     /// Compiles the shaders; buffers start small and grow.
     pub fn new(ctx: &GpuContext) -> Result<CertifyStage> {
-        let src = format!(
-            "{}{}{}",
-            include_str!("../../shaders/common.wgsl"),
-            include_str!("../../shaders/wide.wgsl"),
-            include_str!("../../shaders/certify.wgsl")
-        );
+        let m = &shader::CERTIFY;
         Ok(CertifyStage {
-            certify: ctx.pipeline("certify", &src, "certify"),
-            brute: ctx.pipeline("labels brute force", &src, "brute"),
-            exact_args: ctx.pipeline("exact pass size", &src, "exact_args"),
-            exact_query: ctx.pipeline("exact pass", &src, "exact_query"),
-            overflow_args: ctx.pipeline("fallback size", &src, "overflow_args"),
-            overflow: ctx.pipeline("fallback", &src, "overflow"),
+            certify: ctx.stage_pipeline(m, "certify"),
+            brute: ctx.stage_pipeline(m, "brute"),
+            exact_args: ctx.stage_pipeline(m, "exact_args"),
+            exact_query: ctx.stage_pipeline(m, "exact_query"),
+            overflow_args: ctx.stage_pipeline(m, "overflow_args"),
+            overflow: ctx.stage_pipeline(m, "overflow"),
             nodes: GrowBuffer::storage(ctx, "agent tree nodes", 32)?,
             boxes: GrowBuffer::storage(ctx, "agent tree fixed-point boxes", 32)?,
             tree_agents: GrowBuffer::storage(ctx, "agent tree leaves", 16)?,
