@@ -1,5 +1,7 @@
 //! The `swarmcover cells` command line: output format and one-line errors.
 
+mod common;
+
 use std::io::Write;
 use std::process::{Command, Stdio};
 
@@ -22,7 +24,6 @@ fn cells(args: &[&str], stdin: &str) -> (i32, String, String) {
     )
 }
 
-#[test]
 fn prints_one_row_per_agent_then_pairs() {
     let (code, out, _) = cells(
         &[
@@ -50,7 +51,6 @@ fn prints_one_row_per_agent_then_pairs() {
     assert_eq!(&lines[3..], ["k,l", "0,1"]);
 }
 
-#[test]
 fn cpu_and_gpu_backends_agree() {
     let input = "1,1\n4,7\n8,2\n";
     let args = [
@@ -62,11 +62,8 @@ fn cpu_and_gpu_backends_agree() {
     let (c1, cpu, _) = cells(&[&args[..], &["--backend", "cpu"]].concat(), input);
     let (c2, gpu, err) = cells(&[&args[..], &["--backend", "gpu"]].concat(), input);
     assert_eq!(c1, 0);
-    if c2 != 0
-        && err.contains("no GPU adapter")
-        && std::env::var_os("SWARMCOVER_REQUIRE_GPU").is_none()
-    {
-        eprintln!("skipping: {err}");
+    if c2 != 0 && err.contains("no GPU adapter") {
+        common::harness::skip_no_adapter(&err);
         return;
     }
     assert_eq!(c2, 0, "{err}");
@@ -78,7 +75,6 @@ fn cpu_and_gpu_backends_agree() {
     }
 }
 
-#[test]
 fn bad_input_is_one_line_on_stderr_and_nothing_on_stdout() {
     let cases: [(&[&str], &str, &str); 9] = [
         (&["--density", "ring:cx=5"], "1,1\n", "missing key"),
@@ -104,7 +100,6 @@ fn bad_input_is_one_line_on_stderr_and_nothing_on_stdout() {
     }
 }
 
-#[test]
 fn info_lists_adapters_and_says_what_auto_takes() {
     let out = Command::new(env!("CARGO_BIN_EXE_swarmcover"))
         .arg("info")
@@ -124,3 +119,10 @@ fn info_lists_adapters_and_says_what_auto_takes() {
         assert!(text.contains(&a.name), "{} missing from:\n{text}", a.name);
     }
 }
+
+harness_main!(
+    prints_one_row_per_agent_then_pairs,
+    cpu_and_gpu_backends_agree,
+    bad_input_is_one_line_on_stderr_and_nothing_on_stdout,
+    info_lists_adapters_and_says_what_auto_takes,
+);

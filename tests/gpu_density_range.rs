@@ -53,14 +53,12 @@ fn compare(spec: &str, tol: f64) {
     assert!(rel(g.total_mass, c.total_mass) <= tol, "{spec}: total");
 }
 
-#[test]
 fn uniform_densities_of_every_magnitude_integrate_alike() {
     for value in ["1e-300", "1e-30", "1", "1e30", "1e55", "1e300"] {
         compare(&format!("uniform:value={value}"), 1e-6);
     }
 }
 
-#[test]
 fn mixtures_with_a_huge_dynamic_range_integrate_alike() {
     for spec in [
         "ring:cx=5,cy=5,r=3,sigma2=0.5,peak=1e45,floor=1e-45",
@@ -72,7 +70,6 @@ fn mixtures_with_a_huge_dynamic_range_integrate_alike() {
     }
 }
 
-#[test]
 fn a_density_whose_integral_overflows_is_refused() {
     let world = world10();
     let grid = Grid::new(32, 32).unwrap();
@@ -81,8 +78,17 @@ fn a_density_whose_integral_overflows_is_refused() {
     };
     let density = Density::parse("uniform:value=1e308", &world).unwrap();
     let positions = random_positions(&mut rng(1), &world, 3);
+    // The engine's input checks refuse it before the GPU runs (the same refusal as on the
+    // CPU backend); the GPU's own overflow check stands behind them.
     match gpu.integrate(&density, 0.0, &positions) {
+        Err(Error::InvalidDensity(m)) => assert!(m.contains("beyond the largest f64"), "{m}"),
         Err(Error::BeyondGpuRange(m)) => assert!(m.contains("too large"), "{m}"),
         other => panic!("expected a refusal, got {other:?}"),
     }
 }
+
+harness_main!(
+    uniform_densities_of_every_magnitude_integrate_alike,
+    mixtures_with_a_huge_dynamic_range_integrate_alike,
+    a_density_whose_integral_overflows_is_refused,
+);

@@ -136,7 +136,6 @@ fn grid_aligned(r: &mut rand_chacha::ChaCha8Rng, frame: &Frame, n: usize) -> Vec
         .collect()
 }
 
-#[test]
 fn certified_labels_equal_the_cpu_on_random_and_adversarial_swarms() {
     let world = world10();
     let mut r = rng(2024);
@@ -189,7 +188,6 @@ fn certified_labels_equal_the_cpu_on_random_and_adversarial_swarms() {
     }
 }
 
-#[test]
 fn brute_force_labels_are_exact_too() {
     let world = world10();
     let grid = Grid::new(96, 80).unwrap();
@@ -210,7 +208,6 @@ fn brute_force_labels_are_exact_too() {
     assert_exact(&frame, &positions, &got, "grid-aligned");
 }
 
-#[test]
 fn more_than_65535_agents_in_one_grid_cell() {
     // Lavapipe stops each invocation's loops after 65535 iterations: a bin walked as one
     // list used to lose every agent below index N - 65535.
@@ -248,7 +245,6 @@ fn more_than_65535_agents_in_one_grid_cell() {
     assert!(got.iter().all(|&l| l == 0));
 }
 
-#[test]
 fn every_pass_labels_exactly_under_any_budget() {
     // A budget too small for most tree queries sends cells through the exact pass and the
     // fallback; the labels stay the same.
@@ -269,7 +265,6 @@ fn every_pass_labels_exactly_under_any_budget() {
     }
 }
 
-#[test]
 fn certified_labels_do_not_depend_on_the_previous_step() {
     // The tree query starts from the previous labels, but its answer is exact: a moving
     // swarm gets the labels a fresh engine gives, step after step (also when N changes).
@@ -299,7 +294,6 @@ fn certified_labels_do_not_depend_on_the_previous_step() {
     }
 }
 
-#[test]
 fn uncertified_floods_stay_selectable_and_are_certified_on_request() {
     use swarmcover::JfaVariant;
     let world = world10();
@@ -322,3 +316,12 @@ fn uncertified_floods_stay_selectable_and_are_certified_on_request() {
         );
     }
 }
+
+harness_main!(
+    certified_labels_equal_the_cpu_on_random_and_adversarial_swarms,
+    brute_force_labels_are_exact_too,
+    more_than_65535_agents_in_one_grid_cell,
+    every_pass_labels_exactly_under_any_budget,
+    certified_labels_do_not_depend_on_the_previous_step,
+    uncertified_floods_stay_selectable_and_are_certified_on_request,
+);

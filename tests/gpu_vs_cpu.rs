@@ -86,7 +86,6 @@ fn densities(world: World, seed: u64) -> Vec<(&'static str, Density)> {
     ]
 }
 
-#[test]
 fn density_stage_matches_cpu_for_every_kind() {
     let world = World::new(-1.0, 0.5, 11.0, 9.5).unwrap();
     for &(w, h) in &GRIDS {
@@ -186,7 +185,6 @@ fn check_integrals(
     Ok(())
 }
 
-#[test]
 fn integral_stage_matches_twin_and_reference() {
     let world = world10();
     for &(w, h) in &GRIDS {
@@ -213,7 +211,6 @@ fn integral_stage_matches_twin_and_reference() {
     }
 }
 
-#[test]
 fn negative_control_a_perturbed_label_is_caught() {
     let world = world10();
     let grid = Grid::new(64, 64).unwrap();
@@ -255,7 +252,6 @@ fn assert_only_near_ties(frame: &Frame, positions: &[DVec2], a: &[u32], b: &[u32
     }
 }
 
-#[test]
 fn exact_gpu_labels_match_cpu_labels() {
     let world = world10();
     for &(w, h) in &GRIDS {
@@ -280,7 +276,6 @@ fn exact_gpu_labels_match_cpu_labels() {
     }
 }
 
-#[test]
 fn jfa_gpu_matches_cpu_twin_and_stays_near_exact() {
     let world = world10();
     for &(w, h) in &GRIDS {
@@ -315,7 +310,6 @@ fn jfa_gpu_matches_cpu_twin_and_stays_near_exact() {
     }
 }
 
-#[test]
 fn jfa_never_empties_an_agent_with_four_exact_cells() {
     // Many agents per grid cell, several sharing cells exactly or nearly.
     let world = world10();
@@ -364,7 +358,6 @@ fn four_exact_cells_survive(frame: &Frame, gpu: &mut swarmcover::Engine, variant
     }
 }
 
-#[test]
 fn gpu_neighbours_match_cpu_pairs() {
     let world = world10();
     for &(w, h) in &GRIDS {
@@ -387,7 +380,6 @@ fn gpu_neighbours_match_cpu_pairs() {
     }
 }
 
-#[test]
 fn gpu_results_are_bit_identical_between_runs_and_engines() {
     let world = world10();
     let grid = Grid::new(257, 129).unwrap();
@@ -421,7 +413,6 @@ fn gpu_results_are_bit_identical_between_runs_and_engines() {
 /// moving up to 0.6 cells a step), stays as close to the exact labels as the flood from
 /// scratch; a move beyond a cell falls back to the full flood, equal bit for bit to an
 /// engine that never warm starts.
-#[test]
 fn warm_started_jfa_tracks_moving_agents() {
     use swarmcover::{Backend, Engine, EngineConfig};
     let world = world10();
@@ -502,3 +493,15 @@ fn warm_started_jfa_tracks_moving_agents() {
         );
     }
 }
+
+harness_main!(
+    density_stage_matches_cpu_for_every_kind,
+    integral_stage_matches_twin_and_reference,
+    negative_control_a_perturbed_label_is_caught,
+    exact_gpu_labels_match_cpu_labels,
+    jfa_gpu_matches_cpu_twin_and_stays_near_exact,
+    jfa_never_empties_an_agent_with_four_exact_cells,
+    gpu_neighbours_match_cpu_pairs,
+    gpu_results_are_bit_identical_between_runs_and_engines,
+    warm_started_jfa_tracks_moving_agents,
+);

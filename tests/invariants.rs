@@ -9,16 +9,15 @@ use swarmcover::{Density, Engine, Error, Frame, Grid, LabelMethod, World};
 /// The CPU engine and, where an adapter exists, GPU engines with exact and JFA labels.
 fn engines(world: World, grid: Grid) -> Vec<(&'static str, Engine)> {
     let mut out = vec![("cpu", cpu_engine(world, grid))];
-    if let Some(e) = gpu_engine(world, grid, LabelMethod::Exact) {
+    if let Some(e) = gpu_engine_if_any(world, grid, LabelMethod::Exact) {
         out.push(("gpu-exact", e));
     }
-    if let Some(e) = gpu_engine(world, grid, LabelMethod::Jfa(Default::default())) {
+    if let Some(e) = gpu_engine_if_any(world, grid, LabelMethod::Jfa(Default::default())) {
         out.push(("gpu-jfa", e));
     }
     out
 }
 
-#[test]
 fn masses_sum_to_the_total_and_to_the_density_integral() {
     let world = world10();
     let grid = Grid::new(257, 129).unwrap();
@@ -43,7 +42,6 @@ fn masses_sum_to_the_total_and_to_the_density_integral() {
     }
 }
 
-#[test]
 fn uniform_density_on_a_lattice_gives_the_lattice_cell_centres() {
     let world = world10();
     let grid = Grid::new(64, 64).unwrap();
@@ -78,7 +76,6 @@ fn uniform_density_on_a_lattice_gives_the_lattice_cell_centres() {
     }
 }
 
-#[test]
 fn permuting_agents_permutes_results() {
     let world = world10();
     let grid = Grid::new(128, 96).unwrap();
@@ -105,7 +102,6 @@ fn permuting_agents_permutes_results() {
     }
 }
 
-#[test]
 fn coincident_agents_tie_to_the_lower_index() {
     let world = world10();
     let grid = Grid::new(64, 64).unwrap();
@@ -124,7 +120,6 @@ fn coincident_agents_tie_to_the_lower_index() {
     }
 }
 
-#[test]
 fn agents_outside_the_world_own_cells_by_true_distance() {
     let world = world10();
     let grid = Grid::new(100, 100).unwrap();
@@ -148,7 +143,6 @@ fn agents_outside_the_world_own_cells_by_true_distance() {
     }
 }
 
-#[test]
 fn an_agent_far_from_all_density_is_empty_at_its_own_position() {
     let world = world10();
     let grid = Grid::new(128, 128).unwrap();
@@ -166,7 +160,6 @@ fn an_agent_far_from_all_density_is_empty_at_its_own_position() {
     }
 }
 
-#[test]
 fn time_windows_and_growing_rings_follow_t() {
     let world = world10();
     let grid = Grid::new(64, 64).unwrap();
@@ -198,7 +191,6 @@ fn time_windows_and_growing_rings_follow_t() {
     }
 }
 
-#[test]
 fn bad_input_gets_typed_errors() {
     assert!(matches!(
         World::new(0.0, 0.0, -1.0, 5.0),
@@ -260,7 +252,6 @@ fn bad_input_gets_typed_errors() {
     }
 }
 
-#[test]
 fn large_grids_dispatch_in_2d_or_fail_naming_the_limit() {
     let world = world10();
     let positions = [
@@ -292,17 +283,15 @@ fn large_grids_dispatch_in_2d_or_fail_naming_the_limit() {
                     "4096^2 must fit every adapter: {needed} > {available} ({limit})"
                 );
             }
-            Err(Error::NoAdapter { .. })
-                if std::env::var_os("SWARMCOVER_REQUIRE_GPU").is_none() =>
-            {
-                return
+            Err(Error::NoAdapter { .. }) => {
+                common::harness::skip_no_adapter("large GPU grids");
+                return;
             }
             Err(e) => panic!("{side}: {e}"),
         }
     }
 }
 
-#[test]
 fn auto_takes_a_hardware_gpu_or_the_cpu() {
     let world = world10();
     let e = Engine::new(swarmcover::EngineConfig::new(
@@ -317,7 +306,6 @@ fn auto_takes_a_hardware_gpu_or_the_cpu() {
     }
 }
 
-#[test]
 fn a_lost_device_is_an_error_not_a_hang_or_panic() {
     let world = world10();
     let Some(mut e) = gpu_engine(world, Grid::new(64, 64).unwrap(), LabelMethod::Auto) else {
@@ -334,3 +322,17 @@ fn a_lost_device_is_an_error_not_a_hang_or_panic() {
     }
     assert!(start.elapsed().as_secs() < 30);
 }
+
+harness_main!(
+    masses_sum_to_the_total_and_to_the_density_integral,
+    uniform_density_on_a_lattice_gives_the_lattice_cell_centres,
+    permuting_agents_permutes_results,
+    coincident_agents_tie_to_the_lower_index,
+    agents_outside_the_world_own_cells_by_true_distance,
+    an_agent_far_from_all_density_is_empty_at_its_own_position,
+    time_windows_and_growing_rings_follow_t,
+    bad_input_gets_typed_errors,
+    large_grids_dispatch_in_2d_or_fail_naming_the_limit,
+    auto_takes_a_hardware_gpu_or_the_cpu,
+    a_lost_device_is_an_error_not_a_hang_or_panic,
+);

@@ -1,6 +1,8 @@
 //! Shared helpers for the integration tests: seeded random inputs and engines.
 #![allow(dead_code)]
 
+pub mod harness;
+
 use glam::DVec2;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -22,10 +24,20 @@ pub fn random_positions(rng: &mut ChaCha8Rng, world: &World, n: usize) -> Vec<DV
         .collect()
 }
 
-/// A GPU engine, or `None` (with a note on stderr) where no adapter exists. CI installs
-/// lavapipe, so there these tests always run; `SWARMCOVER_REQUIRE_GPU=1` makes a missing
-/// adapter a failure instead of a skip.
+/// A GPU engine, or `None` where no adapter exists: the calling test then reports itself as
+/// ignored ([`harness::skip_no_adapter`]; its file must use the harness), and under
+/// `SWARMCOVER_REQUIRE_GPU=1` (CI, which installs lavapipe) a missing adapter fails instead.
 pub fn gpu_engine(world: World, grid: Grid, labels: LabelMethod) -> Option<Engine> {
+    let engine = gpu_engine_if_any(world, grid, labels);
+    if engine.is_none() {
+        harness::skip_no_adapter("GPU comparison");
+    }
+    engine
+}
+
+/// A GPU engine, or `None` where no adapter exists, for tests that run the CPU backend too
+/// and add the GPU when there is one (they still count as run without it).
+pub fn gpu_engine_if_any(world: World, grid: Grid, labels: LabelMethod) -> Option<Engine> {
     let config = EngineConfig::new(world, grid)
         .backend(Backend::Gpu)
         .labels(labels)
@@ -35,7 +47,6 @@ pub fn gpu_engine(world: World, grid: Grid, labels: LabelMethod) -> Option<Engin
         Err(swarmcover::Error::NoAdapter { .. })
             if std::env::var_os("SWARMCOVER_REQUIRE_GPU").is_none() =>
         {
-            eprintln!("skipping GPU comparison: no adapter");
             None
         }
         Err(e) => panic!("GPU engine failed: {e}"),
