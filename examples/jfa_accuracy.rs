@@ -4,7 +4,7 @@
 //! `cargo run --release --example jfa_accuracy`
 
 use glam::DVec2;
-use swarmcover::labels::cpu::exact_labels;
+use swarmcover::labels::bucket_search::exact_labels;
 use swarmcover::{
     Backend, Density, Engine, EngineConfig, Frame, Grid, JfaVariant, LabelMethod, World,
 };

@@ -10,7 +10,7 @@ mod swarms;
 
 use common::*;
 use glam::DVec2;
-use swarmcover::labels::{cpu, sweep};
+use swarmcover::labels::{bucket_search as cpu, sweep};
 use swarmcover::{Density, Frame, Grid};
 use swarms::Shape;
 

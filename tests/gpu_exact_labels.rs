@@ -8,7 +8,9 @@ mod common;
 use common::*;
 use glam::DVec2;
 use rand::Rng;
-use swarmcover::labels::{cpu as cpu_labels, exact::ExactFrame, jfa::seed_cells, tree};
+use swarmcover::labels::{
+    bucket_search as cpu_labels, exact::ExactFrame, jfa_twin::seed_cells, tree,
+};
 use swarmcover::{Density, Engine, Frame, Grid, LabelMethod, World};
 
 /// Relative difference of squared distances below which the CPU's f64 rounding (a few ulps)

@@ -6,8 +6,8 @@ use common::*;
 use glam::DVec2;
 use rand::Rng;
 use swarmcover::density::ImageField;
-use swarmcover::integrals::{cpu as cpu_integrals, fixed};
-use swarmcover::labels::{cpu as cpu_labels, jfa};
+use swarmcover::integrals::{cpu as cpu_integrals, fixed_twin as fixed};
+use swarmcover::labels::{bucket_search as cpu_labels, jfa_twin as jfa};
 use swarmcover::{
     Density, Frame, Gaussian, Grid, JfaVariant, LabelMethod, Radius, Ring, Shape, Term, World,
 };

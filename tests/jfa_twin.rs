@@ -1,4 +1,4 @@
-//! The CPU twins of the GPU jump flood (`labels::jfa`) against the exact labels, on every
+//! The CPU twins of the GPU jump flood (`labels::jfa_twin`) against the exact labels, on every
 //! machine (no adapter needed): cold floods of every variant and warm-started floods over a
 //! sequence of small moves stay within `labels::JFA_MISLABEL_BOUND` of the exact labels on
 //! uniform and crowded swarms (several agents per grid cell).
@@ -15,7 +15,9 @@ mod common;
 use common::{random_positions, rng, world10};
 use glam::DVec2;
 use rand::Rng;
-use swarmcover::labels::{cpu::exact_labels, gpu::WARM_STEPS, jfa, JfaVariant, JFA_MISLABEL_BOUND};
+use swarmcover::labels::{
+    bucket_search::exact_labels, gpu::WARM_STEPS, jfa_twin as jfa, JfaVariant, JFA_MISLABEL_BOUND,
+};
 use swarmcover::{Frame, Grid};
 
 const VARIANTS: [JfaVariant; 4] = [

@@ -123,7 +123,7 @@ fn shared_constants_agree() {
     );
     assert_eq!(
         const_u64(&integrals, "WORDS"),
-        Some(swarmcover::integrals::fixed::WORDS_PER_AGENT as u64),
+        Some(swarmcover::integrals::fixed_twin::WORDS_PER_AGENT as u64),
         "WORDS / WORDS_PER_AGENT"
     );
     for m in shader::ALL.iter().filter(|m| m.common) {

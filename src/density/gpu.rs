@@ -25,7 +25,7 @@ pub(crate) struct GpuTerm {
 
 /// Encodes terms relative to the world's lower-left corner, every amplitude multiplied by
 /// `prescale` (a power of two that brings the density's bound into f32's range, see
-/// [`crate::integrals::fixed::Quantisation`]); returns the terms and, in buffer order, the
+/// [`crate::integrals::fixed_twin::Quantisation`]); returns the terms and, in buffer order, the
 /// image planes they index (borrowed: copied to the device only when they change).
 pub(crate) fn encode<'a>(
     density: &ResolvedDensity<'a>,

@@ -78,7 +78,7 @@ impl CpuBackend {
                 plan.read_labels.then(|| runs.to_labels()),
             );
         }
-        let labels = labels::cpu::exact_labels(frame, positions);
+        let labels = labels::bucket_search::exact_labels(frame, positions);
         let agents = integrals::cpu::integrate(frame, &self.psi, &labels, positions, bound);
         let neighbours = if plan.neighbours {
             crate::neighbours::pairs(&labels, width)

@@ -1,7 +1,7 @@
 //! GPU stage 3: exact integer moments per agent (`shaders/integrals.wgsl`); the host decodes
-//! them with [`super::fixed::Moments`] and finalises in f64.
+//! them with [`super::fixed_twin::Moments`] and finalises in f64.
 
-use super::fixed::WORDS_PER_AGENT;
+use super::fixed_twin::WORDS_PER_AGENT;
 use crate::error::Result;
 use crate::gpu::buffers::{bind_group, dispatch, BindCache, GrowBuffer};
 use crate::gpu::{shader, GpuContext};

@@ -21,7 +21,7 @@
 //! scaled by a power of two ([`sum_scale`]) so that no partial sum overflows on the way.
 
 pub mod cpu;
-pub mod fixed;
+pub mod fixed_twin;
 pub mod gpu;
 pub mod rows;
 
@@ -128,7 +128,7 @@ pub fn check_magnitudes(frame: &Frame, bound: f64, positions: &[DVec2]) -> Resul
 
 /// Threshold below which a mass counts as empty: one quantum of one cell.
 pub(crate) fn empty_threshold(bound: f64, cell_area: f64) -> f64 {
-    bound * cell_area * (0.5 / fixed::WEIGHT_ONE)
+    bound * cell_area * (0.5 / fixed_twin::WEIGHT_ONE)
 }
 
 /// Per-agent statistics from sums; shared by both backends' finalisation.

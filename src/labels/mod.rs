@@ -19,11 +19,11 @@
 //!   then ping-ponged between two buffers with steps n/2, n/4, ..., 1. See [`JfaVariant`] for
 //!   the correction passes and the docs for the measured mislabelled fraction.
 
-pub mod cpu;
+pub mod bucket_search;
 pub mod exact;
 pub mod gpu;
 pub mod gpu_certify;
-pub mod jfa;
+pub mod jfa_twin;
 pub mod sweep;
 pub mod tree;
 

@@ -6,7 +6,7 @@
 //! interval at most, and the envelope of agents sorted by `x_k` is built in O(N) per row
 //! (Felzenszwalb & Huttenlocher's distance-transform sweep). The cells on either side of each
 //! breakpoint are re-decided by direct comparison with the lower-index tie rule. Distances are
-//! f64 in grid units scaled by the cell size, so the runs equal [`super::cpu::exact_labels`]
+//! f64 in grid units scaled by the cell size, so the runs equal [`super::bucket_search::exact_labels`]
 //! except where two agents are equally near to within rounding (relative 1e-15), where
 //! either answer is exact. Cost O(H N) plus the runs written; the caller uses it while `N`
 //! is small against the grid width.
@@ -286,7 +286,7 @@ mod tests {
                 p[1] = p[0];
                 p[2].x = p[0].x;
             }
-            let exact = crate::labels::cpu::exact_labels(&frame, &p);
+            let exact = crate::labels::bucket_search::exact_labels(&frame, &p);
             assert_eq!(runs(&frame, &p).to_labels(), exact, "{w}x{h} N={n}");
         }
     }
@@ -315,7 +315,7 @@ mod tests {
                     }
                 })
                 .collect();
-            let exact = crate::labels::cpu::exact_labels(&frame, &p);
+            let exact = crate::labels::bucket_search::exact_labels(&frame, &p);
             let got = runs(&frame, &p).to_labels();
             let near_tie = |i: usize| {
                 let c = frame.cell_centre(i as u32 % w, i as u32 / w);
@@ -358,7 +358,7 @@ mod tests {
         ];
         assert_eq!(
             runs(&frame, &p).to_labels(),
-            crate::labels::cpu::exact_labels(&frame, &p)
+            crate::labels::bucket_search::exact_labels(&frame, &p)
         );
     }
 }

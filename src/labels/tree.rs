@@ -590,7 +590,7 @@ pub fn exact_labels(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::labels::jfa::seed_cells;
+    use crate::labels::jfa_twin::seed_cells;
     use crate::world::{Frame, Grid, World};
     use glam::DVec2;
 
