@@ -81,7 +81,7 @@ fn main() -> swarmcover::Result<()> {
     for step in 0..=steps {
         let t = step as f64 * dt;
         let positions: Vec<DVec2> = pose.iter().map(|p| p.0).collect();
-        engine.set_read_labels(recorder.is_due(step));
+        engine.set_read_labels(recorder.is_due(step) && recorder.needs_host_labels(&engine));
         let stats = engine.integrate(&density, t, &positions)?;
         let centroids = stats.centroids();
         write!(csv, "{t},{},{},nan", stats.total_cost, stats.total_mass).unwrap();
@@ -102,14 +102,8 @@ fn main() -> swarmcover::Result<()> {
         csv.push('\n');
 
         let poses: Vec<[f64; 3]> = pose.iter().map(|(p, phi)| [p.x, p.y, *phi]).collect();
-        recorder.record(
-            step,
-            t,
-            &density,
-            stats.labels.as_deref(),
-            &poses,
-            &centroids,
-        )?;
+        let cells = recorder.step_cells(&engine, stats.labels.as_deref());
+        recorder.record(step, t, &density, cells, &poses, &centroids)?;
         for (k, (u, w)) in controls.into_iter().enumerate() {
             let (p, phi) = &mut pose[k];
             *p += DVec2::new(phi.cos(), phi.sin()) * u * dt;

@@ -8,8 +8,8 @@ use glam::DVec2;
 use std::path::{Path, PathBuf};
 use swarmcover::render::colour::{self, agent_colour};
 use swarmcover::render::{
-    assemble_video, find_program, AgentView, ColourScale, CpuRenderer, FrameWriter, GpuRenderer,
-    RenderOptions, Scene, VideoOutcome,
+    assemble_video, find_program, AgentView, Cells, ColourScale, CpuRenderer, FrameWriter,
+    GpuRenderer, RenderOptions, Scene, VideoOutcome,
 };
 use swarmcover::{Error, Frame, Grid, World};
 
@@ -53,8 +53,7 @@ fn small_scene<'a>(
 ) -> Scene<'a> {
     Scene {
         frame: fr,
-        density,
-        labels,
+        cells: Cells::Host { density, labels },
         agents,
         time: 0.0,
         scale: ColourScale { min: 0.0, max: 1.0 },
@@ -264,8 +263,10 @@ fn gpu_and_cpu_renderers_agree() {
             .collect();
         let scene = Scene {
             frame: fr,
-            density: &density,
-            labels: &labels,
+            cells: Cells::Host {
+                density: &density,
+                labels: &labels,
+            },
             agents: &views,
             time: 12.34,
             scale: ColourScale::of(&density),
@@ -481,7 +482,8 @@ fn plot_command_errors_cleanly_on_a_missing_directory_and_bad_flags() {
 
 #[test]
 fn recorder_draws_every_k_steps_and_needs_labels() {
-    use swarmcover::render::{Recorder, RecorderConfig, Renderer};
+    use swarmcover::render::{Recorder, RecorderConfig, Renderer, StepCells};
+    let host = |labels| StepCells::Host { labels, psi: None };
     let out = temp_dir("recorder");
     let fr = frame(8.0, 6.0, 8, 6);
     let density = swarmcover::Density::parse("ring:cx=4,cy=3,r=2,sigma2=0.3", &fr.world).unwrap();
@@ -507,13 +509,13 @@ fn recorder_draws_every_k_steps_and_needs_labels() {
         let t = step as f64 * 0.1;
         let poses = [[1.0 + 0.1 * t, 2.0, 0.0], [7.0, 4.0 - 0.1 * t, 3.0]];
         let drawn = rec
-            .record(step, t, &density, Some(&labels), &poses, &targets)
+            .record(step, t, &density, host(Some(&labels)), &poses, &targets)
             .unwrap();
         assert_eq!(drawn.is_some(), step % 2 == 0, "step {step}");
     }
     let poses = [[1.0, 2.0, 0.0], [7.0, 4.0, 3.0]];
     let e = rec
-        .record(8, 0.8, &density, None, &poses, &targets)
+        .record(8, 0.8, &density, host(None), &poses, &targets)
         .unwrap_err()
         .to_string();
     assert!(e.contains("set_read_labels"), "{e}");

@@ -4,7 +4,8 @@
 //! Outputs: [`CellStats`] (labels exact, ties to the lower index). Small swarms are labelled
 //! by row sweeps and integrated from row prefix sums ([`crate::labels::sweep`],
 //! [`crate::integrals::rows`]), large ones cell by cell; the sampled density is cached while
-//! the resolved density stays the same.
+//! the resolved density stays the same, and offered to the frame renderer
+//! ([`CpuBackend::step_psi`]) so a frame does not sample it again.
 
 use super::plan::StepPlan;
 use crate::density::ResolvedDensity;
@@ -24,6 +25,10 @@ pub(super) struct CpuBackend {
     key: Option<Vec<u64>>,
     psi: Vec<f64>,
     sums: RowSums,
+    /// Whether the last step read `psi` (false when it sampled rows on the fly).
+    step_used_psi: bool,
+    /// Full-grid samplings of the density so far (for tests of the cache).
+    grid_samples: u64,
 }
 
 /// The CPU backend labels by row sweeps while `N <= SWEEP_AGENTS_PER_COLUMN * width` (cost
@@ -36,11 +41,24 @@ impl Default for CpuBackend {
             key: None,
             psi: Vec::new(),
             sums: RowSums::empty(),
+            step_used_psi: false,
+            grid_samples: 0,
         }
     }
 }
 
 impl CpuBackend {
+    /// The Psi grid (f64, row-major) of the last step's density, when that step read the
+    /// cached grid; `None` when it sampled a moving density row by row (or before a step).
+    pub(super) fn step_psi(&self) -> Option<&[f64]> {
+        self.step_used_psi.then_some(self.psi.as_slice())
+    }
+
+    /// How many times the density was sampled on the whole grid so far.
+    pub(super) fn grid_samples(&self) -> u64 {
+        self.grid_samples
+    }
+
     pub(super) fn integrate(
         &mut self,
         frame: &Frame,
@@ -58,8 +76,10 @@ impl CpuBackend {
             if self.key.as_ref() != Some(&key) {
                 self.sums.sample(density, frame, &mut self.psi);
                 self.key = Some(key);
+                self.grid_samples += 1;
             }
         }
+        self.step_used_psi = !fresh;
         if sweep {
             let runs = labels::sweep::runs(frame, positions);
             let agents = if fresh {

@@ -8,7 +8,7 @@ use crate::density::gpu::DensityStage;
 use crate::density::ResolvedDensity;
 use crate::error::Result;
 use crate::gpu::buffers::Staging;
-use crate::gpu::{AdapterSummary, GpuContext};
+use crate::gpu::{AdapterSummary, GpuContext, GridBuffers};
 use crate::integrals::fixed::{self, Moments, WORDS_PER_AGENT};
 use crate::integrals::gpu::{IntegralStage, RUN};
 use crate::integrals::{self, CellStats};
@@ -48,6 +48,8 @@ pub(crate) struct GpuBackend {
     /// whole pair buffer (which is sized for the worst case), and fetches the rest only if
     /// more were emitted.
     pairs_hint: u64,
+    /// Label-grid bytes read back to the host so far (frames drawn on this device need none).
+    label_bytes_read: u64,
 }
 
 /// Byte layout of one read-back: accumulators, pair counter (16 bytes), pairs, labels.
@@ -78,6 +80,7 @@ impl GpuBackend {
             neighbours: NeighbourStage::new(&ctx)?,
             staging: Staging::new(&ctx, "read-back")?,
             pairs_hint: 0,
+            label_bytes_read: 0,
             params,
             frame,
             ctx,
@@ -89,6 +92,25 @@ impl GpuBackend {
 
     pub fn adapter(&self) -> &AdapterSummary {
         &self.ctx.adapter
+    }
+
+    /// The device and queue (a clone shares them, e.g. with the frame renderer).
+    pub fn context(&self) -> &GpuContext {
+        &self.ctx
+    }
+
+    /// The Psi grid and the label grid the last step left on the device.
+    pub fn grids(&self) -> GridBuffers<'_> {
+        GridBuffers {
+            context: &self.ctx,
+            density: self.density.psi(),
+            labels: self.labels.output(),
+        }
+    }
+
+    /// Label-grid bytes read back to the host so far.
+    pub fn label_bytes_read(&self) -> u64 {
+        self.label_bytes_read
     }
 
     /// Label passes of the last step (see [`crate::labels::gpu::LabelStage::passes`]).
@@ -281,6 +303,7 @@ impl GpuBackend {
         layout: &ReadbackLayout,
     ) -> Result<Vec<u8>> {
         let total = layout.acc + layout.counter + layout.pairs + layout.labels;
+        self.label_bytes_read += layout.labels;
         self.staging.ensure(&self.ctx, total)?;
         let dst = self.staging.buffer();
         encoder.copy_buffer_to_buffer(self.integrals.accumulators(), 0, dst, 0, layout.acc);

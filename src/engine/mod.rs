@@ -7,10 +7,15 @@
 //! [`crate::integrals::rows`]), large ones cell by cell. On both, the density grid is
 //! re-evaluated only when the resolved density parameters change (a static density is
 //! evaluated once).
+//!
+//! After a step the engine offers what it computed to the frame renderer, so frames cost no
+//! extra copies: on the GPU the Psi and label buffers themselves ([`Engine::device_grids`],
+//! drawn on the same device, [`Engine::gpu_context`]), on the CPU the Psi grid the step read
+//! ([`Engine::step_psi`]).
 
 use crate::density::Density;
 use crate::error::{Error, Result};
-use crate::gpu::{AdapterSummary, GpuContext};
+use crate::gpu::{AdapterSummary, GpuContext, GridBuffers};
 use crate::integrals::CellStats;
 use crate::labels::{self, LabelMethod};
 use crate::world::{validate_positions, Frame, Grid, World};
@@ -131,6 +136,17 @@ pub struct Engine {
     config: EngineConfig,
     frame: Frame,
     active: Active,
+    /// Whether the GPU's Psi and label buffers hold the last integrated step.
+    grids_current: bool,
+}
+
+impl std::fmt::Debug for Engine {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Engine")
+            .field("backend", &self.backend_name())
+            .field("frame", &self.frame)
+            .finish_non_exhaustive()
+    }
 }
 
 impl Engine {
@@ -156,6 +172,7 @@ impl Engine {
             config,
             frame,
             active,
+            grids_current: false,
         })
     }
 
@@ -182,6 +199,57 @@ impl Engine {
         match self.adapter() {
             None => "cpu (f64 reference, rayon)".to_string(),
             Some(a) => format!("gpu: {a}"),
+        }
+    }
+
+    /// The GPU backend's device and queue, or `None` on the CPU backend. A clone shares them:
+    /// the frame renderer draws on the engine's device this way.
+    pub fn gpu_context(&self) -> Option<&GpuContext> {
+        match &self.active {
+            Active::Cpu(_) => None,
+            Active::Gpu(p) => Some(p.context()),
+        }
+    }
+
+    /// The Psi grid (f32) and the label grid the last [`Engine::integrate`] left on the GPU
+    /// device, to draw a frame there without reading them back. `None` on the CPU backend,
+    /// before the first step, after a failed one, or after [`Engine::sample_density`]
+    /// overwrote the Psi grid. The next `integrate` overwrites both.
+    pub fn device_grids(&self) -> Option<GridBuffers<'_>> {
+        match &self.active {
+            Active::Gpu(p) if self.grids_current => Some(p.grids()),
+            _ => None,
+        }
+    }
+
+    /// The Psi grid (f64, row-major) the last step read on the CPU backend: the cached
+    /// sampling of a static density (or of any density when cells are labelled one by one).
+    /// `None` on the GPU backend, before a step, or when the step sampled a moving density
+    /// row by row on the fly (a frame then samples it itself, once).
+    pub fn step_psi(&self) -> Option<&[f64]> {
+        match &self.active {
+            Active::Cpu(c) => c.step_psi(),
+            Active::Gpu(_) => None,
+        }
+    }
+
+    /// Label-grid bytes read back from the GPU so far (0 on the CPU backend). For tests
+    /// that frames drawn on the engine's device need no read-back.
+    #[doc(hidden)]
+    pub fn label_bytes_read(&self) -> u64 {
+        match &self.active {
+            Active::Gpu(p) => p.label_bytes_read(),
+            Active::Cpu(_) => 0,
+        }
+    }
+
+    /// Times the CPU backend sampled the density on the whole grid (`None` on the GPU). For
+    /// tests that a static density is sampled once per run, frames included.
+    #[doc(hidden)]
+    pub fn density_grid_samples(&self) -> Option<u64> {
+        match &self.active {
+            Active::Cpu(c) => Some(c.grid_samples()),
+            Active::Gpu(_) => None,
         }
     }
 
@@ -222,7 +290,10 @@ impl Engine {
                 .into_iter()
                 .map(|v| v as f32)
                 .collect()),
-            Active::Gpu(p) => p.sample_density(&resolved),
+            Active::Gpu(p) => {
+                self.grids_current = false;
+                p.sample_density(&resolved)
+            }
         }
     }
 
@@ -250,7 +321,12 @@ impl Engine {
             Active::Cpu(state) => {
                 Ok(state.integrate(&self.frame, &self.config.plan(), &resolved, positions))
             }
-            Active::Gpu(p) => p.integrate(&self.config.plan(), &resolved, positions),
+            Active::Gpu(p) => {
+                self.grids_current = false;
+                let stats = p.integrate(&self.config.plan(), &resolved, positions)?;
+                self.grids_current = true;
+                Ok(stats)
+            }
         }
     }
 }

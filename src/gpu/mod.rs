@@ -138,6 +138,11 @@ fn candidates(inst: &wgpu::Instance) -> Vec<(wgpu::Adapter, AdapterSummary)> {
 }
 
 /// The opened device and queue, with error capture.
+///
+/// Cloning gives another handle to the same device, queue and error record (wgpu's
+/// `Device` and `Queue` are reference-counted handles): the frame renderer draws on the
+/// engine's device this way. An error either records is reported by whichever checks first.
+#[derive(Clone)]
 pub struct GpuContext {
     /// The device.
     pub device: wgpu::Device,
@@ -150,7 +155,38 @@ pub struct GpuContext {
     failure: Arc<Mutex<Option<String>>>,
 }
 
+/// Grids that live on a device: the f32 density and the u32 label of every cell,
+/// row-major, row 0 at the bottom (as everywhere in the crate). Each buffer holds at least
+/// `cells * 4` bytes and has `STORAGE` usage. The engine hands these out after a step so a
+/// frame can be drawn on the same device without copying them to the host.
+#[derive(Clone, Copy)]
+pub struct GridBuffers<'a> {
+    /// The device both buffers belong to.
+    pub context: &'a GpuContext,
+    /// Density (Psi) per cell, f32.
+    pub density: &'a wgpu::Buffer,
+    /// Owning agent per cell, u32.
+    pub labels: &'a wgpu::Buffer,
+}
+
+impl std::fmt::Debug for GridBuffers<'_> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("GridBuffers")
+            .field("adapter", &self.context.adapter.name)
+            .field("density_bytes", &self.density.size())
+            .field("labels_bytes", &self.labels.size())
+            .finish()
+    }
+}
+
 impl GpuContext {
+    /// Whether `other` is a handle to the same opened device (a clone of this one). wgpu's
+    /// own `Device` equality compares ids, which repeat across instances, so it cannot tell
+    /// two devices opened by [`GpuContext::new`] apart.
+    pub fn same_device(&self, other: &GpuContext) -> bool {
+        Arc::ptr_eq(&self.failure, &other.failure)
+    }
+
     /// Opens the best adapter, or errors with how to get one.
     pub fn new() -> Result<GpuContext> {
         GpuContext::open(false)

@@ -1,12 +1,12 @@
 //! The CPU twin of `shaders/render.wgsl`: the same per-pixel f32 arithmetic in the same
 //! order, over rows in parallel (rayon).
 //!
-//! Input: an [`Encoded`] scene and the scene's density and labels. Output: RGBA8, row 0 at
+//! Input: an [`Encoded`] scene and the scene's host density and labels. Output: RGBA8, row 0 at
 //! the top. Keep every function here in step with its namesake in the shader.
 
 use super::encode::{self, Encoded, Prim, KIND_BOX, KIND_SEGMENT, KIND_TRIANGLE, NO_CELL, TILE};
-use super::Scene;
-use crate::error::Result;
+use super::{Cells, Scene};
+use crate::error::{Error, Result};
 use rayon::prelude::*;
 
 /// Draws scenes on the CPU; holds no state beyond an output buffer.
@@ -19,11 +19,18 @@ impl CpuRenderer {
         CpuRenderer {}
     }
 
-    /// Draws `scene` after validating it.
+    /// Draws `scene` after validating it; its grids must be on the host.
     pub fn render(&mut self, scene: &Scene) -> Result<image::RgbaImage> {
         scene.validate()?;
+        let Cells::Host { density, labels } = scene.cells else {
+            return Err(Error::Render(
+                "the CPU renderer draws host grids, not GPU buffers (read the labels back, \
+                 or draw with the GPU renderer on their device)"
+                    .into(),
+            ));
+        };
         let enc = encode::encode(scene);
-        Ok(rasterise(&enc, scene.density, scene.labels))
+        Ok(rasterise(&enc, density, labels))
     }
 }
 

@@ -1,14 +1,19 @@
 //! The GPU renderer: `shaders/render.wgsl` in one compute dispatch, off-screen.
 //!
-//! Input: a [`Scene`], encoded on the CPU ([`super::encode`]) and uploaded. Output: the
-//! RGBA8 picture, written by the shader into a storage buffer, copied into a mappable buffer
-//! and read back into an [`image::RgbaImage`]. No window or surface is involved.
+//! Input: a [`Scene`], encoded on the CPU ([`super::encode`]) and uploaded. Its grids are
+//! uploaded when they are host slices ([`Cells::Host`]); device buffers ([`Cells::Device`],
+//! e.g. the engine's Psi and labels on a shared [`GpuContext`]) are bound as they are, so
+//! nothing grid-sized crosses the bus. Output: the RGBA8 picture, written by the shader into
+//! a storage buffer, copied into a mappable buffer and read back into an
+//! [`image::RgbaImage`]. No window or surface is involved.
 //!
-//! Every buffer is kept between frames and reallocated only when a frame needs more room
-//! (the bind group is rebuilt only then), so a run of same-sized frames allocates once.
+//! Every buffer is kept between frames and reallocated only when a frame needs more room;
+//! the bind group is rebuilt only then or when the bound device grids change (the engine's
+//! flood alternates between two label buffers), so a run of same-sized frames allocates
+//! once.
 
 use super::encode::{self, Encoded, TILE};
-use super::Scene;
+use super::{Cells, Scene};
 use crate::error::{Error, Result};
 use crate::gpu::buffers::{self, GrowBuffer, Staging};
 use crate::gpu::{AdapterSummary, GpuContext};
@@ -38,9 +43,14 @@ pub struct GpuRenderer {
     slots: [GrowBuffer; 9],
     readback: Staging,
     bind_group: Option<wgpu::BindGroup>,
+    /// The device grids (density, labels) the bind group uses in place of slots 1 and 2;
+    /// `None` when it uses the slots.
+    bound_grids: Option<(wgpu::Buffer, wgpu::Buffer)>,
 }
 
 const PARAMS: usize = 0;
+const DENSITY: usize = 1;
+const LABELS: usize = 2;
 const OUT: usize = 8;
 
 impl GpuRenderer {
@@ -72,6 +82,7 @@ impl GpuRenderer {
             slots,
             readback: Staging::new(&ctx, "render readback")?,
             bind_group: None,
+            bound_grids: None,
             ctx,
         })
     }
@@ -86,9 +97,24 @@ impl GpuRenderer {
         &self.ctx.adapter
     }
 
-    /// Draws `scene` after validating it; blocks until the picture is read back.
+    /// The device it draws on.
+    pub fn context(&self) -> &GpuContext {
+        &self.ctx
+    }
+
+    /// Draws `scene` after validating it; blocks until the picture is read back. Device
+    /// grids must be on this renderer's device.
     pub fn render(&mut self, scene: &Scene) -> Result<image::RgbaImage> {
         scene.validate()?;
+        if let Cells::Device(g) = scene.cells {
+            if !g.context.same_device(&self.ctx) {
+                return Err(Error::Render(
+                    "the scene's grids are on another GPU device than the renderer's \
+                     (Renderer::on_engine_device shares the engine's)"
+                        .into(),
+                ));
+            }
+        }
         let enc = encode::encode(scene);
         self.upload(&enc, scene)?;
         let (w, h) = (enc.params.width, enc.params.height);
@@ -120,10 +146,17 @@ impl GpuRenderer {
     fn upload(&mut self, enc: &Encoded, scene: &Scene) -> Result<()> {
         let ctx = &self.ctx;
         let out_bytes = enc.params.width as u64 * enc.params.height as u64 * 4;
+        let (host, device): ([&[u8]; 2], _) = match scene.cells {
+            Cells::Host { density, labels } => (
+                [bytemuck::cast_slice(density), bytemuck::cast_slice(labels)],
+                None,
+            ),
+            Cells::Device(g) => ([&[], &[]], Some((g.density.clone(), g.labels.clone()))),
+        };
         let data: [&[u8]; 8] = [
             bytemuck::bytes_of(&enc.params),
-            bytemuck::cast_slice(scene.density),
-            bytemuck::cast_slice(scene.labels),
+            host[0],
+            host[1],
             bytemuck::cast_slice(&enc.pixel_cells),
             bytemuck::cast_slice(&enc.colours),
             bytemuck::cast_slice(&enc.prims),
@@ -131,19 +164,30 @@ impl GpuRenderer {
             bytemuck::cast_slice(&enc.tile_prims),
         ];
         let mut grew = false;
-        for (slot, bytes) in self.slots[PARAMS..OUT].iter_mut().zip(data) {
-            grew |= upload(ctx, slot, bytes)?;
+        for (i, (slot, bytes)) in self.slots[PARAMS..OUT].iter_mut().zip(data).enumerate() {
+            // Device grids are bound in place of their slots, which keep their contents.
+            if device.is_none() || !matches!(i, DENSITY | LABELS) {
+                grew |= upload(ctx, slot, bytes)?;
+            }
         }
         grew |= self.slots[OUT].ensure(ctx, out_bytes)?;
         self.readback.ensure(ctx, out_bytes)?;
-        if grew || self.bind_group.is_none() {
+        if grew || self.bind_group.is_none() || device != self.bound_grids {
             let entries: Vec<(u32, wgpu::BindingResource)> = self
                 .slots
                 .iter()
                 .enumerate()
-                .map(|(i, s)| (i as u32, s.buffer().as_entire_binding()))
+                .map(|(i, s)| {
+                    let buffer = match (&device, i) {
+                        (Some((d, _)), DENSITY) => d,
+                        (Some((_, l)), LABELS) => l,
+                        _ => s.buffer(),
+                    };
+                    (i as u32, buffer.as_entire_binding())
+                })
                 .collect();
             self.bind_group = Some(buffers::bind_group(ctx, &self.pipeline, &entries));
+            self.bound_grids = device;
         }
         Ok(())
     }

@@ -2,9 +2,11 @@
 //! as a PNG sequence (and optionally a video).
 //!
 //! Input: a [`Scene`] — the [`Frame`] (world and grid), the density and the Voronoi label of
-//! every grid cell (row-major, row 0 at the bottom `y0`, as everywhere in the crate), each
-//! agent's pose, centroid target and recent trail, the simulated time, a [`ColourScale`]
-//! fixed for the whole run, and [`RenderOptions`] (picture size, tint, clock).
+//! every grid cell (row-major, row 0 at the bottom `y0`, as everywhere in the crate) as
+//! [`Cells`]: slices on the host, or buffers on a GPU device (the engine's own, so a GPU run
+//! draws its frames without reading the grids back), each agent's pose, centroid target and
+//! recent trail, the simulated time, a [`ColourScale`] fixed for the whole run, and
+//! [`RenderOptions`] (picture size, tint, clock).
 //!
 //! Output: an [`image::RgbaImage`] of `width x height` pixels, row 0 at the top. The world is
 //! fitted into the picture preserving its aspect ratio and centred; pixels outside it are the
@@ -37,6 +39,9 @@
 //! file atomically (temporary name, then rename); [`assemble_video`] calls `ffmpeg` if it is
 //! on `PATH`. [`Recorder`] ties renderer, writer and trails together for a run loop that
 //! draws a frame every K steps (see [`recorder`] for the calls it expects).
+//! [`Renderer::for_engine`] picks the renderer for a run: on a hardware GPU the GPU renderer
+//! on the engine's own device (it binds the engine's Psi and label buffers: no read-back),
+//! else the CPU twin (on the CPU backend it takes the Psi grid the step sampled).
 
 pub mod colour;
 pub mod cpu;
@@ -48,13 +53,15 @@ pub mod writer;
 
 pub use cpu::CpuRenderer;
 pub use gpu::GpuRenderer;
-pub use recorder::{Recorder, RecorderConfig};
+pub use recorder::{Recorder, RecorderConfig, StepCells};
 pub use writer::{
     assemble_video, find_program, frame_path, FrameWriter, VideoOutcome, FRAMES_DIR, VIDEO_FILE,
     VIDEO_FPS,
 };
 
+use crate::engine::Engine;
 use crate::error::{Error, Result};
+use crate::gpu::GridBuffers;
 use crate::world::Frame;
 use glam::DVec2;
 use std::collections::VecDeque;
@@ -148,15 +155,29 @@ impl RenderOptions {
     }
 }
 
+/// The density at every cell centre and the owning agent of every cell, row-major.
+#[derive(Clone, Copy, Debug)]
+pub enum Cells<'a> {
+    /// On the host: `frame.grid.cells()` finite density values and as many labels.
+    Host {
+        /// Density per cell.
+        density: &'a [f32],
+        /// Owning agent per cell.
+        labels: &'a [u32],
+    },
+    /// On a GPU device, e.g. the engine's ([`Engine::device_grids`]): only a
+    /// [`GpuRenderer`] on that device draws them. The density is not checked for finite
+    /// values here (the engine evaluates it from validated parameters).
+    Device(GridBuffers<'a>),
+}
+
 /// Everything one frame shows.
 #[derive(Clone, Copy, Debug)]
 pub struct Scene<'a> {
     /// World and grid.
     pub frame: Frame,
-    /// Density at every cell centre, row-major (`frame.grid.cells()` finite values).
-    pub density: &'a [f32],
-    /// Owning agent of every cell, row-major (`frame.grid.cells()` values).
-    pub labels: &'a [u32],
+    /// The density and labels of every grid cell.
+    pub cells: Cells<'a>,
     /// The agents, in the same order as the labels number them.
     pub agents: &'a [AgentView<'a>],
     /// Simulated time (s), shown by the clock.
@@ -168,8 +189,9 @@ pub struct Scene<'a> {
 }
 
 impl Scene<'_> {
-    /// Checks sizes and values: grid-sized density and labels, finite density and scale,
-    /// a picture of 1 to [`MAX_FRAME_SIDE`] pixels per side.
+    /// Checks sizes and values: grid-sized density and labels (host slices, or device
+    /// buffers of at least `cells * 4` bytes), finite host density and scale, a picture of 1
+    /// to [`MAX_FRAME_SIDE`] pixels per side.
     pub fn validate(&self) -> Result<()> {
         let cells = self.frame.grid.cells();
         let o = &self.options;
@@ -179,20 +201,38 @@ impl Scene<'_> {
                 o.width, o.height
             )));
         }
-        if self.density.len() != cells || self.labels.len() != cells {
-            return Err(Error::Render(format!(
-                "grid {}x{} has {cells} cells but got {} density values and {} labels",
-                self.frame.grid.width,
-                self.frame.grid.height,
-                self.density.len(),
-                self.labels.len()
-            )));
-        }
-        if let Some(i) = self.density.iter().position(|v| !v.is_finite()) {
-            return Err(Error::Render(format!(
-                "density at cell {i} is not finite ({})",
-                self.density[i]
-            )));
+        let grid = self.frame.grid;
+        match self.cells {
+            Cells::Host { density, labels } => {
+                if density.len() != cells || labels.len() != cells {
+                    return Err(Error::Render(format!(
+                        "grid {}x{} has {cells} cells but got {} density values and {} labels",
+                        grid.width,
+                        grid.height,
+                        density.len(),
+                        labels.len()
+                    )));
+                }
+                if let Some(i) = density.iter().position(|v| !v.is_finite()) {
+                    return Err(Error::Render(format!(
+                        "density at cell {i} is not finite ({})",
+                        density[i]
+                    )));
+                }
+            }
+            Cells::Device(g) => {
+                let need = cells as u64 * 4;
+                if g.density.size() < need || g.labels.size() < need {
+                    return Err(Error::Render(format!(
+                        "grid {}x{} needs {need} bytes per device grid but the density buffer \
+                         has {} and the label buffer {}",
+                        grid.width,
+                        grid.height,
+                        g.density.size(),
+                        g.labels.size()
+                    )));
+                }
+            }
         }
         if !self.scale.min.is_finite() || !self.scale.max.is_finite() {
             return Err(Error::Render(format!(
@@ -260,6 +300,43 @@ impl Renderer {
     /// The GPU renderer on the best adapter, software ones included; errors without one.
     pub fn gpu() -> Result<Renderer> {
         Ok(Renderer::Gpu(Box::new(GpuRenderer::open()?)))
+    }
+
+    /// The renderer for frames of `engine`'s steps, never on a second device. On a hardware
+    /// GPU: [`Renderer::on_engine_device`], drawing straight from the engine's Psi and label
+    /// buffers, so frames need no label read-back and no density sampling on the host; only
+    /// the picture comes back. On the CPU backend: the CPU twin, fed the Psi grid the step
+    /// sampled ([`Engine::step_psi`]) and its labels. On a software adapter (lavapipe,
+    /// llvmpipe) also the CPU twin, with the labels read back: there a read-back is a memory
+    /// copy and the shader is the slow part (800 x 800 frames of the paper run: about 60 ms
+    /// a frame in the shader against 15 ms with the twin, on two shared cores). Errors only
+    /// when the render shader fails to compile on the engine's device.
+    pub fn for_engine(engine: &Engine) -> Result<Renderer> {
+        match engine.gpu_context() {
+            Some(ctx) if !ctx.adapter.software => Renderer::on_engine_device(engine),
+            _ => Ok(Renderer::Cpu(CpuRenderer::new())),
+        }
+    }
+
+    /// The GPU renderer on `engine`'s own device (a shared [`crate::gpu::GpuContext`]),
+    /// software adapters included; it draws the engine's [`Engine::device_grids`] without a
+    /// read-back. Errors on the CPU backend, which has no device.
+    pub fn on_engine_device(engine: &Engine) -> Result<Renderer> {
+        let ctx = engine.gpu_context().ok_or_else(|| {
+            Error::Render(
+                "the engine runs on the CPU backend: it has no GPU device to share".into(),
+            )
+        })?;
+        Ok(Renderer::Gpu(Box::new(GpuRenderer::new(ctx.clone())?)))
+    }
+
+    /// Whether this renderer draws on `engine`'s GPU device, and so can draw its
+    /// [`Engine::device_grids`] without a read-back.
+    pub fn shares_device_with(&self, engine: &Engine) -> bool {
+        match (self, engine.gpu_context()) {
+            (Renderer::Gpu(r), Some(ctx)) => r.context().same_device(ctx),
+            _ => false,
+        }
     }
 
     /// Draws `scene`.

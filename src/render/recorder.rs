@@ -4,19 +4,29 @@
 //! the run loop calls, in this order:
 //!
 //! ```text
-//! engine.set_read_labels(recorder.is_due(step));   // labels are needed only for frames
+//! // labels come back to the host only for frames, and only when the renderer is not on
+//! // the engine's device
+//! engine.set_read_labels(recorder.is_due(step) && recorder.needs_host_labels(&engine));
 //! let stats = engine.integrate(&density, t, &positions)?;
-//! recorder.record(step, t, &density, stats.labels.as_deref(), &poses, &stats.centroids())?;
+//! let cells = recorder.step_cells(&engine, stats.labels.as_deref());
+//! recorder.record(step, t, &density, cells, &poses, &stats.centroids())?;
 //! ```
 //!
 //! and `recorder.finish()?` at the end (it waits for the PNG workers and reports their first
-//! error). `record` does nothing on steps that are not due; on due steps it samples the
-//! density on the grid (CPU, f64 -> f32), appends every agent's position to its trail, draws
-//! the frame and queues it for writing. Trails hold the last `trail_frames` frame positions.
+//! error). `record` does nothing on steps that are not due. On due steps it draws from what
+//! the step left ([`StepCells`]): the engine's Psi and label buffers on the GPU (with a
+//! renderer on the engine's device, [`Renderer::for_engine`] on a hardware GPU); on the
+//! host the step's labels and, when the engine kept it, the Psi grid the step sampled; a
+//! density the step left no grid of (a moving one sampled row by row on the CPU, any on a
+//! GPU the renderer is not on) is sampled here, once per frame. It then appends every
+//! agent's position to its trail, draws the frame and queues it for writing. Trails hold the
+//! last `trail_frames` frame positions.
 
-use super::{AgentView, ColourScale, FrameWriter, RenderOptions, Renderer, Scene, Trails};
+use super::{AgentView, Cells, ColourScale, FrameWriter, RenderOptions, Renderer, Scene, Trails};
 use crate::density::Density;
+use crate::engine::Engine;
 use crate::error::{Error, Result};
+use crate::gpu::GridBuffers;
 use crate::world::Frame;
 use glam::DVec2;
 use std::path::{Path, PathBuf};
@@ -57,6 +67,21 @@ impl RecorderConfig {
     }
 }
 
+/// The grids a frame is drawn from, as a step left them (see [`Recorder::step_cells`]).
+#[derive(Clone, Copy, Debug)]
+pub enum StepCells<'a> {
+    /// On the host.
+    Host {
+        /// The label grid; `None` when it was not read back (an error on a due step).
+        labels: Option<&'a [u32]>,
+        /// The Psi grid the step sampled ([`Engine::step_psi`]), if the engine kept one;
+        /// `None`: the recorder samples the density itself.
+        psi: Option<&'a [f64]>,
+    },
+    /// The engine's Psi and label buffers ([`Engine::device_grids`]), drawn on its device.
+    Device(GridBuffers<'a>),
+}
+
 /// Draws and writes a frame every `every` steps; see the module docs.
 pub struct Recorder {
     renderer: Renderer,
@@ -65,6 +90,10 @@ pub struct Recorder {
     frame: Frame,
     scale: ColourScale,
     config: RecorderConfig,
+    /// The f32 Psi grid of the current frame (host cells), reused between frames.
+    psi: Vec<f32>,
+    /// Times `record` sampled the density on the grid itself.
+    density_samples: u64,
 }
 
 impl Recorder {
@@ -90,7 +119,40 @@ impl Recorder {
             frame,
             scale,
             config,
+            psi: Vec::new(),
+            density_samples: 0,
         })
+    }
+
+    /// Whether frames of `engine`'s steps need the label grid on the host
+    /// ([`Engine::set_read_labels`] on due steps): false when the renderer draws on the
+    /// engine's GPU device ([`Renderer::for_engine`]).
+    pub fn needs_host_labels(&self, engine: &Engine) -> bool {
+        !self.renderer.shares_device_with(engine)
+    }
+
+    /// What to draw after `engine`'s step that returned `labels`: the engine's device grids
+    /// when the renderer shares its device, else the host labels with the Psi grid the step
+    /// sampled (when the engine kept one). The engine's grids are used only when its frame
+    /// is the recorder's.
+    pub fn step_cells<'a>(&self, engine: &'a Engine, labels: Option<&'a [u32]>) -> StepCells<'a> {
+        let same_frame = *engine.frame() == self.frame;
+        match engine.device_grids() {
+            Some(grids) if same_frame && self.renderer.shares_device_with(engine) => {
+                StepCells::Device(grids)
+            }
+            _ => StepCells::Host {
+                labels,
+                psi: engine.step_psi().filter(|_| same_frame),
+            },
+        }
+    }
+
+    /// Times [`Recorder::record`] sampled the density on the grid itself (frames whose
+    /// step left no Psi grid to reuse). For tests that static densities are not re-sampled.
+    #[doc(hidden)]
+    pub fn density_samples(&self) -> u64 {
+        self.density_samples
     }
 
     /// Whether step `step` gets a frame.
@@ -109,26 +171,22 @@ impl Recorder {
     }
 
     /// On a due step, draws the frame for time `t` (s) and queues it; returns its path.
-    /// `poses` are `[x, y, phi]` (m, m, rad) per agent; `targets` the centroids; `labels`
-    /// the label grid (required on due steps). Does nothing on other steps.
+    /// `cells` are the step's grids ([`Recorder::step_cells`]; host labels are required on
+    /// due steps), `density` the density integrated at `t` (sampled here only when `cells`
+    /// hold no Psi grid). `poses` are `[x, y, phi]` (m, m, rad) per agent; `targets` the
+    /// centroids. Does nothing on other steps.
     pub fn record(
         &mut self,
         step: u64,
         t: f64,
         density: &Density,
-        labels: Option<&[u32]>,
+        cells: StepCells<'_>,
         poses: &[[f64; 3]],
         targets: &[DVec2],
     ) -> Result<Option<PathBuf>> {
         if !self.is_due(step) {
             return Ok(None);
         }
-        let labels = labels.ok_or_else(|| {
-            Error::Render(format!(
-                "step {step} draws a frame but no label grid was read back \
-                 (call engine.set_read_labels(recorder.is_due(step)) before integrate)"
-            ))
-        })?;
         if targets.len() != poses.len() {
             return Err(Error::Render(format!(
                 "{} poses but {} targets",
@@ -136,12 +194,31 @@ impl Recorder {
                 targets.len()
             )));
         }
-        let psi: Vec<f32> = density
-            .at(t)
-            .sample_grid(&self.frame)
-            .iter()
-            .map(|&v| v as f32)
-            .collect();
+        let cells = match cells {
+            StepCells::Device(grids) => Cells::Device(grids),
+            StepCells::Host { labels, psi } => {
+                let labels = labels.ok_or_else(|| {
+                    Error::Render(format!(
+                        "step {step} draws a frame but no label grid was read back (call \
+                         engine.set_read_labels(recorder.is_due(step) && \
+                         recorder.needs_host_labels(&engine)) before integrate)"
+                    ))
+                })?;
+                self.psi.clear();
+                match psi {
+                    Some(grid) => self.psi.extend(grid.iter().map(|&v| v as f32)),
+                    None => {
+                        let grid = density.at(t).sample_grid(&self.frame);
+                        self.density_samples += 1;
+                        self.psi.extend(grid.iter().map(|&v| v as f32));
+                    }
+                }
+                Cells::Host {
+                    density: &self.psi,
+                    labels,
+                }
+            }
+        };
         self.trails
             .push(poses.iter().map(|p| DVec2::new(p[0], p[1])));
         let agents: Vec<AgentView> = poses
@@ -158,8 +235,7 @@ impl Recorder {
             .collect();
         let scene = Scene {
             frame: self.frame,
-            density: &psi,
-            labels,
+            cells,
             agents: &agents,
             time: t,
             scale: self.scale,

@@ -56,6 +56,9 @@ pub struct StepView<'a> {
     pub consensus_error: f64,
     /// The engine's result for this step (labels only when an observer asked).
     pub stats: &'a CellStats,
+    /// The engine after this step: what it left for drawing (its device grids, its
+    /// sampled Psi grid), read-only.
+    pub engine: &'a Engine,
 }
 
 /// A per-step hook: metrics writers, renderers, tests.
@@ -236,6 +239,7 @@ impl Simulation {
             truth: &truth,
             consensus_error,
             stats: &stats,
+            engine: &self.engine,
         };
         for o in observers.iter_mut() {
             o.observe(&view)?;

@@ -225,16 +225,17 @@ fn simulate_and_write(
         Some(config) => {
             let density = sim.density().clone();
             let scale = ColourScale::for_density(&density, sim.scenario().duration);
+            let renderer = Renderer::for_engine(sim.engine()).map_err(|e| (e, 0))?;
             let recorder = Recorder::new(
                 dir,
-                Renderer::auto(),
+                renderer,
                 *sim.engine().frame(),
                 sim.agents().len(),
                 scale,
                 config,
             )
             .map_err(|e| (e, 0))?;
-            Some(FrameObserver::new(recorder, density))
+            Some(FrameObserver::new(recorder, density, sim.engine()))
         }
         None => None,
     };
