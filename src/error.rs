@@ -149,6 +149,35 @@ pub enum Error {
     /// A frame or plot could not be drawn or written.
     #[error("render: {0}")]
     Render(String),
+    /// A sweep stopped by a signal: the runs in flight ended as interrupted (a rerun of the
+    /// same command runs them again, and every run not finished).
+    #[error("sweep stopped by {signal}: {done} of {total} runs are finished in {dir}; run the same command again to run the rest")]
+    SweepStopped {
+        /// The signal's name, e.g. `SIGINT`.
+        signal: String,
+        /// The sweep directory.
+        dir: String,
+        /// Runs finished (this time or before).
+        done: usize,
+        /// Runs in the sweep.
+        total: usize,
+        /// 128 + the signal number.
+        exit_code: i32,
+    },
+    /// Some runs of a sweep failed; the others were run and tabled.
+    #[error("sweep: {count} of {total} runs failed (first: {first_id}: {first_error}); their directories under {dir}/runs say why")]
+    SweepFailed {
+        /// Runs that failed.
+        count: usize,
+        /// Runs in the sweep.
+        total: usize,
+        /// The first failed run's id.
+        first_id: String,
+        /// Its error.
+        first_error: String,
+        /// The sweep directory.
+        dir: String,
+    },
 }
 
 impl Error {
@@ -156,7 +185,7 @@ impl Error {
     /// run stopped by a signal ([`Error::Stopped`]; 130 for [`Error::Interrupted`]), else 1.
     pub fn exit_code(&self) -> i32 {
         match self {
-            Error::Stopped { exit_code, .. } => *exit_code,
+            Error::Stopped { exit_code, .. } | Error::SweepStopped { exit_code, .. } => *exit_code,
             Error::Interrupted { .. } => 130,
             _ => 1,
         }

@@ -25,6 +25,8 @@ enum Command {
     Bench(cli::bench::BenchArgs),
     /// Redraw a run's plots (DIR/plots/*.png) from its metrics.csv.
     Plot(cli::plot::PlotArgs),
+    /// Run the product of lists of controllers, seeds and scenario keys; writes results.csv.
+    Sweep(cli::sweep::SweepArgs),
     /// Regenerate the measured tables in docs/ (or check them with --check).
     Docs(cli::docs::DocsArgs),
 }
@@ -40,6 +42,7 @@ fn main() {
         Some(Command::Plot(args)) => {
             cli::plot::run(&args, &mut std::io::stdout().lock(), &mut std::io::stderr())
         }
+        Some(Command::Sweep(args)) => cli::sweep::run(&args, &mut std::io::stdout().lock()),
         Some(Command::Docs(args)) => cli::docs::run(&args, &mut std::io::stdout().lock()),
         // No subcommand: the paper preset with BGF into ./out.
         None => cli::run::run(&cli::run::RunArgs::default(), &mut std::io::stdout().lock()),

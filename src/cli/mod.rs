@@ -9,6 +9,7 @@ pub mod info;
 pub mod plot;
 pub mod progress;
 pub mod run;
+pub mod sweep;
 
 use crate::error::{Error, Result};
 

@@ -40,7 +40,7 @@ pub fn catch_signals() {
 }
 
 /// The signal that stopped the run, if any: its name and exit status.
-fn received() -> Option<(&'static str, i32)> {
+pub(crate) fn received() -> Option<(&'static str, i32)> {
     match SIGNAL.load(Ordering::SeqCst) as i32 {
         0 => None,
         SIGINT => Some(("SIGINT", 128 + SIGINT)),

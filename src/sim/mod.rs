@@ -18,6 +18,8 @@ pub mod metrics;
 #[cfg(all(feature = "render", feature = "plots"))]
 pub mod outputs;
 pub mod summary;
+#[cfg(all(feature = "render", feature = "plots"))]
+pub mod sweep;
 
 use crate::agents::{Agent, Command, Model, Pose};
 use crate::control::{self, Controller, Observation, Polar};
