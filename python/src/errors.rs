@@ -33,8 +33,10 @@ pub fn to_py(e: Error) -> PyErr {
         }
         Error::Io { .. } => PyOSError::new_err(msg),
         // Not bad input: another run holds the directory right now.
-        Error::OutputLocked { .. } => PyRuntimeError::new_err(msg),
-        Error::Interrupted { .. } | Error::Stopped { .. } => PyKeyboardInterrupt::new_err(msg),
+        Error::OutputLocked { .. } | Error::SweepFailed { .. } => PyRuntimeError::new_err(msg),
+        Error::Interrupted { .. } | Error::Stopped { .. } | Error::SweepStopped { .. } => {
+            PyKeyboardInterrupt::new_err(msg)
+        }
         _ => PyValueError::new_err(msg),
     }
 }

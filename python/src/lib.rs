@@ -18,6 +18,7 @@ mod policies;
 mod render;
 mod run;
 mod simulation;
+mod sweep;
 
 use pyo3::prelude::*;
 
@@ -38,5 +39,10 @@ fn _swarmcover(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<policies::PyBgfBatch>()?;
     m.add_function(wrap_pyfunction!(run::run, m)?)?;
     m.add_function(wrap_pyfunction!(engine::presets, m)?)?;
+    m.add_function(wrap_pyfunction!(sweep::sweep_definition, m)?)?;
+    m.add_function(wrap_pyfunction!(sweep::sweep_ids, m)?)?;
+    m.add_function(wrap_pyfunction!(sweep::sweep_run, m)?)?;
+    m.add_function(wrap_pyfunction!(sweep::sweep_prepare, m)?)?;
+    m.add_function(wrap_pyfunction!(sweep::sweep_collect, m)?)?;
     Ok(())
 }

@@ -13,7 +13,8 @@ exact multi-threaded f64 CPU backend; this package is a thin layer over the Rust
     ((2,), (2, 2), (256, 256))
 
 Names: `Engine`, `Density`, `CellResult` (one integration), `Simulation` (the closed loop of
-a scenario), `run` (a whole run written to a directory, like `swarmcover run`), `envs`
+a scenario), `run` (a whole run written to a directory, like `swarmcover run`), `sweep` (many runs, locally
+or on Ray, like `swarmcover sweep`), `envs`
 (Gymnasium / PettingZoo environments, batched), `policies` (Lloyd and BGF reference
 policies). Bad input raises `ValueError` with the library's one-line message; a missing GPU
 adapter for `backend="gpu"` raises `NoAdapterError`.
@@ -33,6 +34,7 @@ from ._swarmcover import (
     presets,
     run,
 )
+from ._sweep import sweep
 
 __all__ = [
     "CellResult",
@@ -47,6 +49,7 @@ __all__ = [
     "policies",
     "presets",
     "run",
+    "sweep",
 ]
 
 

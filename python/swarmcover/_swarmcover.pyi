@@ -137,6 +137,32 @@ def run(
     video: bool = False,
 ) -> dict[str, Any]: ...
 def presets() -> list[str]: ...
+def sweep_definition(
+    preset: str | None = None,
+    *,
+    scenario: str | PathLike[str] | None = None,
+    controllers: list[str] = ...,
+    seeds: list[int] = ...,
+    sets: list[str] = ...,
+    duration: float | None = None,
+    agents: int | None = None,
+    grid: int | None = None,
+    dt: float | None = None,
+    record_every: int | None = None,
+) -> str: ...
+def sweep_ids(definition: str) -> list[str]: ...
+def sweep_prepare(definition: str, out: str | PathLike[str], *, force: bool = False) -> None: ...
+def sweep_run(
+    definition: str,
+    out: str | PathLike[str],
+    *,
+    only: str | None = None,
+    jobs: int = 0,
+    backend: str = "auto",
+    frames: bool = False,
+    force: bool = False,
+) -> dict[str, Any]: ...
+def sweep_collect(out: str | PathLike[str]) -> list[str]: ...
 
 Info = tuple[
     npt.NDArray[np.float64], npt.NDArray[np.float64], npt.NDArray[np.float64], npt.NDArray[np.float64]

@@ -1,0 +1,121 @@
+"""`sweep(...)`: the same sweep as `swarmcover sweep`, locally or as Ray tasks.
+
+Both executors write the same `out/runs/<id>/` directories, `out/sweep.toml` and
+`out/results.csv`, through the native sweep: `"local"` runs it in this process on a pool of
+`jobs` threads (the GIL released); `"ray"` submits one task per unfinished run (each builds
+its engine inside the worker and runs just that run, like `swarmcover sweep --only ID`),
+then rebuilds the table. Ray is optional: `pip install ./python[ray]`.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+from collections.abc import Iterable, Mapping
+from typing import Any
+
+from . import _swarmcover as _native
+
+
+def _set_text(key: str, values: Any) -> str:
+    # A string is taken as written (`"0.7,1.3"`, like the CLI); a list gives one value per
+    # element, each as JSON (valid TOML for numbers, strings, booleans and lists).
+    if isinstance(values, str):
+        return f"{key}={values}"
+    if isinstance(values, Iterable):
+        return f"{key}=" + ",".join(json.dumps(v) for v in values)
+    return f"{key}={json.dumps(values)}"
+
+
+def _read_table(out: str) -> list[dict[str, str]]:
+    with open(os.path.join(out, "results.csv"), newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def sweep(
+    preset: str | None = None,
+    *,
+    scenario: str | os.PathLike[str] | None = None,
+    controllers: Iterable[str] = (),
+    seeds: Iterable[int] = (),
+    set: Mapping[str, Any] | None = None,  # noqa: A002 - the CLI's --set
+    duration: float | None = None,
+    agents: int | None = None,
+    grid: int | None = None,
+    dt: float | None = None,
+    record_every: int | None = None,
+    frames: bool = False,
+    out: str | os.PathLike[str],
+    executor: str = "local",
+    jobs: int = 0,
+    backend: str = "auto",
+    force: bool = False,
+) -> dict[str, Any]:
+    """Runs the product of `controllers` x `seeds` x every `set` list into `out`.
+
+    `set` maps scenario keys (dotted TOML paths, or `agents`, `gains`, `grid`) to values: a
+    string as on the command line (`{"gains": "0.7,1.3"}` is one value, b = (0.7, 1.3)) or a
+    list (`{"agents": [5, 20], "agents.gains": [[0.7, 1.3], [1, 1]]}`). Every run is validated
+    before any runs (`ValueError` naming the key). Runs already finished in `out` are not
+    run again; a changed definition in `out` is a `ValueError` unless `force`.
+
+    Returns a dict: `out`, `ids` (every run, in order), `ran`, `skipped` (finished before),
+    `failed` (id, message) pairs, `missing` (ids without a row) and `rows`, the rows of
+    `results.csv` as dicts of strings.
+    """
+    out = os.fspath(out)
+    definition = _native.sweep_definition(
+        preset,
+        scenario=scenario,
+        controllers=list(controllers),
+        seeds=[int(s) for s in seeds],
+        sets=[_set_text(k, v) for k, v in (set or {}).items()],
+        duration=duration,
+        agents=agents,
+        grid=grid,
+        dt=dt,
+        record_every=record_every,
+    )
+    ids = _native.sweep_ids(definition)
+    if executor == "local":
+        report = _native.sweep_run(
+            definition, out, jobs=jobs, backend=backend, frames=frames, force=force
+        )
+    elif executor == "ray":
+        report = _ray_sweep(definition, ids, out, backend, frames, force)
+    else:
+        raise ValueError(f"unknown executor {executor!r} (known: local, ray)")
+    report["ids"] = ids
+    report["rows"] = _read_table(out)
+    return report
+
+
+def _ray_sweep(
+    definition: str, ids: list[str], out: str, backend: str, frames: bool, force: bool
+) -> dict[str, Any]:
+    try:
+        import ray
+    except ImportError as e:  # pragma: no cover - depends on the environment
+        raise ImportError(
+            'executor="ray" needs Ray: pip install "./python[ray]" (or pip install ray)'
+        ) from e
+    if not ray.is_initialized():
+        ray.init()
+    # The definition is checked (and stored) once here, so that a changed one fails before
+    # any task starts; each task then sees the same sweep.toml.
+    _native.sweep_prepare(definition, out, force=force)
+
+    @ray.remote
+    def one(run_id: str) -> dict[str, Any]:
+        from swarmcover import _swarmcover as native
+
+        return native.sweep_run(definition, out, only=run_id, jobs=1, backend=backend,
+                                frames=frames, force=force)
+
+    reports = ray.get([one.remote(i) for i in ids])
+    missing = _native.sweep_collect(out)
+    merged: dict[str, Any] = {"out": out, "total": len(ids), "missing": missing}
+    for key in ("ran", "skipped", "interrupted", "failed"):
+        merged[key] = [x for r in reports for x in r[key]]
+    return merged
