@@ -10,6 +10,7 @@ pub mod plot;
 pub mod positions_csv;
 pub mod progress;
 pub mod run;
+pub mod sweep;
 
 use crate::error::{Error, Result};
 
