@@ -22,12 +22,13 @@ use swarmcover::{
     Scenario, Simulation,
 };
 
-/// `Ok(None)` stands for "no adapter": a skip, or a failure under `SWARMCOVER_REQUIRE_GPU`.
+/// `None` stands for "no adapter": the test then reports itself ignored (a failure under
+/// `SWARMCOVER_REQUIRE_GPU`; see tests/common/harness.rs).
 fn or_skip<T>(r: swarmcover::Result<T>) -> Option<T> {
     match r {
         Ok(v) => Some(v),
-        Err(Error::NoAdapter { .. }) if std::env::var_os("SWARMCOVER_REQUIRE_GPU").is_none() => {
-            eprintln!("no GPU adapter: skipping this test");
+        Err(Error::NoAdapter { .. }) => {
+            common::harness::skip_no_adapter("GPU renderer on the engine's device");
             None
         }
         Err(e) => panic!("GPU failed: {e}"),
@@ -81,7 +82,6 @@ fn positions_at(s: usize, world: &swarmcover::World) -> Vec<DVec2> {
     }
 }
 
-#[test]
 fn gpu_frames_from_the_engines_buffers_match_the_read_back_path() {
     let (world, grid) = (world10(), Grid::new(48, 40).unwrap());
     let frame = Frame::new(world, grid).unwrap();
@@ -221,7 +221,6 @@ fn device_buffer(ctx: &GpuContext, words: &[u32]) -> wgpu::Buffer {
     buffer
 }
 
-#[test]
 fn the_renderer_follows_device_grids_from_frame_to_frame() {
     let Some(ctx) = or_skip(GpuContext::new()) else {
         return;
@@ -273,6 +272,7 @@ fn the_renderer_follows_device_grids_from_frame_to_frame() {
                 let grids = GridBuffers {
                     context: &ctx,
                     density: &psi,
+                    density_scale: 1.0,
                     labels,
                 };
                 (
@@ -287,7 +287,6 @@ fn the_renderer_follows_device_grids_from_frame_to_frame() {
     }
 }
 
-#[test]
 fn device_grids_are_refused_where_they_cannot_be_drawn() {
     let (world, grid) = (world10(), Grid::new(8, 6).unwrap());
     let config = EngineConfig::new(world, grid).backend(Backend::Gpu);
@@ -400,7 +399,6 @@ fn run_with_frames(
     })
 }
 
-#[test]
 fn gpu_run_draws_its_frames_without_reading_labels_back() {
     let Some(run) = run_with_frames("gpu-frames", small_scenario(20, false), Backend::Gpu, None)
     else {
@@ -435,7 +433,6 @@ fn gpu_run_draws_its_frames_without_reading_labels_back() {
     std::fs::remove_dir_all(&run.dir).unwrap();
 }
 
-#[test]
 fn cpu_frames_reuse_the_density_the_step_sampled() {
     let run = run_with_frames("cpu-static", small_scenario(20, true), Backend::Cpu, None).unwrap();
     assert_eq!(run.frames, 4);
@@ -458,7 +455,6 @@ fn cpu_frames_reuse_the_density_the_step_sampled() {
     std::fs::remove_dir_all(&run.dir).unwrap();
 }
 
-#[test]
 fn cpu_frames_from_the_steps_psi_are_pixel_identical_to_a_fresh_sampling() {
     let (world, grid) = (world10(), Grid::new(48, 40).unwrap());
     let frame = Frame::new(world, grid).unwrap();
@@ -505,3 +501,12 @@ fn cpu_frames_from_the_steps_psi_are_pixel_identical_to_a_fresh_sampling() {
     }
     assert_eq!(engine.density_grid_samples(), Some(1));
 }
+
+harness_main!(
+    gpu_frames_from_the_engines_buffers_match_the_read_back_path,
+    the_renderer_follows_device_grids_from_frame_to_frame,
+    device_grids_are_refused_where_they_cannot_be_drawn,
+    gpu_run_draws_its_frames_without_reading_labels_back,
+    cpu_frames_reuse_the_density_the_step_sampled,
+    cpu_frames_from_the_steps_psi_are_pixel_identical_to_a_fresh_sampling,
+);

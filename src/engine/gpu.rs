@@ -53,6 +53,8 @@ pub(crate) struct GpuBackend {
     label_queues: [u32; 2],
     /// Label-grid bytes read back to the host so far (frames drawn on this device need none).
     label_bytes_read: u64,
+    /// The prescale of the density the Psi buffer holds (see [`GridBuffers::density_scale`]).
+    density_scale: f64,
 }
 
 /// Byte layout of one read-back: accumulators, pair counter (16 bytes), pairs, labels, the
@@ -87,6 +89,7 @@ impl GpuBackend {
             pairs_hint: 0,
             label_queues: [0; 2],
             label_bytes_read: 0,
+            density_scale: 1.0,
             params,
             frame,
             ctx,
@@ -110,6 +113,7 @@ impl GpuBackend {
         GridBuffers {
             context: &self.ctx,
             density: self.density.psi(),
+            density_scale: self.density_scale,
             labels: self.labels.output(),
         }
     }
@@ -224,6 +228,7 @@ impl GpuBackend {
                 &frame,
                 quant.prescale(),
             )?;
+            self.density_scale = quant.prescale();
             self.labels.encode(
                 &self.ctx,
                 &mut pass,

@@ -164,8 +164,12 @@ pub struct GpuContext {
 pub struct GridBuffers<'a> {
     /// The device both buffers belong to.
     pub context: &'a GpuContext,
-    /// Density (Psi) per cell, f32.
+    /// Density (Psi) per cell, f32, multiplied by `density_scale`.
     pub density: &'a wgpu::Buffer,
+    /// The power of two the step multiplied Psi by before evaluating it in f32 (so that any
+    /// finite magnitude fits; see [`crate::integrals::fixed_twin::Quantisation`]): the buffer
+    /// holds `Psi * density_scale`.
+    pub density_scale: f64,
     /// Owning agent per cell, u32.
     pub labels: &'a wgpu::Buffer,
 }

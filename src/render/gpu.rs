@@ -113,7 +113,14 @@ impl GpuRenderer {
                 ));
             }
         }
-        let enc = encode::encode(scene);
+        let mut enc = encode::encode(scene);
+        if let Cells::Device(g) = scene.cells {
+            // The device grid holds Psi times a power of two: scale the colour range alike
+            // (exact in binary, so the colours equal those of the host values).
+            let s = g.density_scale as f32;
+            enc.params.cmin *= s;
+            enc.params.inv_range /= s;
+        }
         self.upload(&enc, scene)?;
         let (w, h) = (enc.params.width, enc.params.height);
         let bytes = w as u64 * h as u64 * 4;
