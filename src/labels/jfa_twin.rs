@@ -53,10 +53,15 @@ impl Seeds {
 
     fn consider_bin(&self, bin: u32, i: u32, j: u32, best: &mut (f32, u32)) {
         for &k in &self.bins[bin as usize] {
-            let d = self.dist2(i, j, k);
-            if d < best.0 || (d == best.0 && k < best.1) {
-                *best = (d, k);
-            }
+            self.consider(k, i, j, best);
+        }
+    }
+
+    /// Takes agent `k` for cell (i, j) when it beats `best` by `(distance^2, index)`.
+    fn consider(&self, k: u32, i: u32, j: u32, best: &mut (f32, u32)) {
+        let d = self.dist2(i, j, k);
+        if d < best.0 || (d == best.0 && k < best.1) {
+            *best = (d, k);
         }
     }
 }
@@ -116,10 +121,7 @@ fn init_labels(frame: &Frame, seeds: &Seeds, reach: i64, previous: Option<&[u32]
                 if let Some(prev) = previous {
                     let l = prev[(j * w + i) as usize];
                     if l < n {
-                        let d = seeds.dist2(i, j, l);
-                        if d < best.0 || (d == best.0 && l < best.1) {
-                            best = (d, l);
-                        }
+                        seeds.consider(l, i, j, &mut best);
                     }
                 }
                 *label = best.1;
@@ -162,10 +164,7 @@ fn flood(
                             if expand_bins {
                                 seeds.consider_bin(seeds.bin_of[l as usize], i, j, &mut best);
                             } else {
-                                let d = seeds.dist2(i, j, l);
-                                if d < best.0 || (d == best.0 && l < best.1) {
-                                    best = (d, l);
-                                }
+                                seeds.consider(l, i, j, &mut best);
                             }
                         }
                     }
