@@ -157,3 +157,32 @@ fn workgroup_sizes_agree_with_the_dispatches() {
         }
     }
 }
+
+#[test]
+fn the_params_block_has_one_layout_in_rust_and_wgsl() {
+    use swarmcover::gpu::params::{Params, PARAMS_FIELDS};
+    let (_, density) = module_named("density");
+    let (_, ty) = density
+        .types
+        .iter()
+        .find(|(_, t)| t.name.as_deref() == Some("Params"))
+        .expect("struct Params in common.wgsl");
+    let naga::TypeInner::Struct { members, span } = &ty.inner else {
+        panic!("Params is not a struct");
+    };
+    assert_eq!(
+        *span as usize,
+        std::mem::size_of::<Params>(),
+        "size of Params"
+    );
+    let named: Vec<(&str, usize)> = members
+        .iter()
+        .filter_map(|m| m.name.as_deref().map(|n| (n, m.offset as usize)))
+        .filter(|(n, _)| !n.starts_with("_pad"))
+        .collect();
+    assert_eq!(
+        named,
+        PARAMS_FIELDS.to_vec(),
+        "fields and offsets of Params"
+    );
+}

@@ -8,6 +8,7 @@ use crate::density::gpu::DensityStage;
 use crate::density::ResolvedDensity;
 use crate::error::{Error, Result};
 use crate::gpu::buffers::Staging;
+use crate::gpu::params::Params;
 use crate::gpu::{AdapterSummary, GpuContext, GridBuffers};
 use crate::integrals::fixed_twin::{Moments, Quantisation, WORDS_PER_AGENT};
 use crate::integrals::gpu::{IntegralStage, RUN};
@@ -17,22 +18,6 @@ use crate::labels::jfa_twin::seed_cells;
 use crate::neighbours::gpu::NeighbourStage;
 use crate::world::Frame;
 use glam::DVec2;
-
-/// The uniform block every shader sees as `params` (see `shaders/common.wgsl`).
-#[repr(C)]
-#[derive(Clone, Copy, Debug, bytemuck::Pod, bytemuck::Zeroable)]
-struct Params {
-    width: u32,
-    height: u32,
-    n_agents: u32,
-    n_terms: u32,
-    cell_w: f32,
-    cell_h: f32,
-    weight_scale: f32,
-    seg_per_row: u32,
-    pair_capacity: u32,
-    _pad: [u32; 3],
-}
 
 /// The GPU backend of [`crate::Engine`].
 pub(crate) struct GpuBackend {

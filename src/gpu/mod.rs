@@ -10,6 +10,7 @@
 //! never a hang.
 
 pub mod buffers;
+pub mod params;
 pub mod shader;
 
 use crate::error::{Error, Result};
