@@ -61,11 +61,12 @@ mod tests {
     /// Every flag that takes a number or a list of numbers accepts a value that starts with
     /// `-` after a space (`--world -5,-5,5,5`, `--gains -0.7,1.3`, `--time -1`), so a
     /// negative number is parsed and judged by the flag's own parser instead of being taken
-    /// for an unknown flag. Paths, enums and the free-text `--preset` / `--density` are left
-    /// strict, so `--out --force` stays an error rather than a directory named `--force`.
+    /// for an unknown flag. Paths, enums and the free-text `--preset` / `--density` (and
+    /// sweep's `--set KEY=...` and `--only ID`, which start with a name) are left strict, so
+    /// `--out --force` stays an error rather than a directory named `--force`.
     #[test]
     fn every_numeric_flag_accepts_a_leading_minus() {
-        let text_flags = ["preset", "density"];
+        let text_flags = ["preset", "density", "sets", "only"];
         let mut checked = 0;
         let mut cli = Cli::command();
         cli.build();

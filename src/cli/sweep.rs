@@ -35,13 +35,13 @@ pub struct SweepArgs {
     #[arg(long, value_delimiter = ',', value_enum)]
     pub controllers: Vec<ControllerKind>,
     /// Seeds: numbers and inclusive ranges, e.g. `0..15` or `1,4,9`.
-    #[arg(long)]
+    #[arg(long, allow_hyphen_values = true)]
     pub seeds: Option<String>,
     /// KEY=V1,V2,...: sweep a scenario key over these values (repeatable).
     #[arg(long = "set", value_name = "KEY=V1,V2,...")]
     pub sets: Vec<String>,
     /// Runs at a time [default: the number of cores].
-    #[arg(long, default_value_t = 0)]
+    #[arg(long, default_value_t = 0, allow_hyphen_values = true)]
     pub jobs: usize,
     /// Print one run id per line and run nothing.
     #[arg(long, conflicts_with_all = ["only", "index"])]
@@ -50,7 +50,7 @@ pub struct SweepArgs {
     #[arg(long, conflicts_with = "index")]
     pub only: Option<String>,
     /// Run only the run at this index (0 = the first line of --list).
-    #[arg(long)]
+    #[arg(long, allow_hyphen_values = true)]
     pub index: Option<usize>,
     /// Rebuild DIR/results.csv from DIR's run directories and its sweep.toml; run nothing.
     #[arg(long, value_name = "DIR", conflicts_with_all = ["list", "only", "index"])]
