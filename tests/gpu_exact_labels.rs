@@ -160,10 +160,12 @@ fn certified_labels_equal_the_cpu_on_random_and_adversarial_swarms() {
             "duplicated" => duplicated(&mut r, &world, n),
             "grid-aligned" => grid_aligned(&mut r, &frame, n),
             _ => {
-                // Agents well outside the world, some far enough never to own a cell.
+                // Agents well outside the world, some far enough never to own a cell (the
+                // last one near the engine's limit of 1024 world sizes outside the world,
+                // `world::MAX_AGENT_REACH`).
                 let big = World::new(-30.0, -30.0, 40.0, 40.0).unwrap();
                 let mut p = random_positions(&mut r, &big, n);
-                p.push(DVec2::new(1e7, -4e6));
+                p.push(DVec2::new(1e4, -4e3));
                 p
             }
         };
