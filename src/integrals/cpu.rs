@@ -5,7 +5,7 @@
 //! count, each band is summed in row-major order on its own thread and the bands are added
 //! in order, so the result does not depend on the thread count or scheduling.
 //!
-//! Psi is summed scaled by a power of two ([`super::sum_scale`]) so no sum overflows, and
+//! Psi is summed scaled by a power of two (`integrals::sum_scale`) so no sum overflows, and
 //! the emptiness rule counts a zero mass as empty (a density that is zero everywhere, where
 //! the threshold is zero too, gives every agent its own position, not 0/0).
 

@@ -10,7 +10,7 @@
 //!   quantised to an integer weight `w = round(Psi * s)` with `s = 2^31 / bound(Psi)`, and the
 //!   integer moments `sum w, sum w i, sum w j, sum w i^2, sum w j^2` are accumulated exactly in
 //!   96-bit words (three u32 with carries). Integer addition is associative, so the result is
-//!   bit-identical between runs and independent of the order work-items run in; [`fixed`]
+//!   bit-identical between runs and independent of the order work-items run in; [`fixed_twin`]
 //!   holds the CPU twin of that exact arithmetic and the f64 finalisation both backends share.
 //!
 //! Invariants: masses sum to the total mass; an empty agent (mass below one quantum of one
@@ -18,7 +18,7 @@
 //! position as centroid, so a density that is zero everywhere gives every agent its own
 //! position. Every result is finite: [`check_magnitudes`] refuses, before any work, a
 //! density whose masses or costs could exceed the largest f64, and the CPU paths sum Psi
-//! scaled by a power of two ([`sum_scale`]) so that no partial sum overflows on the way.
+//! scaled by a power of two (`sum_scale`) so that no partial sum overflows on the way.
 
 pub mod cpu;
 pub mod fixed_twin;

@@ -6,7 +6,7 @@
 //! integrals as [`super::cpu::integrate`] up to rounding: the prefix differences are good to
 //! about 1e-16 of a row's total, i.e. relative 1e-12 for all but the lightest runs of heavy
 //! rows (`tests/cpu_paths.rs`). Both paths sum Psi scaled by a power of two
-//! ([`super::sum_scale`]), so sums of huge densities do not overflow.
+//! (`integrals::sum_scale`), so sums of huge densities do not overflow.
 
 use super::cpu::{banded, banded_with, finish};
 use super::AgentCell;
@@ -18,7 +18,7 @@ use rayon::prelude::*;
 
 /// Row prefix sums of Psi, Psi i and Psi i^2 (i the column), `width + 1` per row,
 /// interleaved so one run's lookups touch two cache lines rather than six; all of
-/// `Psi * scale` for a power of two `scale` ([`super::sum_scale`] of the largest Psi).
+/// `Psi * scale` for a power of two `scale` (`integrals::sum_scale` of the largest Psi).
 #[derive(Clone, Debug)]
 pub struct RowSums {
     width: usize,

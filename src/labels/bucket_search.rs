@@ -5,8 +5,8 @@
 //! nearer than that block's border (the common case for agents spread over the world) is
 //! answered from those few agents; near the edge of such a swarm a short ring search of the
 //! buckets around settles the rest. Every other query (far outside the agents' box, among
-//! empty buckets, or where the block holds more than [`CROWDED`] agents: coincident,
-//! clustered, collinear or curved swarms) goes to an exact k-d tree ([`kdtree`]), started
+//! empty buckets, or where the block holds more than `CROWDED` agents: coincident,
+//! clustered, collinear or curved swarms) goes to an exact k-d tree (`bucket_search/kdtree.rs`), started
 //! from the best candidate so far. Distances are f64 and ties go to the lower index, so the
 //! result is exact, and degenerate swarms cost within a small factor of random ones instead
 //! of a thousand times more (`cargo bench --bench integrate -- degenerate`, BENCHMARKS.md).

@@ -4,7 +4,7 @@
 //! index of the agent nearest to the cell centre (ties go to the lower index).
 //!
 //! Methods:
-//! - exact on the CPU ([`cpu`]: a bucket-grid search in f64, the reference; [`sweep`]: row
+//! - exact on the CPU ([`bucket_search`]: a bucket-grid search in f64, the reference; [`sweep`]: row
 //!   sweeps).
 //! - exact on the GPU ([`gpu_certify`]): each cell's nearest agent by a k-d tree query
 //!   ([`tree`]), or by brute force for small N, in f32 with an error bound per comparison and
@@ -12,7 +12,7 @@
 //!   nearest agent between the very f64 points the CPU compares, so the backends agree except
 //!   where two agents are equally near to within the CPU's own rounding (about 1e-16
 //!   relative).
-//! - jump flooding ([`jfa`] on the CPU, `shaders/jfa.wgsl` on the GPU), approximate unless
+//! - jump flooding ([`jfa_twin`] on the CPU, `shaders/jfa.wgsl` on the GPU), approximate unless
 //!   certified by the tree query ([`LabelMethod::JfaCertified`]): agents are binned by the
 //!   grid cell they fall in (a linked list per cell) and the first pass gives each cell the
 //!   best agent of nearby bins, so agents sharing a grid cell all start with cells; labels are
