@@ -2,7 +2,7 @@
 
 use crate::env::{Env, EnvConfig};
 use swarmcover::agents::Model;
-use swarmcover::render::{AgentView, ColourScale, RenderOptions, Renderer, Scene};
+use swarmcover::render::{AgentView, Cells, ColourScale, RenderOptions, Renderer, Scene};
 use swarmcover::Result;
 
 /// The current state of `env` as `height x width x 3` RGB bytes, row 0 at the top: the
@@ -36,8 +36,10 @@ pub fn frame(cfg: &EnvConfig, env: &mut Env, width: u32, height: u32) -> Result<
         .collect();
     let scene = Scene {
         frame: cfg.frame,
-        density: &psi,
-        labels: &labels,
+        cells: Cells::Host {
+            density: &psi,
+            labels: &labels,
+        },
         agents: &views,
         time: t,
         scale: ColourScale::of(&psi),
