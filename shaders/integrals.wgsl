@@ -17,19 +17,7 @@ fn add64(a: vec2<u32>, b: vec2<u32>) -> vec2<u32> {
     return vec2<u32>(lo, a.y + b.y + select(0u, 1u, lo < b.x));
 }
 
-// Full 32 x 32 -> 64-bit product.
-fn mul64(a: u32, b: u32) -> vec2<u32> {
-    let a0 = a & 0xffffu;
-    let a1 = a >> 16u;
-    let b0 = b & 0xffffu;
-    let b1 = b >> 16u;
-    let p00 = a0 * b0;
-    let p01 = a0 * b1;
-    let p10 = a1 * b0;
-    let p11 = a1 * b1;
-    let mid = (p00 >> 16u) + (p01 & 0xffffu) + (p10 & 0xffffu);
-    return vec2<u32>((p00 & 0xffffu) | (mid << 16u), p11 + (p01 >> 16u) + (p10 >> 16u) + (mid >> 16u));
-}
+// The full 32 x 32 -> 64-bit product is `mul_wide` of wide.wgsl, prepended to this stage.
 
 // Adds a 64-bit value (hi < 2^31) to the 96-bit accumulator at `base`.
 fn add96(base: u32, v: vec2<u32>) {
@@ -91,10 +79,10 @@ fn main(@builtin(global_invocation_id) id: vec3<u32>) {
         }
         let w = u32(min(round(psi[row + i] * params.weight_scale), 2147483648.0));
         r.s0 = add64(r.s0, vec2<u32>(w, 0u));
-        r.si = add64(r.si, mul64(w, i));
-        r.sj = add64(r.sj, mul64(w, j));
-        r.sii = add64(r.sii, mul64(w, i * i));
-        r.sjj = add64(r.sjj, mul64(w, j * j));
+        r.si = add64(r.si, mul_wide(w, i));
+        r.sj = add64(r.sj, mul_wide(w, j));
+        r.sii = add64(r.sii, mul_wide(w, i * i));
+        r.sjj = add64(r.sjj, mul_wide(w, j * j));
         r.cells += 1u;
     }
     flush(current, r);

@@ -1,4 +1,4 @@
-// Wide integers for the exact metric (shaders/certify.wgsl): an i64 or u64 is
+// Wide integers for the exact metric (shaders/certify.wgsl) and the reduction (integrals.wgsl): an i64 or u64 is
 // vec2<u32>(low, high), a u128 is vec4<u32> with the lowest word first. CPU twin: Rust's
 // i128 / u128 in src/labels/exact.rs.
 

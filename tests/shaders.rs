@@ -77,7 +77,7 @@ fn every_shader_file_is_declared() {
     let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("shaders");
     for entry in std::fs::read_dir(&dir).unwrap() {
         let name = entry.unwrap().file_name().into_string().unwrap();
-        // common.wgsl is every stage's prelude; wide.wgsl is part of the certify module.
+        // common.wgsl is every stage's prelude; wide.wgsl is part of the certify and integrals modules.
         if name == "common.wgsl" || name == "wide.wgsl" || !name.ends_with(".wgsl") {
             continue;
         }

@@ -140,11 +140,14 @@ pub const JFA_EXPAND_BINS: ShaderModule = ShaderModule {
     entries: &["flood"],
 };
 
-/// The exact fixed-point reduction.
+/// The exact fixed-point reduction (with the wide-integer helpers of `wide.wgsl` before it).
 pub const INTEGRALS: ShaderModule = ShaderModule {
     label: "integrals",
     file: "integrals.wgsl",
-    body: include_str!("../../shaders/integrals.wgsl"),
+    body: concat!(
+        include_str!("../../shaders/wide.wgsl"),
+        include_str!("../../shaders/integrals.wgsl")
+    ),
     common: true,
     defines: &[],
     entries: &["main"],
