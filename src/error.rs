@@ -215,6 +215,22 @@ pub enum Error {
         /// The sweep directory.
         dir: String,
     },
+    /// The allocator refused a buffer the up-front estimate allowed (another process took
+    /// the memory, an address-space limit such as `ulimit -v`): see
+    /// [`crate::memory::try_reserve`].
+    #[error(
+        "{what} needs about {} MiB and the allocator refused it ({reason}); use a smaller \
+         grid or free memory",
+        needed >> 20
+    )]
+    AllocationRefused {
+        /// What needs the memory.
+        what: String,
+        /// Bytes asked for.
+        needed: u64,
+        /// The allocator's reason.
+        reason: String,
+    },
 }
 
 impl Error {

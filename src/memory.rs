@@ -103,9 +103,36 @@ pub fn check(what: &str, needed: u64) -> Result<()> {
     }
 }
 
+/// Reserves room for `len` elements in `v` (beyond its length) without aborting: the
+/// allocator's refusal becomes [`Error::AllocationRefused`] naming `what`, so a grid that passed
+/// the estimate of [`check`] but still does not fit (another process took the memory, an
+/// overcommit limit) is a clear error instead of an abort with a backtrace.
+pub fn try_reserve<T>(v: &mut Vec<T>, len: usize, what: &str) -> Result<()> {
+    let needed = (len as u64).saturating_mul(std::mem::size_of::<T>() as u64);
+    v.try_reserve_exact(len.saturating_sub(v.len()))
+        .map_err(|e| Error::AllocationRefused {
+            what: what.to_string(),
+            needed,
+            reason: e.to_string(),
+        })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_refused_reservation_is_an_error_naming_the_buffer() {
+        let mut v: Vec<[f64; 3]> = Vec::new();
+        let err = try_reserve(&mut v, usize::MAX / 8, "the test's grid").unwrap_err();
+        let msg = err.to_string();
+        assert!(matches!(err, Error::AllocationRefused { .. }), "{msg}");
+        assert!(msg.contains("the test's grid"), "{msg}");
+        assert!(v.capacity() == 0);
+        // A reservation that fits is kept, so later resizes do not allocate.
+        try_reserve(&mut v, 1000, "a small grid").unwrap();
+        assert!(v.capacity() >= 1000);
+    }
 
     #[test]
     fn byte_sizes_parse() {

@@ -207,3 +207,30 @@ fn a_grid_too_big_for_memory_is_refused_up_front() {
     );
     assert!(out.status.success(), "{}", text(&out.stderr));
 }
+
+#[test]
+fn an_allocator_refusal_is_a_clear_error_not_an_abort() {
+    // The up-front estimate passes (the machine has the memory), but the process may not
+    // map it (`ulimit -v`): the grid's buffers are reserved fallibly, so the refusal is one
+    // line naming the buffer, not an abort with a backtrace.
+    let script = "ulimit -v 1500000 && exec \"$0\" \"$@\"";
+    let mut child = Command::new("sh")
+        .args(["-c", script, env!("CARGO_BIN_EXE_swarmcover")])
+        .args(["cells", "--grid", "8192", "--backend", "cpu"])
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let _ = child.stdin.take().unwrap().write_all(b"2,2\n");
+    let out = child.wait_with_output().unwrap();
+    let err = text(&out.stderr);
+    assert!(!out.status.success(), "{err}");
+    assert_eq!(err.trim().lines().count(), 1, "{err}");
+    assert!(err.contains("and the allocator refused it"), "{err}");
+    assert!(err.contains("the density"), "{err}");
+    assert!(
+        !err.contains("panicked") && !err.contains("memory allocation of"),
+        "{err}"
+    );
+}

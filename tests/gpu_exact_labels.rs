@@ -321,7 +321,54 @@ fn uncertified_floods_stay_selectable_and_are_certified_on_request() {
     }
 }
 
+fn crowded_uncertified_floods_are_refused_on_software_adapters() {
+    // The uncertified flood walks whole bins; a software adapter would cut a walk of 70 000
+    // agents short and drop agents (issue 9). It is refused there, and exact elsewhere.
+    use swarmcover::JfaVariant;
+    let world = world10();
+    let grid = Grid::new(16, 16).unwrap();
+    let frame = Frame::new(world, grid).unwrap();
+    let cell = frame.cell_size();
+    let corner = frame.cell_centre(9, 4) - 0.5 * cell;
+    let mut r = rng(71_000);
+    let spread: Vec<DVec2> = (0..70_000)
+        .map(|_| corner + DVec2::new(r.random_range(0.0..1.0), r.random_range(0.0..1.0)) * cell)
+        .collect();
+    for variant in JfaVariant::ALL {
+        let Some(mut flood) = gpu_engine(world, grid, LabelMethod::Jfa(variant)) else {
+            return;
+        };
+        let software = flood.adapter().is_some_and(|a| a.software);
+        let got = flood.integrate(&Density::uniform(1.0).unwrap(), 0.0, &spread);
+        if software {
+            let err = got.expect_err("a crowded flood on a software adapter");
+            let msg = err.to_string();
+            assert!(
+                msg.contains("70000 agents") || msg.contains("agents binned"),
+                "{msg}"
+            );
+            assert!(matches!(err, swarmcover::Error::BeyondGpuRange(_)), "{msg}");
+        } else {
+            let got = got.unwrap().labels.unwrap();
+            assert_eq!(
+                assert_exact(&frame, &spread, &got, &format!("{variant:?}")),
+                0
+            );
+        }
+        // A modest crowd is not refused, and the flood equals its CPU twin.
+        let few = &spread[..2000];
+        let seeds = swarmcover::labels::jfa_twin::Seeds::new(&frame, few);
+        let want = swarmcover::labels::jfa_twin::jfa_labels(&frame, &seeds, variant);
+        assert_eq!(
+            labels(&mut flood, few),
+            want,
+            "{variant:?}: 2000 in one cell"
+        );
+    }
+}
+
 harness_main!(
+    crowded_uncertified_floods_are_refused_on_software_adapters,
     certified_labels_equal_the_cpu_on_random_and_adversarial_swarms,
     brute_force_labels_are_exact_too,
     more_than_65535_agents_in_one_grid_cell,

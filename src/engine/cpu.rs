@@ -35,15 +35,22 @@ pub(super) struct CpuBackend {
 /// O(height * N)), and by the per-cell bucket search above (cost O(cells)).
 pub const SWEEP_AGENTS_PER_COLUMN: usize = 2;
 
-impl Default for CpuBackend {
-    fn default() -> CpuBackend {
-        CpuBackend {
+impl CpuBackend {
+    /// A backend for `frame`'s grid, its grid-sized caches reserved up front and fallibly
+    /// ([`crate::memory::try_reserve`]): an allocator refusal is [`crate::Error::OutOfMemory`]
+    /// here, before any step, instead of an abort inside one.
+    pub(super) fn new(frame: &Frame) -> crate::error::Result<CpuBackend> {
+        let mut psi = Vec::new();
+        crate::memory::try_reserve(&mut psi, frame.grid.cells(), "the density grid")?;
+        let mut sums = RowSums::empty();
+        sums.reserve(frame)?;
+        Ok(CpuBackend {
             key: None,
-            psi: Vec::new(),
-            sums: RowSums::empty(),
+            psi,
+            sums,
             step_used_psi: false,
             grid_samples: 0,
-        }
+        })
     }
 }
 

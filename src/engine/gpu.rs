@@ -13,6 +13,7 @@ use crate::gpu::{AdapterSummary, GpuContext, GridBuffers};
 use crate::integrals::fixed_twin::{Moments, Quantisation, WORDS_PER_AGENT};
 use crate::integrals::gpu::{IntegralStage, RUN};
 use crate::integrals::{self, CellStats};
+use crate::labels::flood_walk;
 use crate::labels::gpu::LabelStage;
 use crate::labels::jfa_twin::seed_cells;
 use crate::neighbours::gpu::NeighbourStage;
@@ -176,6 +177,15 @@ impl GpuBackend {
         let frame = self.frame;
         let labelling = plan.labels.resolve(n);
         let (grid_pos, bin_of) = seed_cells(&frame, positions);
+        let adapter = &self.ctx.adapter;
+        flood_walk::check(
+            &frame,
+            &bin_of,
+            labelling,
+            plan.warm_start,
+            adapter.software,
+            &adapter.name,
+        )?;
         self.labels.upload(&self.ctx, &grid_pos, &bin_of);
         self.labels
             .prepare(&self.ctx, &frame, positions, &grid_pos, labelling)?;

@@ -168,7 +168,7 @@ impl Engine {
             crate::memory::engine_bytes(cells, cpu),
         )?;
         let active = match config.backend {
-            Backend::Cpu => Active::Cpu(CpuBackend::default()),
+            Backend::Cpu => Active::Cpu(CpuBackend::new(&frame)?),
             Backend::Gpu => Active::Gpu(Box::new(GpuBackend::new(GpuContext::new()?, frame)?)),
             Backend::Auto => {
                 // A software adapter only when the environment asks for one: on a CPU-only
@@ -176,7 +176,7 @@ impl Engine {
                 let hardware_only = !crate::gpu::adapter_chosen_by_env();
                 match GpuContext::open(hardware_only) {
                     Ok(ctx) => Active::Gpu(Box::new(GpuBackend::new(ctx, frame)?)),
-                    Err(Error::NoAdapter { .. }) => Active::Cpu(CpuBackend::default()),
+                    Err(Error::NoAdapter { .. }) => Active::Cpu(CpuBackend::new(&frame)?),
                     Err(e) => return Err(e),
                 }
             }

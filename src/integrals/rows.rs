@@ -38,6 +38,14 @@ impl RowSums {
         sums
     }
 
+    /// Reserves the prefix sums of a `frame`'s grid up front (fallibly, see
+    /// [`crate::memory::try_reserve`]), so that sampling never allocates.
+    pub fn reserve(&mut self, frame: &Frame) -> crate::error::Result<()> {
+        let g = frame.grid;
+        let n = g.height as usize * (g.width as usize + 1);
+        crate::memory::try_reserve(&mut self.sums, n, "the density's row prefix sums")
+    }
+
     /// No rows yet; [`RowSums::sample`] fills it.
     pub fn empty() -> RowSums {
         RowSums {
