@@ -1,8 +1,11 @@
 //! Pixel checks of the frame renderers, GPU/CPU agreement, the frame writer, and
 //! `swarmcover plot`'s errors.
 //!
-//! GPU tests run on whatever adapter `GpuContext::new()` finds (lavapipe on CI) and print a
-//! message and pass when there is none, unless `SWARMCOVER_REQUIRE_GPU` is set (as on CI).
+//! Each pixel check runs once per renderer: `*_cpu` on the CPU renderer, `*_gpu` on whatever
+//! adapter `GpuRenderer::open()` finds (lavapipe on CI). Without an adapter a GPU test reports
+//! itself as ignored (tests/common/harness.rs), and fails when `SWARMCOVER_REQUIRE_GPU` is set.
+
+mod common;
 
 use glam::DVec2;
 use std::path::{Path, PathBuf};
@@ -36,8 +39,9 @@ fn gpu() -> Option<GpuRenderer> {
             eprintln!("GPU renderer on {}", r.adapter());
             Some(r)
         }
-        Err(Error::NoAdapter { .. }) if std::env::var_os("SWARMCOVER_REQUIRE_GPU").is_none() => {
-            eprintln!("no GPU adapter found: skipping the GPU side of this test");
+        Err(Error::NoAdapter { .. }) => {
+            // Reports the test as ignored (a failure under SWARMCOVER_REQUIRE_GPU).
+            common::harness::skip_no_adapter("GPU renderer");
             None
         }
         Err(e) => panic!("GPU renderer failed to open: {e}"),
@@ -66,13 +70,30 @@ fn small_scene<'a>(
     }
 }
 
-#[test]
-fn triangle_sits_on_the_agent_and_points_along_its_heading() {
+/// Renders a scene to an image: the CPU or the GPU renderer.
+type Render<'r> = &'r mut dyn FnMut(&Scene<'_>) -> image::RgbaImage;
+
+fn cpu_render(scene: &Scene<'_>) -> image::RgbaImage {
+    CpuRenderer::new().render(scene).unwrap()
+}
+
+/// Runs `check` with the CPU renderer.
+fn on_cpu(check: fn(Render<'_>)) {
+    check(&mut cpu_render)
+}
+
+/// Runs `check` with the GPU renderer, or skips without an adapter.
+fn on_gpu(check: fn(Render<'_>)) {
+    if let Some(mut g) = gpu() {
+        check(&mut |scene: &Scene<'_>| g.render(scene).unwrap())
+    }
+}
+
+fn triangle_sits_on_the_agent_and_points_along_its_heading(render: Render<'_>) {
     let fr = frame(8.0, 6.0, 8, 6);
     let density = vec![0.5f32; 48];
     let labels = vec![0u32; 48];
     let background = quantise(colour::viridis(0.5));
-    let mut gpu = gpu();
     for phi in [0.0, 0.5, std::f64::consts::FRAC_PI_2, 2.4, 3.1, -1.0, -2.2] {
         let agents = [AgentView {
             x: 3.5,
@@ -84,11 +105,8 @@ fn triangle_sits_on_the_agent_and_points_along_its_heading() {
         // The agent's pixel position: x = 3.5 * 8, y = (6 - 2.75) * 8.
         let centre = DVec2::new(28.0, 26.0);
         let scene = small_scene(fr, &density, &labels, &agents);
-        let mut images = vec![CpuRenderer::new().render(&scene).unwrap()];
-        if let Some(g) = gpu.as_mut() {
-            images.push(g.render(&scene).unwrap());
-        }
-        for img in images {
+        {
+            let img = render(&scene);
             let heading = DVec2::new(phi.cos(), -phi.sin());
             let mut sum = DVec2::ZERO;
             let (mut n, mut ahead, mut behind) = (0.0, f64::MIN, f64::MAX);
@@ -134,9 +152,7 @@ fn expected_border(lab: &dyn Fn(u32, u32) -> u32, w: u32, h: u32, x: u32, y: u32
     (x + 1 < w && lab(x + 1, y) != lab(x, y)) || (y + 1 < h && lab(x, y + 1) != lab(x, y))
 }
 
-#[test]
-fn borders_lie_exactly_where_labels_change() {
-    let mut gpu = gpu();
+fn borders_lie_exactly_where_labels_change(render: Render<'_>) {
     // Aligned: 8 x 8 px cells. Left half agent 0; right half agent 1 below row 3, 2 above.
     // Unaligned: a 5 x 3 grid of scattered labels on the same 64 x 48 picture.
     type LabelOf = fn(u32, u32) -> u32;
@@ -167,11 +183,8 @@ fn borders_lie_exactly_where_labels_change() {
             let j = ((48.0 - (y as f64 + 0.5)) / 48.0 * gh as f64).floor() as u32;
             label_of(i, j)
         };
-        let mut images = vec![CpuRenderer::new().render(&scene).unwrap()];
-        if let Some(g) = gpu.as_mut() {
-            images.push(g.render(&scene).unwrap());
-        }
-        for img in &images {
+        {
+            let img = &render(&scene);
             let mut count = 0;
             for y in 0..48 {
                 for x in 0..64 {
@@ -232,7 +245,6 @@ fn busy_scene_data() -> (Frame, Vec<f32>, Vec<u32>, Vec<Pose>) {
     (fr, density, labels, agents)
 }
 
-#[test]
 fn gpu_and_cpu_renderers_agree() {
     let Some(mut gpu) = gpu() else { return };
     let mut cpu = CpuRenderer::new();
@@ -304,7 +316,6 @@ fn gpu_and_cpu_renderers_agree() {
     }
 }
 
-#[test]
 fn clock_is_drawn_in_the_top_left_corner() {
     let fr = frame(8.0, 6.0, 8, 6);
     let density = vec![0.0f32; 48];
@@ -323,7 +334,6 @@ fn clock_is_drawn_in_the_top_left_corner() {
     assert_eq!(white(0, 120, 30, 90), 0, "white pixels outside the clock");
 }
 
-#[test]
 fn bad_scenes_are_refused() {
     let fr = frame(8.0, 6.0, 8, 6);
     let density = vec![0.0f32; 47];
@@ -360,7 +370,6 @@ fn test_picture(k: u32) -> image::RgbaImage {
     })
 }
 
-#[test]
 fn frames_appear_only_as_whole_pngs() {
     let out = temp_dir("frames");
     let frames = out.join("frames");
@@ -416,7 +425,6 @@ fn frames_appear_only_as_whole_pngs() {
     std::fs::remove_dir_all(&out).unwrap();
 }
 
-#[test]
 fn finish_reports_write_errors() {
     let out = temp_dir("frames-error");
     let mut writer = FrameWriter::new(&out, 1, 1).unwrap();
@@ -430,7 +438,6 @@ fn finish_reports_write_errors() {
     assert!(!out.exists());
 }
 
-#[test]
 fn video_without_ffmpeg_is_one_line() {
     let out = temp_dir("video");
     let empty = out.join("empty-path");
@@ -457,7 +464,6 @@ fn video_without_ffmpeg_is_one_line() {
     std::fs::remove_dir_all(&out).unwrap();
 }
 
-#[test]
 fn plot_command_errors_cleanly_on_a_missing_directory_and_bad_flags() {
     let missing = std::env::temp_dir().join("swarmcover-no-such-run-dir");
     let out = std::process::Command::new(env!("CARGO_BIN_EXE_swarmcover"))
@@ -480,7 +486,6 @@ fn plot_command_errors_cleanly_on_a_missing_directory_and_bad_flags() {
     assert!(err.contains("--triggers"), "{err}");
 }
 
-#[test]
 fn recorder_draws_every_k_steps_and_needs_labels() {
     use swarmcover::render::{Recorder, RecorderConfig, Renderer, StepCells};
     let host = |labels| StepCells::Host { labels, psi: None };
@@ -534,8 +539,7 @@ fn dist(a: [u8; 3], b: [u8; 3]) -> u8 {
     a.iter().zip(&b).map(|(x, y)| x.abs_diff(*y)).max().unwrap()
 }
 
-#[test]
-fn trail_fades_in_and_target_cross_is_joined_to_the_agent() {
+fn trail_fades_in_and_target_cross_is_joined_to_the_agent(render: Render<'_>) {
     let fr = frame(8.0, 6.0, 8, 6);
     let density = vec![0.0f32; 48];
     let labels = vec![0u32; 48];
@@ -554,11 +558,8 @@ fn trail_fades_in_and_target_cross_is_joined_to_the_agent() {
         trail: &trail,
     }];
     let scene = small_scene(fr, &density, &labels, &agents);
-    let mut images = vec![CpuRenderer::new().render(&scene).unwrap()];
-    if let Some(mut g) = gpu() {
-        images.push(g.render(&scene).unwrap());
-    }
-    for img in images {
+    {
+        let img = render(&scene);
         // The trail runs along picture row y = (6 - 1) * 8 = 40: pixel row 39/40 straddles it.
         let strength =
             |x: u32| dist(rgb(&img, x, 40), background).max(dist(rgb(&img, x, 39), background));
@@ -580,7 +581,6 @@ fn trail_fades_in_and_target_cross_is_joined_to_the_agent() {
     }
 }
 
-#[test]
 fn tint_blends_each_cell_towards_its_agent_colour() {
     let fr = frame(8.0, 6.0, 8, 6);
     let density = vec![0.5f32; 48];
@@ -595,3 +595,45 @@ fn tint_blends_each_cell_towards_its_agent_colour() {
         assert_eq!(rgb(&img, x, 20), quantise(expect), "cell of agent {k}");
     }
 }
+
+fn triangle_cpu() {
+    on_cpu(triangle_sits_on_the_agent_and_points_along_its_heading)
+}
+
+fn triangle_gpu() {
+    on_gpu(triangle_sits_on_the_agent_and_points_along_its_heading)
+}
+
+fn borders_cpu() {
+    on_cpu(borders_lie_exactly_where_labels_change)
+}
+
+fn borders_gpu() {
+    on_gpu(borders_lie_exactly_where_labels_change)
+}
+
+fn trail_and_target_cpu() {
+    on_cpu(trail_fades_in_and_target_cross_is_joined_to_the_agent)
+}
+
+fn trail_and_target_gpu() {
+    on_gpu(trail_fades_in_and_target_cross_is_joined_to_the_agent)
+}
+
+harness_main!(
+    triangle_cpu,
+    triangle_gpu,
+    borders_cpu,
+    borders_gpu,
+    trail_and_target_cpu,
+    trail_and_target_gpu,
+    gpu_and_cpu_renderers_agree,
+    clock_is_drawn_in_the_top_left_corner,
+    bad_scenes_are_refused,
+    frames_appear_only_as_whole_pngs,
+    finish_reports_write_errors,
+    video_without_ffmpeg_is_one_line,
+    plot_command_errors_cleanly_on_a_missing_directory_and_bad_flags,
+    recorder_draws_every_k_steps_and_needs_labels,
+    tint_blends_each_cell_towards_its_agent_colour,
+);
