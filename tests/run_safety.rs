@@ -372,3 +372,59 @@ fn the_video_appears_under_its_name_only_when_ffmpeg_succeeded() {
     );
     assert!(leftovers().is_empty(), "{:?}", leftovers());
 }
+
+#[test]
+fn a_run_refused_before_it_writes_leaves_nothing_behind() {
+    let tmp = tempdir("refused");
+    let bin = env!("CARGO_BIN_EXE_swarmcover");
+    // The engine is refused (the memory estimate): no directory, no lock file.
+    let fresh = tmp.join("fresh");
+    let out = Command::new(bin)
+        .args(["run", "--grid", "8192", "--no-frames", "--quiet", "--out"])
+        .arg(&fresh)
+        .env("SWARMCOVER_MEMORY_LIMIT", "1G")
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("needs about"));
+    assert!(!fresh.exists(), "a refused run left {}", fresh.display());
+    // A directory that holds someone's files is refused; it gets no lock file either.
+    let theirs = tmp.join("theirs");
+    std::fs::create_dir_all(&theirs).unwrap();
+    std::fs::write(theirs.join("notes.txt"), "mine").unwrap();
+    let out = Command::new(bin)
+        .args(["run", "--grid", "32", "--no-frames", "--quiet", "--out"])
+        .arg(&theirs)
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let left: Vec<_> = std::fs::read_dir(&theirs)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    assert_eq!(left, ["notes.txt"]);
+    // After a run, the lock file stays (it is the run's bookkeeping) and a refused second
+    // run into the same directory keeps it.
+    let done = tmp.join("done");
+    let run = |args: &[&str]| {
+        Command::new(bin)
+            .args([
+                "run",
+                "--grid",
+                "32",
+                "--duration",
+                "0.2",
+                "--no-frames",
+                "--quiet",
+            ])
+            .args(args)
+            .arg("--out")
+            .arg(&done)
+            .output()
+            .unwrap()
+    };
+    assert!(run(&[]).status.success());
+    assert!(!run(&[]).status.success());
+    assert!(done.join(".swarmcover.lock").exists());
+    assert!(done.join("summary.json").exists());
+}

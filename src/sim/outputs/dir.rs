@@ -31,6 +31,29 @@ pub struct RunDir {
     path: PathBuf,
     _lock: DirLock,
     manifest: Manifest,
+    /// What [`RunDir::prepare`] created (the directory, the lock file), so that a run
+    /// refused before it writes anything leaves the file system as it found it.
+    created: Created,
+}
+
+/// What opening a run directory created.
+#[derive(Clone, Copy, Debug, Default)]
+struct Created {
+    dir: bool,
+    lock: bool,
+}
+
+impl Created {
+    /// Removes what was created (the lock file, then the directory when empty); best effort:
+    /// the caller is already reporting an error.
+    fn undo(self, dir: &Path) {
+        if self.lock {
+            let _ = std::fs::remove_file(dir.join(LOCK_FILE));
+        }
+        if self.dir {
+            let _ = std::fs::remove_dir(dir);
+        }
+    }
 }
 
 /// Which paths of a directory a run claims.
@@ -53,8 +76,36 @@ impl RunDir {
     }
 
     fn open(dir: &Path, force: bool, claim: Claim) -> Result<RunDir> {
+        let created = Created {
+            dir: !dir.exists(),
+            lock: !dir.join(LOCK_FILE).exists(),
+        };
         std::fs::create_dir_all(dir).map_err(io_error(dir))?;
-        let lock = DirLock::acquire(dir)?;
+        let lock = match DirLock::acquire(dir) {
+            Ok(lock) => lock,
+            Err(e) => {
+                // Another run holds the lock: its files are not ours to remove.
+                if !matches!(e, Error::OutputLocked { .. }) {
+                    created.undo(dir);
+                }
+                return Err(e);
+            }
+        };
+        if let Err(e) = RunDir::check(dir, force, claim) {
+            drop(lock);
+            created.undo(dir);
+            return Err(e);
+        }
+        Ok(RunDir {
+            path: dir.to_path_buf(),
+            _lock: lock,
+            manifest: Manifest::new(RunState::Running),
+            created,
+        })
+    }
+
+    /// Steps 2 and 3 of the module docs, under the lock.
+    fn check(dir: &Path, force: bool, claim: Claim) -> Result<()> {
         let previous = if force { Manifest::read(dir)? } else { None };
         if let Some(m) = &previous {
             remove_recorded(dir, m)?;
@@ -85,11 +136,15 @@ impl RunDir {
                 Error::OutputExists { dir, found }
             });
         }
-        Ok(RunDir {
-            path: dir.to_path_buf(),
-            _lock: lock,
-            manifest: Manifest::new(RunState::Running),
-        })
+        Ok(())
+    }
+
+    /// Gives the directory up before anything was written (the run was refused, e.g. its
+    /// engine could not be built): releases the lock and removes what preparing created.
+    pub fn abandon(self) {
+        let (path, created) = (self.path.clone(), self.created);
+        drop(self);
+        created.undo(&path);
     }
 
     /// The directory.

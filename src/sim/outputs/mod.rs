@@ -163,7 +163,14 @@ pub fn run_in(
     options: &RunOptions,
     hooks: &mut dyn RunHooks,
 ) -> Result<RunOutcome> {
-    let sim = Simulation::new(scenario, options.backend)?;
+    let sim = match Simulation::new(scenario, options.backend) {
+        Ok(sim) => sim,
+        Err(e) => {
+            // Refused before any output: leave no directory or lock behind.
+            dir.abandon();
+            return Err(e);
+        }
+    };
     let frames = options.frames.map(|f| f.recorder_config(sim.scenario().dt));
     plan(dir.manifest_mut(), &sim, frames.as_ref(), options.video);
     dir.save(RunState::Running)?;
