@@ -13,9 +13,9 @@ struct Params {
     weight_scale: f32,
     seg_per_row: u32,
     pair_capacity: u32,
-    _pad0: u32,
-    _pad1: u32,
-    _pad2: u32,
+    fix_shift_x: u32,
+    fix_shift_y: u32,
+    record_words: u32,
 }
 
 const NO_LABEL: u32 = 0xffffffffu;

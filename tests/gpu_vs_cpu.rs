@@ -6,7 +6,7 @@ use common::*;
 use glam::DVec2;
 use rand::Rng;
 use swarmcover::density::ImageField;
-use swarmcover::integrals::{cpu as cpu_integrals, fixed_twin as fixed};
+use swarmcover::integrals::{compact, cpu as cpu_integrals, fixed_twin as fixed};
 use swarmcover::labels::{bucket_search as cpu_labels, jfa_twin as jfa};
 use swarmcover::{
     Density, Frame, Gaussian, Grid, JfaVariant, LabelMethod, Radius, Ring, Shape, Term, World,
@@ -114,7 +114,9 @@ fn density_stage_matches_cpu_for_every_kind() {
     }
 }
 
-/// Checks GPU integrals against (a) the exact integer twin, bit for bit, and (b) the f64
+/// Checks GPU integrals against (a) the twin of the compact record the GPU reads back
+/// (`integrals::compact`: integer moments, then the record's fixed point), bit for bit but
+/// the cost (whose last f32 sum a GPU may fuse: within 2^-20 of it), and (b) the f64
 /// reference over the same Psi and labels within the stated tolerances.
 fn check_integrals(
     frame: &Frame,
@@ -135,9 +137,20 @@ fn check_integrals(
     let psi64: Vec<f64> = psi.iter().map(|&v| v as f64).collect();
     let reference = cpu_integrals::integrate(frame, &psi64, labels, positions, bound);
     let dx = frame.cell_size().x.min(frame.cell_size().y);
+    let shifts = compact::shifts(frame);
+    let cell = [frame.cell_size().x as f32, frame.cell_size().y as f32];
     for (k, a) in gpu.agents.iter().enumerate() {
-        let exact = twin[k].finish(frame, &quant, positions[k]);
-        if *a != exact {
+        let exact = compact::Record::of(&twin[k], shifts, cell, true).finish(
+            frame,
+            &quant,
+            shifts,
+            positions[k],
+        );
+        let same_but_cost = swarmcover::integrals::AgentCell {
+            cost: exact.cost,
+            ..*a
+        };
+        if same_but_cost != exact || (a.cost - exact.cost).abs() > 2f64.powi(-20) * exact.cost {
             return Err(format!(
                 "agent {k}: GPU {a:?} differs from the integer twin {exact:?}"
             ));

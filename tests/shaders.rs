@@ -81,8 +81,12 @@ fn every_shader_file_is_declared() {
         if name == "common.wgsl" || name == "wide.wgsl" || !name.ends_with(".wgsl") {
             continue;
         }
+        // A file may also be part of another module's body (finalise.wgsl of integrals).
+        let text = std::fs::read_to_string(dir.join(&name)).unwrap();
         assert!(
-            shader::ALL.iter().any(|m| m.file == name),
+            shader::ALL
+                .iter()
+                .any(|m| m.file == name || m.body.contains(text.as_str())),
             "shaders/{name} is not declared in src/gpu/shader.rs, so nothing validates it"
         );
     }
@@ -146,6 +150,7 @@ fn workgroup_sizes_agree_with_the_dispatches() {
             }
             let expected = match (m.label, ep.name.as_str()) {
                 ("bins", _) => [shader::BINS_WORKGROUP, 1, 1],
+                ("integrals", "finalise") => [shader::FINALISE_WORKGROUP, 1, 1],
                 ("integrals", _) => [shader::INTEGRALS_WORKGROUP, 1, 1],
                 // One invocation writing indirect dispatch arguments.
                 ("certify", "exact_args" | "overflow_args") => [1, 1, 1],

@@ -1,16 +1,21 @@
 //! The GPU backend of [`crate::Engine`]: density -> labels -> integrals -> neighbours in one submit and one read-back.
 //!
 //! Owns the shared uniform block and the four stages; every buffer persists across steps and
-//! grows only when the grid or the agent count does.
+//! grows only when the grid or the agent count does. Per agent the step reads back the
+//! compact record of `shaders/finalise.wgsl` (20 bytes, 24 with costs; see
+//! [`crate::integrals::compact`]), not the 64 bytes of raw moments. Every submit and
+//! read-back is counted ([`TransferCounts`]) so tests and `bench --json` can show a step is
+//! one of each.
 
-use super::plan::StepPlan;
+use super::plan::{StepPlan, TransferCounts};
 use crate::density::gpu::DensityStage;
 use crate::density::ResolvedDensity;
 use crate::error::{Error, Result};
 use crate::gpu::buffers::Staging;
 use crate::gpu::params::Params;
 use crate::gpu::{AdapterSummary, GpuContext, GridBuffers};
-use crate::integrals::fixed_twin::{Moments, Quantisation, WORDS_PER_AGENT};
+use crate::integrals::compact::{self, Record};
+use crate::integrals::fixed_twin::Quantisation;
 use crate::integrals::gpu::{IntegralStage, RUN};
 use crate::integrals::{self, CellStats};
 use crate::labels::gpu::LabelStage;
@@ -40,10 +45,14 @@ pub(crate) struct GpuBackend {
     label_bytes_read: u64,
     /// The prescale of the density the Psi buffer holds (see [`GridBuffers::density_scale`]).
     density_scale: f64,
+    /// Submits and read-backs since the backend was opened.
+    total: TransferCounts,
+    /// Those of the last [`GpuBackend::integrate`] call.
+    last_step: TransferCounts,
 }
 
-/// Byte layout of one read-back: accumulators, pair counter (16 bytes), pairs, labels, the
-/// tree query's queue header (16 bytes, when it ran).
+/// Byte layout of one read-back: compact records, pair counter (16 bytes), pairs, labels,
+/// the tree query's queue header (16 bytes, when it ran).
 struct ReadbackLayout {
     acc: u64,
     counter: u64,
@@ -75,6 +84,8 @@ impl GpuBackend {
             label_queues: [0; 2],
             label_bytes_read: 0,
             density_scale: 1.0,
+            total: TransferCounts::default(),
+            last_step: TransferCounts::default(),
             params,
             frame,
             ctx,
@@ -106,6 +117,16 @@ impl GpuBackend {
     /// Label-grid bytes read back to the host so far.
     pub fn label_bytes_read(&self) -> u64 {
         self.label_bytes_read
+    }
+
+    /// Submits and read-backs since the backend was opened.
+    pub fn transfers(&self) -> TransferCounts {
+        self.total
+    }
+
+    /// Submits and read-backs of the last step.
+    pub fn last_step_transfers(&self) -> TransferCounts {
+        self.last_step
     }
 
     /// Label passes of the last step (see [`crate::labels::gpu::LabelStage::passes`]).
@@ -144,7 +165,7 @@ impl GpuBackend {
     }
 
     fn layout(&self, n: usize, plan: &StepPlan, tree: bool) -> ReadbackLayout {
-        let acc = IntegralStage::bytes(n);
+        let acc = IntegralStage::record_bytes(n, plan.costs);
         let pairs = if plan.neighbours {
             let expected = self.pairs_hint + self.pairs_hint / 4 + 1024;
             expected.min(self.neighbours.capacity() as u64) * 8
@@ -158,7 +179,7 @@ impl GpuBackend {
         };
         ReadbackLayout {
             acc,
-            counter: 16,
+            counter: if plan.neighbours { 16 } else { 0 },
             pairs,
             labels,
             queue: if tree { 16 } else { 0 },
@@ -166,6 +187,18 @@ impl GpuBackend {
     }
 
     pub fn integrate(
+        &mut self,
+        plan: &StepPlan,
+        density: &ResolvedDensity<'_>,
+        positions: &[DVec2],
+    ) -> Result<CellStats> {
+        let before = self.total;
+        let result = self.integrate_counted(plan, density, positions);
+        self.last_step = self.total.since(&before);
+        result
+    }
+
+    fn integrate_counted(
         &mut self,
         plan: &StepPlan,
         density: &ResolvedDensity<'_>,
@@ -181,6 +214,7 @@ impl GpuBackend {
             .prepare(&self.ctx, &frame, positions, &grid_pos, labelling)?;
         let quant = Quantisation::for_bound(density.bound());
         let cell = frame.cell_size();
+        let shifts = compact::shifts(&frame);
         let mut params = Params {
             width: frame.grid.width,
             height: frame.grid.height,
@@ -191,7 +225,9 @@ impl GpuBackend {
             weight_scale: quant.scale,
             seg_per_row: frame.grid.width.div_ceil(RUN),
             pair_capacity: self.neighbours.capacity(),
-            _pad: [0; 3],
+            fix_shift_x: shifts[0],
+            fix_shift_y: shifts[1],
+            record_words: compact::record_words(plan.costs) as u32,
         };
         self.ctx
             .queue
@@ -232,6 +268,8 @@ impl GpuBackend {
                 &labels,
                 &frame,
             );
+            self.integrals
+                .encode_finalise(&self.ctx, &mut pass, &self.params, n);
             if plan.neighbours {
                 self.neighbours
                     .encode(&self.ctx, &mut pass, &self.params, &labels, &frame);
@@ -246,9 +284,9 @@ impl GpuBackend {
             self.label_queues = [words[at_queue], words[at_queue + 1]];
         }
         let agents = words[..at(layout.acc)]
-            .chunks_exact(WORDS_PER_AGENT)
+            .chunks_exact(compact::record_words(plan.costs))
             .zip(positions)
-            .map(|(w, &p)| Moments::from_words(w).finish(&frame, &quant, p))
+            .map(|(w, &p)| Record::from_words(w, plan.costs).finish(&frame, &quant, shifts, p))
             .collect::<Vec<_>>();
         if let Some((k, a)) = agents
             .iter()
@@ -313,7 +351,9 @@ impl GpuBackend {
             weight_scale: 0.0,
             seg_per_row: 0,
             pair_capacity: 0,
-            _pad: [0; 3],
+            fix_shift_x: 0,
+            fix_shift_y: 0,
+            record_words: 0,
         };
         self.ctx
             .queue
@@ -333,8 +373,7 @@ impl GpuBackend {
         let bytes = frame.grid.cells() as u64 * 4;
         self.staging.ensure(&self.ctx, bytes)?;
         encoder.copy_buffer_to_buffer(self.density.psi(), 0, self.staging.buffer(), 0, bytes);
-        self.ctx.queue.submit([encoder.finish()]);
-        let data = self.staging.read(&self.ctx, bytes)?;
+        let data = self.submit_and_read(encoder, bytes)?;
         let unscale = 1.0 / quant.prescale();
         Ok(bytemuck::cast_slice::<u8, f32>(&data)
             .iter()
@@ -352,7 +391,7 @@ impl GpuBackend {
         self.label_bytes_read += layout.labels;
         self.staging.ensure(&self.ctx, total)?;
         let dst = self.staging.buffer();
-        encoder.copy_buffer_to_buffer(self.integrals.accumulators(), 0, dst, 0, layout.acc);
+        encoder.copy_buffer_to_buffer(self.integrals.records(), 0, dst, 0, layout.acc);
         let (counter, pairs) = self.neighbours.buffers();
         if layout.pairs > 0 {
             encoder.copy_buffer_to_buffer(counter, 0, dst, layout.acc, layout.counter);
@@ -373,8 +412,18 @@ impl GpuBackend {
                 encoder.copy_buffer_to_buffer(queue, 0, dst, at, 4);
             }
         }
+        self.submit_and_read(encoder, total)
+    }
+
+    /// Submits `encoder` (whose last commands copy into the staging buffer) and maps the
+    /// first `bytes` of the staging buffer: one submit and one read-back, counted.
+    fn submit_and_read(&mut self, encoder: wgpu::CommandEncoder, bytes: u64) -> Result<Vec<u8>> {
         self.ctx.queue.submit([encoder.finish()]);
-        self.staging.read(&self.ctx, total)
+        self.total.submits += 1;
+        let data = self.staging.read(&self.ctx, bytes)?;
+        self.total.readbacks += 1;
+        self.total.readback_bytes += bytes;
+        Ok(data)
     }
 
     /// Reads back the first `emitted` pairs of the pair buffer.
@@ -389,8 +438,7 @@ impl GpuBackend {
             0,
             bytes,
         );
-        self.ctx.queue.submit([encoder.finish()]);
-        let data = self.staging.read(&self.ctx, bytes)?;
+        let data = self.submit_and_read(encoder, bytes)?;
         let words: &[u32] = bytemuck::cast_slice(&data);
         let mut pairs: Vec<(u32, u32)> = words.chunks_exact(2).map(|p| (p[0], p[1])).collect();
         crate::neighbours::sort_dedup(&mut pairs);

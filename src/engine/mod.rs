@@ -22,6 +22,7 @@ use crate::world::{validate_agents, Frame, Grid, World};
 use cpu::CpuBackend;
 use gpu::GpuBackend;
 use plan::StepPlan;
+pub use plan::TransferCounts;
 
 mod cpu;
 mod gpu;
@@ -68,6 +69,10 @@ pub struct EngineConfig {
     /// results, but one call in isolation may differ from a cold flood within the JFA bound.
     /// Off, every step floods from scratch.
     pub warm_start: bool,
+    /// Whether per-agent costs `J_k` (and their total) are computed. Off, every cost is 0
+    /// on both backends and the GPU reads back 20 bytes per agent instead of 24: for
+    /// callers that use only masses and centroids.
+    pub costs: bool,
 }
 
 impl EngineConfig {
@@ -82,7 +87,14 @@ impl EngineConfig {
             neighbours: true,
             read_labels: false,
             warm_start: true,
+            costs: true,
         }
+    }
+
+    /// Sets whether per-agent costs are computed.
+    pub fn costs(mut self, on: bool) -> EngineConfig {
+        self.costs = on;
+        self
     }
 
     /// Sets whether the GPU flood may warm start from the previous labels.
@@ -122,6 +134,7 @@ impl EngineConfig {
             neighbours: self.neighbours,
             read_labels: self.read_labels,
             warm_start: self.warm_start,
+            costs: self.costs,
         }
     }
 }
@@ -256,6 +269,24 @@ impl Engine {
         }
     }
 
+    /// Queue submits, read-backs and bytes read back by the GPU backend since it was
+    /// opened (`None` on the CPU backend).
+    pub fn transfers(&self) -> Option<TransferCounts> {
+        match &self.active {
+            Active::Gpu(p) => Some(p.transfers()),
+            Active::Cpu(_) => None,
+        }
+    }
+
+    /// The same counts for the last [`Engine::integrate`] call alone: one submit and one
+    /// read-back, unless the neighbour pairs outgrew their buffer (`None` on the CPU).
+    pub fn last_step_transfers(&self) -> Option<TransferCounts> {
+        match &self.active {
+            Active::Gpu(p) => Some(p.last_step_transfers()),
+            Active::Cpu(_) => None,
+        }
+    }
+
     /// Times the CPU backend sampled the density on the whole grid (`None` on the GPU). For
     /// tests that a static density is sampled once per run, frames included.
     #[doc(hidden)]
@@ -359,7 +390,14 @@ impl Engine {
         crate::integrals::check_magnitudes(&self.frame, resolved.bound(), positions)?;
         match &mut self.active {
             Active::Cpu(state) => {
-                Ok(state.integrate(&self.frame, &self.config.plan(), &resolved, positions))
+                let mut stats =
+                    state.integrate(&self.frame, &self.config.plan(), &resolved, positions);
+                if !self.config.costs {
+                    // The same contract as the GPU's, which does not compute them.
+                    stats.agents.iter_mut().for_each(|a| a.cost = 0.0);
+                    stats.total_cost = 0.0;
+                }
+                Ok(stats)
             }
             Active::Gpu(p) => {
                 self.grids_current = false;

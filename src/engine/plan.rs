@@ -1,5 +1,6 @@
 //! What one step asks of a backend: built by [`crate::Engine`] from its configuration and
 //! handed to the CPU or GPU backend, so that neither backend reads (or imports) the engine.
+//! Also the transfer counts a GPU step reports back ([`TransferCounts`]).
 
 use crate::labels::LabelMethod;
 
@@ -14,4 +15,30 @@ pub struct StepPlan {
     pub read_labels: bool,
     /// Whether the GPU flood may start from the previous step's labels.
     pub warm_start: bool,
+    /// Whether to compute per-agent costs (off, the GPU reads back 20 bytes per agent
+    /// instead of 24, and every cost is 0).
+    pub costs: bool,
+}
+
+/// Host-device traffic of the GPU backend: command-buffer submits, buffer mappings read
+/// back, and the bytes those mappings held.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize)]
+pub struct TransferCounts {
+    /// Queue submits.
+    pub submits: u64,
+    /// Staging-buffer mappings read back to the host.
+    pub readbacks: u64,
+    /// Bytes read back.
+    pub readback_bytes: u64,
+}
+
+impl TransferCounts {
+    /// The counts accumulated since `earlier` (a snapshot of the same counter).
+    pub fn since(&self, earlier: &TransferCounts) -> TransferCounts {
+        TransferCounts {
+            submits: self.submits - earlier.submits,
+            readbacks: self.readbacks - earlier.readbacks,
+            readback_bytes: self.readback_bytes - earlier.readback_bytes,
+        }
+    }
 }

@@ -24,13 +24,17 @@ pub struct Params {
     pub seg_per_row: u32,
     /// Neighbour pairs the pair buffer holds.
     pub pair_capacity: u32,
-    /// Padding to 16 bytes (`_pad0`.. `_pad2` in WGSL).
-    pub _pad: [u32; 3],
+    /// Fractional bits of the compact record's mean column (`integrals::compact`).
+    pub fix_shift_x: u32,
+    /// Fractional bits of the compact record's mean row.
+    pub fix_shift_y: u32,
+    /// u32 words per agent of the compact record (5, or 6 with the cost).
+    pub record_words: u32,
 }
 
 /// Byte offset of every named field of [`Params`], in declaration order (padding left out),
 /// for the layout check against the WGSL struct.
-pub const PARAMS_FIELDS: [(&str, usize); 9] = [
+pub const PARAMS_FIELDS: [(&str, usize); 12] = [
     ("width", std::mem::offset_of!(Params, width)),
     ("height", std::mem::offset_of!(Params, height)),
     ("n_agents", std::mem::offset_of!(Params, n_agents)),
@@ -40,4 +44,7 @@ pub const PARAMS_FIELDS: [(&str, usize); 9] = [
     ("weight_scale", std::mem::offset_of!(Params, weight_scale)),
     ("seg_per_row", std::mem::offset_of!(Params, seg_per_row)),
     ("pair_capacity", std::mem::offset_of!(Params, pair_capacity)),
+    ("fix_shift_x", std::mem::offset_of!(Params, fix_shift_x)),
+    ("fix_shift_y", std::mem::offset_of!(Params, fix_shift_y)),
+    ("record_words", std::mem::offset_of!(Params, record_words)),
 ];

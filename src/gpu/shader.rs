@@ -61,6 +61,8 @@ pub const TILE_2D: u32 = 16;
 pub const BINS_WORKGROUP: u32 = 256;
 /// Workgroup width of the reduction, in row segments (`@workgroup_size(64, 1)`).
 pub const INTEGRALS_WORKGROUP: u32 = 64;
+/// Workgroup size of the per-agent finalisation (`finalise.wgsl`, `@workgroup_size(64)`).
+pub const FINALISE_WORKGROUP: u32 = 64;
 /// Workgroup size of the exact pass over queued cells (`certify.wgsl`'s `exact_query`).
 pub const EXACT_QUERY_WORKGROUP: u32 = 64;
 /// Workgroup size of the brute-force fallback over queued cells (`overflow`).
@@ -140,17 +142,19 @@ pub const JFA_EXPAND_BINS: ShaderModule = ShaderModule {
     entries: &["flood"],
 };
 
-/// The exact fixed-point reduction (with the wide-integer helpers of `wide.wgsl` before it).
+/// The exact fixed-point reduction and its per-agent finalisation into compact records
+/// (with the wide-integer helpers of `wide.wgsl` before them).
 pub const INTEGRALS: ShaderModule = ShaderModule {
     label: "integrals",
     file: "integrals.wgsl",
     body: concat!(
         include_str!("../../shaders/wide.wgsl"),
-        include_str!("../../shaders/integrals.wgsl")
+        include_str!("../../shaders/integrals.wgsl"),
+        include_str!("../../shaders/finalise.wgsl")
     ),
     common: true,
     defines: &[],
-    entries: &["main"],
+    entries: &["main", "finalise"],
 };
 
 /// Neighbour pairs from the label grid.

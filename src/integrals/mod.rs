@@ -20,6 +20,7 @@
 //! density whose masses or costs could exceed the largest f64, and the CPU paths sum Psi
 //! scaled by a power of two (`sum_scale`) so that no partial sum overflows on the way.
 
+pub mod compact;
 pub mod cpu;
 pub mod fixed_twin;
 pub mod gpu;
