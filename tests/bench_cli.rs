@@ -175,3 +175,45 @@ fn gpu_without_an_adapter_is_an_error_not_an_empty_table() {
     assert!(out.lines().any(|l| l.starts_with("| cpu")), "{out}");
     assert!(out.contains("no GPU adapter"), "{out}");
 }
+
+/// GPU rows report one submit and one read-back per timed step, and 24 bytes per agent (20
+/// without costs) beside the 16-byte queue header; CPU rows report no traffic.
+#[test]
+fn gpu_rows_report_one_submit_and_readback_per_step() {
+    for (flag, per_agent) in [(None, 24.0), (Some("--no-costs"), 20.0)] {
+        let mut args = vec![
+            "--backend",
+            "all",
+            "--grid",
+            "48",
+            "--agents",
+            "10,200",
+            "--repeats",
+            "3",
+            "--no-neighbours",
+            "--json",
+        ];
+        args.extend(flag);
+        let (code, out, err) = bench(&args);
+        assert_eq!(code, 0, "{err}");
+        let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+        assert_eq!(v["costs"], flag.is_none());
+        for r in v["results"].as_array().unwrap() {
+            if r["backend"] == "cpu" {
+                assert!(r["submits_per_step"].is_null(), "{r}");
+                continue;
+            }
+            if r["skipped"].is_string() {
+                continue; // no adapter here
+            }
+            assert_eq!(r["submits_per_step"].as_f64(), Some(1.0), "{r}");
+            assert_eq!(r["readbacks_per_step"].as_f64(), Some(1.0), "{r}");
+            let n = r["n"].as_f64().unwrap();
+            let bytes = r["readback_bytes_per_agent"].as_f64().unwrap();
+            assert!(
+                bytes >= per_agent && bytes <= per_agent + 16.0 / n,
+                "{bytes} bytes per agent: {r}"
+            );
+        }
+    }
+}

@@ -8,7 +8,9 @@
 //! skipped, and so is every larger one (same backend, grid and N both at least as big);
 //! when the warm-up fits, the repeats are cut so that the timed steps fit the budget too.
 //! `--backend gpu` without an adapter is an error ([`Error::NoAdapter`]); `--backend all`
-//! then times the CPU and lists the GPU rows as skipped.
+//! then times the CPU and lists the GPU rows as skipped. On the GPU each row also reports the
+//! timed steps' host-device traffic per step (submits, read-backs, bytes; see
+//! [`crate::TransferCounts`]), in the JSON.
 
 use crate::error::{Error, Result};
 use crate::{Backend, Density, Engine, EngineConfig, Grid, World};
@@ -80,6 +82,10 @@ pub struct BenchArgs {
     /// labels (the agents move a quarter cell between timed steps).
     #[arg(long)]
     pub cold_flood: bool,
+    /// Skip per-agent costs (on by default, as the metrics need them): the GPU then reads
+    /// back 20 bytes per agent instead of 24.
+    #[arg(long)]
+    pub no_costs: bool,
     /// Print JSON instead of the markdown table.
     #[arg(long)]
     pub json: bool,
@@ -110,6 +116,14 @@ pub struct BenchRow {
     pub mcells_per_s: Option<f64>,
     /// Why the configuration was not timed.
     pub skipped: Option<String>,
+    /// GPU queue submits per timed step (`None` on the CPU).
+    pub submits_per_step: Option<f64>,
+    /// GPU staging-buffer read-backs per timed step.
+    pub readbacks_per_step: Option<f64>,
+    /// Bytes read back from the GPU per timed step.
+    pub readback_bytes_per_step: Option<f64>,
+    /// The same per agent.
+    pub readback_bytes_per_agent: Option<f64>,
 }
 
 fn parse_list<T>(flag: &str, s: &str, one: impl Fn(&str) -> Option<T>) -> Result<Vec<T>> {
@@ -234,6 +248,10 @@ fn skipped(backend: &str, name: &str, grid: Grid, n: usize, why: String) -> Benc
         ms_per_step: None,
         mcells_per_s: None,
         skipped: Some(why),
+        submits_per_step: None,
+        readbacks_per_step: None,
+        readback_bytes_per_step: None,
+        readback_bytes_per_agent: None,
     }
 }
 
@@ -248,7 +266,8 @@ pub fn measure(args: &BenchArgs, progress: &mut dyn Write) -> Result<Vec<BenchRo
             let config = EngineConfig::new(p.world, grid)
                 .backend(backend)
                 .neighbours(!args.no_neighbours)
-                .warm_start(!args.cold_flood);
+                .warm_start(!args.cold_flood)
+                .costs(!args.no_costs);
             let mut engine = match Engine::new(config) {
                 Ok(e) => Some(e),
                 // Asked for the GPU alone, no adapter means nothing to time: an error, not an
@@ -322,12 +341,21 @@ pub fn measure(args: &BenchArgs, progress: &mut dyn Write) -> Result<Vec<BenchRo
                 let repeats = args
                     .repeats
                     .min(((args.budget - warm) / warm.max(1e-9)).floor().max(1.0) as usize);
+                let before = engine.transfers();
                 for k in 0..repeats {
                     let input = if k % 2 == 0 { &moved } else { set };
                     let start = Instant::now();
                     let stats = engine.integrate(&p.density, 0.0, input)?;
                     row.samples_ms.push(start.elapsed().as_secs_f64() * 1e3);
                     std::hint::black_box(stats);
+                }
+                if let (Some(a), Some(b)) = (before, engine.transfers()) {
+                    let t = b.since(&a);
+                    let per = |v: u64| Some(v as f64 / repeats as f64);
+                    row.submits_per_step = per(t.submits);
+                    row.readbacks_per_step = per(t.readbacks);
+                    row.readback_bytes_per_step = per(t.readback_bytes);
+                    row.readback_bytes_per_agent = per(t.readback_bytes).map(|b| b / n as f64);
                 }
                 let ms = median(&row.samples_ms);
                 row.ms_per_step = Some(ms);
@@ -394,6 +422,7 @@ pub fn run(args: &BenchArgs, out: &mut dyn Write) -> Result<()> {
             "repeats": args.repeats,
             "budget_s": args.budget,
             "neighbours": !args.no_neighbours,
+            "costs": !args.no_costs,
             "results": rows,
         });
         serde_json::to_string_pretty(&v).expect("bench rows serialise") + "\n"
