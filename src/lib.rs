@@ -80,7 +80,7 @@ pub mod world;
 pub use agents::{Agent, Command, Pose};
 pub use control::{Controller, ControllerKind};
 pub use density::{Density, Gaussian, ImageField, Radius, Ring, Shape, Term, Window};
-pub use engine::{Backend, Engine, EngineConfig, TransferCounts};
+pub use engine::{Backend, BatchEngine, Engine, EngineConfig, TransferCounts, WorldStep};
 pub use error::{Error, Result};
 pub use integrals::{AgentCell, CellStats};
 pub use labels::{JfaVariant, LabelMethod};

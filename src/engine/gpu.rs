@@ -53,12 +53,27 @@ pub(crate) struct GpuBackend {
 
 /// Byte layout of one read-back: compact records, pair counter (16 bytes), pairs, labels,
 /// the tree query's queue header (16 bytes, when it ran).
-struct ReadbackLayout {
+pub(super) struct ReadbackLayout {
     acc: u64,
     counter: u64,
     pairs: u64,
     labels: u64,
     queue: u64,
+}
+
+impl ReadbackLayout {
+    /// Bytes in all.
+    pub(super) fn total(&self) -> u64 {
+        self.acc + self.counter + self.pairs + self.labels + self.queue
+    }
+}
+
+/// A step recorded into an encoder whose results are not read back yet.
+pub(super) struct Pending {
+    pub(super) layout: ReadbackLayout,
+    quant: Quantisation,
+    shifts: [u32; 2],
+    params: Params,
 }
 
 impl GpuBackend {
@@ -204,6 +219,31 @@ impl GpuBackend {
         density: &ResolvedDensity<'_>,
         positions: &[DVec2],
     ) -> Result<CellStats> {
+        let mut encoder = self.ctx.device.create_command_encoder(&Default::default());
+        let pending = self.encode_step(&mut encoder, plan, density, positions)?;
+        let bytes = pending.layout.total();
+        self.staging.ensure(&self.ctx, bytes)?;
+        let dst = self.staging.buffer().clone();
+        self.copy_results(&mut encoder, &dst, 0, &pending.layout);
+        let data = self.submit_and_read(encoder, bytes)?;
+        self.decode_step(
+            pending,
+            bytemuck::cast_slice(&data),
+            plan,
+            density,
+            positions,
+        )
+    }
+
+    /// Records one step (clears, then one compute pass) into `encoder`; the results stay on
+    /// the device until [`GpuBackend::copy_results`] copies them out.
+    pub(super) fn encode_step(
+        &mut self,
+        encoder: &mut wgpu::CommandEncoder,
+        plan: &StepPlan,
+        density: &ResolvedDensity<'_>,
+        positions: &[DVec2],
+    ) -> Result<Pending> {
         let n = positions.len();
         self.ensure(n)?;
         let frame = self.frame;
@@ -215,7 +255,7 @@ impl GpuBackend {
         let quant = Quantisation::for_bound(density.bound());
         let cell = frame.cell_size();
         let shifts = compact::shifts(&frame);
-        let mut params = Params {
+        let params = Params {
             width: frame.grid.width,
             height: frame.grid.height,
             n_agents: n as u32,
@@ -232,12 +272,10 @@ impl GpuBackend {
         self.ctx
             .queue
             .write_buffer(&self.params, 0, bytemuck::bytes_of(&params));
-
-        let mut encoder = self.ctx.device.create_command_encoder(&Default::default());
-        self.labels.clear(&mut encoder, &frame, labelling);
-        self.integrals.clear(&mut encoder, n);
+        self.labels.clear(encoder, &frame, labelling);
+        self.integrals.clear(encoder, n);
         if plan.neighbours {
-            self.neighbours.clear(&mut encoder);
+            self.neighbours.clear(encoder);
         }
         {
             let mut pass = encoder.begin_compute_pass(&Default::default());
@@ -275,9 +313,31 @@ impl GpuBackend {
                     .encode(&self.ctx, &mut pass, &self.params, &labels, &frame);
             }
         }
-        let layout = self.layout(n, plan, labelling.is_exact());
-        let data = self.read_back(encoder, &layout)?;
-        let words: &[u32] = bytemuck::cast_slice(&data);
+        Ok(Pending {
+            layout: self.layout(n, plan, labelling.is_exact()),
+            quant,
+            shifts,
+            params,
+        })
+    }
+
+    /// Decodes a step's read-back `words` (laid out as `pending.layout`), fetching the
+    /// neighbour pairs again only if they outgrew what was read.
+    pub(super) fn decode_step(
+        &mut self,
+        pending: Pending,
+        words: &[u32],
+        plan: &StepPlan,
+        density: &ResolvedDensity<'_>,
+        positions: &[DVec2],
+    ) -> Result<CellStats> {
+        let Pending {
+            layout,
+            quant,
+            shifts,
+            mut params,
+        } = pending;
+        let frame = self.frame;
         let at = |bytes: u64| (bytes / 4) as usize;
         if layout.queue > 0 {
             let at_queue = at(layout.acc + layout.counter + layout.pairs + layout.labels);
@@ -381,37 +441,50 @@ impl GpuBackend {
             .collect())
     }
 
-    /// Copies what `layout` names into the staging buffer, submits, and maps it.
-    fn read_back(
+    /// Records the copies of what `layout` names into `dst` from byte `base` on.
+    pub(super) fn copy_results(
         &mut self,
-        mut encoder: wgpu::CommandEncoder,
+        encoder: &mut wgpu::CommandEncoder,
+        dst: &wgpu::Buffer,
+        base: u64,
         layout: &ReadbackLayout,
-    ) -> Result<Vec<u8>> {
-        let total = layout.acc + layout.counter + layout.pairs + layout.labels + layout.queue;
+    ) {
+        let total = layout.total();
         self.label_bytes_read += layout.labels;
-        self.staging.ensure(&self.ctx, total)?;
-        let dst = self.staging.buffer();
-        encoder.copy_buffer_to_buffer(self.integrals.records(), 0, dst, 0, layout.acc);
+        encoder.copy_buffer_to_buffer(self.integrals.records(), 0, dst, base, layout.acc);
         let (counter, pairs) = self.neighbours.buffers();
+        let at = base + layout.acc;
         if layout.pairs > 0 {
-            encoder.copy_buffer_to_buffer(counter, 0, dst, layout.acc, layout.counter);
-            encoder.copy_buffer_to_buffer(pairs, 0, dst, layout.acc + layout.counter, layout.pairs);
+            encoder.copy_buffer_to_buffer(counter, 0, dst, at, layout.counter);
+            encoder.copy_buffer_to_buffer(pairs, 0, dst, at + layout.counter, layout.pairs);
         }
         if layout.labels > 0 {
             encoder.copy_buffer_to_buffer(
                 self.labels.output(),
                 0,
                 dst,
-                layout.acc + layout.counter + layout.pairs,
+                at + layout.counter + layout.pairs,
                 layout.labels,
             );
         }
         if layout.queue > 0 {
             for (k, queue) in self.labels.certify_queues().into_iter().enumerate() {
-                let at = total - layout.queue + 4 * k as u64;
+                let at = base + total - layout.queue + 4 * k as u64;
                 encoder.copy_buffer_to_buffer(queue, 0, dst, at, 4);
             }
         }
+    }
+
+    /// Copies what `layout` names into the staging buffer, submits, and maps it.
+    fn read_back(
+        &mut self,
+        mut encoder: wgpu::CommandEncoder,
+        layout: &ReadbackLayout,
+    ) -> Result<Vec<u8>> {
+        let total = layout.total();
+        self.staging.ensure(&self.ctx, total)?;
+        let dst = self.staging.buffer().clone();
+        self.copy_results(&mut encoder, &dst, 0, layout);
         self.submit_and_read(encoder, total)
     }
 

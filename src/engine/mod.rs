@@ -24,10 +24,12 @@ use gpu::GpuBackend;
 use plan::StepPlan;
 pub use plan::TransferCounts;
 
+mod batch;
 mod cpu;
 mod gpu;
 mod plan;
 
+pub use batch::{BatchEngine, WorldStep};
 pub use cpu::SWEEP_AGENTS_PER_COLUMN;
 use glam::DVec2;
 
@@ -376,26 +378,13 @@ impl Engine {
         t: f64,
         positions: &[DVec2],
     ) -> Result<CellStats> {
-        if !t.is_finite() {
-            return Err(Error::NonFiniteTime(t));
-        }
-        validate_agents(&self.frame.world, positions)?;
-        if positions.len() >= labels::NO_LABEL as usize {
-            return Err(Error::Input(format!(
-                "too many agents: {}",
-                positions.len()
-            )));
-        }
-        let resolved = density.at(t);
-        crate::integrals::check_magnitudes(&self.frame, resolved.bound(), positions)?;
+        let resolved = checked_step(&self.frame, density, t, positions)?;
         match &mut self.active {
             Active::Cpu(state) => {
                 let mut stats =
                     state.integrate(&self.frame, &self.config.plan(), &resolved, positions);
                 if !self.config.costs {
-                    // The same contract as the GPU's, which does not compute them.
-                    stats.agents.iter_mut().for_each(|a| a.cost = 0.0);
-                    stats.total_cost = 0.0;
+                    zero_costs(&mut stats);
                 }
                 Ok(stats)
             }
@@ -407,4 +396,32 @@ impl Engine {
             }
         }
     }
+}
+
+/// The checks [`Engine::integrate`] makes before any work, and the density resolved at `t`.
+fn checked_step<'d>(
+    frame: &Frame,
+    density: &'d Density,
+    t: f64,
+    positions: &[DVec2],
+) -> Result<crate::density::ResolvedDensity<'d>> {
+    if !t.is_finite() {
+        return Err(Error::NonFiniteTime(t));
+    }
+    validate_agents(&frame.world, positions)?;
+    if positions.len() >= labels::NO_LABEL as usize {
+        return Err(Error::Input(format!(
+            "too many agents: {}",
+            positions.len()
+        )));
+    }
+    let resolved = density.at(t);
+    crate::integrals::check_magnitudes(frame, resolved.bound(), positions)?;
+    Ok(resolved)
+}
+
+/// Costs off on the CPU: the same contract as the GPU's, which does not compute them.
+fn zero_costs(stats: &mut CellStats) {
+    stats.agents.iter_mut().for_each(|a| a.cost = 0.0);
+    stats.total_cost = 0.0;
 }

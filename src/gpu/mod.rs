@@ -155,7 +155,13 @@ pub struct GpuContext {
     /// The limits the device was opened with (the adapter's own).
     pub limits: wgpu::Limits,
     failure: Arc<Mutex<Option<String>>>,
+    /// Pipelines built so far, by (label, entry): engines sharing a device (a batch of
+    /// worlds) share their pipelines instead of compiling each once per world.
+    pipelines: Arc<Mutex<PipelineCache>>,
 }
+
+/// Compiled pipelines keyed by module label and entry point.
+type PipelineCache = std::collections::HashMap<(String, String), wgpu::ComputePipeline>;
 
 /// Grids that live on a device: the f32 density and the u32 label of every cell,
 /// row-major, row 0 at the bottom (as everywhere in the crate). Each buffer holds at least
@@ -261,14 +267,28 @@ impl GpuContext {
             })
     }
 
-    /// The compute pipeline of `entry` in a declared module ([`shader::ShaderModule`]).
+    /// The compute pipeline of `entry` in a declared module ([`shader::ShaderModule`]),
+    /// compiled once per device.
     pub fn stage_pipeline(
         &self,
         module: &shader::ShaderModule,
         entry: &str,
     ) -> wgpu::ComputePipeline {
         debug_assert!(module.entries.contains(&entry), "{}: {entry}", module.label);
-        self.pipeline(module.label, &module.source(), entry)
+        let key = (module.label.to_string(), entry.to_string());
+        if let Some(p) = self
+            .pipelines
+            .lock()
+            .ok()
+            .and_then(|c| c.get(&key).cloned())
+        {
+            return p;
+        }
+        let p = self.pipeline(module.label, &module.source(), entry);
+        if let Ok(mut c) = self.pipelines.lock() {
+            c.insert(key, p.clone());
+        }
+        p
     }
 
     /// Errors with the limit's name if a buffer of `bytes` cannot be bound as storage.
@@ -340,5 +360,6 @@ fn open(adapter: &wgpu::Adapter, summary: AdapterSummary) -> Result<GpuContext> 
         adapter: summary,
         limits,
         failure,
+        pipelines: Default::default(),
     })
 }
