@@ -82,6 +82,7 @@ pub fn sweep_definition(
         .py_err()?;
     let plan = Plan::new(SweepDef {
         controllers,
+        bgf_gains: Vec::new(),
         seeds,
         set,
         base,

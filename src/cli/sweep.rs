@@ -8,7 +8,9 @@ use super::run::ScenarioArgs;
 use crate::control::ControllerKind;
 use crate::error::{Error, Result};
 use crate::sim::outputs::RunOutcome;
-use crate::sim::sweep::{self, Plan, Selection, SetList, SweepDef, SweepHooks, SweepOptions};
+use crate::sim::sweep::{
+    self, BgfGains, Plan, Selection, SetList, SweepDef, SweepHooks, SweepOptions,
+};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
@@ -20,11 +22,13 @@ use std::sync::atomic::{AtomicUsize, Ordering};
     swarmcover sweep --preset paper --controllers fl,bgf --seeds 0..15 --set gains=0.7,1.3 \\\n      \
       --set agents=5,20 --duration 20 --no-frames --out sweeps/a\n  \
     swarmcover sweep --preset paper --set controller.bgf.k0=0.5,1,2 --set 'agents.gains=[0.7,1.3],[1,1]' --out s\n  \
+    swarmcover sweep --preset paper --controllers fl,bgf --bgf-gains printed,tuned \\\n      \
+      --set b1=0.5,1,1.5 --set b2=0.5,1,1.5 --seeds 0..3 --no-frames --out sweeps/b\n  \
     swarmcover sweep ... --list            # one run id per line\n  \
     swarmcover sweep ... --index $SLURM_ARRAY_TASK_ID\n  \
     swarmcover sweep --collect sweeps/a    # rebuild sweeps/a/results.csv\n\n\
     Seeds: numbers and inclusive ranges (0..15 is 16 seeds). --set KEY=V1,V2,...: KEY is a dotted\n\
-    path into the scenario TOML (controller.bgf.k0, density.ring.sigma2) or agents, gains, grid;\n\
+    path into the scenario TOML (controller.bgf.k0, density.ring.sigma2) or agents, gains, b1, b2, grid;\n\
     an array key takes a bare list as one value (gains=0.7,1.3), bracket several ([0.7,1.3],[1,1]).\n\
     Rerunning the same command runs only the runs not finished and rewrites results.csv.")]
 pub struct SweepArgs {
@@ -34,6 +38,11 @@ pub struct SweepArgs {
     /// Control laws, comma-separated (default: the scenario's).
     #[arg(long, value_delimiter = ',', value_enum)]
     pub controllers: Vec<ControllerKind>,
+    /// BGF gain sets, comma-separated: each BGF run is made once per set (printed: the
+    /// paper's gains, as in `--preset paper`; tuned: as in `--preset paper-tuned`); other
+    /// laws run once.
+    #[arg(long, value_delimiter = ',', value_enum)]
+    pub bgf_gains: Vec<BgfGains>,
     /// Seeds: numbers and inclusive ranges, e.g. `0..15` or `1,4,9`.
     #[arg(long, allow_hyphen_values = true)]
     pub seeds: Option<String>,
@@ -74,6 +83,7 @@ impl SweepArgs {
             .collect::<Result<Vec<_>>>()?;
         Plan::new(SweepDef {
             controllers: self.controllers.clone(),
+            bgf_gains: self.bgf_gains.clone(),
             seeds,
             set,
             base,

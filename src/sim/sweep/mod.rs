@@ -22,7 +22,7 @@ pub mod plan;
 pub mod set;
 pub mod table;
 
-pub use plan::{parse_seeds, Plan, PlannedRun, SweepDef};
+pub use plan::{parse_seeds, BgfGains, Plan, PlannedRun, SweepDef};
 pub use set::SetList;
 pub use table::{collect, Collected, RESULTS_FILE};
 

@@ -1,16 +1,22 @@
 //! The sweep definition and its runs: the product of every list, one scenario and id each.
 //!
-//! Input: a [`SweepDef`] (base scenario, controllers, seeds, `--set` lists). Output: a
-//! [`Plan`] whose runs are in product order (controllers outermost, then seeds, then each
-//! `--set` in the order given), each with a readable id built from its parameters
-//! (`bgf-seed3-gains0.7_1.3`) and its scenario, every one built and validated here, before
-//! anything runs.
+//! Input: a [`SweepDef`] (base scenario, controllers, BGF gain sets, seeds, `--set` lists).
+//! Output: a [`Plan`] whose runs are in product order (controllers outermost, then, for BGF
+//! only, each gain set, then seeds, then each `--set` in the order given), each with a
+//! readable id built from its parameters (`bgf-seed3-gains0.7_1.3`,
+//! `bgf-tuned-seed3-b10.5-b21.5`) and its scenario, every one built and validated here,
+//! before anything runs.
+//!
+//! BGF gain sets are their own dimension rather than a `--set` key because they mean
+//! nothing to the other laws: `--controllers fl,bgf --bgf-gains printed,tuned` runs FL once
+//! per seed and grid point and BGF twice, where a `--set` on `controller.bgf` would also
+//! run FL twice, identically.
 //!
 //! Invariants: ids are unique (a clash is an error) and use only `[A-Za-z0-9._-]`; the same
 //! definition always gives the same runs in the same order (so `--index K` is stable).
 
 use super::set::{cell_text, id_text, SetList};
-use crate::control::ControllerKind;
+use crate::control::{BgfParams, ControllerKind};
 use crate::error::{Error, Result};
 use crate::scenario::Scenario;
 
@@ -20,6 +26,9 @@ pub struct SweepDef {
     /// Control laws; empty: the base scenario's.
     #[serde(default)]
     pub controllers: Vec<ControllerKind>,
+    /// Gain sets for the BGF runs, each a run of its own; empty: the base scenario's.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub bgf_gains: Vec<BgfGains>,
     /// Seeds; empty: the base scenario's.
     #[serde(default)]
     pub seeds: Vec<u64>,
@@ -28,6 +37,35 @@ pub struct SweepDef {
     pub set: Vec<SetList>,
     /// The scenario every run starts from (overrides such as `--duration` applied).
     pub base: Scenario,
+}
+
+/// A named set of BGF gains ([`crate::control::BgfParams`]) for a sweep's BGF runs.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[cfg_attr(feature = "cli", derive(clap::ValueEnum))]
+#[serde(rename_all = "lowercase")]
+pub enum BgfGains {
+    /// The gains printed in the paper (the `paper` preset, [`BgfParams::default`]).
+    Printed,
+    /// The set under which the estimates converge (`paper-tuned`, [`BgfParams::tuned`]).
+    Tuned,
+}
+
+impl BgfGains {
+    /// The name on the command line, in ids and in `results.csv`.
+    pub fn name(self) -> &'static str {
+        match self {
+            BgfGains::Printed => "printed",
+            BgfGains::Tuned => "tuned",
+        }
+    }
+
+    /// The gains themselves.
+    pub fn params(self) -> BgfParams {
+        match self {
+            BgfGains::Printed => BgfParams::default(),
+            BgfGains::Tuned => BgfParams::tuned(),
+        }
+    }
 }
 
 /// One run of a sweep.
@@ -46,7 +84,8 @@ pub struct PlannedRun {
 pub struct Plan {
     /// The definition.
     pub def: SweepDef,
-    /// Parameter names: `controller`, `seed`, then each `--set` key.
+    /// Parameter names: `controller`, `bgf_gains` (when the definition has gain sets; empty
+    /// for the other laws), `seed`, then each `--set` key.
     pub columns: Vec<String>,
     /// The runs, in product order.
     pub runs: Vec<PlannedRun>,
@@ -93,20 +132,47 @@ impl Plan {
         } else {
             def.seeds.clone()
         };
+        let with_gains = !def.bgf_gains.is_empty();
+        if with_gains && !controllers.contains(&ControllerKind::Bgf) {
+            return Err(Error::Input(
+                "sweep: --bgf-gains is given but no run uses BGF; add bgf to --controllers".into(),
+            ));
+        }
         let labels = labels(&def.set);
-        let mut columns = vec!["controller".to_string(), "seed".to_string()];
+        let mut columns = vec!["controller".to_string()];
+        if with_gains {
+            columns.push("bgf_gains".to_string());
+        }
+        columns.push("seed".to_string());
         columns.extend(def.set.iter().map(|s| s.key.clone()));
         let mut runs = Vec::new();
         for &c in &controllers {
-            for &seed in &seeds {
-                let mut s = def.base.clone();
-                s.controller.kind = c;
-                s.seed = seed;
-                runs.push(PlannedRun {
-                    id: format!("{}-seed{seed}", c.name()),
-                    params: vec![c.name().to_string(), seed.to_string()],
-                    scenario: s,
-                });
+            let gain_sets: Vec<Option<BgfGains>> = if c == ControllerKind::Bgf && with_gains {
+                def.bgf_gains.iter().copied().map(Some).collect()
+            } else {
+                vec![None]
+            };
+            for gains in gain_sets {
+                for &seed in &seeds {
+                    let mut s = def.base.clone();
+                    s.controller.kind = c;
+                    s.seed = seed;
+                    let mut name = c.name().to_string();
+                    let mut params = vec![c.name().to_string()];
+                    if let Some(g) = gains {
+                        s.controller.bgf = g.params();
+                        name = format!("{name}-{}", g.name());
+                    }
+                    if with_gains {
+                        params.push(gains.map_or("", BgfGains::name).to_string());
+                    }
+                    params.push(seed.to_string());
+                    runs.push(PlannedRun {
+                        id: format!("{name}-seed{seed}"),
+                        params,
+                        scenario: s,
+                    });
+                }
             }
         }
         for (set, label) in def.set.iter().zip(&labels) {
@@ -198,6 +264,7 @@ mod tests {
                 SetList::parse("gains=[0.7,1.3],[1,1]", &base).unwrap(),
                 SetList::parse("controller.bgf.k0=1,2,3", &base).unwrap(),
             ],
+            bgf_gains: Vec::new(),
             base,
         };
         let plan = Plan::new(def).unwrap();
@@ -212,5 +279,50 @@ mod tests {
         assert_eq!((r.scenario.seed, r.scenario.agents.gains), (3, [0.7, 1.3]));
         assert_eq!(r.params, ["bgf", "3", "[0.7, 1.3]", "2"]);
         assert!(plan.at(24).is_err() && plan.find("nope").is_err());
+    }
+
+    #[test]
+    fn bgf_gain_sets_multiply_only_the_bgf_runs() {
+        let base = preset("paper").unwrap();
+        let def = SweepDef {
+            controllers: vec![ControllerKind::Fl, ControllerKind::Bgf],
+            bgf_gains: vec![BgfGains::Printed, BgfGains::Tuned],
+            seeds: vec![0, 1],
+            set: vec![
+                SetList::parse("b1=0.5,1.5", &base).unwrap(),
+                SetList::parse("b2=0.5,1,1.5", &base).unwrap(),
+            ],
+            base: base.clone(),
+        };
+        let plan = Plan::new(def.clone()).unwrap();
+        // FL: 2 seeds x 2 x 3 gains; BGF: twice that.
+        assert_eq!(plan.runs.len(), 12 + 2 * 12);
+        assert_eq!(
+            plan.columns,
+            ["controller", "bgf_gains", "seed", "b1", "b2"]
+        );
+        assert_eq!(plan.runs[0].id, "fl-seed0-b10.5-b20.5");
+        assert_eq!(plan.runs[0].params, ["fl", "", "0", "0.5", "0.5"]);
+        let r = plan.find("bgf-tuned-seed1-b11.5-b21").unwrap();
+        assert_eq!(r.params, ["bgf", "tuned", "1", "1.5", "1"]);
+        assert_eq!(r.scenario.controller.bgf, BgfParams::tuned());
+        assert_eq!(r.scenario.agents.gains, [1.5, 1.0]);
+        let p = plan.find("bgf-printed-seed0-b10.5-b21.5").unwrap();
+        assert_eq!(p.scenario.controller.bgf, BgfParams::default());
+        // The definition round-trips through sweep.toml; one without gain sets keeps its
+        // old form (no `bgf_gains` key).
+        let text = toml::to_string(&def).unwrap();
+        assert_eq!(toml::from_str::<SweepDef>(&text).unwrap(), def);
+        let plain = SweepDef {
+            bgf_gains: Vec::new(),
+            ..def.clone()
+        };
+        assert!(!toml::to_string(&plain).unwrap().contains("bgf_gains"));
+        let no_bgf = SweepDef {
+            controllers: vec![ControllerKind::Fl],
+            ..def
+        };
+        let e = Plan::new(no_bgf).unwrap_err().to_string();
+        assert!(e.contains("--bgf-gains"), "{e}");
     }
 }

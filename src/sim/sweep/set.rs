@@ -1,9 +1,11 @@
 //! `--set KEY=V1,V2,...`: one scenario key and the values a sweep gives it.
 //!
 //! A key is a dotted path into the scenario's TOML (`controller.bgf.k0`, `agents.gains`,
-//! `density.ring.sigma2`) or one of the shorthands [`ALIASES`] (`agents`, `gains`, `grid`),
-//! which behave like the `run` flags of the same name (`agents` drops listed poses of
-//! another count, `grid` sets both sides, `gains` drops per-agent gains).
+//! `density.ring.sigma2`) or one of the shorthands [`ALIASES`] (`agents`, `gains`, `b1`,
+//! `b2`, `grid`), which behave like the `run` flags of the same name (`agents` drops listed
+//! poses of another count, `grid` sets both sides, `gains` drops per-agent gains). `b1` and
+//! `b2` set one of the team's two actuator gains each, so `--set b1=... --set b2=...` sweeps
+//! the whole b1 x b2 grid (a product of two lists, not a list of pairs).
 //!
 //! Values are split at top-level commas (commas inside `[...]`, `{...}` or quotes do not
 //! split); each is read as a TOML value (`0.7`, `5`, `[0.7, 1.3]`, `true`, `"fl"`), and a
@@ -18,12 +20,14 @@ use crate::error::{Error, Result};
 use crate::scenario::{Overrides, Scenario};
 
 /// The shorthand keys and what they stand for.
-pub const ALIASES: [(&str, &str); 3] = [
+pub const ALIASES: [(&str, &str); 5] = [
     (
         "agents",
         "agents.count (listed poses of another count are dropped)",
     ),
     ("gains", "agents.gains (per-agent gains are dropped)"),
+    ("b1", "agents.gains[0] (per-agent gains are dropped)"),
+    ("b2", "agents.gains[1] (per-agent gains are dropped)"),
     ("grid", "grid.width and grid.height"),
 ];
 
@@ -77,7 +81,7 @@ impl SetList {
     /// `scenario` with this key set to `value`, validated.
     pub fn apply(&self, scenario: &Scenario, value: &toml::Value) -> Result<Scenario> {
         match self.key.as_str() {
-            "agents" | "gains" | "grid" => apply_alias(&self.key, scenario, value),
+            "agents" | "gains" | "b1" | "b2" | "grid" => apply_alias(&self.key, scenario, value),
             path => apply_path(path, scenario, value),
         }
     }
@@ -111,12 +115,17 @@ fn apply_alias(key: &str, s: &Scenario, value: &toml::Value) -> Result<Scenario>
             let n = int(value)?;
             o.grid = Some(u32::try_from(n).map_err(|_| bad(key, format!("{n} is too large")))?)
         }
+        "b1" | "b2" => {
+            let b = number(value)
+                .ok_or_else(|| bad(key, format!("expects a number (a gain), got {value}")))?;
+            let mut gains = s.agents.gains;
+            gains[usize::from(key == "b2")] = b;
+            o.gains = Some(gains);
+        }
         _ => {
-            let pair: Option<Vec<f64>> = value.as_array().and_then(|a| {
-                a.iter()
-                    .map(|x| x.as_float().or_else(|| x.as_integer().map(|i| i as f64)))
-                    .collect()
-            });
+            let pair: Option<Vec<f64>> = value
+                .as_array()
+                .and_then(|a| a.iter().map(number).collect());
             match pair.as_deref() {
                 Some(&[b1, b2]) => o.gains = Some([b1, b2]),
                 _ => {
@@ -131,6 +140,11 @@ fn apply_alias(key: &str, s: &Scenario, value: &toml::Value) -> Result<Scenario>
     let mut out = s.clone();
     out.apply(&o)?;
     Ok(out)
+}
+
+/// A TOML float, or an integer read as one.
+fn number(v: &toml::Value) -> Option<f64> {
+    v.as_float().or_else(|| v.as_integer().map(|i| i as f64))
 }
 
 fn apply_path(path: &str, s: &Scenario, value: &toml::Value) -> Result<Scenario> {
@@ -241,6 +255,28 @@ mod tests {
         assert_eq!(applied.agents.count, 20);
         let dur = SetList::parse("duration=3", &s).unwrap();
         assert_eq!(dur.apply(&s, &dur.values[0]).unwrap().duration, 3.0);
+    }
+
+    #[test]
+    fn b1_and_b2_each_set_one_gain_and_lists_split() {
+        let mut s = preset("paper").unwrap();
+        s.agents.gains = [0.9, 1.1];
+        let b1 = SetList::parse("b1=0.5,1.5", &s).unwrap();
+        let b2 = SetList::parse("b2=0.75,1", &s).unwrap();
+        assert_eq!(b1.values.len(), 2);
+        assert_eq!(
+            b2.values,
+            [toml::Value::Float(0.75), toml::Value::Integer(1)]
+        );
+        let one = b1.apply(&s, &b1.values[1]).unwrap();
+        assert_eq!(one.agents.gains, [1.5, 1.1]);
+        let both = b2.apply(&one, &b2.values[1]).unwrap();
+        assert_eq!(both.agents.gains, [1.5, 1.0]);
+        for bad in ["b1=fast", "b2=[1,2]", "b1=-1", "b2=0"] {
+            let set = SetList::parse(bad, &s).unwrap();
+            let e = set.apply(&s, &set.values[0]).unwrap_err().to_string();
+            assert!(e.contains("gain"), "{bad}: {e}");
+        }
     }
 
     #[test]
