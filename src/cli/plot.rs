@@ -1,4 +1,6 @@
-//! `swarmcover plot DIR`: redraw a run's plots from its `metrics.csv`.
+//! `swarmcover plot DIR`: redraw a run's plots from its `metrics.csv`, or, on a sweep
+//! directory, draw the robustness heat maps from its `results.csv`
+//! ([`crate::plots::robustness`]) and print their tables as Markdown.
 
 use crate::error::Result;
 use crate::plots;
@@ -11,9 +13,13 @@ use std::path::PathBuf;
     swarmcover plot out\n  \
     swarmcover plot out --triggers 0,30,60,90\n\n\
     Writes DIR/plots/distance_errors.png, angular_errors.png, estimation_errors.png and\n\
-    coverage_cost.png. Trigger times come from --triggers, else from DIR/summary.json.")]
+    coverage_cost.png. Trigger times come from --triggers, else from DIR/summary.json.\n\n\
+    On a sweep directory (results.csv, sweep.toml) of FL and BGF runs over b1 x b2\n\
+    (`sweep --controllers fl,bgf --set b1=... --set b2=...`): writes DIR/robustness.csv\n\
+    (BGF/FL ISE ratio per gain set and grid point, median over seeds), DIR/fl_chatter.csv,\n\
+    DIR/plots/robustness-<set>.png and fl-chatter.png, and prints the tables.")]
 pub struct PlotArgs {
-    /// A run's output directory, holding metrics.csv.
+    /// A run's output directory (metrics.csv), or a sweep directory (results.csv).
     pub dir: PathBuf,
     /// Trigger times (s) to mark, comma-separated; default: those in DIR/summary.json.
     #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
@@ -24,6 +30,23 @@ pub struct PlotArgs {
 /// read for the trigger times is one warning on `warn` (stderr), and the plots are drawn
 /// without trigger lines.
 pub fn run(args: &PlotArgs, out: &mut impl Write, warn: &mut dyn Write) -> Result<()> {
+    let io = |e| crate::error::Error::Io {
+        path: "stdout".into(),
+        source: e,
+    };
+    if plots::robustness::is_sweep_dir(&args.dir) {
+        if args.triggers.is_some() {
+            return Err(crate::error::Error::Input(format!(
+                "{}: --triggers is for a run's plots; this is a sweep directory",
+                args.dir.display()
+            )));
+        }
+        let done = plots::robustness::plot_sweep(&args.dir)?;
+        for p in &done.written {
+            writeln!(out, "wrote {}", p.display()).map_err(io)?;
+        }
+        return write!(out, "\n{}", done.study.markdown()).map_err(io);
+    }
     let triggers = match &args.triggers {
         Some(t) => t.clone(),
         None => plots::read_triggers(&args.dir).unwrap_or_else(|e| {
@@ -35,10 +58,6 @@ pub fn run(args: &PlotArgs, out: &mut impl Write, warn: &mut dyn Write) -> Resul
         }),
     };
     let report = plots::plot_dir(&args.dir, &triggers)?;
-    let io = |e| crate::error::Error::Io {
-        path: "stdout".into(),
-        source: e,
-    };
     for p in &report.written {
         writeln!(out, "wrote {}", p.display()).map_err(io)?;
     }

@@ -8,14 +8,19 @@
 //! - `coverage_cost.png`: the locational cost `J(t)`;
 //!
 //! and, from several runs, [`plot_overlay`]'s comparison of the controllers' largest
-//! distance error `max_k e_k(t)` on one figure. Every figure has a title, axis titles with
+//! distance error `max_k e_k(t)` on one figure; from a sweep directory, [`robustness`]'s
+//! heat maps over the actuator gains ([`heatmap`] draws them). Every figure has a title, axis titles with
 //! units, a legend, and the trigger times as dashed vertical lines.
 //!
 //! Text is drawn with an embedded font (DejaVu Sans, subset; `assets/fonts/`), so no system
 //! fonts are needed. Non-finite samples break a line instead of distorting the axes. Files
 //! are written under a temporary name and renamed, like frames.
 
+pub mod heatmap;
 pub mod metrics;
+/// Reads sweep tables, so it needs the sweep (which needs `render` as well).
+#[cfg(feature = "render")]
+pub mod robustness;
 mod text;
 
 pub use metrics::Metrics;
