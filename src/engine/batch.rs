@@ -104,7 +104,11 @@ impl BatchEngine {
             crate::memory::engine_bytes(cells, cpu).saturating_mul(worlds as u64),
         )?;
         let worlds = match probe.gpu_context() {
-            None => Worlds::Cpu((0..worlds).map(|_| CpuBackend::default()).collect()),
+            None => Worlds::Cpu(
+                (0..worlds)
+                    .map(|_| CpuBackend::new(&frame))
+                    .collect::<Result<Vec<_>>>()?,
+            ),
             Some(ctx) => {
                 let ctx = ctx.clone();
                 let worlds = (0..worlds)
