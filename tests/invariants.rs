@@ -7,6 +7,24 @@ use glam::DVec2;
 use swarmcover::{Density, Engine, Error, Frame, Grid, LabelMethod, World};
 
 /// The CPU engine and, where an adapter exists, GPU engines with exact and JFA labels.
+/// How far an engine's centroid may lie from the exact one (m): the CPU's f64 rounding, or
+/// the GPU's compact read-back (a fixed-point mean, `2^-(shift+1)` cells per axis; see
+/// `swarmcover::integrals::compact`).
+fn centroid_tolerance(name: &str, frame: &Frame, exact: f64) -> f64 {
+    if name == "cpu" {
+        return exact;
+    }
+    use swarmcover::integrals::compact::fix_shift;
+    let cell = frame.cell_size();
+    let axis = |side: u32, d: f64| d * 2f64.powi(-(fix_shift(side) as i32 + 1));
+    exact
+        + DVec2::new(
+            axis(frame.grid.width, cell.x),
+            axis(frame.grid.height, cell.y),
+        )
+        .length()
+}
+
 fn engines(world: World, grid: Grid) -> Vec<(&'static str, Engine)> {
     let mut out = vec![("cpu", cpu_engine(world, grid))];
     if let Some(e) = gpu_engine_if_any(world, grid, LabelMethod::Exact) {
@@ -53,10 +71,11 @@ fn uniform_density_on_a_lattice_gives_the_lattice_cell_centres() {
         let s = e
             .integrate(&Density::uniform(2.0).unwrap(), 0.0, &positions)
             .unwrap();
+        let tol = centroid_tolerance(name, &Frame::new(world, grid).unwrap(), 1e-12);
         for (a, p) in s.agents.iter().zip(&positions) {
             assert_eq!(a.cells, 256, "{name}");
             assert!(
-                (a.centroid - *p).length() < 1e-12,
+                (a.centroid - *p).length() < tol,
                 "{name}: {:?} vs {p:?}",
                 a.centroid
             );
@@ -130,14 +149,16 @@ fn agents_outside_the_world_own_cells_by_true_distance() {
             .integrate(&Density::uniform(1.0).unwrap(), 0.0, &positions)
             .unwrap();
         assert_eq!(s.agents[0].cells, 1000, "{name}");
+        let tol = centroid_tolerance(name, &Frame::new(world, grid).unwrap(), 1e-9);
         assert!(
-            (s.agents[0].centroid - DVec2::new(0.5, 5.0)).length() < 1e-9,
+            (s.agents[0].centroid - DVec2::new(0.5, 5.0)).length() < tol,
             "{name}: {:?}",
             s.agents[0].centroid
         );
         assert!(
-            (s.agents[1].centroid - DVec2::new(5.5, 5.0)).length() < 1e-9,
-            "{name}"
+            (s.agents[1].centroid - DVec2::new(5.5, 5.0)).length() < tol,
+            "{name}: {:?}",
+            s.agents[1].centroid
         );
         assert_eq!(s.neighbours, vec![(0, 1)], "{name}");
     }
