@@ -1,4 +1,5 @@
-//! `swarmcover docs`: regenerates the measured tables of `docs/paper.md` from the code.
+//! `swarmcover docs`: regenerates the measured tables of `docs/paper.md` and
+//! `BENCHMARKS.md` from the code.
 //!
 //! Each generated table sits between two HTML comments that Markdown renders as nothing:
 //!
@@ -12,7 +13,9 @@
 //! `swarmcover docs --check` only compares and fails naming the stale blocks, which
 //! `tests/docs_tables.rs` runs so that committed figures cannot drift from what the binary
 //! produces. Every figure comes from deterministic CPU runs (fixed seeds, the f64 backend), so
-//! regenerating on any machine gives the same text.
+//! regenerating on any machine gives the same text; the one exception, BENCHMARKS.md's
+//! device-memory table, is measured from the buffers of GPU steps ([`super::docs_memory`]),
+//! which are the same on every adapter, and is skipped where no adapter exists.
 
 use crate::control::ControllerKind;
 use crate::error::{Error, Result};
@@ -40,7 +43,23 @@ pub struct DocsArgs {
 }
 
 /// The documents with generated blocks, relative to the repository root.
-pub const FILES: [&str; 1] = ["docs/paper.md"];
+pub const FILES: [&str; 2] = ["docs/paper.md", "BENCHMARKS.md"];
+
+/// The block measured on a GPU adapter ([`super::docs_memory`]): rewritten and checked only
+/// where an adapter exists (under `SWARMCOVER_REQUIRE_GPU`, a missing one is an error).
+const DEVICE_BLOCK: (&str, &str) = ("BENCHMARKS.md", "device-memory");
+
+/// The device-memory table, `None` without an adapter (an error where one is required).
+fn device_table() -> Result<Option<String>> {
+    let table = super::docs_memory::table()?;
+    if table.is_none() && std::env::var_os("SWARMCOVER_REQUIRE_GPU").is_some() {
+        return Err(Error::Input(format!(
+            "generated block `{}`: no GPU adapter to measure it, and SWARMCOVER_REQUIRE_GPU is set",
+            DEVICE_BLOCK.1
+        )));
+    }
+    Ok(table)
+}
 
 /// One closed-loop run behind a table cell.
 #[derive(Clone, Copy, Debug)]
@@ -298,6 +317,7 @@ fn read(path: &Path) -> Result<String> {
 /// Each file of [`FILES`] as the code would write it now: `(path, committed, regenerated)`.
 pub fn regenerate(root: &Path) -> Result<Vec<(PathBuf, String, String)>> {
     let results = Results::measure()?;
+    let device = device_table()?;
     FILES
         .iter()
         .map(|file| {
@@ -306,6 +326,9 @@ pub fn regenerate(root: &Path) -> Result<Vec<(PathBuf, String, String)>> {
             let mut text = committed.clone();
             for block in BLOCKS.iter().filter(|b| b.file == *file) {
                 text = replace_block(&text, block.name, &(block.render)(&results))?;
+            }
+            if let (true, Some(table)) = (DEVICE_BLOCK.0 == *file, &device) {
+                text = replace_block(&text, DEVICE_BLOCK.1, table)?;
             }
             Ok((path, committed, text))
         })
@@ -321,6 +344,12 @@ pub fn stale(root: &Path) -> Result<Vec<String>> {
         let body = (block.render)(&results);
         if replace_block(&committed, block.name, &body)? != committed {
             out.push(format!("{}: {}", block.file, block.name));
+        }
+    }
+    if let Some(table) = device_table()? {
+        let committed = read(&root.join(DEVICE_BLOCK.0))?;
+        if replace_block(&committed, DEVICE_BLOCK.1, &table)? != committed {
+            out.push(format!("{}: {}", DEVICE_BLOCK.0, DEVICE_BLOCK.1));
         }
     }
     Ok(out)
@@ -342,7 +371,7 @@ pub fn run(args: &DocsArgs, out: &mut dyn std::io::Write) -> Result<()> {
                 stale.join(", ")
             )));
         }
-        return say(out, format!("{} generated blocks up to date", BLOCKS.len()));
+        return say(out, "every generated block is up to date".to_string());
     }
     for (path, committed, text) in regenerate(&args.root)? {
         if text == committed {

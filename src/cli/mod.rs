@@ -4,6 +4,7 @@ pub mod bench;
 pub mod cells;
 pub mod compare;
 pub mod docs;
+pub mod docs_memory;
 pub mod frames;
 pub mod info;
 pub mod plot;

@@ -3,12 +3,42 @@
 use super::GpuContext;
 use crate::error::{Error, Result};
 
+/// Live bytes per buffer label on one device, kept by [`GrowBuffer`]: what
+/// [`GpuContext::device_bytes`] reports, so that memory figures come from the buffers
+/// themselves rather than from arithmetic beside them.
+#[derive(Clone, Default)]
+pub struct Ledger(std::sync::Arc<std::sync::Mutex<std::collections::BTreeMap<&'static str, u64>>>);
+
+impl Ledger {
+    fn change(&self, label: &'static str, add: u64, remove: u64) {
+        let mut map = self.0.lock().unwrap_or_else(|p| p.into_inner());
+        let entry = map.entry(label).or_default();
+        *entry = (*entry + add).saturating_sub(remove);
+        if *entry == 0 {
+            map.remove(label);
+        }
+    }
+
+    /// Every label with live bytes, sorted by label.
+    pub fn snapshot(&self) -> Vec<(&'static str, u64)> {
+        let map = self.0.lock().unwrap_or_else(|p| p.into_inner());
+        map.iter().map(|(&k, &v)| (k, v)).collect()
+    }
+}
+
 /// A storage buffer that is reallocated only when a larger size is asked for.
 pub struct GrowBuffer {
     label: &'static str,
     usage: wgpu::BufferUsages,
     buffer: wgpu::Buffer,
     capacity: u64,
+    ledger: Ledger,
+}
+
+impl Drop for GrowBuffer {
+    fn drop(&mut self) {
+        self.ledger.change(self.label, 0, self.capacity);
+    }
 }
 
 impl GrowBuffer {
@@ -21,11 +51,13 @@ impl GrowBuffer {
     ) -> Result<GrowBuffer> {
         let capacity = bytes.max(16).next_multiple_of(16);
         ctx.check_storage_size(label, capacity)?;
+        ctx.ledger.change(label, capacity, 0);
         Ok(GrowBuffer {
             label,
             usage,
             buffer: create(ctx, label, capacity, usage),
             capacity,
+            ledger: ctx.ledger.clone(),
         })
     }
 
@@ -61,6 +93,7 @@ impl GrowBuffer {
             .max(bytes.next_multiple_of(16));
         self.buffer.destroy();
         self.buffer = create(ctx, self.label, grown, self.usage);
+        self.ledger.change(self.label, grown, self.capacity);
         self.capacity = grown;
         Ok(true)
     }

@@ -158,6 +158,9 @@ pub struct GpuContext {
     /// Pipelines built so far, by (label, entry): engines sharing a device (a batch of
     /// worlds) share their pipelines instead of compiling each once per world.
     pipelines: Arc<Mutex<PipelineCache>>,
+    /// Bytes of every live [`buffers::GrowBuffer`] on this device, by label
+    /// ([`GpuContext::device_bytes`]).
+    ledger: buffers::Ledger,
 }
 
 /// Compiled pipelines keyed by module label and entry point.
@@ -192,6 +195,13 @@ impl std::fmt::Debug for GridBuffers<'_> {
 }
 
 impl GpuContext {
+    /// The device memory swarmcover's grid- and agent-sized buffers hold now, by buffer label
+    /// (summed over every engine, batch world and renderer sharing this device), sorted by
+    /// label. Fixed uniform blocks (under 10 KiB in all) are not counted.
+    pub fn device_bytes(&self) -> Vec<(&'static str, u64)> {
+        self.ledger.snapshot()
+    }
+
     /// Whether `other` is a handle to the same opened device (a clone of this one). wgpu's
     /// own `Device` equality compares ids, which repeat across instances, so it cannot tell
     /// two devices opened by [`GpuContext::new`] apart.
@@ -361,5 +371,6 @@ fn open(adapter: &wgpu::Adapter, summary: AdapterSummary) -> Result<GpuContext> 
         limits,
         failure,
         pipelines: Default::default(),
+        ledger: Default::default(),
     })
 }
