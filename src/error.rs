@@ -215,6 +215,14 @@ pub enum Error {
         /// The sweep directory.
         dir: String,
     },
+    /// Writing `run.mcap` failed (the file is then absent).
+    #[error("cannot write MCAP file {path}: {reason}")]
+    Mcap {
+        /// The file.
+        path: String,
+        /// What went wrong.
+        reason: String,
+    },
 }
 
 impl Error {

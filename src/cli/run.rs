@@ -59,6 +59,10 @@ pub struct ScenarioArgs {
     /// Frames and video.
     #[command(flatten)]
     pub frames: FrameArgs,
+    /// Also write DIR/run.mcap: poses, targets, metrics, density and cells as ROS 2
+    /// messages for `ros2 bag` and Foxglove (also `mcap = true` in the scenario's [output]).
+    #[arg(long)]
+    pub mcap: bool,
 }
 
 /// Arguments of `swarmcover run`.
@@ -132,6 +136,7 @@ impl ScenarioArgs {
             force: self.force,
             frames: self.frames.settings(),
             video: self.frames.video,
+            mcap: self.mcap,
         }
     }
 }

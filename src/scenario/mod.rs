@@ -157,6 +157,10 @@ pub struct OutputSpec {
     /// Output directory; the CLI's `--out` overrides it (default `out`).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub dir: Option<String>,
+    /// Also write `run.mcap` (ROS 2 messages for `ros2 bag` and Foxglove); the CLI's
+    /// `--mcap` turns it on too.
+    #[serde(skip_serializing_if = "std::ops::Not::not")]
+    pub mcap: bool,
 }
 
 impl Default for OutputSpec {
@@ -164,6 +168,7 @@ impl Default for OutputSpec {
         OutputSpec {
             record_every: 1,
             dir: None,
+            mcap: false,
         }
     }
 }

@@ -16,6 +16,7 @@
 
 use super::lock::{DirLock, LOCK_FILE};
 use super::manifest::{Manifest, RunState, MANIFEST_FILE};
+use super::mcap_log::MCAP_FILE;
 use crate::atomic_file::{io_error, temp_path};
 use crate::error::{Error, Result};
 use crate::plots::{Figure, PLOTS_DIR};
@@ -23,7 +24,13 @@ use crate::render::{FRAMES_DIR, VIDEO_FILE};
 use std::path::{Path, PathBuf};
 
 /// The files a run writes at the top of its directory.
-pub const RUN_FILES: [&str; 4] = ["metrics.csv", "summary.json", "scenario.toml", VIDEO_FILE];
+pub const RUN_FILES: [&str; 5] = [
+    "metrics.csv",
+    "summary.json",
+    "scenario.toml",
+    VIDEO_FILE,
+    MCAP_FILE,
+];
 
 /// A locked output directory; see the module docs.
 #[derive(Debug)]

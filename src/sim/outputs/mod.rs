@@ -8,15 +8,16 @@
 //!
 //! Output, in the directory ([`out_dir`]; see [`dir`] for the guard that comes first):
 //! `metrics.csv`, `summary.json`, `scenario.toml`, `frames/frame_NNNNN.png`, `plots/*.png`,
-//! `run.mp4` (with `video`), and the bookkeeping `.swarmcover.lock` ([`lock`]) and
+//! `run.mp4` (with `video`), `run.mcap` (with `mcap` or the scenario's `output.mcap`;
+//! [`mcap_log`]), and the bookkeeping `.swarmcover.lock` ([`lock`]) and
 //! `.swarmcover-manifest.json` ([`manifest`]). Returns a [`RunOutcome`]: the summary and
 //! one-line notes for the user.
 //!
 //! Invariants:
 //! - the density is built once ([`Simulation::new`]) and shared by the steps and the frames;
 //! - every file is whole under its final name or absent ([`crate::atomic_file`]);
-//!   `metrics.csv` holds the whole rows written so far also after an error or a stop,
-//!   unless writing it is what failed (then it is absent);
+//!   `metrics.csv` and `run.mcap` hold the whole rows (messages) written so far also after
+//!   an error or a stop, unless writing them is what failed (then they are absent);
 //! - a stopped run (the hook's [`RunHooks::stop_requested`], checked between steps) still
 //!   writes `summary.json` (`"interrupted": true`, `time_reached`), `scenario.toml`, the
 //!   plots and every frame queued, and returns `Ok` with `summary.interrupted` set; only
@@ -24,16 +25,20 @@
 //! - a failed run keeps its whole files and `scenario.toml`, records them in the manifest
 //!   (state `failed`) and returns the error.
 
+pub mod cdr;
 pub mod dir;
 pub mod frames;
 pub mod lock;
 pub mod manifest;
+pub mod mcap_log;
+pub mod mcap_msgs;
 
 pub use dir::RunDir;
 pub use manifest::{Manifest, RunState};
 
 use self::dir::RUN_FILES;
 use self::frames::FrameObserver;
+use self::mcap_log::{McapRates, McapRecorder, MCAP_FILE};
 use super::metrics::CsvRecorder;
 use super::summary::Summary;
 use super::{Observer, Simulation};
@@ -101,6 +106,8 @@ pub struct RunOptions {
     pub frames: Option<FrameSettings>,
     /// Assemble `run.mp4` from the frames when ffmpeg is on `PATH`.
     pub video: bool,
+    /// Write `run.mcap` ([`mcap_log`]); the scenario's `output.mcap` turns it on too.
+    pub mcap: bool,
 }
 
 /// What the caller hears from a run, and how it stops one. Every method has a default that
@@ -165,9 +172,22 @@ pub fn run_in(
 ) -> Result<RunOutcome> {
     let sim = Simulation::new(scenario, options.backend)?;
     let frames = options.frames.map(|f| f.recorder_config(sim.scenario().dt));
-    plan(dir.manifest_mut(), &sim, frames.as_ref(), options.video);
+    let mcap = (options.mcap || sim.scenario().output.mcap).then(|| McapRates {
+        metrics_every: sim.scenario().output.record_every,
+        frames_every: frames.as_ref().map_or_else(
+            || RecorderConfig::for_dt(sim.scenario().dt).every,
+            |c| c.every,
+        ),
+    });
+    plan(
+        dir.manifest_mut(),
+        &sim,
+        frames.as_ref(),
+        options.video,
+        mcap.is_some(),
+    );
     dir.save(RunState::Running)?;
-    let outcome = simulate_and_write(dir.path(), sim, frames, options.video, hooks);
+    let outcome = simulate_and_write(dir.path(), sim, frames, mcap, options.video, hooks);
     let state = match &outcome {
         Ok(o) if o.summary.interrupted => RunState::Interrupted,
         Ok(_) => RunState::Complete,
@@ -183,8 +203,15 @@ pub fn run_in(
 }
 
 /// Everything the run may write, recorded before it writes anything.
-fn plan(m: &mut Manifest, sim: &Simulation, frames: Option<&RecorderConfig>, video: bool) {
-    for f in RUN_FILES.iter().filter(|&&f| f != VIDEO_FILE || video) {
+fn plan(
+    m: &mut Manifest,
+    sim: &Simulation,
+    frames: Option<&RecorderConfig>,
+    video: bool,
+    mcap: bool,
+) {
+    let wanted = |f: &str| (f != VIDEO_FILE || video) && (f != MCAP_FILE || mcap);
+    for f in RUN_FILES.iter().filter(|&&f| wanted(f)) {
         m.add_file(f);
     }
     m.add_dir(PLOTS_DIR);
@@ -211,6 +238,7 @@ fn simulate_and_write(
     dir: &Path,
     mut sim: Simulation,
     frames: Option<RecorderConfig>,
+    mcap: Option<McapRates>,
     video: bool,
     hooks: &mut dyn RunHooks,
 ) -> std::result::Result<RunOutcome, (crate::Error, u64)> {
@@ -239,11 +267,26 @@ fn simulate_and_write(
         }
         None => None,
     };
+    let mut mcap = match mcap {
+        Some(rates) => Some(
+            McapRecorder::create(
+                &dir.join(MCAP_FILE),
+                *sim.engine().frame(),
+                sim.density().clone(),
+                rates,
+            )
+            .map_err(|e| (e, 0))?,
+        ),
+        None => None,
+    };
     let total = sim.scenario().steps();
     let result = {
         let mut observers: Vec<&mut dyn Observer> = vec![&mut csv];
         if let Some(f) = frames.as_mut() {
             observers.push(f);
+        }
+        if let Some(m) = mcap.as_mut() {
+            observers.push(m);
         }
         sim.run_until(&mut observers, &mut |done| {
             hooks.progress(done, total);
@@ -257,12 +300,14 @@ fn simulate_and_write(
         None => (Ok(None), 0, String::new()),
     };
     let metrics = csv.into_inner().commit();
+    let mcap = mcap.as_mut().map_or(Ok(()), McapRecorder::close);
     let toml_path = dir.join("scenario.toml");
     let toml = write_atomic(&toml_path, sim.scenario().to_toml().as_bytes());
     let fail = |e| (e, queued);
     let summary = result.map_err(fail)?;
     let written = closed.map_err(fail)?;
     metrics.map_err(fail)?;
+    mcap.map_err(fail)?;
     toml.map_err(fail)?;
     finish(dir, summary, written.map(|n| (n, renderer)), video).map_err(fail)
 }

@@ -196,6 +196,8 @@ pub fn run_sweep(
                 force: true,
                 frames: options.frames,
                 video: options.video,
+                // `output.mcap` in the sweep's scenario still turns it on for every run.
+                mcap: false,
             };
             let mut run_hooks = PerRun {
                 hooks,
