@@ -5,6 +5,13 @@ Both executors write the same `out/runs/<id>/` directories, `out/sweep.toml` and
 `jobs` threads (the GIL released); `"ray"` submits one task per unfinished run (each builds
 its engine inside the worker and runs just that run, like `swarmcover sweep --only ID`),
 then rebuilds the table. Ray is optional: `pip install ./python[ray]`.
+
+Where pyarrow is installed, `out/results.parquet` is written beside `results.csv` after
+every sweep: the same columns in the same order and the same rows, types as Arrow's CSV
+reader infers them (numbers as int64 or float64, parsed exactly; empty cells as nulls; text
+as strings), readable by pyarrow, polars and pandas. It is written under a temporary name and
+renamed, so it is whole or absent; without pyarrow a `results.parquet` of an earlier sweep is
+removed rather than left stale (`pip install ./python[parquet]`).
 """
 
 from __future__ import annotations
@@ -31,6 +38,31 @@ def _set_text(key: str, values: Any) -> str:
 def _read_table(out: str) -> list[dict[str, str]]:
     with open(os.path.join(out, "results.csv"), newline="") as f:
         return list(csv.DictReader(f))
+
+
+def _write_parquet(out: str) -> str | None:
+    """`out/results.parquet` from `out/results.csv` (see the module docs); its path, or None
+    without pyarrow."""
+    dest = os.path.join(out, "results.parquet")
+    try:
+        import pyarrow.csv as pa_csv
+        import pyarrow.parquet as pq
+    except ImportError:
+        if os.path.exists(dest):
+            os.remove(dest)
+        return None
+    table = pa_csv.read_csv(
+        os.path.join(out, "results.csv"),
+        convert_options=pa_csv.ConvertOptions(strings_can_be_null=False),
+    )
+    tmp = os.path.join(out, ".results.parquet.tmp")
+    try:
+        pq.write_table(table, tmp)
+        os.replace(tmp, dest)
+    finally:
+        if os.path.exists(tmp):
+            os.remove(tmp)
+    return dest
 
 
 def sweep(
@@ -61,8 +93,9 @@ def sweep(
     run again; a changed definition in `out` is a `ValueError` unless `force`.
 
     Returns a dict: `out`, `ids` (every run, in order), `ran`, `skipped` (finished before),
-    `failed` (id, message) pairs, `missing` (ids without a row) and `rows`, the rows of
-    `results.csv` as dicts of strings.
+    `failed` (id, message) pairs, `missing` (ids without a row), `rows`, the rows of
+    `results.csv` as dicts of strings, and `parquet`, the path of `results.parquet` (None
+    without pyarrow).
     """
     out = os.fspath(out)
     definition = _native.sweep_definition(
@@ -88,6 +121,7 @@ def sweep(
         raise ValueError(f"unknown executor {executor!r} (known: local, ray)")
     report["ids"] = ids
     report["rows"] = _read_table(out)
+    report["parquet"] = _write_parquet(out)
     return report
 
 

@@ -8,7 +8,9 @@
 //! fewer windows), then `final_max_aerr`, `final_consensus_error`, `final_max_e`,
 //! `max_abs_u`, `max_abs_w`, `reversals`, `steps`, `wall_time_s`, `adapter`. Numbers are
 //! written in Rust's shortest round-trip form, so a cell parses back to the `summary.json`
-//! value exactly. The file is written atomically.
+//! value exactly. The file is written atomically. A `results.parquet` beside it (the
+//! Python `sc.sweep` writes one from the CSV after each sweep) is removed whenever the CSV
+//! is rewritten here, so that it never describes another table.
 
 use super::plan::Plan;
 use crate::atomic_file::{io_error, write_atomic};
@@ -19,6 +21,9 @@ use std::path::{Path, PathBuf};
 
 /// Name of the table inside a sweep directory.
 pub const RESULTS_FILE: &str = "results.csv";
+
+/// The Parquet copy of the table that the Python package writes (see the module docs).
+pub const PARQUET_FILE: &str = "results.parquet";
 
 /// The folder of run `id` in sweep directory `dir`.
 pub fn run_dir(dir: &Path, id: &str) -> PathBuf {
@@ -104,6 +109,10 @@ pub fn collect(dir: &Path, plan: &Plan) -> Result<Collected> {
             s.adapter.clone(),
         ]);
         text.push_str(&csv_line(&row));
+    }
+    let parquet = dir.join(PARQUET_FILE);
+    if parquet.is_file() {
+        std::fs::remove_file(&parquet).map_err(io_error(&parquet))?;
     }
     write_atomic(&dir.join(RESULTS_FILE), text.as_bytes())?;
     Ok(Collected {
