@@ -60,7 +60,7 @@ pub struct ScenarioArgs {
     #[command(flatten)]
     pub frames: FrameArgs,
     /// Also write DIR/run.mcap: poses, targets, metrics, density and cells as ROS 2
-    /// messages for `ros2 bag` and Foxglove (also `mcap = true` in the scenario's [output]).
+    /// messages for `ros2 bag` and Foxglove (also `mcap = true` under `[output]` in the scenario).
     #[arg(long)]
     pub mcap: bool,
 }
