@@ -231,6 +231,14 @@ pub enum Error {
         /// The allocator's reason.
         reason: String,
     },
+    /// Writing `run.mcap` failed (the file is then absent).
+    #[error("cannot write MCAP file {path}: {reason}")]
+    Mcap {
+        /// The file.
+        path: String,
+        /// What went wrong.
+        reason: String,
+    },
 }
 
 impl Error {
