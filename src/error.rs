@@ -215,6 +215,23 @@ pub enum Error {
         /// The sweep directory.
         dir: String,
     },
+    /// An obstacle SPEC, shape or mask is invalid, or leaves no free space.
+    #[error("invalid obstacles: {0}")]
+    InvalidObstacles(String),
+    /// An agent's position lies in an obstacle (a blocked cell, or its inflated margin).
+    #[error("agent {index} at ({x}, {y}) lies inside an obstacle; start it in free space")]
+    AgentInObstacle {
+        /// Index of the agent in the input order.
+        index: usize,
+        /// The x coordinate as given.
+        x: f64,
+        /// The y coordinate as given.
+        y: f64,
+    },
+    /// A feature the chosen backend does not implement yet; the message names it and what
+    /// to use instead.
+    #[error("not supported on this backend: {0}")]
+    Unsupported(String),
 }
 
 impl Error {

@@ -66,6 +66,7 @@ pub mod integrals;
 pub mod labels;
 pub mod memory;
 pub mod neighbours;
+pub mod obstacles;
 mod parallel;
 #[cfg(feature = "plots")]
 pub mod plots;

@@ -303,3 +303,57 @@ fn scenario_value() -> impl Strategy<Value = String> {
         (0u64..100000).prop_map(|v| v.to_string()),
     ]
 }
+
+/// Random obstacle SPEC text: valid and broken terms of every kind, joined by `+`.
+fn obstacle_spec_text() -> impl Strategy<Value = String> {
+    let number = prop_oneof![
+        -2.0..12.0f64,
+        Just(0.0),
+        Just(-1.0),
+        Just(1e308),
+        Just(f64::NAN),
+        Just(f64::INFINITY),
+    ];
+    let term =
+        (0usize..5, prop::collection::vec(number, 6), 0usize..6).prop_map(
+            |(kind, v, n)| match kind {
+                0 => format!(
+                    "rect:x0={:e},y0={:e},x1={:e},y1={:e}",
+                    v[0], v[1], v[2], v[3]
+                ),
+                1 => format!("disc:cx={:e},cy={:e},r={:e}", v[0], v[1], v[2]),
+                2 => {
+                    let xs: Vec<String> = v[..n].iter().map(|x| format!("{x:e}")).collect();
+                    let ys: Vec<String> = v[6 - n..].iter().map(|y| format!("{y:e}")).collect();
+                    format!("polygon:x={},y={}", xs.join(";"), ys.join(";"))
+                }
+                3 => format!("image:/nonexistent-{n}.png,threshold={:e}", v[0]),
+                _ => format!("rect:x0={:e},y0=1,x1=2", v[0]),
+            },
+        );
+    prop::collection::vec(term, 0..4).prop_map(|t| t.join(" + "))
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(64))]
+
+    /// Any obstacle SPEC: obstacles whose mask has a free cell and blocks exactly the cell
+    /// centres some shape contains, or an InvalidObstacles error; never a panic.
+    #[test]
+    fn obstacle_specs_parse_or_are_refused(spec in obstacle_spec_text()) {
+        use swarmcover::obstacles::Obstacles;
+        let world = world10();
+        let frame = Frame::new(world, Grid::new(16, 16).unwrap()).unwrap();
+        match Obstacles::parse(&spec, &world).and_then(|o| o.rasterise(&frame).map(|m| (o, m))) {
+            Ok((o, m)) => {
+                prop_assert!(m.blocked_cells().iter().any(|b| !b), "{spec}");
+                for c in 0..frame.grid.cells() as u32 {
+                    let q = frame.cell_centre(c % 16, c / 16);
+                    prop_assert_eq!(m.blocked_cells()[c as usize], o.contains(q), "{}", spec);
+                }
+            }
+            Err(Error::InvalidObstacles(msg)) => prop_assert!(!msg.is_empty()),
+            Err(e) => return Err(TestCaseError::fail(format!("{spec}: unexpected {e}"))),
+        }
+    }
+}

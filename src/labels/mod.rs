@@ -21,6 +21,7 @@
 
 pub mod bucket_search;
 pub mod exact;
+pub mod geodesic;
 pub mod gpu;
 pub mod gpu_certify;
 pub mod jfa_twin;

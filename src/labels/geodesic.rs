@@ -1,0 +1,220 @@
+//! Geodesic labels: each free cell belongs to the agent with the shortest obstacle-avoiding
+//! path to its centre; blocked cells, and cells no agent reaches, belong to nobody
+//! ([`NO_LABEL`]).
+//!
+//! Inputs: the frame, the blocked-cell [`Mask`] (its free-space model and line of sight are
+//! documented in `obstacles/mask.rs`), agent positions (m) and an optional range (m).
+//! Outputs: [`Geodesic`]: the owner and the path length (m) of every cell.
+//!
+//! Method: any-angle propagation with line-of-sight parents (Theta*-like, many sources), in
+//! Dijkstra order on the CPU. Every reached cell stores `(owner, anchor, g)`: the anchor is
+//! the owner's position or a convex obstacle corner on the owner's path, `g` the path length
+//! from the owner to the anchor, and the cell's distance is `g + |anchor - centre|`. Taking
+//! cell `c` off the heap, each of its 8 neighbours `n` gets a candidate:
+//! 1. `c`'s anchor, when `n`'s centre is visible from it;
+//! 2. else the best of `c`'s four corners `q` that are convex corners (exactly one of the
+//!    four cells around them blocked) visible from `c`'s anchor and from `n`:
+//!    anchor `q`, `g + |anchor - q|`;
+//! 3. else `c`'s centre as the anchor, `g = dist(c)`.
+//!
+//! `n` takes the candidate when `(distance, owner)` is lexicographically smaller than what
+//! it holds (ties to the lower index), and is pushed again. The heap orders by
+//! `(distance bits, owner, cell index)`, a total order, so the result does not depend on
+//! anything but the input. Every candidate is the length of a real visible polyline, so a
+//! cell's distance is never below its owner's true geodesic distance; measured errors above
+//! it are in `tests/geodesic.rs` (bound [`GEODESIC_ERROR_CELLS`]).
+//!
+//! Agents: an agent outside the grid's rectangle starts from the nearest point of it (its
+//! distance to that point added); an agent whose cell (the one its position rounds to,
+//! [`Frame::clamped_cell`]) is blocked reaches nothing and owns no cells.
+//!
+//! A synchronous (Jacobi) sweep of the same rule, for a GPU port, would reach a fixed point
+//! that may differ from this Dijkstra order's at near-ties (when two candidates' distances
+//! differ by rounding, the order decides which anchor a cell keeps); it is not written yet.
+
+use super::NO_LABEL;
+use crate::obstacles::Mask;
+use crate::world::Frame;
+use glam::DVec2;
+use std::cmp::Reverse;
+use std::collections::BinaryHeap;
+
+/// The documented bound of the grid distance's error over the true Euclidean geodesic
+/// distance of the owner, in cells (the larger cell side), measured by `tests/geodesic.rs`
+/// on its maps.
+pub const GEODESIC_ERROR_CELLS: f64 = 1.0;
+
+/// Geodesic labels of every cell and the path length that decided them.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Geodesic {
+    /// Owner of every cell (row-major), [`NO_LABEL`] for blocked, unreached or out-of-range
+    /// cells.
+    pub labels: Vec<u32>,
+    /// Path length (m) from the owner to each cell's centre; infinite where unlabelled.
+    pub distance: Vec<f64>,
+}
+
+/// One cell's state: who reached it, through which anchor.
+#[derive(Clone, Copy)]
+struct State {
+    dist: f64,
+    owner: u32,
+    anchor: DVec2,
+    g: f64,
+}
+
+const UNREACHED: State = State {
+    dist: f64::INFINITY,
+    owner: NO_LABEL,
+    anchor: DVec2::ZERO,
+    g: f64::INFINITY,
+};
+
+/// Lengths in metres of vectors in grid coordinates (cells may be rectangular).
+#[derive(Clone, Copy)]
+struct Metric(DVec2);
+
+impl Metric {
+    #[inline]
+    fn len(self, v: DVec2) -> f64 {
+        (v * self.0).length()
+    }
+}
+
+/// Labels every cell by the geodesic rule (see the module docs). `range` (m), when given,
+/// unlabels cells farther than it from their owner.
+pub fn labels(frame: &Frame, mask: &Mask, positions: &[DVec2], range: Option<f64>) -> Geodesic {
+    let (w, h) = (frame.grid.width as i64, frame.grid.height as i64);
+    let metric = Metric(frame.cell_size());
+    let mut state = vec![UNREACHED; frame.grid.cells()];
+    let mut heap = BinaryHeap::new();
+    let key = |s: &State| (s.dist, s.owner);
+    let better = |a: (f64, u32), b: (f64, u32)| a.0 < b.0 || a.0 == b.0 && a.1 < b.1;
+    let lo = DVec2::splat(-0.5);
+    let hi = DVec2::new(w as f64 - 0.5, h as f64 - 0.5);
+    for (k, &p) in positions.iter().enumerate() {
+        let (i, j) = frame.clamped_cell(p);
+        let (i, j) = (i as i64, j as i64);
+        if mask.blocked(i, j) {
+            continue;
+        }
+        let raw = frame.to_grid(p);
+        let anchor = raw.clamp(lo, hi);
+        let g = metric.len(raw - anchor);
+        let centre = DVec2::new(i as f64, j as f64);
+        let s = State {
+            dist: g + metric.len(centre - anchor),
+            owner: k as u32,
+            anchor,
+            g,
+        };
+        let c = (j * w + i) as usize;
+        if better(key(&s), key(&state[c])) {
+            state[c] = s;
+            heap.push(Reverse((s.dist.to_bits(), s.owner, c)));
+        }
+    }
+    while let Some(Reverse((bits, owner, c))) = heap.pop() {
+        let s = state[c];
+        if s.dist.to_bits() != bits || s.owner != owner {
+            continue;
+        }
+        let (ci, cj) = ((c as i64) % w, (c as i64) / w);
+        let centre = DVec2::new(ci as f64, cj as f64);
+        for (di, dj) in [
+            (-1, -1),
+            (0, -1),
+            (1, -1),
+            (-1, 0),
+            (1, 0),
+            (-1, 1),
+            (0, 1),
+            (1, 1),
+        ] {
+            let (ni, nj) = (ci + di, cj + dj);
+            if mask.blocked(ni, nj)
+                || di != 0 && dj != 0 && mask.corner_blocked_between(ci, cj, ni, nj)
+            {
+                continue;
+            }
+            let n = (nj * w + ni) as usize;
+            let target = DVec2::new(ni as f64, nj as f64);
+            let held = key(&state[n]);
+            let direct = s.g + metric.len(target - s.anchor);
+            if !better((direct, owner), held) {
+                continue;
+            }
+            let cand = if mask.visible(s.anchor, target) {
+                State { dist: direct, ..s }
+            } else {
+                corner_candidate(mask, metric, &s, ci, cj, target).unwrap_or(State {
+                    dist: s.dist + metric.len(target - centre),
+                    owner,
+                    anchor: centre,
+                    g: s.dist,
+                })
+            };
+            if better(key(&cand), held) {
+                state[n] = cand;
+                heap.push(Reverse((cand.dist.to_bits(), owner, n)));
+            }
+        }
+    }
+    let limit = range.unwrap_or(f64::INFINITY);
+    let (labels, distance) = state
+        .iter()
+        .map(|s| match s.owner != NO_LABEL && s.dist <= limit {
+            true => (s.owner, s.dist),
+            false => (NO_LABEL, f64::INFINITY),
+        })
+        .unzip();
+    Geodesic { labels, distance }
+}
+
+/// The best anchor among cell `(ci, cj)`'s convex corners visible from `s`'s anchor and from
+/// `target` (rule 2 of the module docs).
+fn corner_candidate(
+    mask: &Mask,
+    metric: Metric,
+    s: &State,
+    ci: i64,
+    cj: i64,
+    target: DVec2,
+) -> Option<State> {
+    let mut best: Option<State> = None;
+    for (u, v) in [(ci, cj), (ci + 1, cj), (ci, cj + 1), (ci + 1, cj + 1)] {
+        if !mask.convex_corner(u, v) {
+            continue;
+        }
+        let q = DVec2::new(u as f64 - 0.5, v as f64 - 0.5);
+        let g = s.g + metric.len(q - s.anchor);
+        let dist = g + metric.len(target - q);
+        if best.is_some_and(|b| b.dist <= dist) {
+            continue;
+        }
+        if mask.visible(q, target) && mask.visible(s.anchor, q) {
+            best = Some(State {
+                dist,
+                owner: s.owner,
+                anchor: q,
+                g,
+            });
+        }
+    }
+    best
+}
+
+/// Cells farther than `range` (m, Euclidean) from their owner become [`NO_LABEL`]: the
+/// r-limited Voronoi cells of an obstacle-free world, from exact labels.
+pub fn limit_to_range(frame: &Frame, labels: &mut [u32], positions: &[DVec2], range: f64) {
+    let w = frame.grid.width as usize;
+    let r2 = range * range;
+    for (c, l) in labels.iter_mut().enumerate() {
+        if let Some(p) = positions.get(*l as usize) {
+            let q = frame.cell_centre((c % w) as u32, (c / w) as u32);
+            if (q - *p).length_squared() > r2 {
+                *l = NO_LABEL;
+            }
+        }
+    }
+}

@@ -1,0 +1,267 @@
+//! The blocked-cell mask and its exact line-of-sight test.
+//!
+//! Coordinates are continuous grid coordinates ([`crate::world::Frame::to_grid`]): cell
+//! `(i, j)` is the closed square `[i - 1/2, i + 1/2] x [j - 1/2, j + 1/2]` and corner `(u, v)`
+//! (`0 <= u <= width`, `0 <= v <= height`) is the point `(u - 1/2, v - 1/2)`. Cells outside
+//! the grid count as blocked.
+//!
+//! The free-space model every geodesic in the crate uses: let `B` be the union of the
+//! blocked squares. A point is *blocked* when it lies in the interior of `B` (inside a blocked
+//! cell, or on a side shared by two blocked cells, or on a corner all four of whose cells
+//! are blocked) or on a *pinch* corner (exactly two diagonally opposite cells blocked, so a
+//! diagonal wall one cell thick does not leak). A segment is visible when none of its points
+//! is blocked: it may run along an obstacle's side and touch its corners, which is where
+//! shortest paths bend.
+
+use crate::error::{Error, Result};
+use crate::world::Grid;
+use glam::DVec2;
+
+/// Blocked cells of a grid (row-major, `true` = blocked), at least one cell free.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Mask {
+    grid: Grid,
+    blocked: Vec<bool>,
+}
+
+impl Mask {
+    /// A mask from row-major flags; errors when the length is wrong or no cell is free.
+    pub fn new(grid: Grid, blocked: Vec<bool>) -> Result<Mask> {
+        if blocked.len() != grid.cells() {
+            return Err(Error::InvalidObstacles(format!(
+                "a {}x{} grid needs {} mask cells, got {}",
+                grid.width,
+                grid.height,
+                grid.cells(),
+                blocked.len()
+            )));
+        }
+        if blocked.iter().all(|&b| b) {
+            return Err(Error::InvalidObstacles(format!(
+                "the obstacles block every cell of the {}x{} grid: there is no free space",
+                grid.width, grid.height
+            )));
+        }
+        Ok(Mask { grid, blocked })
+    }
+
+    /// The grid the mask covers.
+    pub fn grid(&self) -> Grid {
+        self.grid
+    }
+
+    /// The row-major flags.
+    pub fn blocked_cells(&self) -> &[bool] {
+        &self.blocked
+    }
+
+    /// Whether cell `(i, j)` is blocked; cells outside the grid are.
+    #[inline]
+    pub fn blocked(&self, i: i64, j: i64) -> bool {
+        if i < 0 || j < 0 || i >= self.grid.width as i64 || j >= self.grid.height as i64 {
+            return true;
+        }
+        self.blocked[j as usize * self.grid.width as usize + i as usize]
+    }
+
+    /// The blocked flags of the four cells around corner `(u, v)`: below-left, below-right,
+    /// above-left, above-right.
+    fn around(&self, u: i64, v: i64) -> [bool; 4] {
+        [
+            self.blocked(u - 1, v - 1),
+            self.blocked(u, v - 1),
+            self.blocked(u - 1, v),
+            self.blocked(u, v),
+        ]
+    }
+
+    /// Whether corner `(u, v)` is a blocked point (all four cells blocked, or a pinch).
+    pub fn corner_blocked(&self, u: i64, v: i64) -> bool {
+        match self.around(u, v) {
+            [true, true, true, true] => true,
+            [a, b, c, d] => a && d && !b && !c || b && c && !a && !d,
+        }
+    }
+
+    /// Whether the corner shared by the diagonal neighbours `(i, j)` and `(ni, nj)` is
+    /// blocked (a step between them would pass through it).
+    pub fn corner_blocked_between(&self, i: i64, j: i64, ni: i64, nj: i64) -> bool {
+        self.corner_blocked(i.max(ni), j.max(nj))
+    }
+
+    /// Whether corner `(u, v)` is a convex corner of the obstacles: exactly one of its four
+    /// cells blocked. Shortest paths bend only at such corners.
+    pub fn convex_corner(&self, u: i64, v: i64) -> bool {
+        self.around(u, v).iter().filter(|&&b| b).count() == 1
+    }
+
+    /// Whether the segment `a -> b` (grid coordinates) is visible: no point of it blocked
+    /// (see the module docs). Exact for corners and cell centres (their crossing parameters
+    /// are correctly rounded quotients of small integers, so equal rationals give equal
+    /// floats); for arbitrary points it decides to within rounding of the crossing points.
+    pub fn visible(&self, a: DVec2, b: DVec2) -> bool {
+        let d = b - a;
+        // Grid lines are x = k + 1/2; `on_x_line`: the segment runs along one (vertical).
+        let on_x_line = d.x == 0.0 && (a.x + 0.5).fract() == 0.0;
+        let on_y_line = d.y == 0.0 && (a.y + 0.5).fract() == 0.0;
+        let mut xs = Crossings::new(a.x, b.x, on_x_line);
+        let mut ys = Crossings::new(a.y, b.y, on_y_line);
+        let mut t_prev = 0.0;
+        loop {
+            let (tx, ty) = (xs.peek(), ys.peek());
+            let t = tx.min(ty);
+            let piece_end = t.min(1.0);
+            if piece_end > t_prev {
+                // The open piece between two crossings lies inside one cell, or along one
+                // grid line between two cells (blocked only when both are).
+                let m = a + d * (0.5 * (t_prev + piece_end));
+                let (i, j) = ((m.x + 0.5).floor() as i64, (m.y + 0.5).floor() as i64);
+                let blocked = if on_x_line {
+                    self.blocked(i - 1, j) && self.blocked(i, j)
+                } else if on_y_line {
+                    self.blocked(i, j - 1) && self.blocked(i, j)
+                } else {
+                    self.blocked(i, j)
+                };
+                if blocked {
+                    return false;
+                }
+            }
+            if t == f64::INFINITY {
+                return true;
+            }
+            let (x_here, y_here) = (tx == t, ty == t);
+            // A crossing through a corner: the corner point itself may be blocked.
+            let corner = match (on_x_line, on_y_line) {
+                (true, _) => Some(((a.x + 0.5) as i64, ys.line())),
+                (_, true) => Some((xs.line(), (a.y + 0.5) as i64)),
+                _ if x_here && y_here => Some((xs.line(), ys.line())),
+                _ => None,
+            };
+            if let Some((u, v)) = corner {
+                if self.corner_blocked(u, v) {
+                    return false;
+                }
+            }
+            if x_here {
+                xs.advance();
+            }
+            if y_here {
+                ys.advance();
+            }
+            t_prev = t;
+        }
+    }
+}
+
+/// The parameters `t` in [0, 1] at which `from + t (to - from)` crosses the grid lines
+/// `k + 1/2` (for one axis), ascending, with the index `k + 1` of the line (the corner
+/// index). A segment running along a grid line, or constant on this axis, has none.
+struct Crossings {
+    from: f64,
+    delta: f64,
+    /// Index of the next line: the line is at `next - 1/2`.
+    next: i64,
+    step: i64,
+}
+
+impl Crossings {
+    fn new(from: f64, to: f64, along: bool) -> Crossings {
+        let delta = to - from;
+        let (next, step) = if along || delta == 0.0 {
+            (0, 0)
+        } else if delta > 0.0 {
+            // The first line at or after `from`: u - 1/2 >= from.
+            ((from + 0.5).ceil() as i64, 1)
+        } else {
+            ((from + 0.5).floor() as i64, -1)
+        };
+        Crossings {
+            from,
+            delta,
+            next,
+            step,
+        }
+    }
+
+    /// The next crossing's parameter, or infinity when there is none left.
+    fn peek(&self) -> f64 {
+        if self.step == 0 {
+            return f64::INFINITY;
+        }
+        let t = (self.next as f64 - 0.5 - self.from) / self.delta;
+        if t > 1.0 {
+            f64::INFINITY
+        } else {
+            t
+        }
+    }
+
+    fn line(&self) -> i64 {
+        self.next
+    }
+
+    fn advance(&mut self) {
+        self.next += self.step;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A 6x6 mask from rows written top row first ('#' blocked).
+    fn mask(rows: [&str; 6]) -> Mask {
+        let mut blocked = vec![false; 36];
+        for (r, row) in rows.iter().enumerate() {
+            for (i, ch) in row.chars().enumerate() {
+                blocked[(5 - r) * 6 + i] = ch == '#';
+            }
+        }
+        Mask::new(Grid::new(6, 6).unwrap(), blocked).unwrap()
+    }
+
+    fn p(x: f64, y: f64) -> DVec2 {
+        DVec2::new(x, y)
+    }
+
+    #[test]
+    fn walls_block_and_sides_and_corners_do_not() {
+        let m = mask(["......", "..#...", "..#...", "..#...", "......", "......"]);
+        // Column 2, rows 2..=4 blocked.
+        assert!(!m.visible(p(0.0, 3.0), p(5.0, 3.0)));
+        assert!(m.visible(p(0.0, 0.0), p(5.0, 0.0)));
+        // Along the wall's left side, and through its top-left corner.
+        assert!(m.visible(p(1.5, 0.0), p(1.5, 5.0)));
+        assert!(m.visible(p(1.0, 4.0), p(2.0, 5.0)));
+        assert!(m.visible(p(1.5, 4.5), p(2.5, 4.5)));
+        assert!(m.visible(p(1.0, 5.0), p(1.5, 4.5)));
+        // From a corner diagonally through the wall's top cell.
+        assert!(!m.visible(p(1.5, 3.5), p(3.0, 5.0)));
+        // Outside the grid is blocked.
+        assert!(!m.visible(p(0.0, 0.0), p(-1.0, 0.0)));
+        assert!(m.visible(p(-0.5, 0.0), p(-0.5, 5.0)));
+        // A point.
+        assert!(!m.visible(p(2.0, 3.0), p(2.0, 3.0)));
+        assert!(m.visible(p(1.0, 3.0), p(1.0, 3.0)));
+    }
+
+    #[test]
+    fn pinch_corners_do_not_leak() {
+        // A diagonal wall: cells (1,1), (2,2), (3,3), (4,4).
+        let m = mask(["......", "....#.", "...#..", "..#...", ".#....", "......"]);
+        assert!(!m.visible(p(2.0, 1.0), p(1.0, 2.0)));
+        assert!(!m.visible(p(3.0, 2.0), p(2.0, 3.0)));
+        assert!(!m.visible(p(5.0, 0.0), p(0.0, 5.0)));
+        assert!(m.visible(p(2.0, 1.0), p(5.0, 4.0)));
+        assert!(m.corner_blocked(2, 2));
+        assert!(!m.convex_corner(2, 2));
+        assert!(m.convex_corner(1, 1));
+    }
+
+    #[test]
+    fn an_all_blocked_mask_is_refused() {
+        let e = Mask::new(Grid::new(2, 1).unwrap(), vec![true, true]).unwrap_err();
+        assert!(e.to_string().contains("no free space"), "{e}");
+    }
+}
