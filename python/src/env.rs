@@ -233,6 +233,7 @@ impl Env {
                 total_mass: 0.0,
                 total_cost: 0.0,
                 labels: None,
+                uncovered_mass: 0.0,
             },
             cost: 0.0,
             cost0: 0.0,

@@ -7,6 +7,7 @@
 //! the resolved density stays the same, and offered to the frame renderer
 //! ([`CpuBackend::step_psi`]) so a frame does not sample it again.
 
+use super::geo::GeoStep;
 use super::plan::StepPlan;
 use crate::density::ResolvedDensity;
 use crate::integrals::rows::RowSums;
@@ -29,6 +30,8 @@ pub(super) struct CpuBackend {
     step_used_psi: bool,
     /// Full-grid samplings of the density so far (for tests of the cache).
     grid_samples: u64,
+    /// Obstacles or a limited range: the step goes to [`GeoStep`] instead.
+    pub(super) geo: Option<GeoStep>,
 }
 
 /// The CPU backend labels by row sweeps while `N <= SWEEP_AGENTS_PER_COLUMN * width` (cost
@@ -43,6 +46,7 @@ impl Default for CpuBackend {
             sums: RowSums::empty(),
             step_used_psi: false,
             grid_samples: 0,
+            geo: None,
         }
     }
 }
@@ -52,6 +56,14 @@ impl CpuBackend {
     /// cached grid; `None` when it sampled a moving density row by row (or before a step).
     pub(super) fn step_psi(&self) -> Option<&[f64]> {
         self.step_used_psi.then_some(self.psi.as_slice())
+    }
+
+    /// A backend whose steps go to `geo` (obstacles or a limited range).
+    pub(super) fn with_geo(geo: Option<GeoStep>) -> CpuBackend {
+        CpuBackend {
+            geo,
+            ..CpuBackend::default()
+        }
     }
 
     /// How many times the density was sampled on the whole grid so far.
@@ -68,7 +80,7 @@ impl CpuBackend {
     ) -> CellStats {
         let bound = density.bound();
         let width = frame.grid.width as usize;
-        let sweep = positions.len() <= SWEEP_AGENTS_PER_COLUMN * width;
+        let sweep = self.geo.is_none() && positions.len() <= SWEEP_AGENTS_PER_COLUMN * width;
         // The per-cell path always reads the sampled grid.
         let fresh = sweep && density.is_moving();
         if !fresh {
@@ -97,6 +109,9 @@ impl CpuBackend {
                 neighbours,
                 plan.read_labels.then(|| runs.to_labels()),
             );
+        }
+        if let Some(geo) = &self.geo {
+            return geo.integrate(frame, plan, &self.psi, bound, positions);
         }
         let labels = labels::bucket_search::exact_labels(frame, positions);
         let agents = integrals::cpu::integrate(frame, &self.psi, &labels, positions, bound);

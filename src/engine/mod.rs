@@ -18,12 +18,14 @@ use crate::error::{Error, Result};
 use crate::gpu::{AdapterSummary, GpuContext, GridBuffers};
 use crate::integrals::CellStats;
 use crate::labels::{self, LabelMethod};
+use crate::obstacles::Obstacles;
 use crate::world::{validate_agents, Frame, Grid, World};
 use cpu::CpuBackend;
 use gpu::GpuBackend;
 use plan::StepPlan;
 
 mod cpu;
+mod geo;
 mod gpu;
 mod plan;
 
@@ -68,6 +70,14 @@ pub struct EngineConfig {
     /// results, but one call in isolation may differ from a cold flood within the JFA bound.
     /// Off, every step floods from scratch.
     pub warm_start: bool,
+    /// Obstacles: cells are then labelled by the geodesic rule
+    /// ([`crate::labels::geodesic`]). CPU backend only for now (`Backend::Auto` picks it,
+    /// `Backend::Gpu` is refused with [`Error::Unsupported`]).
+    pub obstacles: Option<Obstacles>,
+    /// Sensing range (m): cells farther than it (geodesically, with obstacles) from their
+    /// nearest agent belong to nobody and count as [`CellStats::uncovered_mass`]. CPU backend
+    /// only for now, like `obstacles`.
+    pub range: Option<f64>,
 }
 
 impl EngineConfig {
@@ -82,7 +92,50 @@ impl EngineConfig {
             neighbours: true,
             read_labels: false,
             warm_start: true,
+            obstacles: None,
+            range: None,
         }
+    }
+
+    /// Sets the obstacles (none when empty).
+    pub fn obstacles(mut self, obstacles: Option<Obstacles>) -> EngineConfig {
+        self.obstacles = obstacles.filter(|o| !o.is_empty());
+        self
+    }
+
+    /// Sets the sensing range (m), or none for unlimited.
+    pub fn range(mut self, range: Option<f64>) -> EngineConfig {
+        self.range = range;
+        self
+    }
+
+    /// The geodesic or range-limited step, when the configuration asks for one.
+    fn geo_step(&self, frame: &Frame) -> Result<Option<geo::GeoStep>> {
+        if let Some(r) = self.range {
+            if !(r.is_finite() && r > 0.0) {
+                return Err(Error::Input(format!(
+                    "range must be a positive, finite distance in metres, got {r}"
+                )));
+            }
+        }
+        if self.obstacles.is_none() && self.range.is_none() {
+            return Ok(None);
+        }
+        if self.backend == Backend::Gpu {
+            return Err(Error::Unsupported(
+                "obstacles and a limited range have no GPU stage yet; use --backend cpu \
+                 (or auto, which picks the CPU for them)"
+                    .into(),
+            ));
+        }
+        let mask = match &self.obstacles {
+            Some(o) => Some(o.rasterise(frame)?),
+            None => None,
+        };
+        Ok(Some(geo::GeoStep {
+            mask,
+            range: self.range,
+        }))
     }
 
     /// Sets whether the GPU flood may warm start from the previous labels.
@@ -167,7 +220,9 @@ impl Engine {
             ),
             crate::memory::engine_bytes(cells, cpu),
         )?;
+        let geo = config.geo_step(&frame)?;
         let active = match config.backend {
+            _ if geo.is_some() => Active::Cpu(CpuBackend::with_geo(geo)),
             Backend::Cpu => Active::Cpu(CpuBackend::default()),
             Backend::Gpu => Active::Gpu(Box::new(GpuBackend::new(GpuContext::new()?, frame)?)),
             Backend::Auto => {
@@ -197,6 +252,14 @@ impl Engine {
     /// The configuration the engine was built with.
     pub fn config(&self) -> &EngineConfig {
         &self.config
+    }
+
+    /// The blocked-cell mask of the configured obstacles, or `None` without obstacles.
+    pub fn mask(&self) -> Option<&crate::obstacles::Mask> {
+        match &self.active {
+            Active::Cpu(c) => c.geo.as_ref().and_then(|g| g.mask.as_ref()),
+            Active::Gpu(_) => None,
+        }
     }
 
     /// The GPU adapter in use, or `None` on the CPU backend.

@@ -58,6 +58,9 @@ pub struct CellStats {
     pub total_cost: f64,
     /// The label grid (row-major owner of each cell), when it was requested.
     pub labels: Option<Vec<u32>>,
+    /// Psi dA summed over the free cells no agent owns: 0 unless a limited range
+    /// ([`crate::EngineConfig::range`]) or agents shut in by obstacles leave cells uncovered.
+    pub uncovered_mass: f64,
 }
 
 impl CellStats {
@@ -145,5 +148,6 @@ pub(crate) fn finish(
         total_mass,
         total_cost,
         labels,
+        uncovered_mass: 0.0,
     }
 }
