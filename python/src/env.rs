@@ -234,6 +234,7 @@ impl Env {
                 total_cost: 0.0,
                 labels: None,
                 uncovered_mass: 0.0,
+                targets: None,
             },
             cost: 0.0,
             cost0: 0.0,

@@ -80,6 +80,12 @@ pub struct BenchArgs {
     /// labels (the agents move a quarter cell between timed steps).
     #[arg(long)]
     pub cold_flood: bool,
+    /// Obstacle SPEC (as `cells --obstacles`): times geodesic labels (CPU backend).
+    #[arg(long)]
+    pub obstacles: Option<String>,
+    /// Sensing range (m): times r-limited cells (CPU backend).
+    #[arg(long, allow_hyphen_values = true)]
+    pub range: Option<f64>,
     /// Print JSON instead of the markdown table.
     #[arg(long)]
     pub json: bool,
@@ -171,6 +177,7 @@ fn median(v: &[f64]) -> f64 {
 
 struct Plan {
     world: World,
+    obstacles: Option<crate::obstacles::Obstacles>,
     density: Density,
     grids: Vec<Grid>,
     sets: Vec<Vec<DVec2>>,
@@ -212,8 +219,13 @@ fn plan(args: &BenchArgs) -> Result<Plan> {
         BenchBackend::Cpu => vec![("cpu", Backend::Cpu)],
         BenchBackend::All => vec![("cpu", Backend::Cpu), ("gpu", Backend::Gpu)],
     };
+    let obstacles = match &args.obstacles {
+        Some(spec) => Some(crate::obstacles::Obstacles::parse(spec, &world)?),
+        None => None,
+    };
     Ok(Plan {
         world,
+        obstacles,
         density,
         grids,
         sets,
@@ -248,7 +260,9 @@ pub fn measure(args: &BenchArgs, progress: &mut dyn Write) -> Result<Vec<BenchRo
             let config = EngineConfig::new(p.world, grid)
                 .backend(backend)
                 .neighbours(!args.no_neighbours)
-                .warm_start(!args.cold_flood);
+                .warm_start(!args.cold_flood)
+                .obstacles(p.obstacles.clone())
+                .range(args.range);
             let mut engine = match Engine::new(config) {
                 Ok(e) => Some(e),
                 // Asked for the GPU alone, no adapter means nothing to time: an error, not an

@@ -43,6 +43,13 @@ pub struct ScenarioArgs {
     /// Where the grid numerics run.
     #[arg(long, value_enum, default_value_t = Backend::Auto)]
     pub backend: Backend,
+    /// Obstacle SPEC (`[world] obstacles`): rect:x0=,y0=,x1=,y1= | disc:cx=,cy=,r= |
+    /// polygon:x=..;..,y=..;.. | image:PATH[,threshold=T], joined with `+`. CPU backend.
+    #[arg(long)]
+    pub obstacles: Option<String>,
+    /// Sensing range in metres (`[world] range`). CPU backend.
+    #[arg(long, allow_hyphen_values = true)]
+    pub range: Option<f64>,
     /// Output directory (default: the scenario's `output.dir`, else `out`).
     #[arg(long)]
     pub out: Option<PathBuf>,
@@ -116,6 +123,15 @@ impl ScenarioArgs {
             record_every: self.record_every,
         };
         s.apply(&o)?;
+        if self.obstacles.is_some() || self.range.is_some() {
+            if self.obstacles.is_some() {
+                s.world.obstacles.clone_from(&self.obstacles);
+            }
+            if self.range.is_some() {
+                s.world.range = self.range;
+            }
+            s.validate()?;
+        }
         Ok(s)
     }
 

@@ -12,9 +12,9 @@
 //! no density.
 
 use super::plan::StepPlan;
-use crate::integrals::{self, CellStats};
+use crate::integrals::{self, AgentCell, CellStats};
 use crate::labels::{self, geodesic, NO_LABEL};
-use crate::obstacles::Mask;
+use crate::obstacles::{Mask, AGENT_RADIUS};
 use crate::world::Frame;
 use glam::DVec2;
 
@@ -25,19 +25,41 @@ pub(crate) struct GeoStep {
     pub mask: Option<Mask>,
     /// The sensing range (m), when limited.
     pub range: Option<f64>,
+    /// The mask grown for motion ([`GeoStep::motion_mask`]), when there are obstacles and
+    /// something stays free.
+    pub motion: Option<Mask>,
 }
 
 impl GeoStep {
-    /// The owner of every cell, [`NO_LABEL`] for blocked, unreached and out-of-range cells.
-    pub fn labels(&self, frame: &Frame, positions: &[DVec2]) -> Vec<u32> {
+    /// The step for `mask` and `range`, with the motion mask: the obstacles grown by
+    /// [`AGENT_RADIUS`] plus half a cell, rounded up to whole cells (the true obstacle edge
+    /// lies within half a cell of the mask's, by the cell-centre rule), so a path through
+    /// its free space keeps the agent's body out of every obstacle.
+    pub fn new(frame: &Frame, mask: Option<Mask>, range: Option<f64>) -> GeoStep {
+        let cell = frame.cell_size().min_element();
+        let grow = ((AGENT_RADIUS + 0.5 * frame.cell_size().max_element()) / cell).ceil() as u32;
+        let motion = mask.as_ref().and_then(|m| m.dilated(grow));
+        GeoStep {
+            mask,
+            range,
+            motion,
+        }
+    }
+
+    /// The owner of every cell, [`NO_LABEL`] for blocked, unreached and out-of-range cells,
+    /// and with obstacles each cell's first path bend ([`geodesic::Geodesic::first`]).
+    fn labels(&self, frame: &Frame, positions: &[DVec2]) -> (Vec<u32>, Option<Vec<DVec2>>) {
         match &self.mask {
-            Some(mask) => geodesic::labels(frame, mask, positions, self.range).labels,
+            Some(mask) => {
+                let g = geodesic::labels(frame, mask, positions, self.range);
+                (g.labels, Some(g.first))
+            }
             None => {
                 let mut l = labels::bucket_search::exact_labels(frame, positions);
                 if let Some(r) = self.range {
                     geodesic::limit_to_range(frame, &mut l, positions, r);
                 }
-                l
+                (l, None)
             }
         }
     }
@@ -51,7 +73,7 @@ impl GeoStep {
         bound: f64,
         positions: &[DVec2],
     ) -> CellStats {
-        let labels = self.labels(frame, positions);
+        let (labels, first) = self.labels(frame, positions);
         let agents = integrals::cpu::integrate(frame, psi, &labels, positions, bound);
         let neighbours = if plan.neighbours {
             let mut pairs = crate::neighbours::pairs(&labels, frame.grid.width as usize);
@@ -69,8 +91,138 @@ impl GeoStep {
             .map(|(_, (_, &v))| v)
             .sum::<f64>()
             * frame.cell_area();
+        let targets = match (&self.mask, &first) {
+            (Some(mask), Some(first)) => Some(steering_targets(
+                frame,
+                mask,
+                self.motion.as_ref(),
+                &labels,
+                first,
+                &agents,
+                positions,
+            )),
+            _ => None,
+        };
         let mut stats = integrals::finish(agents, neighbours, plan.read_labels.then_some(labels));
         stats.uncovered_mass = uncovered;
+        stats.targets = targets;
         stats
     }
+}
+
+/// Each agent's steering target with obstacles. The goal is the free point of its own cell
+/// nearest its centroid: the centroid itself when its grid cell is the agent's, else the
+/// centre of the agent's cell nearest it (a non-convex cell's centroid may lie in an
+/// obstacle or in another agent's cell). The agent steers to the first bend of the geodesic
+/// path to the goal's cell, or straight to the goal when it is in sight
+/// ([`geodesic::Geodesic::first`]). When the path bends, the bend is taken from a
+/// propagation of this agent alone over the motion mask (obstacles grown by the body
+/// radius, [`GeoStep::new`]); when the agent or its goal lies in the grown margin, from
+/// the step's own propagation, the obstacle corner pushed out along both axes away from
+/// its blocked cell by [`AGENT_RADIUS`] plus half a cell. An agent with an empty cell keeps its position.
+#[allow(clippy::too_many_arguments)]
+fn steering_targets(
+    frame: &Frame,
+    mask: &Mask,
+    motion: Option<&Mask>,
+    labels: &[u32],
+    first: &[DVec2],
+    agents: &[AgentCell],
+    positions: &[DVec2],
+) -> Vec<DVec2> {
+    let w = frame.grid.width;
+    let n = agents.len();
+    // Cells within the body's margin of an obstacle are goals only when the agent owns no
+    // other cell.
+    let margin = |c: usize| motion.is_some_and(|m| m.blocked_cells()[c]);
+    // The goal cell of each agent, keyed (in the margin, squared distance to the centroid):
+    // the centroid's own cell (distance -1) when the agent owns it, else the nearest owned.
+    let mut goal: Vec<Option<(bool, f64, usize)>> = agents
+        .iter()
+        .enumerate()
+        .map(|(k, a)| {
+            let (i, j) = frame.clamped_cell(a.centroid);
+            let c = (j * w + i) as usize;
+            (labels[c] == k as u32 && !margin(c)).then_some((false, -1.0, c))
+        })
+        .collect();
+    for (c, &l) in labels.iter().enumerate() {
+        let k = l as usize;
+        if k >= n || goal[k].is_some_and(|g| g.1 < 0.0) {
+            continue;
+        }
+        let d =
+            (frame.cell_centre(c as u32 % w, c as u32 / w) - agents[k].centroid).length_squared();
+        let key = (margin(c), d);
+        if goal[k].is_none_or(|g| key < (g.0, g.1)) {
+            goal[k] = Some((key.0, d, c));
+        }
+    }
+    let cell = frame.cell_size();
+    let to_world = |q: DVec2| DVec2::new(frame.world.x0, frame.world.y0) + (q + 0.5) * cell;
+    (0..n)
+        .map(|k| {
+            let Some((_, d, c)) = goal[k] else {
+                return nearest_free(frame, mask, motion, positions[k]);
+            };
+            let point = if d < 0.0 {
+                agents[k].centroid
+            } else {
+                frame.cell_centre(c as u32 % w, c as u32 / w)
+            };
+            let bend = first[c];
+            if bend.is_nan() {
+                return point;
+            }
+            // The path bends: route it through the grown obstacles' free space when both
+            // ends lie in it (one single-source propagation for this agent).
+            // The look-ahead is the first bend more than half a cell from the agent (an
+            // agent standing on a bend steers to the next one).
+            if let Some(motion) = motion {
+                if let Some(bends) = geodesic::path_bends(frame, motion, positions[k], c) {
+                    let near = 0.5 * cell.max_element();
+                    return bends
+                        .into_iter()
+                        .map(to_world)
+                        .find(|b| (*b - positions[k]).length() > near)
+                        .unwrap_or(point);
+                }
+            }
+            to_world(bend) + corner_push(mask, bend) * (DVec2::splat(AGENT_RADIUS) + 0.5 * cell)
+        })
+        .collect()
+}
+
+/// The unit direction (per axis: -1, 0 or 1) that moves a waypoint at a convex obstacle
+/// corner away from the corner's one blocked cell; zero for a waypoint at a cell centre.
+fn corner_push(mask: &Mask, q: DVec2) -> DVec2 {
+    if q.x.fract() == 0.0 {
+        return DVec2::ZERO;
+    }
+    let (u, v) = ((q.x + 0.5) as i64, (q.y + 0.5) as i64);
+    let mut push = DVec2::ZERO;
+    for (di, dj) in [(-1i64, -1i64), (0, -1), (-1, 0), (0, 0)] {
+        if mask.blocked(u + di, v + dj) {
+            // The blocked cell lies towards (2 di + 1, 2 dj + 1): push the other way.
+            push -= DVec2::new((2 * di + 1) as f64, (2 * dj + 1) as f64);
+        }
+    }
+    push.signum() * push.abs().min(DVec2::ONE)
+}
+
+/// For an agent that owns no cell (it stands in a blocked cell): the centre of the free cell
+/// nearest to it, outside the motion margin when there is one, so it steps back out.
+fn nearest_free(frame: &Frame, mask: &Mask, motion: Option<&Mask>, p: DVec2) -> DVec2 {
+    let w = frame.grid.width;
+    let margin = |c: usize| motion.is_some_and(|m| m.blocked_cells()[c]);
+    mask.blocked_cells()
+        .iter()
+        .enumerate()
+        .filter(|(_, &b)| !b)
+        .map(|(c, _)| {
+            let q = frame.cell_centre(c as u32 % w, c as u32 / w);
+            ((margin(c), (q - p).length_squared()), q)
+        })
+        .min_by(|a, b| a.0.partial_cmp(&b.0).unwrap_or(std::cmp::Ordering::Equal))
+        .map_or(p, |(_, q)| q)
 }

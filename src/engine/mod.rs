@@ -132,10 +132,7 @@ impl EngineConfig {
             Some(o) => Some(o.rasterise(frame)?),
             None => None,
         };
-        Ok(Some(geo::GeoStep {
-            mask,
-            range: self.range,
-        }))
+        Ok(Some(geo::GeoStep::new(frame, mask, self.range)))
     }
 
     /// Sets whether the GPU flood may warm start from the previous labels.

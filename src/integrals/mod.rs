@@ -61,12 +61,22 @@ pub struct CellStats {
     /// Psi dA summed over the free cells no agent owns: 0 unless a limited range
     /// ([`crate::EngineConfig::range`]) or agents shut in by obstacles leave cells uncovered.
     pub uncovered_mass: f64,
+    /// With obstacles, where each agent steers instead of its centroid (which may lie in an
+    /// obstacle or another cell): the look-ahead waypoint on the geodesic path to the free
+    /// point of its own cell nearest the centroid (`engine/geo.rs`). `None` otherwise.
+    pub targets: Option<Vec<DVec2>>,
 }
 
 impl CellStats {
     /// Centroids of all agents, in input order.
     pub fn centroids(&self) -> Vec<DVec2> {
         self.agents.iter().map(|a| a.centroid).collect()
+    }
+
+    /// Where each agent steers: [`CellStats::targets`] when the step set them, else the
+    /// centroids.
+    pub fn steering_targets(&self) -> Vec<DVec2> {
+        self.targets.clone().unwrap_or_else(|| self.centroids())
     }
 
     /// The Voronoi neighbours of each agent, from [`CellStats::neighbours`].
@@ -149,5 +159,6 @@ pub(crate) fn finish(
         total_cost,
         labels,
         uncovered_mass: 0.0,
+        targets: None,
     }
 }

@@ -52,6 +52,11 @@ pub struct Geodesic {
     pub labels: Vec<u32>,
     /// Path length (m) from the owner to each cell's centre; infinite where unlabelled.
     pub distance: Vec<f64>,
+    /// The first bend of each cell's path after its owner (grid coordinates: an obstacle
+    /// corner, or a cell centre where rule 3 applied): the look-ahead waypoint an agent
+    /// steers to. NaN where the path is straight (the centre is visible from the owner) or
+    /// the cell unlabelled.
+    pub first: Vec<DVec2>,
 }
 
 /// One cell's state: who reached it, through which anchor.
@@ -61,6 +66,8 @@ struct State {
     owner: u32,
     anchor: DVec2,
     g: f64,
+    /// The first anchor after the owner, NaN while the anchor is the owner itself.
+    first: DVec2,
 }
 
 const UNREACHED: State = State {
@@ -68,7 +75,19 @@ const UNREACHED: State = State {
     owner: NO_LABEL,
     anchor: DVec2::ZERO,
     g: f64::INFINITY,
+    first: DVec2::NAN,
 };
+
+impl State {
+    /// The first bend of a path that leaves this state's anchor for a new one, `next`.
+    fn first_with(&self, next: DVec2) -> DVec2 {
+        if self.first.is_nan() {
+            next
+        } else {
+            self.first
+        }
+    }
+}
 
 /// Lengths in metres of vectors in grid coordinates (cells may be rectangular).
 #[derive(Clone, Copy)]
@@ -84,6 +103,72 @@ impl Metric {
 /// Labels every cell by the geodesic rule (see the module docs). `range` (m), when given,
 /// unlabels cells farther than it from their owner.
 pub fn labels(frame: &Frame, mask: &Mask, positions: &[DVec2], range: Option<f64>) -> Geodesic {
+    let (state, _) = propagate(frame, mask, positions, false);
+    finish(state, range)
+}
+
+/// The bends (grid coordinates, in order from the source) of the path from `source` (m)
+/// to cell `c`'s centre, by the same propagation with one source; empty for a straight
+/// path, `None` when `c` is not reached.
+pub fn path_bends(frame: &Frame, mask: &Mask, source: DVec2, c: usize) -> Option<Vec<DVec2>> {
+    let (state, parents) = propagate(frame, mask, &[source], true);
+    let s = state[c];
+    if s.owner != 0 {
+        return None;
+    }
+    let mut bends = Vec::new();
+    if !s.first.is_nan() {
+        let mut a = s.anchor;
+        // Each anchor's parent was recorded when it was made; the chain ends at the source.
+        while let Some(&(_, parent)) = parents.get(&point_key(a)) {
+            bends.push(a);
+            if bends.len() > state.len() {
+                break;
+            }
+            a = parent;
+        }
+        bends.reverse();
+    }
+    Some(bends)
+}
+
+fn point_key(p: DVec2) -> (u64, u64) {
+    (p.x.to_bits(), p.y.to_bits())
+}
+
+/// Parents of anchors made during a propagation: anchor -> (g, the anchor it was seen from).
+type Parents = std::collections::HashMap<(u64, u64), (f64, DVec2)>;
+
+fn finish(state: Vec<State>, range: Option<f64>) -> Geodesic {
+    let limit = range.unwrap_or(f64::INFINITY);
+    let kept = |s: &State| s.owner != NO_LABEL && s.dist <= limit;
+    let first = state
+        .iter()
+        .map(|s| if kept(s) { s.first } else { DVec2::NAN })
+        .collect();
+    let (labels, distance) = state
+        .iter()
+        .map(|s| match kept(s) {
+            true => (s.owner, s.dist),
+            false => (NO_LABEL, f64::INFINITY),
+        })
+        .unzip();
+    Geodesic {
+        labels,
+        distance,
+        first,
+    }
+}
+
+/// The propagation of the module docs; with `record`, also every new anchor's parent (the
+/// one of least `g`).
+fn propagate(
+    frame: &Frame,
+    mask: &Mask,
+    positions: &[DVec2],
+    record: bool,
+) -> (Vec<State>, Parents) {
+    let mut parents = Parents::new();
     let (w, h) = (frame.grid.width as i64, frame.grid.height as i64);
     let metric = Metric(frame.cell_size());
     let mut state = vec![UNREACHED; frame.grid.cells()];
@@ -107,6 +192,7 @@ pub fn labels(frame: &Frame, mask: &Mask, positions: &[DVec2], range: Option<f64
             owner: k as u32,
             anchor,
             g,
+            first: DVec2::NAN,
         };
         let c = (j * w + i) as usize;
         if better(key(&s), key(&state[c])) {
@@ -152,23 +238,24 @@ pub fn labels(frame: &Frame, mask: &Mask, positions: &[DVec2], range: Option<f64
                     owner,
                     anchor: centre,
                     g: s.dist,
+                    first: s.first_with(centre),
                 })
             };
             if better(key(&cand), held) {
+                if record && cand.anchor != s.anchor {
+                    let e = parents
+                        .entry(point_key(cand.anchor))
+                        .or_insert((f64::INFINITY, s.anchor));
+                    if cand.g < e.0 {
+                        *e = (cand.g, s.anchor);
+                    }
+                }
                 state[n] = cand;
                 heap.push(Reverse((cand.dist.to_bits(), owner, n)));
             }
         }
     }
-    let limit = range.unwrap_or(f64::INFINITY);
-    let (labels, distance) = state
-        .iter()
-        .map(|s| match s.owner != NO_LABEL && s.dist <= limit {
-            true => (s.owner, s.dist),
-            false => (NO_LABEL, f64::INFINITY),
-        })
-        .unzip();
-    Geodesic { labels, distance }
+    (state, parents)
 }
 
 /// The best anchor among cell `(ci, cj)`'s convex corners visible from `s`'s anchor and from
@@ -198,6 +285,7 @@ fn corner_candidate(
                 owner: s.owner,
                 anchor: q,
                 g,
+                first: s.first_with(q),
             });
         }
     }

@@ -45,6 +45,29 @@ impl Mask {
         Ok(Mask { grid, blocked })
     }
 
+    /// The mask with every blocked cell grown by `cells` cells on each side (a square
+    /// dilation), or `None` when nothing would stay free.
+    pub fn dilated(&self, cells: u32) -> Option<Mask> {
+        let (w, h) = (self.grid.width as i64, self.grid.height as i64);
+        let m = cells as i64;
+        // Rows first, then columns: the square dilation is separable.
+        let mut rows = vec![false; self.blocked.len()];
+        for j in 0..h {
+            for i in 0..w {
+                rows[(j * w + i) as usize] = (i - m..=i + m)
+                    .any(|x| (0..w).contains(&x) && self.blocked[(j * w + x) as usize]);
+            }
+        }
+        let mut out = vec![false; self.blocked.len()];
+        for j in 0..h {
+            for i in 0..w {
+                out[(j * w + i) as usize] =
+                    (j - m..=j + m).any(|y| (0..h).contains(&y) && rows[(y * w + i) as usize]);
+            }
+        }
+        Mask::new(self.grid, out).ok()
+    }
+
     /// The grid the mask covers.
     pub fn grid(&self) -> Grid {
         self.grid

@@ -20,6 +20,10 @@ use crate::error::{Error, Result};
 use crate::world::{Frame, World};
 use glam::DVec2;
 
+/// The radius (m) of an agent's body: random starts keep this far from obstacles, and
+/// steering waypoints pass obstacle corners this far out on each axis.
+pub const AGENT_RADIUS: f64 = 0.1;
+
 /// One obstacle shape, in world coordinates (m).
 #[derive(Clone, Debug)]
 pub enum Obstacle {

@@ -17,6 +17,7 @@ use crate::agents::{Limits, Pose};
 use crate::control::{ControllerConfig, ControllerKind};
 use crate::density::{Density, Radius, Ring, Shape, Term};
 use crate::error::{Error, Result};
+use crate::obstacles::Obstacles;
 use crate::world::{Grid, World};
 use glam::DVec2;
 
@@ -49,8 +50,8 @@ pub struct Scenario {
     pub output: OutputSpec,
 }
 
-/// `[world]`: the rectangle in metres.
-#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+/// `[world]`: the rectangle in metres, its obstacles and the agents' sensing range.
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct WorldSpec {
     /// Left edge (m).
@@ -61,6 +62,14 @@ pub struct WorldSpec {
     pub x1: f64,
     /// Top edge (m).
     pub y1: f64,
+    /// Obstacles in the `--obstacles` SPEC grammar ([`crate::obstacles::spec`]); cells are
+    /// then labelled geodesically (CPU backend).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub obstacles: Option<String>,
+    /// Sensing range (m): cells farther than it from their agent belong to nobody (CPU
+    /// backend).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub range: Option<f64>,
 }
 
 /// `[grid]`: cells along each axis.
@@ -307,6 +316,7 @@ impl Scenario {
         self.validate_agents()?;
         self.validate_controller()?;
         self.validate_density_spec()?;
+        self.validate_obstacles()?;
         if self.output.record_every == 0 {
             return Err(bad("output.record_every", "must be >= 1"));
         }
@@ -427,8 +437,57 @@ impl Scenario {
 
     /// The world rectangle.
     pub fn world(&self) -> Result<World> {
-        let w = self.world;
+        let w = &self.world;
         World::new(w.x0, w.y0, w.x1, w.y1)
+    }
+
+    /// The obstacles of `[world] obstacles`, if any.
+    pub fn obstacles(&self) -> Result<Option<Obstacles>> {
+        let world = self.world().map_err(|e| bad("world", e.to_string()))?;
+        match &self.world.obstacles {
+            Some(spec) => Obstacles::parse(spec, &world)
+                .map(Some)
+                .map_err(|e| bad("world.obstacles", e.to_string())),
+            None => Ok(None),
+        }
+    }
+
+    /// Checks `[world] obstacles` and `range`, and that listed starts lie in free space.
+    fn validate_obstacles(&self) -> Result<()> {
+        if let Some(r) = self.world.range {
+            positive("world.range", r, false)?;
+        }
+        let Some(obstacles) = self.obstacles()? else {
+            return Ok(());
+        };
+        let frame = crate::world::Frame::new(self.world()?, self.grid()?)
+            .map_err(|e| bad("world", e.to_string()))?;
+        obstacles
+            .rasterise(&frame)
+            .map_err(|e| bad("world.obstacles", e.to_string()))?;
+        if let Some(ps) = &self.agents.poses {
+            for (index, p) in ps.iter().enumerate() {
+                let q = DVec2::new(p[0], p[1]);
+                if in_obstacle(&obstacles, &frame, q) {
+                    return Err(Error::AgentInObstacle {
+                        index,
+                        x: q.x,
+                        y: q.y,
+                    });
+                }
+            }
+        } else if free_start(&obstacles, &frame, self, &mut self.rng()).is_none() {
+            return Err(bad(
+                "world.obstacles",
+                "leave no free point for a random start within agents.margin of the edges",
+            ));
+        }
+        Ok(())
+    }
+
+    fn rng(&self) -> rand_chacha::ChaCha8Rng {
+        use rand::SeedableRng;
+        rand_chacha::ChaCha8Rng::seed_from_u64(self.seed)
     }
 
     /// The grid.
@@ -503,15 +562,28 @@ impl Scenario {
     }
 
     /// Initial poses: as listed, or drawn uniformly (positions at least `margin` from the
-    /// edges, headings in `[-pi, pi)`) from ChaCha8 seeded with `seed`.
+    /// edges, headings in `[-pi, pi)`) from ChaCha8 seeded with `seed`. With obstacles a
+    /// random start is redrawn until it lies in free space ([`AGENT_RADIUS`] from every
+    /// obstacle, in a free cell); [`Scenario::validate`] has checked that one exists.
     pub fn initial_poses(&self) -> Vec<Pose> {
         if let Some(ps) = &self.agents.poses {
             return ps.iter().map(|p| Pose::new(p[0], p[1], p[2])).collect();
         }
-        use rand::{Rng, SeedableRng};
-        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(self.seed);
+        if let (Ok(Some(o)), Ok(world), Ok(grid)) = (self.obstacles(), self.world(), self.grid()) {
+            if let Ok(frame) = crate::world::Frame::new(world, grid) {
+                let mut rng = self.rng();
+                let poses: Option<Vec<Pose>> = (0..self.agents.count)
+                    .map(|_| free_start(&o, &frame, self, &mut rng))
+                    .collect();
+                if let Some(p) = poses {
+                    return p;
+                }
+            }
+        }
+        use rand::Rng;
+        let mut rng = self.rng();
         let m = self.agents.margin;
-        let w = self.world;
+        let w = &self.world;
         (0..self.agents.count)
             .map(|_| {
                 let x = rng.random_range(w.x0 + m..w.x1 - m);
@@ -521,6 +593,44 @@ impl Scenario {
             })
             .collect()
     }
+}
+
+pub use crate::obstacles::AGENT_RADIUS;
+
+/// Draws to try for one random start in free space before giving up.
+const START_TRIES: usize = 10_000;
+
+/// Whether `q` lies in a blocked cell or within [`AGENT_RADIUS`] of an obstacle (tested at
+/// `q` and eight points on the circle of that radius around it).
+fn in_obstacle(o: &Obstacles, frame: &crate::world::Frame, q: DVec2) -> bool {
+    let (i, j) = frame.clamped_cell(q);
+    o.contains(frame.cell_centre(i, j))
+        || o.contains(q)
+        || (0..8).any(|k| {
+            let a = k as f64 * std::f64::consts::FRAC_PI_4;
+            o.contains(q + AGENT_RADIUS * DVec2::new(a.cos(), a.sin()))
+        })
+}
+
+/// One random pose (as [`Scenario::initial_poses`] draws it) in free space, or `None`
+/// after [`START_TRIES`] draws inside obstacles.
+fn free_start(
+    o: &Obstacles,
+    frame: &crate::world::Frame,
+    s: &Scenario,
+    rng: &mut rand_chacha::ChaCha8Rng,
+) -> Option<Pose> {
+    use rand::Rng;
+    let (m, w) = (s.agents.margin, &s.world);
+    for _ in 0..START_TRIES {
+        let x = rng.random_range(w.x0 + m..w.x1 - m);
+        let y = rng.random_range(w.y0 + m..w.y1 - m);
+        let phi = rng.random_range(-std::f64::consts::PI..std::f64::consts::PI);
+        if !in_obstacle(o, frame, DVec2::new(x, y)) {
+            return Some(Pose::new(x, y, phi));
+        }
+    }
+    None
 }
 
 /// The key named by a serde "unknown field `k`" message, if any.

@@ -122,7 +122,10 @@ impl Simulation {
                 scenario.agents.count
             )));
         }
-        let config = EngineConfig::new(scenario.world()?, scenario.grid()?).backend(backend);
+        let config = EngineConfig::new(scenario.world()?, scenario.grid()?)
+            .backend(backend)
+            .obstacles(scenario.obstacles()?)
+            .range(scenario.world.range);
         let engine = Engine::new(config)?;
         let density = scenario.density()?;
         let agents = scenario
@@ -191,7 +194,7 @@ impl Simulation {
         let poses: Vec<Pose> = self.agents.iter().map(|a| a.pose).collect();
         let positions: Vec<DVec2> = poses.iter().map(Pose::position).collect();
         let stats = self.engine.integrate(&self.density, t, &positions)?;
-        let targets = stats.centroids();
+        let targets = stats.steering_targets();
         let adjacency = stats.adjacency();
         let estimates: Vec<DVec2> = self.controllers.iter().map(|c| c.estimate()).collect();
         let mut commands = Vec::with_capacity(self.agents.len());
