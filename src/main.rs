@@ -61,12 +61,13 @@ mod tests {
     /// Every flag that takes a number or a list of numbers accepts a value that starts with
     /// `-` after a space (`--world -5,-5,5,5`, `--gains -0.7,1.3`, `--time -1`), so a
     /// negative number is parsed and judged by the flag's own parser instead of being taken
-    /// for an unknown flag. Paths, enums and the free-text `--preset` / `--density` (and
+    /// for an unknown flag. Paths, enums and the free-text `--preset` / `--density` /
+    /// `--obstacles` (and
     /// sweep's `--set KEY=...` and `--only ID`, which start with a name) are left strict, so
     /// `--out --force` stays an error rather than a directory named `--force`.
     #[test]
     fn every_numeric_flag_accepts_a_leading_minus() {
-        let text_flags = ["preset", "density", "sets", "only"];
+        let text_flags = ["preset", "density", "obstacles", "sets", "only"];
         let mut checked = 0;
         let mut cli = Cli::command();
         cli.build();

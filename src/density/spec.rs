@@ -22,13 +22,14 @@ fn bad(msg: impl Into<String>) -> Error {
     Error::InvalidDensity(msg.into())
 }
 
-/// Splits on the `+` signs that start a new term.
-fn split_terms(spec: &str) -> Vec<&str> {
+/// Splits on the `+` signs that start a new term, one named in `kinds` (the obstacle SPEC
+/// shares this rule).
+pub(crate) fn split_terms<'a>(spec: &'a str, kinds: &[&str]) -> Vec<&'a str> {
     let mut parts = Vec::new();
     let mut start = 0;
     for (pos, _) in spec.match_indices('+') {
         let rest = spec[pos + 1..].trim_start();
-        if KINDS.iter().any(|k| {
+        if kinds.iter().any(|k| {
             rest.strip_prefix(k).is_some_and(|after| {
                 after.is_empty()
                     || after.starts_with(':')
@@ -51,7 +52,7 @@ pub(super) fn parse_terms(spec: &str, world: &World) -> Result<Vec<Term>> {
             "empty density spec; try `uniform` or `ring:cx=5,cy=5,r=3.5,sigma2=0.05`",
         ));
     }
-    split_terms(spec)
+    split_terms(spec, &KINDS)
         .into_iter()
         .map(|t| parse_term(t.trim(), world))
         .collect()

@@ -25,7 +25,7 @@ pub(crate) struct GeoStep {
     pub mask: Option<Mask>,
     /// The sensing range (m), when limited.
     pub range: Option<f64>,
-    /// The mask grown for motion ([`GeoStep::motion_mask`]), when there are obstacles and
+    /// The mask grown for motion ([`GeoStep::new`]), when there are obstacles and
     /// something stays free.
     pub motion: Option<Mask>,
 }

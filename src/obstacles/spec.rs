@@ -38,30 +38,11 @@ pub fn parse(spec: &str, world: &World) -> Result<Obstacles> {
         ));
     }
     let mut out = Obstacles::default();
-    for term in split_terms(spec) {
+    for term in crate::density::split_terms(spec, &KINDS) {
         let term = term.trim();
         out.push(parse_term(term, world)?, term.to_string())?;
     }
     Ok(out)
-}
-
-/// Splits on the `+` signs that start a new term.
-fn split_terms(spec: &str) -> Vec<&str> {
-    let mut parts = Vec::new();
-    let mut start = 0;
-    for (pos, _) in spec.match_indices('+') {
-        let rest = spec[pos + 1..].trim_start();
-        let starts_term = KINDS.iter().any(|k| {
-            rest.strip_prefix(k)
-                .is_some_and(|a| a.trim_start().starts_with(':'))
-        });
-        if starts_term {
-            parts.push(&spec[start..pos]);
-            start = pos + 1;
-        }
-    }
-    parts.push(&spec[start..]);
-    parts
 }
 
 /// A term's `key=value` pairs, values kept as text (a polygon's are lists).
