@@ -258,6 +258,8 @@ def main():
     ap.add_argument("--cc-max-agents", type=int, default=1000,
                     help="CoverageSystem keeps a side^2 map per robot: about 12 GB at 1024^2 x 1000")
     ap.add_argument("--no-cc", action="store_true")
+    ap.add_argument("--peers", default="numpy,ckdtree,cc",
+                    help="which peers to time (the brute-force numpy peer is hopeless at 10^5 agents and up)")
     ap.add_argument("--no-gpu", action="store_true")
     ap.add_argument("--json", help="also write the results here")
     a = ap.parse_args()
@@ -266,7 +268,8 @@ def main():
             print(f"note: {var}={os.environ[var]} is set (run with env -u {var})", file=sys.stderr)
 
     core, cc_error = None, None
-    if not a.no_cc:
+    wanted = set(a.peers.split(","))
+    if not a.no_cc and "cc" in wanted:
         try:
             core = load_cc_core()
         except Exception as e:  # report exactly why, keep the other peers
@@ -311,8 +314,10 @@ def main():
                       f"{'agrees' if ok else 'DISAGREES (time not counted)'}"
                       + (f", {entry['s_per_step'] * 1e3:.2f} ms/step" if ok else ""), file=sys.stderr)
 
-            record("numpy", lambda: numpy_step(grid, p), lambda: numpy_step(grid, p), TOL_EXACT)
-            record("ckdtree", lambda: ckdtree_step(grid, p), lambda: ckdtree_step(grid, p), TOL_EXACT)
+            if "numpy" in wanted:
+                record("numpy", lambda: numpy_step(grid, p), lambda: numpy_step(grid, p), TOL_EXACT)
+            if "ckdtree" in wanted:
+                record("ckdtree", lambda: ckdtree_step(grid, p), lambda: ckdtree_step(grid, p), TOL_EXACT)
             if core is not None and n <= a.cc_max_agents:
                 t = time.perf_counter()
                 cc = CC(core, side, gaussians, p, a.truncation, grid)
@@ -337,7 +342,7 @@ def main():
                       f"{np.abs(cc.mix_map - grid.w).max() / peak:.1e} of the peak; cells integrated on it would "
                       f"differ by {mm:.2e} in mass, {mc:.2e} cells in centroid", file=sys.stderr)
                 del cc
-            elif core is None:
+            elif core is None and "cc" in wanted:
                 row["peers"]["cc"] = dict(error=cc_error)
             for backend in ["cpu"] + ([] if a.no_gpu else ["gpu"]):
                 name = f"swarmcover-{backend}"

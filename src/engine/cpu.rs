@@ -98,6 +98,9 @@ impl CpuBackend {
                 plan.read_labels.then(|| runs.to_labels()),
             );
         }
+        if let Some(order) = labels::bucket_search::SpatialOrder::new(frame, positions) {
+            return spread_step(frame, plan, &self.psi, &order, positions, bound);
+        }
         let labels = labels::bucket_search::exact_labels(frame, positions);
         let agents = integrals::cpu::integrate(frame, &self.psi, &labels, positions, bound);
         let neighbours = if plan.neighbours {
@@ -107,4 +110,32 @@ impl CpuBackend {
         };
         integrals::finish(agents, neighbours, plan.read_labels.then_some(labels))
     }
+}
+
+/// The per-cell step of a spread swarm: labels and integrals in one pass in the agents'
+/// spatial order ([`integrals::cpu::integrate_spatial`]), neighbour pairs from the sorted
+/// label grid mapped back to input indices as they are found.
+fn spread_step(
+    frame: &Frame,
+    plan: &StepPlan,
+    psi: &[f64],
+    order: &labels::bucket_search::SpatialOrder<'_>,
+    positions: &[DVec2],
+    bound: f64,
+) -> CellStats {
+    let want = plan.neighbours || plan.read_labels;
+    let (agents, sorted) =
+        integrals::cpu::integrate_spatial(frame, psi, order, positions, bound, want);
+    let sorted = sorted.unwrap_or_default();
+    let width = frame.grid.width as usize;
+    let neighbours = if plan.neighbours {
+        crate::neighbours::pairs_mapped(&sorted, width, |s| order.input_index(s))
+    } else {
+        Vec::new()
+    };
+    let labels = plan.read_labels.then(|| {
+        use rayon::prelude::*;
+        sorted.par_iter().map(|&s| order.input_index(s)).collect()
+    });
+    integrals::finish(agents, neighbours, labels)
 }

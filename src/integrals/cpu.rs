@@ -10,8 +10,10 @@
 //! the threshold is zero too, gives every agent its own position, not 0/0).
 
 use super::{empty_threshold, AgentCell};
+use crate::labels::bucket_search::SpatialOrder;
 use crate::world::Frame;
 use glam::DVec2;
+use rayon::prelude::*;
 
 /// One agent's running sums, in scaled Psi units (`Psi * s`, [`super::sum_scale`]) and
 /// cell-index coordinates (cell (i, j)'s centre
@@ -150,4 +152,89 @@ pub fn integrate(
         },
     );
     finish(frame, sums, positions, bound, scale)
+}
+
+/// One band's sums: the first sorted index of its window, the window's accumulators, and the
+/// cells owned from outside the window (sorted index, one cell's terms).
+type BandSums = (usize, Vec<Acc>, Vec<(u32, Acc)>);
+
+/// Labels and integrates a spread swarm in one pass over the grid, in the spatial order of
+/// [`SpatialOrder`]: each band of bucket rows sums into the accumulators of the agents that
+/// can own its cells (a contiguous window of sorted indices, so the sums touch memory in
+/// order), with the rare cell owned from outside the window kept aside; the bands are added
+/// in order, so the result does not depend on the thread count. Returns the integrals in
+/// input order and, when `want_labels`, the label grid in sorted indices
+/// ([`SpatialOrder::input_index`] maps them back).
+///
+/// Error budget: the same f64 terms as [`integrate`] (`Psi s`, its moments, `Psi s |c - p|^2`
+/// with the labelling's own distance), summed per agent in a different order: within a few
+/// ulps per cell of the agent's sums, i.e. relative 1e-13 for any cell of fewer than a
+/// million grid cells.
+pub(crate) fn integrate_spatial(
+    frame: &Frame,
+    psi: &[f64],
+    order: &SpatialOrder<'_>,
+    positions: &[DVec2],
+    bound: f64,
+    want_labels: bool,
+) -> (Vec<AgentCell>, Option<Vec<u32>>) {
+    let w = frame.grid.width as usize;
+    let n = positions.len();
+    let scale = super::sum_scale(bound);
+    let rows = order.bucket_rows();
+    // A fixed band count (grid and agents only), several per core for balance.
+    let per_band = rows.div_ceil(32).max(1);
+    let bands = rows.div_ceil(per_band);
+    let band = |b: usize, labels: &mut [u32]| {
+        let mine = b * per_band..((b + 1) * per_band).min(rows);
+        let window = order.sorted_range(mine.start.saturating_sub(1)..(mine.end + 1).min(rows));
+        let mut acc = vec![Acc::default(); window.len()];
+        let mut aside: Vec<(u32, Acc)> = Vec::new();
+        order.label_rows(mine, labels, |i, j, s, d| {
+            let m = psi[j * w + i] * scale;
+            let add = Acc {
+                mass: m,
+                mi: m * i as f64,
+                mj: m * j as f64,
+                cost: m * d,
+                cells: 1,
+            };
+            match acc.get_mut((s as usize).wrapping_sub(window.start)) {
+                Some(a) => a.merge(&add),
+                None => aside.push((s, add)),
+            }
+        });
+        (window.start, acc, aside)
+    };
+    let mut labels = vec![0u32; if want_labels { frame.grid.cells() } else { 0 }];
+    let parts: Vec<BandSums> = if want_labels {
+        let chunk = order.cell_rows(0..per_band).len() * w;
+        labels
+            .par_chunks_mut(chunk)
+            .enumerate()
+            .map(|(b, l)| band(b, l))
+            .collect()
+    } else {
+        (0..bands)
+            .into_par_iter()
+            .map(|b| band(b, &mut []))
+            .collect()
+    };
+    let mut sorted = vec![Acc::default(); n];
+    for (from, acc, aside) in &parts {
+        for (t, a) in sorted[*from..].iter_mut().zip(acc) {
+            t.merge(a);
+        }
+        for (s, a) in aside {
+            sorted[*s as usize].merge(a);
+        }
+    }
+    let mut sums = vec![Acc::default(); n];
+    for (a, &k) in sorted.iter().zip(order.input_indices()) {
+        sums[k as usize] = *a;
+    }
+    (
+        finish(frame, sums, positions, bound, scale),
+        want_labels.then_some(labels),
+    )
 }

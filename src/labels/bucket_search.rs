@@ -12,6 +12,9 @@
 //! of a thousand times more (`cargo bench --bench integrate -- degenerate`, BENCHMARKS.md).
 
 mod kdtree;
+mod tiles;
+
+pub use tiles::SpatialOrder;
 
 use crate::world::Frame;
 use glam::DVec2;
@@ -33,8 +36,31 @@ const CROWDED: usize = 48;
 const RING_SEARCH_RINGS: i64 = 4;
 const RING_SEARCH_AGENTS: usize = 4 * CROWDED;
 
-/// The exact label of every cell, row-major, multi-threaded over rows.
+/// The exact label of every cell, row-major, multi-threaded: tile by tile in a spatial order
+/// for a spread swarm ([`SpatialOrder`]), else cell by cell along rows.
 pub fn exact_labels(frame: &Frame, positions: &[DVec2]) -> Vec<u32> {
+    match SpatialOrder::new(frame, positions) {
+        Some(order) if positions.len() > BRUTE_FORCE_MAX => spatial_labels(frame, &order),
+        _ => row_labels(frame, positions),
+    }
+}
+
+/// The labels of `order`'s agents (input indices), bucket row by bucket row in parallel.
+pub(crate) fn spatial_labels(frame: &Frame, order: &SpatialOrder<'_>) -> Vec<u32> {
+    let w = frame.grid.width as usize;
+    let mut out = vec![0u32; frame.grid.cells()];
+    let chunk = order.cell_rows(0..1).len() * w;
+    out.par_chunks_mut(chunk).enumerate().for_each(|(r, rows)| {
+        order.label_rows(r..r + 1, rows, |_, _, _, _| {});
+        for s in rows.iter_mut() {
+            *s = order.input_index(*s);
+        }
+    });
+    out
+}
+
+/// [`exact_labels`] cell by cell along rows, through a [`Locator`].
+pub fn row_labels(frame: &Frame, positions: &[DVec2]) -> Vec<u32> {
     let w = frame.grid.width as usize;
     let mut out = vec![0u32; frame.grid.cells()];
     let locator = Locator::new(positions);

@@ -11,6 +11,16 @@ use rayon::prelude::*;
 
 /// All neighbour pairs of a `width`-wide label grid (the CPU twin).
 pub fn pairs(labels: &[u32], width: usize) -> Vec<(u32, u32)> {
+    pairs_mapped(labels, width, |k| k)
+}
+
+/// The neighbour pairs of the grid whose cells hold `to_label(labels[c])`: for a grid in
+/// another numbering of the agents (the CPU's spatial order), mapped as the pairs are found.
+pub fn pairs_mapped(
+    labels: &[u32],
+    width: usize,
+    to_label: impl Fn(u32) -> u32 + Sync,
+) -> Vec<(u32, u32)> {
     let height = labels.len() / width;
     let mut out: Vec<(u32, u32)> = (0..height)
         .into_par_iter()
@@ -18,11 +28,19 @@ pub fn pairs(labels: &[u32], width: usize) -> Vec<(u32, u32)> {
             let mut row_pairs = Vec::new();
             for i in 0..width {
                 let a = labels[j * width + i];
-                if i + 1 < width {
-                    push_pair(&mut row_pairs, a, labels[j * width + i + 1]);
+                if i + 1 < width && labels[j * width + i + 1] != a {
+                    push_pair(
+                        &mut row_pairs,
+                        to_label(a),
+                        to_label(labels[j * width + i + 1]),
+                    );
                 }
-                if j + 1 < height {
-                    push_pair(&mut row_pairs, a, labels[(j + 1) * width + i]);
+                if j + 1 < height && labels[(j + 1) * width + i] != a {
+                    push_pair(
+                        &mut row_pairs,
+                        to_label(a),
+                        to_label(labels[(j + 1) * width + i]),
+                    );
                 }
             }
             row_pairs

@@ -1,0 +1,616 @@
+//! Exact labels of a spread swarm, tile by tile, in a spatial order of the agents.
+//!
+//! Inputs: the frame and agent positions (finite, spread over the grid: see
+//! [`SpatialOrder::new`]). Output, per cell: the *sorted index* of its nearest agent (its
+//! place in the spatial order; [`SpatialOrder::input_index`] maps it back) and the squared
+//! distance, handed to a visitor tile by tile, and optionally written to a label grid.
+//!
+//! The agents are counting-sorted once per step into square buckets of `B x B` cells aligned
+//! with the grid (`B` chosen for about 1.5 agents per bucket), so that a bucket's agents are
+//! one contiguous slice and a row of buckets one contiguous range of sorted indices. Agents
+//! outside the world fall into the edge buckets, each of which reaches to infinity outward.
+//! A tile (one bucket's cells) takes as candidates the agents of the 3x3 buckets around it,
+//! drops those farther from the tile's every cell than some candidate is from all of them,
+//! and picks each cell's nearest among the rest. That answer is certain when it is nearer than
+//! the border of the 3x3 block (every agent outside the block lies beyond it); otherwise rings
+//! of buckets farther out are searched, and past a small budget (and for every cell of a block
+//! crowded with agents) the exact k-d tree decides.
+//!
+//! Invariants: distances are `(c - p).length_squared()` in f64 metres with `c` exactly
+//! [`Frame::cell_centre`], ties go to the lower input index, so the labels equal a brute-force
+//! scan's bit for bit. The pruning bounds are computed with the same monotone operations as the
+//! distances themselves, and the border test keeps a slack far above the rounding of the
+//! bucket assignment.
+
+use super::kdtree::KdTree;
+use crate::world::Frame;
+use glam::DVec2;
+use std::ops::Range;
+use std::sync::OnceLock;
+
+/// Average agents per bucket the bucket side aims at.
+const AGENTS_PER_BUCKET: f64 = 1.5;
+
+/// A 3x3 block with more agents than this sends its cells to the tree.
+const CROWDED: usize = 64;
+
+/// Rings of buckets (beyond the block) and agents the fallback search may examine before it
+/// hands a cell to the tree.
+const RING_SEARCH_RINGS: usize = 4;
+const RING_SEARCH_AGENTS: usize = 256;
+
+/// Largest tile side (cells): beyond it the per-tile scratch would outgrow L1.
+const MAX_SIDE: usize = 64;
+
+/// The agents in bucket order, with the grid geometry the tiles need.
+pub struct SpatialOrder<'a> {
+    positions: &'a [DVec2],
+    /// Cells per bucket side.
+    side: usize,
+    nbx: usize,
+    nby: usize,
+    /// Sorted indices of bucket `b`'s agents: `start[b]..start[b + 1]`.
+    start: Vec<u32>,
+    /// Positions and input indices in sorted order.
+    xs: Vec<f64>,
+    ys: Vec<f64>,
+    index: Vec<u32>,
+    /// Cell centres (exactly those of [`Frame::cell_centre`]) and bucket borders (m).
+    cx: Vec<f64>,
+    cy: Vec<f64>,
+    border_x: Vec<f64>,
+    border_y: Vec<f64>,
+    /// Subtracted from every border distance: covers the rounding of the bucket assignment.
+    slack: f64,
+    /// The exact tree (input indices) and the sorted index of each input index, built when a
+    /// cell first needs them.
+    tree: OnceLock<(KdTree, Vec<u32>)>,
+}
+
+impl<'a> SpatialOrder<'a> {
+    /// Sorts `positions` into buckets, or `None` when they are not spread (more than twice the
+    /// empty buckets a uniform swarm leaves, plus a tenth: a cluster, a line, a point), where
+    /// the adaptive bucket grid of [`super::Locator`] serves better.
+    pub fn new(frame: &Frame, positions: &'a [DVec2]) -> Option<SpatialOrder<'a>> {
+        let (w, h) = (frame.grid.width as usize, frame.grid.height as usize);
+        let per_cell = positions.len() as f64 / (w * h) as f64;
+        let side = ((AGENTS_PER_BUCKET / per_cell).sqrt().round() as usize).clamp(1, MAX_SIDE);
+        Self::with_side(frame, positions, side, true)
+    }
+
+    /// [`SpatialOrder::new`] with a given bucket side; `check_spread` off accepts any swarm
+    /// (the labels are exact for all; only the speed needs a spread one).
+    pub(crate) fn with_side(
+        frame: &Frame,
+        positions: &'a [DVec2],
+        side: usize,
+        check_spread: bool,
+    ) -> Option<SpatialOrder<'a>> {
+        let (w, h) = (frame.grid.width as usize, frame.grid.height as usize);
+        let side = side.clamp(1, MAX_SIDE);
+        let (nbx, nby) = (w.div_ceil(side), h.div_ceil(side));
+        let d = frame.cell_size();
+        let (x0, y0) = (frame.world.x0, frame.world.y0);
+        let bucket = |p: &DVec2| {
+            let bx = (((p.x - x0) / d.x / side as f64).max(0.0) as usize).min(nbx - 1);
+            let by = (((p.y - y0) / d.y / side as f64).max(0.0) as usize).min(nby - 1);
+            (by * nbx + bx) as u32
+        };
+        let keys: Vec<u32> =
+            crate::parallel::map_indexed(positions.len().div_ceil(4096), positions.len(), |c| {
+                positions[c * 4096..((c + 1) * 4096).min(positions.len())]
+                    .iter()
+                    .map(bucket)
+                    .collect::<Vec<u32>>()
+            })
+            .concat();
+        let mut start = vec![0u32; nbx * nby + 1];
+        for &k in &keys {
+            start[k as usize + 1] += 1;
+        }
+        if check_spread {
+            let empty = start[1..].iter().filter(|&&c| c == 0).count() as f64;
+            let buckets = (nbx * nby) as f64;
+            let expected = (-(positions.len() as f64) / buckets).exp();
+            if empty > (2.0 * expected + 0.1) * buckets {
+                return None;
+            }
+        }
+        for b in 0..nbx * nby {
+            start[b + 1] += start[b];
+        }
+        let n = positions.len();
+        let (mut xs, mut ys, mut index) = (vec![0.0; n], vec![0.0; n], vec![0u32; n]);
+        let mut fill = start.clone();
+        for (k, (&b, p)) in keys.iter().zip(positions).enumerate() {
+            let at = fill[b as usize] as usize;
+            (xs[at], ys[at], index[at]) = (p.x, p.y, k as u32);
+            fill[b as usize] += 1;
+        }
+        let largest = positions
+            .iter()
+            .fold(frame.world.x0.abs().max(frame.world.x1.abs()), |m, p| {
+                m.max(p.x.abs()).max(p.y.abs())
+            })
+            .max(frame.world.y0.abs().max(frame.world.y1.abs()));
+        Some(SpatialOrder {
+            positions,
+            side,
+            nbx,
+            nby,
+            start,
+            xs,
+            ys,
+            index,
+            cx: (0..w as u32).map(|i| frame.cell_centre(i, 0).x).collect(),
+            cy: (0..h as u32).map(|j| frame.cell_centre(0, j).y).collect(),
+            border_x: (0..=nbx).map(|b| x0 + (b * side) as f64 * d.x).collect(),
+            border_y: (0..=nby).map(|b| y0 + (b * side) as f64 * d.y).collect(),
+            slack: 1e-9 * side as f64 * d.x.max(d.y) + 1e-13 * largest,
+            tree: OnceLock::new(),
+        })
+    }
+
+    /// Number of bucket rows; row `r` holds the cell rows [`SpatialOrder::cell_rows`]`(r)`.
+    pub fn bucket_rows(&self) -> usize {
+        self.nby
+    }
+
+    /// The cell rows of bucket rows `rows`.
+    pub fn cell_rows(&self, rows: Range<usize>) -> Range<usize> {
+        let h = self.cy.len();
+        (rows.start * self.side).min(h)..(rows.end * self.side).min(h)
+    }
+
+    /// The sorted indices of the agents in bucket rows `rows`.
+    pub fn sorted_range(&self, rows: Range<usize>) -> Range<usize> {
+        self.start[rows.start * self.nbx] as usize..self.start[rows.end * self.nbx] as usize
+    }
+
+    /// The input index of the agent at sorted index `s`.
+    #[inline(always)]
+    pub fn input_index(&self, s: u32) -> u32 {
+        self.index[s as usize]
+    }
+
+    /// Input indices in sorted order.
+    pub fn input_indices(&self) -> &[u32] {
+        &self.index
+    }
+
+    /// Labels the cells of bucket rows `rows`: `visit(i, j, s, d2)` for every cell (tile by
+    /// tile, each tile row by row) with its nearest agent's sorted index `s` and squared
+    /// distance `d2`; `labels` (the rows' cells, row-major, or empty) receives `s`.
+    pub fn label_rows(
+        &self,
+        rows: Range<usize>,
+        labels: &mut [u32],
+        mut visit: impl FnMut(usize, usize, u32, f64),
+    ) {
+        let w = self.cx.len();
+        let first_row = self.cell_rows(rows.clone()).start;
+        let mut cand = Candidates::default();
+        let mut best = Vec::new();
+        for by in rows {
+            for bx in 0..self.nbx {
+                let (ci, cj) = self.tile_cells(bx, by);
+                best.clear();
+                let from_block = self.gather(bx, by, &mut cand);
+                if from_block {
+                    self.tile_nearest(&ci, &cj, &mut cand, &mut best);
+                } else {
+                    // Crowded or empty block: cell by cell, each from the previous answer.
+                    let mut hint = None;
+                    for j in cj.clone() {
+                        for i in ci.clone() {
+                            let q = DVec2::new(self.cx[i], self.cy[j]);
+                            let b = self.slow_nearest(q, bx, by, hint, cand.crowded);
+                            hint = Some(b);
+                            best.push(b);
+                        }
+                    }
+                }
+                let mut at = 0;
+                for j in cj.clone() {
+                    for i in ci.clone() {
+                        let (d, k, s) = best[at];
+                        at += 1;
+                        let q = DVec2::new(self.cx[i], self.cy[j]);
+                        let (d, s) = if !from_block || self.certain(q, bx, by, 1, d) {
+                            (d, s)
+                        } else {
+                            let b = self.slow_nearest(q, bx, by, Some((d, k, s)), false);
+                            (b.0, b.2)
+                        };
+                        if !labels.is_empty() {
+                            labels[(j - first_row) * w + i] = s;
+                        }
+                        visit(i, j, s, d);
+                    }
+                }
+            }
+        }
+    }
+
+    /// Columns and rows of the cells in bucket `(bx, by)`.
+    fn tile_cells(&self, bx: usize, by: usize) -> (Range<usize>, Range<usize>) {
+        let s = self.side;
+        (
+            bx * s..((bx + 1) * s).min(self.cx.len()),
+            by * s..((by + 1) * s).min(self.cy.len()),
+        )
+    }
+
+    /// Collects the 3x3 block's agents into `cand`; false when it is empty or crowded (then
+    /// `cand` holds no agents, and `cand.crowded` says which).
+    fn gather(&self, bx: usize, by: usize, cand: &mut Candidates) -> bool {
+        cand.clear();
+        let (x0, x1) = (bx.saturating_sub(1), (bx + 1).min(self.nbx - 1));
+        let mut spans = [0..0, 0..0, 0..0];
+        for (at, y) in (by.saturating_sub(1)..=(by + 1).min(self.nby - 1)).enumerate() {
+            let row = y * self.nbx;
+            spans[at] = self.start[row + x0] as usize..self.start[row + x1 + 1] as usize;
+        }
+        let total: usize = spans.iter().map(|r| r.len()).sum();
+        if total == 0 {
+            return false;
+        }
+        if total > CROWDED {
+            cand.crowded = true;
+            return false;
+        }
+        for r in spans {
+            for s in r {
+                cand.push(self.xs[s], self.ys[s], self.index[s], s as u32);
+            }
+        }
+        true
+    }
+
+    /// Each cell's nearest candidate, row-major over the tile, as `(d2, input index, sorted
+    /// index)`: the candidates that cannot win any cell of the tile are dropped first.
+    fn tile_nearest(
+        &self,
+        ci: &Range<usize>,
+        cj: &Range<usize>,
+        cand: &mut Candidates,
+        best: &mut Vec<(f64, u32, u32)>,
+    ) {
+        let (xa, xb) = (self.cx[ci.start], self.cx[ci.end - 1]);
+        let (ya, yb) = (self.cy[cj.start], self.cy[cj.end - 1]);
+        // Bounds on every cell's computed distance to each candidate, from the tile's extreme
+        // centres: the subtraction and squaring are monotone under rounding.
+        let near = |v: f64, a: f64, b: f64| {
+            if v < a {
+                a - v
+            } else if v > b {
+                v - b
+            } else {
+                0.0
+            }
+        };
+        let far = |v: f64, a: f64, b: f64| (a - v).abs().max((b - v).abs());
+        let upper = (0..cand.x.len())
+            .map(|c| {
+                let (ex, ey) = (far(cand.x[c], xa, xb), far(cand.y[c], ya, yb));
+                ex * ex + ey * ey
+            })
+            .fold(f64::INFINITY, f64::min);
+        cand.retain(|x, y| {
+            let (ex, ey) = (near(x, xa, xb), near(y, ya, yb));
+            ex * ex + ey * ey <= upper
+        });
+        for j in cj.clone() {
+            let qy = self.cy[j];
+            for i in ci.clone() {
+                let qx = self.cx[i];
+                let mut b = (f64::INFINITY, u32::MAX, u32::MAX);
+                for c in 0..cand.x.len() {
+                    let (dx, dy) = (qx - cand.x[c], qy - cand.y[c]);
+                    let d = dx * dx + dy * dy;
+                    let k = cand.index[c];
+                    if d < b.0 || (d == b.0 && k < b.1) {
+                        b = (d, k, cand.sorted[c]);
+                    }
+                }
+                best.push(b);
+            }
+        }
+    }
+
+    /// Whether every agent outside the buckets within `r` of `(bx, by)` lies farther from `q`
+    /// than squared distance `d` (edge buckets reach to infinity outward).
+    #[inline(always)]
+    fn certain(&self, q: DVec2, bx: usize, by: usize, r: usize, d: f64) -> bool {
+        let mut reach = f64::INFINITY;
+        if bx > r {
+            reach = reach.min(q.x - self.border_x[bx - r]);
+        }
+        if bx + r + 2 <= self.nbx {
+            reach = reach.min(self.border_x[bx + r + 1] - q.x);
+        }
+        if by > r {
+            reach = reach.min(q.y - self.border_y[by - r]);
+        }
+        if by + r + 2 <= self.nby {
+            reach = reach.min(self.border_y[by + r + 1] - q.y);
+        }
+        if reach == f64::INFINITY {
+            return true;
+        }
+        let reach = reach - self.slack;
+        reach > 0.0 && d < reach * reach
+    }
+
+    /// The nearest agent to `q` (in bucket `(bx, by)`) as `(d2, input index, sorted index)`,
+    /// from `hint`: rings of buckets outward while the budget lasts (unless `skip_rings`, for a
+    /// crowded block), else the tree.
+    fn slow_nearest(
+        &self,
+        q: DVec2,
+        bx: usize,
+        by: usize,
+        hint: Option<(f64, u32, u32)>,
+        skip_rings: bool,
+    ) -> (f64, u32, u32) {
+        let mut best = hint.map_or((f64::INFINITY, u32::MAX, u32::MAX), |(_, k, s)| {
+            ((q - self.positions[k as usize]).length_squared(), k, s)
+        });
+        if !skip_rings {
+            let mut examined = 0;
+            for r in 0..=RING_SEARCH_RINGS {
+                examined += self.ring(q, bx, by, r, &mut best);
+                if best.1 != u32::MAX && self.certain(q, bx, by, r, best.0) {
+                    return best;
+                }
+                if examined > RING_SEARCH_AGENTS {
+                    break;
+                }
+            }
+        }
+        let (tree, rank) = self.tree.get_or_init(|| {
+            let tree = KdTree::new(
+                (0..self.positions.len() as u32)
+                    .zip(self.positions.iter().copied())
+                    .collect(),
+            );
+            let mut rank = vec![0u32; self.index.len()];
+            for (s, &k) in self.index.iter().enumerate() {
+                rank[k as usize] = s as u32;
+            }
+            (tree, rank)
+        });
+        let (d, k) = tree.nearest(q, (best.0, best.1));
+        (d, k, rank[k as usize])
+    }
+
+    /// Compares the agents of the buckets at Chebyshev distance exactly `r` from `(bx, by)`
+    /// with `best`; returns how many it examined.
+    fn ring(&self, q: DVec2, bx: usize, by: usize, r: usize, best: &mut (f64, u32, u32)) -> usize {
+        let (bx, by, r) = (bx as i64, by as i64, r as i64);
+        let (nbx, nby) = (self.nbx as i64, self.nby as i64);
+        let mut examined = 0;
+        for y in (by - r).max(0)..=(by + r).min(nby - 1) {
+            let edge_row = y == by - r || y == by + r;
+            let mut x = (bx - r).max(0);
+            while x <= (bx + r).min(nbx - 1) {
+                if edge_row || x == bx - r || x == bx + r {
+                    let b = (y * nbx + x) as usize;
+                    for s in self.start[b] as usize..self.start[b + 1] as usize {
+                        let d = (q - DVec2::new(self.xs[s], self.ys[s])).length_squared();
+                        let k = self.index[s];
+                        if d < best.0 || (d == best.0 && k < best.1) {
+                            *best = (d, k, s as u32);
+                        }
+                        examined += 1;
+                    }
+                }
+                x = if edge_row || x >= bx + r {
+                    x + 1
+                } else {
+                    bx + r
+                };
+            }
+        }
+        examined
+    }
+}
+
+/// A tile's candidate agents, structure of arrays.
+#[derive(Default)]
+struct Candidates {
+    x: Vec<f64>,
+    y: Vec<f64>,
+    index: Vec<u32>,
+    sorted: Vec<u32>,
+    crowded: bool,
+}
+
+impl Candidates {
+    fn clear(&mut self) {
+        self.x.clear();
+        self.y.clear();
+        self.index.clear();
+        self.sorted.clear();
+        self.crowded = false;
+    }
+
+    fn push(&mut self, x: f64, y: f64, index: u32, sorted: u32) {
+        self.x.push(x);
+        self.y.push(y);
+        self.index.push(index);
+        self.sorted.push(sorted);
+    }
+
+    /// Keeps the candidates whose position passes `keep`, in order.
+    fn retain(&mut self, keep: impl Fn(f64, f64) -> bool) {
+        let mut n = 0;
+        for c in 0..self.x.len() {
+            if keep(self.x[c], self.y[c]) {
+                self.x[n] = self.x[c];
+                self.y[n] = self.y[c];
+                self.index[n] = self.index[c];
+                self.sorted[n] = self.sorted[c];
+                n += 1;
+            }
+        }
+        self.x.truncate(n);
+        self.y.truncate(n);
+        self.index.truncate(n);
+        self.sorted.truncate(n);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::world::{Grid, World};
+
+    fn lcg(mut s: u64) -> impl FnMut() -> f64 {
+        move || {
+            s = s
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (s >> 11) as f64 / (1u64 << 53) as f64
+        }
+    }
+
+    /// Every cell's nearest agent and distance by brute force, ties to the lower index.
+    fn brute(frame: &Frame, p: &[DVec2]) -> Vec<(f64, u32)> {
+        let (w, h) = (frame.grid.width, frame.grid.height);
+        (0..h)
+            .flat_map(|j| (0..w).map(move |i| (i, j)))
+            .map(|(i, j)| {
+                let c = frame.cell_centre(i, j);
+                p.iter()
+                    .enumerate()
+                    .fold((f64::INFINITY, u32::MAX), |b, (k, q)| {
+                        let d = (c - *q).length_squared();
+                        if d < b.0 {
+                            (d, k as u32)
+                        } else {
+                            b
+                        }
+                    })
+            })
+            .collect()
+    }
+
+    /// Labels and distances from every bucket row of `order`, in input indices.
+    fn tiled(frame: &Frame, order: &SpatialOrder<'_>) -> Vec<(f64, u32)> {
+        let w = frame.grid.width as usize;
+        let mut out = vec![(f64::NAN, u32::MAX); frame.grid.cells()];
+        let mut labels = vec![u32::MAX; frame.grid.cells()];
+        let rows = order.bucket_rows();
+        // Two bands, as the integrals split them.
+        for band in [0..rows / 2, rows / 2..rows] {
+            let cells = order.cell_rows(band.clone());
+            let lab = &mut labels[cells.start * w..cells.end * w];
+            order.label_rows(band, lab, |i, j, s, d| {
+                assert!(
+                    out[j * w + i].1 == u32::MAX,
+                    "cell ({i}, {j}) visited twice"
+                );
+                out[j * w + i] = (d, order.input_index(s));
+            });
+        }
+        for (l, o) in labels.iter().zip(&out) {
+            assert_eq!(order.input_index(*l), o.1, "label grid and visit disagree");
+        }
+        out
+    }
+
+    #[test]
+    fn tiles_match_brute_force_on_adversarial_swarms() {
+        let mut r = lcg(2024);
+        for (world, (w, h)) in [
+            (World::new(0.0, 0.0, 10.0, 10.0).unwrap(), (40u32, 40u32)),
+            (World::new(1e5, -3.0, 1e5 + 7.0, 2.0).unwrap(), (37, 23)),
+        ] {
+            let frame = Frame::new(world, Grid::new(w, h).unwrap()).unwrap();
+            let d = frame.cell_size();
+            let (x0, y0) = (world.x0, world.y0);
+            let at = |u: f64, v: f64| DVec2::new(x0 + u * d.x, y0 + v * d.y);
+            let n = (w * h) as usize / 3;
+            let mut swarms: Vec<(&str, Vec<DVec2>)> = vec![
+                (
+                    "uniform",
+                    (0..n).map(|_| at(r() * w as f64, r() * h as f64)).collect(),
+                ),
+                (
+                    "cell centres (ties)",
+                    (0..n)
+                        .map(|_| {
+                            at(
+                                (r() * w as f64).floor() + 0.5,
+                                (r() * h as f64).floor() + 0.5,
+                            )
+                        })
+                        .collect(),
+                ),
+                (
+                    "cell corners (bucket borders)",
+                    (0..n)
+                        .map(|_| at((r() * w as f64).floor(), (r() * h as f64).floor()))
+                        .collect(),
+                ),
+                ("coincident", vec![at(3.3, 4.4); 200]),
+                (
+                    "cluster",
+                    (0..300).map(|_| at(5.0 + r(), 6.0 + r() * 0.5)).collect(),
+                ),
+                (
+                    "diagonal",
+                    (0..300)
+                        .map(|_| {
+                            let t = r();
+                            at(t * w as f64, t * h as f64)
+                        })
+                        .collect(),
+                ),
+                (
+                    "outside",
+                    (0..200)
+                        .map(|_| at(-30.0 + r() * 10.0, r() * h as f64 * 3.0 - h as f64))
+                        .collect(),
+                ),
+                (
+                    "few, far apart",
+                    vec![at(1.0, 1.0), at(w as f64 - 1.0, h as f64 - 2.0)],
+                ),
+            ];
+            // Shuffled duplicates: a later copy must never win.
+            for (_, p) in swarms.iter_mut() {
+                let copies: Vec<DVec2> = (0..p.len() / 5).map(|k| p[(k * 7) % p.len()]).collect();
+                let mid = p.len() / 2;
+                p.splice(mid..mid, copies);
+            }
+            for (name, p) in &swarms {
+                let want = brute(&frame, p);
+                for side in [1, 2, 3, 5, 16] {
+                    let order = SpatialOrder::with_side(&frame, p, side, false).unwrap();
+                    let got = tiled(&frame, &order);
+                    for (c, (g, e)) in got.iter().zip(&want).enumerate() {
+                        assert_eq!(g.1, e.1, "{name}, side {side}, cell {c}: label");
+                        assert_eq!(g.0, e.0, "{name}, side {side}, cell {c}: distance");
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn clustered_swarms_are_left_to_the_adaptive_grid() {
+        let world = World::new(0.0, 0.0, 10.0, 10.0).unwrap();
+        let frame = Frame::new(world, Grid::new(64, 64).unwrap()).unwrap();
+        let mut r = lcg(5);
+        let uniform: Vec<DVec2> = (0..5000)
+            .map(|_| DVec2::new(r() * 10.0, r() * 10.0))
+            .collect();
+        let cluster: Vec<DVec2> = (0..5000)
+            .map(|_| DVec2::new(2.0 + r() * 0.3, 7.0 + r() * 0.3))
+            .collect();
+        assert!(SpatialOrder::new(&frame, &uniform).is_some());
+        assert!(SpatialOrder::new(&frame, &cluster).is_none());
+    }
+}

@@ -1,0 +1,98 @@
+//! The CPU backend's path for spread swarms (labels and integrals in one pass in the agents'
+//! spatial order, `labels::bucket_search::SpatialOrder`) against the reference: labels by
+//! brute force (exact, ties to the lower index), integrals summed cell by cell from those
+//! labels (`integrals::cpu::integrate`), neighbour pairs from those labels.
+
+mod common;
+
+use common::*;
+use glam::DVec2;
+use swarmcover::integrals::cpu;
+use swarmcover::labels::bucket_search::SpatialOrder;
+use swarmcover::{Density, Frame, Grid, World};
+
+/// Brute force: every cell against every agent, ties to the lower index.
+fn brute_labels(frame: &Frame, p: &[DVec2]) -> Vec<u32> {
+    let (w, h) = (frame.grid.width, frame.grid.height);
+    let mut out = Vec::with_capacity(frame.grid.cells());
+    for j in 0..h {
+        for i in 0..w {
+            let c = frame.cell_centre(i, j);
+            let mut best = (f64::INFINITY, u32::MAX);
+            for (k, q) in p.iter().enumerate() {
+                let d = (c - *q).length_squared();
+                if d < best.0 {
+                    best = (d, k as u32);
+                }
+            }
+            out.push(best.1);
+        }
+    }
+    out
+}
+
+#[test]
+fn spread_swarms_match_the_reference() {
+    let world = World::new(-1.0, 0.5, 11.0, 9.5).unwrap();
+    let densities = [
+        "uniform",
+        "ring:cx=5,cy=5,r=3.5,sigma2=0.05,peak=1,floor=0.001",
+        "gauss:cx=3,cy=4,sxx=1.5,sxy=0.6,syy=0.8,w=2 + uniform:value=0.01",
+    ];
+    for (w, h) in [(64u32, 64u32), (97, 41)] {
+        let frame = Frame::new(world, Grid::new(w, h).unwrap()).unwrap();
+        let dx = frame.cell_size().x;
+        // From a few agents per bucket of many cells to several agents per cell, with
+        // duplicates and agents on cell centres (exact ties) and outside the world.
+        for n in [300usize, 2000, 9000] {
+            let mut p = random_positions(&mut rng(n as u64 + w as u64), &world, n);
+            for k in 0..n / 20 {
+                p[n / 2 + k] = p[k * 3];
+                p[k * 5 + 1] = frame.cell_centre((k * 7) as u32 % w, (k * 3) as u32 % h);
+            }
+            p[n - 1] = DVec2::new(world.x0 - 3.0, world.y1 + 2.0);
+            assert!(
+                SpatialOrder::new(&frame, &p).is_some(),
+                "{w}x{h} N={n}: the test means the spread path"
+            );
+            let labels = brute_labels(&frame, &p);
+            let pairs = swarmcover::neighbours::pairs(&labels, w as usize);
+            for spec in densities {
+                let density = Density::parse(spec, &world).unwrap();
+                let resolved = density.at(0.0);
+                let psi = resolved.sample_grid(&frame);
+                let want = cpu::integrate(&frame, &psi, &labels, &p, resolved.bound());
+                let mut engine = cpu_engine(world, Grid::new(w, h).unwrap());
+                let got = engine.integrate(&density, 0.0, &p).unwrap();
+                assert_eq!(got.labels.as_ref(), Some(&labels), "{spec} N={n}: labels");
+                assert_eq!(got.neighbours, pairs, "{spec} N={n}: neighbour pairs");
+                let total: f64 = want.iter().map(|a| a.mass).sum();
+                for (k, (a, b)) in got.agents.iter().zip(&want).enumerate() {
+                    assert_eq!(
+                        (a.cells, a.empty),
+                        (b.cells, b.empty),
+                        "{spec} N={n} agent {k}"
+                    );
+                    assert!(
+                        (a.mass - b.mass).abs() <= 1e-13 * b.mass + 1e-15 * total,
+                        "{spec} N={n} agent {k}: mass {} vs {}",
+                        a.mass,
+                        b.mass
+                    );
+                    assert!(
+                        (a.centroid - b.centroid).abs().max_element() <= 1e-10 * dx,
+                        "{spec} N={n} agent {k}: centroid {} vs {}",
+                        a.centroid,
+                        b.centroid
+                    );
+                    assert!(
+                        (a.cost - b.cost).abs() <= 1e-12 * b.cost + 1e-300,
+                        "{spec} N={n} agent {k}: cost {} vs {}",
+                        a.cost,
+                        b.cost
+                    );
+                }
+            }
+        }
+    }
+}
