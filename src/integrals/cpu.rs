@@ -220,18 +220,15 @@ pub(crate) fn integrate_spatial(
             .map(|b| band(b, &mut []))
             .collect()
     };
-    let mut sorted = vec![Acc::default(); n];
+    let mut sums = vec![Acc::default(); n];
+    let index = order.input_indices();
     for (from, acc, aside) in &parts {
-        for (t, a) in sorted[*from..].iter_mut().zip(acc) {
-            t.merge(a);
+        for (&k, a) in index[*from..].iter().zip(acc) {
+            sums[k as usize].merge(a);
         }
         for (s, a) in aside {
-            sorted[*s as usize].merge(a);
+            sums[index[*s as usize] as usize].merge(a);
         }
-    }
-    let mut sums = vec![Acc::default(); n];
-    for (a, &k) in sorted.iter().zip(order.input_indices()) {
-        sums[k as usize] = *a;
     }
     (
         finish(frame, sums, positions, bound, scale),

@@ -16,6 +16,7 @@
 //! are written under a temporary name and renamed, like frames.
 
 pub mod metrics;
+pub mod scaling;
 mod text;
 
 pub use metrics::Metrics;

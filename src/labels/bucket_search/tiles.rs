@@ -28,8 +28,10 @@ use glam::DVec2;
 use std::ops::Range;
 use std::sync::OnceLock;
 
-/// Average agents per bucket the bucket side aims at.
-const AGENTS_PER_BUCKET: f64 = 1.5;
+/// Average agents per bucket the bucket side aims at: fewer leave more cells uncertain after
+/// their block, more give each cell more candidates (1.5 to 3 measured alike at 1024^2 x
+/// 10^5 and 10^6).
+const AGENTS_PER_BUCKET: f64 = 2.5;
 
 /// A 3x3 block with more agents than this sends its cells to the tree.
 const CROWDED: usize = 64;
@@ -40,7 +42,7 @@ const RING_SEARCH_RINGS: usize = 4;
 const RING_SEARCH_AGENTS: usize = 256;
 
 /// Largest tile side (cells): beyond it the per-tile scratch would outgrow L1.
-const MAX_SIDE: usize = 64;
+const MAX_SIDE: usize = 32;
 
 /// The agents in bucket order, with the grid geometry the tiles need.
 pub struct SpatialOrder<'a> {
@@ -190,14 +192,14 @@ impl<'a> SpatialOrder<'a> {
         let w = self.cx.len();
         let first_row = self.cell_rows(rows.clone()).start;
         let mut cand = Candidates::default();
-        let mut best = Vec::new();
+        let mut tile = Tile::default();
         for by in rows {
             for bx in 0..self.nbx {
                 let (ci, cj) = self.tile_cells(bx, by);
-                best.clear();
+                tile.clear();
                 let from_block = self.gather(bx, by, &mut cand);
                 if from_block {
-                    self.tile_nearest(&ci, &cj, &mut cand, &mut best);
+                    self.tile_nearest(&ci, &cj, &mut cand, &mut tile);
                 } else {
                     // Crowded or empty block: cell by cell, each from the previous answer.
                     let mut hint = None;
@@ -206,22 +208,28 @@ impl<'a> SpatialOrder<'a> {
                             let q = DVec2::new(self.cx[i], self.cy[j]);
                             let b = self.slow_nearest(q, bx, by, hint, cand.crowded);
                             hint = Some(b);
-                            best.push(b);
+                            tile.best.push((b.0, b.2));
                         }
                     }
                 }
+                // The block's answers are certain where nearer than its border: first for the
+                // whole tile at once (from its extreme cells), else cell by cell.
+                let sure = !from_block || {
+                    let far = tile.best.iter().fold(0.0f64, |m, b| m.max(b.0));
+                    let corner = DVec2::new(self.cx[ci.start], self.cy[cj.start]);
+                    let other = DVec2::new(self.cx[ci.end - 1], self.cy[cj.end - 1]);
+                    self.certain_box(corner, other, bx, by, 1, far)
+                };
                 let mut at = 0;
                 for j in cj.clone() {
                     for i in ci.clone() {
-                        let (d, k, s) = best[at];
+                        let (mut d, mut s) = tile.best[at];
                         at += 1;
                         let q = DVec2::new(self.cx[i], self.cy[j]);
-                        let (d, s) = if !from_block || self.certain(q, bx, by, 1, d) {
-                            (d, s)
-                        } else {
-                            let b = self.slow_nearest(q, bx, by, Some((d, k, s)), false);
-                            (b.0, b.2)
-                        };
+                        if !sure && !self.certain(q, bx, by, 1, d) {
+                            let hint = (d, self.index[s as usize], s);
+                            (d, _, s) = self.slow_nearest(q, bx, by, Some(hint), false);
+                        }
                         if !labels.is_empty() {
                             labels[(j - first_row) * w + i] = s;
                         }
@@ -267,14 +275,16 @@ impl<'a> SpatialOrder<'a> {
         true
     }
 
-    /// Each cell's nearest candidate, row-major over the tile, as `(d2, input index, sorted
-    /// index)`: the candidates that cannot win any cell of the tile are dropped first.
+    /// Each cell's nearest candidate, row-major over the tile, into `tile.best` as `(d2,
+    /// sorted index)`: the candidates that cannot win any cell of the tile are dropped first,
+    /// the rest ordered by input index, so that keeping the first of equal distances keeps the
+    /// lower index.
     fn tile_nearest(
         &self,
         ci: &Range<usize>,
         cj: &Range<usize>,
         cand: &mut Candidates,
-        best: &mut Vec<(f64, u32, u32)>,
+        tile: &mut Tile,
     ) {
         let (xa, xb) = (self.cx[ci.start], self.cx[ci.end - 1]);
         let (ya, yb) = (self.cy[cj.start], self.cy[cj.end - 1]);
@@ -300,46 +310,61 @@ impl<'a> SpatialOrder<'a> {
             let (ex, ey) = (near(x, xa, xb), near(y, ya, yb));
             ex * ex + ey * ey <= upper
         });
+        cand.sort_by_index();
         for j in cj.clone() {
-            let qy = self.cy[j];
             for i in ci.clone() {
-                let qx = self.cx[i];
-                let mut b = (f64::INFINITY, u32::MAX, u32::MAX);
-                for c in 0..cand.x.len() {
-                    let (dx, dy) = (qx - cand.x[c], qy - cand.y[c]);
-                    let d = dx * dx + dy * dy;
-                    let k = cand.index[c];
-                    if d < b.0 || (d == b.0 && k < b.1) {
-                        b = (d, k, cand.sorted[c]);
-                    }
-                }
-                best.push(b);
+                tile.qx.push(self.cx[i]);
+                tile.qy.push(self.cy[j]);
             }
+        }
+        let cells = tile.qx.len();
+        tile.d.resize(cells, f64::INFINITY);
+        tile.slot.resize(cells, 0.0);
+        crate::simd::vectorised(
+            #[inline(always)]
+            || {
+                nearest_kernel(
+                    &tile.qx,
+                    &tile.qy,
+                    &cand.x,
+                    &cand.y,
+                    &mut tile.d,
+                    &mut tile.slot,
+                )
+            },
+        );
+        for (&d, &c) in tile.d.iter().zip(&tile.slot) {
+            tile.best.push((d, cand.sorted[c as usize]));
         }
     }
 
-    /// Whether every agent outside the buckets within `r` of `(bx, by)` lies farther from `q`
-    /// than squared distance `d` (edge buckets reach to infinity outward).
-    #[inline(always)]
-    fn certain(&self, q: DVec2, bx: usize, by: usize, r: usize, d: f64) -> bool {
+    /// [`SpatialOrder::certain`] for every point of the box with corners `lo <= hi`.
+    fn certain_box(&self, lo: DVec2, hi: DVec2, bx: usize, by: usize, r: usize, d: f64) -> bool {
         let mut reach = f64::INFINITY;
         if bx > r {
-            reach = reach.min(q.x - self.border_x[bx - r]);
+            reach = reach.min(lo.x - self.border_x[bx - r]);
         }
         if bx + r + 2 <= self.nbx {
-            reach = reach.min(self.border_x[bx + r + 1] - q.x);
+            reach = reach.min(self.border_x[bx + r + 1] - hi.x);
         }
         if by > r {
-            reach = reach.min(q.y - self.border_y[by - r]);
+            reach = reach.min(lo.y - self.border_y[by - r]);
         }
         if by + r + 2 <= self.nby {
-            reach = reach.min(self.border_y[by + r + 1] - q.y);
+            reach = reach.min(self.border_y[by + r + 1] - hi.y);
         }
         if reach == f64::INFINITY {
             return true;
         }
         let reach = reach - self.slack;
         reach > 0.0 && d < reach * reach
+    }
+
+    /// Whether every agent outside the buckets within `r` of `(bx, by)` lies farther from `q`
+    /// than squared distance `d` (edge buckets reach to infinity outward).
+    #[inline(always)]
+    fn certain(&self, q: DVec2, bx: usize, by: usize, r: usize, d: f64) -> bool {
+        self.certain_box(q, q, bx, by, r, d)
     }
 
     /// The nearest agent to `q` (in bucket `(bx, by)`) as `(d2, input index, sorted index)`,
@@ -416,6 +441,47 @@ impl<'a> SpatialOrder<'a> {
     }
 }
 
+/// Each cell's nearest candidate (`slot`, its place in `cx`, `cy`) and squared distance `d`
+/// over the tile's cell centres `qx`, `qy`, for candidates in increasing input index: a
+/// strictly nearer one replaces the best, so ties keep the lower index. Branch-free, so it
+/// compiles to vector compares and blends.
+#[inline(always)]
+fn nearest_kernel(qx: &[f64], qy: &[f64], cx: &[f64], cy: &[f64], d: &mut [f64], slot: &mut [f64]) {
+    let n = qx.len();
+    let (qy, d, slot) = (&qy[..n], &mut d[..n], &mut slot[..n]);
+    for (c, (&x, &y)) in cx.iter().zip(cy).enumerate() {
+        let id = c as f64;
+        for t in 0..n {
+            let (ex, ey) = (qx[t] - x, qy[t] - y);
+            let e = ex * ex + ey * ey;
+            let nearer = e < d[t];
+            d[t] = if nearer { e } else { d[t] };
+            slot[t] = if nearer { id } else { slot[t] };
+        }
+    }
+}
+
+/// One tile's scratch: cell centres, the kernel's running bests, the answers.
+#[derive(Default)]
+struct Tile {
+    qx: Vec<f64>,
+    qy: Vec<f64>,
+    d: Vec<f64>,
+    slot: Vec<f64>,
+    /// `(d2, sorted index)` per cell, row-major over the tile.
+    best: Vec<(f64, u32)>,
+}
+
+impl Tile {
+    fn clear(&mut self) {
+        self.qx.clear();
+        self.qy.clear();
+        self.d.clear();
+        self.slot.clear();
+        self.best.clear();
+    }
+}
+
 /// A tile's candidate agents, structure of arrays.
 #[derive(Default)]
 struct Candidates {
@@ -440,6 +506,20 @@ impl Candidates {
         self.y.push(y);
         self.index.push(index);
         self.sorted.push(sorted);
+    }
+
+    /// Orders the candidates by input index (insertion sort: a block holds a few dozen).
+    fn sort_by_index(&mut self) {
+        for a in 1..self.index.len() {
+            let mut b = a;
+            while b > 0 && self.index[b - 1] > self.index[b] {
+                self.x.swap(b - 1, b);
+                self.y.swap(b - 1, b);
+                self.index.swap(b - 1, b);
+                self.sorted.swap(b - 1, b);
+                b -= 1;
+            }
+        }
     }
 
     /// Keeps the candidates whose position passes `keep`, in order.
