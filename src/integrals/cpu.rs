@@ -93,32 +93,35 @@ pub(crate) fn finish(
     let area = d.x * d.y;
     let threshold = empty_threshold(bound * scale, area);
     let unscale = 1.0 / scale;
-    sums.into_iter()
-        .zip(positions)
-        .map(|(a, &p)| {
-            let mass = a.mass * area;
-            if a.cells == 0 || mass <= 0.0 || mass < threshold {
-                AgentCell {
-                    mass: 0.0,
-                    centroid: p,
-                    cost: 0.0,
-                    cells: a.cells,
-                    empty: true,
-                }
-            } else {
-                AgentCell {
-                    mass: mass * unscale,
-                    centroid: DVec2::new(
-                        frame.world.x0 + (a.mi / a.mass + 0.5) * d.x,
-                        frame.world.y0 + (a.mj / a.mass + 0.5) * d.y,
-                    ),
-                    cost: (a.cost * area).max(0.0) * unscale,
-                    cells: a.cells,
-                    empty: false,
-                }
+    let cell = |(a, &p): (Acc, &DVec2)| {
+        let mass = a.mass * area;
+        if a.cells == 0 || mass <= 0.0 || mass < threshold {
+            AgentCell {
+                mass: 0.0,
+                centroid: p,
+                cost: 0.0,
+                cells: a.cells,
+                empty: true,
             }
-        })
-        .collect()
+        } else {
+            AgentCell {
+                mass: mass * unscale,
+                centroid: DVec2::new(
+                    frame.world.x0 + (a.mi / a.mass + 0.5) * d.x,
+                    frame.world.y0 + (a.mj / a.mass + 0.5) * d.y,
+                ),
+                cost: (a.cost * area).max(0.0) * unscale,
+                cells: a.cells,
+                empty: false,
+            }
+        }
+    };
+    // Each agent on its own, so in parallel for many (the order of the output is kept).
+    if sums.len() < crate::parallel::SMALL_WORK {
+        sums.into_iter().zip(positions).map(cell).collect()
+    } else {
+        sums.into_par_iter().zip(positions).map(cell).collect()
+    }
 }
 
 /// Integrals of every agent from f64 Psi samples and labels. `bound` is the density's upper

@@ -41,6 +41,9 @@ const CROWDED: usize = 64;
 const RING_SEARCH_RINGS: usize = 4;
 const RING_SEARCH_AGENTS: usize = 256;
 
+/// Tiles of at least this many cells prune their candidates before the scan.
+const PRUNE_CELLS: usize = 16;
+
 /// Largest tile side (cells): beyond it the per-tile scratch would outgrow L1.
 const MAX_SIDE: usize = 32;
 
@@ -197,9 +200,11 @@ impl<'a> SpatialOrder<'a> {
             for bx in 0..self.nbx {
                 let (ci, cj) = self.tile_cells(bx, by);
                 tile.clear();
-                let from_block = self.gather(bx, by, &mut cand);
+                let (spans, total) = self.block(bx, by);
+                cand.crowded = total > CROWDED;
+                let from_block = total > 0 && !cand.crowded;
                 if from_block {
-                    self.tile_nearest(&ci, &cj, &mut cand, &mut tile);
+                    self.tile_nearest(&ci, &cj, &spans, &mut cand, &mut tile);
                 } else {
                     // Crowded or empty block: cell by cell, each from the previous answer.
                     let mut hint = None;
@@ -249,43 +254,96 @@ impl<'a> SpatialOrder<'a> {
         )
     }
 
-    /// Collects the 3x3 block's agents into `cand`; false when it is empty or crowded (then
-    /// `cand` holds no agents, and `cand.crowded` says which).
-    fn gather(&self, bx: usize, by: usize, cand: &mut Candidates) -> bool {
-        cand.clear();
+    /// The 3x3 block of buckets around `(bx, by)`: one span of sorted indices per bucket row
+    /// (empty where the row lies outside the grid), and their total length.
+    fn block(&self, bx: usize, by: usize) -> ([Range<usize>; 3], usize) {
         let (x0, x1) = (bx.saturating_sub(1), (bx + 1).min(self.nbx - 1));
         let mut spans = [0..0, 0..0, 0..0];
         for (at, y) in (by.saturating_sub(1)..=(by + 1).min(self.nby - 1)).enumerate() {
             let row = y * self.nbx;
             spans[at] = self.start[row + x0] as usize..self.start[row + x1 + 1] as usize;
         }
-        let total: usize = spans.iter().map(|r| r.len()).sum();
-        if total == 0 {
-            return false;
-        }
-        if total > CROWDED {
-            cand.crowded = true;
-            return false;
-        }
-        for r in spans {
-            for s in r {
-                cand.push(self.xs[s], self.ys[s], self.index[s], s as u32);
-            }
-        }
-        true
+        let total = spans.iter().map(|r| r.len()).sum();
+        (spans, total)
     }
 
-    /// Each cell's nearest candidate, row-major over the tile, into `tile.best` as `(d2,
-    /// sorted index)`: the candidates that cannot win any cell of the tile are dropped first,
-    /// the rest ordered by input index, so that keeping the first of equal distances keeps the
-    /// lower index.
+    /// Each cell's nearest agent of the block `spans`, row-major over the tile, into
+    /// `tile.best` as `(d2, sorted index)`. A tile of [`PRUNE_CELLS`] cells or more first drops
+    /// the candidates that cannot win any of its cells; a smaller one scans the block's spans
+    /// in place (the pruning would cost more than it saves).
     fn tile_nearest(
         &self,
         ci: &Range<usize>,
         cj: &Range<usize>,
+        spans: &[Range<usize>; 3],
         cand: &mut Candidates,
         tile: &mut Tile,
     ) {
+        for j in cj.clone() {
+            for i in ci.clone() {
+                tile.qx.push(self.cx[i]);
+                tile.qy.push(self.cy[j]);
+            }
+        }
+        let cells = tile.qx.len();
+        tile.d.resize(cells, f64::INFINITY);
+        tile.key.resize(cells, f64::INFINITY);
+        tile.slot.resize(cells, 0.0);
+        let Tile {
+            qx,
+            qy,
+            d,
+            key,
+            slot,
+            ..
+        } = tile;
+        if cells < PRUNE_CELLS {
+            for r in spans.iter().filter(|r| !r.is_empty()) {
+                let (x, y, k) = (
+                    &self.xs[r.clone()],
+                    &self.ys[r.clone()],
+                    &self.index[r.clone()],
+                );
+                let first = r.start;
+                crate::simd::vectorised(
+                    #[inline(always)]
+                    || nearest_kernel(qx, qy, x, y, k, |c| (first + c) as f64, d, key, slot),
+                );
+            }
+        } else {
+            cand.clear();
+            for r in spans {
+                for s in r.clone() {
+                    cand.push(self.xs[s], self.ys[s], self.index[s], s as u32);
+                }
+            }
+            self.prune(ci, cj, cand);
+            let sorted = &cand.sorted;
+            crate::simd::vectorised(
+                #[inline(always)]
+                || {
+                    nearest_kernel(
+                        qx,
+                        qy,
+                        &cand.x,
+                        &cand.y,
+                        &cand.index,
+                        |c| sorted[c] as f64,
+                        d,
+                        key,
+                        slot,
+                    )
+                },
+            );
+        }
+        for (&d, &s) in tile.d.iter().zip(&tile.slot) {
+            tile.best.push((d, s as u32));
+        }
+    }
+
+    /// Drops the candidates that cannot be nearest to any cell of the tile: those whose
+    /// distance from the tile exceeds some candidate's distance to its farthest cell.
+    fn prune(&self, ci: &Range<usize>, cj: &Range<usize>, cand: &mut Candidates) {
         let (xa, xb) = (self.cx[ci.start], self.cx[ci.end - 1]);
         let (ya, yb) = (self.cy[cj.start], self.cy[cj.end - 1]);
         // Bounds on every cell's computed distance to each candidate, from the tile's extreme
@@ -310,32 +368,6 @@ impl<'a> SpatialOrder<'a> {
             let (ex, ey) = (near(x, xa, xb), near(y, ya, yb));
             ex * ex + ey * ey <= upper
         });
-        cand.sort_by_index();
-        for j in cj.clone() {
-            for i in ci.clone() {
-                tile.qx.push(self.cx[i]);
-                tile.qy.push(self.cy[j]);
-            }
-        }
-        let cells = tile.qx.len();
-        tile.d.resize(cells, f64::INFINITY);
-        tile.slot.resize(cells, 0.0);
-        crate::simd::vectorised(
-            #[inline(always)]
-            || {
-                nearest_kernel(
-                    &tile.qx,
-                    &tile.qy,
-                    &cand.x,
-                    &cand.y,
-                    &mut tile.d,
-                    &mut tile.slot,
-                )
-            },
-        );
-        for (&d, &c) in tile.d.iter().zip(&tile.slot) {
-            tile.best.push((d, cand.sorted[c as usize]));
-        }
     }
 
     /// [`SpatialOrder::certain`] for every point of the box with corners `lo <= hi`.
@@ -441,22 +473,35 @@ impl<'a> SpatialOrder<'a> {
     }
 }
 
-/// Each cell's nearest candidate (`slot`, its place in `cx`, `cy`) and squared distance `d`
-/// over the tile's cell centres `qx`, `qy`, for candidates in increasing input index: a
-/// strictly nearer one replaces the best, so ties keep the lower index. Branch-free, so it
-/// compiles to vector compares and blends.
+/// Each cell's nearest candidate over the tile's cell centres `qx`, `qy`: its squared
+/// distance `d`, input index `key` and `slot(c)` (its sorted index), updated from candidates
+/// `cx`, `cy`, `ck`. Nearer, or as near with a lower index, replaces the best, so the result
+/// does not depend on the candidates' order. Branch-free (indices below 2^32 are exact in
+/// f64), so it compiles to vector compares and blends.
+#[allow(clippy::too_many_arguments)]
 #[inline(always)]
-fn nearest_kernel(qx: &[f64], qy: &[f64], cx: &[f64], cy: &[f64], d: &mut [f64], slot: &mut [f64]) {
+fn nearest_kernel(
+    qx: &[f64],
+    qy: &[f64],
+    cx: &[f64],
+    cy: &[f64],
+    ck: &[u32],
+    slot_of: impl Fn(usize) -> f64,
+    d: &mut [f64],
+    key: &mut [f64],
+    slot: &mut [f64],
+) {
     let n = qx.len();
-    let (qy, d, slot) = (&qy[..n], &mut d[..n], &mut slot[..n]);
-    for (c, (&x, &y)) in cx.iter().zip(cy).enumerate() {
-        let id = c as f64;
+    let (qy, d, key, slot) = (&qy[..n], &mut d[..n], &mut key[..n], &mut slot[..n]);
+    for (c, ((&x, &y), &k)) in cx.iter().zip(cy).zip(ck).enumerate() {
+        let (k, id) = (k as f64, slot_of(c));
         for t in 0..n {
             let (ex, ey) = (qx[t] - x, qy[t] - y);
             let e = ex * ex + ey * ey;
-            let nearer = e < d[t];
-            d[t] = if nearer { e } else { d[t] };
-            slot[t] = if nearer { id } else { slot[t] };
+            let better = e < d[t] || (e == d[t] && k < key[t]);
+            d[t] = if better { e } else { d[t] };
+            key[t] = if better { k } else { key[t] };
+            slot[t] = if better { id } else { slot[t] };
         }
     }
 }
@@ -467,6 +512,7 @@ struct Tile {
     qx: Vec<f64>,
     qy: Vec<f64>,
     d: Vec<f64>,
+    key: Vec<f64>,
     slot: Vec<f64>,
     /// `(d2, sorted index)` per cell, row-major over the tile.
     best: Vec<(f64, u32)>,
@@ -477,6 +523,7 @@ impl Tile {
         self.qx.clear();
         self.qy.clear();
         self.d.clear();
+        self.key.clear();
         self.slot.clear();
         self.best.clear();
     }
@@ -506,20 +553,6 @@ impl Candidates {
         self.y.push(y);
         self.index.push(index);
         self.sorted.push(sorted);
-    }
-
-    /// Orders the candidates by input index (insertion sort: a block holds a few dozen).
-    fn sort_by_index(&mut self) {
-        for a in 1..self.index.len() {
-            let mut b = a;
-            while b > 0 && self.index[b - 1] > self.index[b] {
-                self.x.swap(b - 1, b);
-                self.y.swap(b - 1, b);
-                self.index.swap(b - 1, b);
-                self.sorted.swap(b - 1, b);
-                b -= 1;
-            }
-        }
     }
 
     /// Keeps the candidates whose position passes `keep`, in order.
