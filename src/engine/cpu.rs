@@ -3,7 +3,10 @@
 //! Inputs: the frame, the step's [`StepPlan`], the density resolved at t, agent positions.
 //! Outputs: [`CellStats`] (labels exact, ties to the lower index). Small swarms are labelled
 //! by row sweeps and integrated from row prefix sums ([`crate::labels::sweep`],
-//! [`crate::integrals::rows`]), large ones cell by cell; the sampled density is cached while
+//! [`crate::integrals::rows`]), large ones cell by cell: a spread swarm in one pass over
+//! tiles in the agents' spatial order (`spread_step`, [`crate::labels::bucket_search::SpatialOrder`]),
+//! any other (clustered, collinear, coincident) by the adaptive bucket search and per-cell
+//! sums; the sampled density is cached while
 //! the resolved density stays the same, and offered to the frame renderer
 //! ([`CpuBackend::step_psi`]) so a frame does not sample it again.
 

@@ -1,5 +1,8 @@
 //! Exact labels on the CPU: the reference every other labelling is compared against.
 //!
+//! A swarm spread over the grid is labelled tile by tile in a spatial order of the agents
+//! (`bucket_search/tiles.rs`, [`SpatialOrder`]); the rest of this module serves every other.
+//!
 //! Small swarms are labelled by brute force. Larger ones use a uniform bucket grid over the
 //! agents' bounding box: a query whose nearest agent among the 3x3 buckets around it is
 //! nearer than that block's border (the common case for agents spread over the world) is

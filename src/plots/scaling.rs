@@ -150,31 +150,35 @@ pub fn plot_scaling(
         counts.sort_unstable();
         counts.dedup();
         for (c, &n) in counts.iter().enumerate() {
-            let mut line: Vec<(f64, f64)> = points
+            // (size, time, floor) of this agent count's grids, by size.
+            let mut line: Vec<(f64, f64, f64)> = points
                 .iter()
-                .filter(|p| p.n == n)
-                .map(|p| (p.size(), p.ms))
+                .zip(floor)
+                .filter(|(p, _)| p.n == n)
+                .map(|(p, &f)| (p.size(), p.ms, f))
                 .collect();
             line.sort_by(|a, b| a.0.total_cmp(&b.0));
-            let style = COLOURS[c % COLOURS.len()].stroke_width(2);
-            ctx.draw_series(LineSeries::new(line.clone(), style))
+            let colour = COLOURS[c % COLOURS.len()];
+            let style = colour.stroke_width(2);
+            let timed: Vec<(f64, f64)> = line.iter().map(|&(x, t, _)| (x, t)).collect();
+            ctx.draw_series(LineSeries::new(timed.clone(), style))
                 .map_err(|e| err(&e))?
                 .label(format!("N = {n}"))
                 .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 24, y)], style));
-            ctx.draw_series(line.iter().map(|&p| Circle::new(p, 4, style.filled())))
+            ctx.draw_series(timed.iter().map(|&p| Circle::new(p, 4, style.filled())))
                 .map_err(|e| err(&e))?;
+            let thin = colour.stroke_width(1);
+            let low = line.iter().map(|&(x, _, f)| (x, f));
+            let drawn = ctx
+                .draw_series(DashedLineSeries::new(low, 6, 5, thin))
+                .map_err(|e| err(&e))?;
+            if c == 0 {
+                let grey = RGBColor(60, 60, 60).stroke_width(1);
+                drawn
+                    .label("dashed: memory floor (a copy of the step's bytes)")
+                    .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 24, y)], grey));
+            }
         }
-        let mut low: Vec<(f64, f64)> = points
-            .iter()
-            .zip(floor)
-            .map(|(p, &f)| (p.size(), f))
-            .collect();
-        low.sort_by(|a, b| a.0.total_cmp(&b.0));
-        let grey = RGBColor(60, 60, 60).stroke_width(2);
-        ctx.draw_series(DashedLineSeries::new(low, 10, 6, grey))
-            .map_err(|e| err(&e))?
-            .label("memory floor: a copy of the step's bytes")
-            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 24, y)], grey));
         let top = points
             .iter()
             .max_by(|a, b| a.size().total_cmp(&b.size()))

@@ -74,12 +74,18 @@ pub struct SpatialOrder<'a> {
 
 impl<'a> SpatialOrder<'a> {
     /// Sorts `positions` into buckets, or `None` when they are not spread (more than twice the
-    /// empty buckets a uniform swarm leaves, plus a tenth: a cluster, a line, a point), where
-    /// the adaptive bucket grid of [`super::Locator`] serves better.
+    /// empty buckets a uniform swarm leaves, plus a tenth: a cluster, a line, a point) or
+    /// outnumber the cells several times, where the adaptive bucket grid of
+    /// [`super::Locator`] serves better.
     pub fn new(frame: &Frame, positions: &'a [DVec2]) -> Option<SpatialOrder<'a>> {
         let (w, h) = (frame.grid.width as usize, frame.grid.height as usize);
         let per_cell = positions.len() as f64 / (w * h) as f64;
         let side = ((AGENTS_PER_BUCKET / per_cell).sqrt().round() as usize).clamp(1, MAX_SIDE);
+        // Many agents per cell: even one-cell buckets would make crowded blocks (every cell
+        // to the tree), where the adaptive grid's finer buckets serve better.
+        if 9.0 * per_cell * (side * side) as f64 > 0.75 * CROWDED as f64 {
+            return None;
+        }
         Self::with_side(frame, positions, side, true)
     }
 
@@ -725,5 +731,10 @@ mod tests {
             .collect();
         assert!(SpatialOrder::new(&frame, &uniform).is_some());
         assert!(SpatialOrder::new(&frame, &cluster).is_none());
+        // Fifteen agents a cell: every one-cell block would be crowded.
+        let packed: Vec<DVec2> = (0..64 * 64 * 15)
+            .map(|_| DVec2::new(r() * 10.0, r() * 10.0))
+            .collect();
+        assert!(SpatialOrder::new(&frame, &packed).is_none());
     }
 }
