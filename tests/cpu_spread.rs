@@ -11,26 +11,6 @@ use swarmcover::integrals::cpu;
 use swarmcover::labels::bucket_search::SpatialOrder;
 use swarmcover::{Density, Frame, Grid, World};
 
-/// Brute force: every cell against every agent, ties to the lower index.
-fn brute_labels(frame: &Frame, p: &[DVec2]) -> Vec<u32> {
-    let (w, h) = (frame.grid.width, frame.grid.height);
-    let mut out = Vec::with_capacity(frame.grid.cells());
-    for j in 0..h {
-        for i in 0..w {
-            let c = frame.cell_centre(i, j);
-            let mut best = (f64::INFINITY, u32::MAX);
-            for (k, q) in p.iter().enumerate() {
-                let d = (c - *q).length_squared();
-                if d < best.0 {
-                    best = (d, k as u32);
-                }
-            }
-            out.push(best.1);
-        }
-    }
-    out
-}
-
 #[test]
 fn spread_swarms_match_the_reference() {
     let world = World::new(-1.0, 0.5, 11.0, 9.5).unwrap();

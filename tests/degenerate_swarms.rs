@@ -14,26 +14,6 @@ use swarmcover::labels::{bucket_search as cpu, sweep};
 use swarmcover::{Density, Frame, Grid};
 use swarms::Shape;
 
-/// Brute force: every cell against every agent, ties to the lower index.
-fn brute_labels(frame: &Frame, p: &[DVec2]) -> Vec<u32> {
-    let (w, h) = (frame.grid.width, frame.grid.height);
-    let mut out = Vec::with_capacity(frame.grid.cells());
-    for j in 0..h {
-        for i in 0..w {
-            let c = frame.cell_centre(i, j);
-            let mut best = (f64::INFINITY, u32::MAX);
-            for (k, q) in p.iter().enumerate() {
-                let d = (c - *q).length_squared();
-                if d < best.0 {
-                    best = (d, k as u32);
-                }
-            }
-            out.push(best.1);
-        }
-    }
-    out
-}
-
 /// The first cell where `got` differs from `want`, unless the two agents are equally near
 /// to within `tol` (relative); `tol = 0` asks for the exact labels.
 fn first_difference(

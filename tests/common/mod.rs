@@ -6,7 +6,7 @@ pub mod harness;
 use glam::DVec2;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use swarmcover::{Backend, Engine, EngineConfig, Grid, LabelMethod, World};
+use swarmcover::{Backend, Engine, EngineConfig, Frame, Grid, LabelMethod, World};
 
 pub fn rng(seed: u64) -> ChaCha8Rng {
     ChaCha8Rng::seed_from_u64(seed)
@@ -68,4 +68,24 @@ pub fn world10() -> World {
 
 pub fn rel(a: f64, b: f64) -> f64 {
     (a - b).abs() / a.abs().max(b.abs()).max(1e-300)
+}
+
+/// Brute force: every cell against every agent, ties to the lower index.
+pub fn brute_labels(frame: &Frame, p: &[DVec2]) -> Vec<u32> {
+    let (w, h) = (frame.grid.width, frame.grid.height);
+    let mut out = Vec::with_capacity(frame.grid.cells());
+    for j in 0..h {
+        for i in 0..w {
+            let c = frame.cell_centre(i, j);
+            let mut best = (f64::INFINITY, u32::MAX);
+            for (k, q) in p.iter().enumerate() {
+                let d = (c - *q).length_squared();
+                if d < best.0 {
+                    best = (d, k as u32);
+                }
+            }
+            out.push(best.1);
+        }
+    }
+    out
 }
