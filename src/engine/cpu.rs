@@ -3,7 +3,10 @@
 //! Inputs: the frame, the step's [`StepPlan`], the density resolved at t, agent positions.
 //! Outputs: [`CellStats`] (labels exact, ties to the lower index). Small swarms are labelled
 //! by row sweeps and integrated from row prefix sums ([`crate::labels::sweep`],
-//! [`crate::integrals::rows`]), large ones cell by cell; the sampled density is cached while
+//! [`crate::integrals::rows`]), large ones cell by cell: a spread swarm in one pass over
+//! tiles in the agents' spatial order (`spread_step`, [`crate::labels::bucket_search::SpatialOrder`]),
+//! any other (clustered, collinear, coincident) by the adaptive bucket search and per-cell
+//! sums; the sampled density is cached while
 //! the resolved density stays the same, and offered to the frame renderer
 //! ([`CpuBackend::step_psi`]) so a frame does not sample it again.
 
@@ -123,6 +126,9 @@ impl CpuBackend {
         if let Some(geo) = &self.geo {
             return geo.integrate(frame, plan, &self.psi, bound, positions);
         }
+        if let Some(order) = labels::bucket_search::SpatialOrder::new(frame, positions) {
+            return spread_step(frame, plan, &self.psi, &order, positions, bound);
+        }
         let labels = labels::bucket_search::exact_labels(frame, positions);
         let agents = integrals::cpu::integrate(frame, &self.psi, &labels, positions, bound);
         let neighbours = if plan.neighbours {
@@ -132,4 +138,32 @@ impl CpuBackend {
         };
         integrals::finish(agents, neighbours, plan.read_labels.then_some(labels))
     }
+}
+
+/// The per-cell step of a spread swarm: labels and integrals in one pass in the agents'
+/// spatial order ([`integrals::cpu::integrate_spatial`]), neighbour pairs from the sorted
+/// label grid mapped back to input indices as they are found.
+fn spread_step(
+    frame: &Frame,
+    plan: &StepPlan,
+    psi: &[f64],
+    order: &labels::bucket_search::SpatialOrder<'_>,
+    positions: &[DVec2],
+    bound: f64,
+) -> CellStats {
+    let want = plan.neighbours || plan.read_labels;
+    let (agents, sorted) =
+        integrals::cpu::integrate_spatial(frame, psi, order, positions, bound, want);
+    let sorted = sorted.unwrap_or_default();
+    let width = frame.grid.width as usize;
+    let neighbours = if plan.neighbours {
+        crate::neighbours::pairs_mapped(&sorted, width, |s| order.input_index(s))
+    } else {
+        Vec::new()
+    };
+    let labels = plan.read_labels.then(|| {
+        use rayon::prelude::*;
+        sorted.par_iter().map(|&s| order.input_index(s)).collect()
+    });
+    integrals::finish(agents, neighbours, labels)
 }

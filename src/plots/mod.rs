@@ -21,6 +21,7 @@ pub mod metrics;
 /// Reads sweep tables, so it needs the sweep (which needs `render` as well).
 #[cfg(feature = "render")]
 pub mod robustness;
+pub mod scaling;
 mod text;
 
 pub use metrics::Metrics;
