@@ -1,7 +1,11 @@
 //! `CoverageBatch`: B coverage environments stepped together in one native call.
 //!
-//! Environments are independent (each has its own engine, density and generator), so a
-//! batch step runs them in parallel with rayon on the CPU; the whole call releases the GIL.
+//! Environments are independent (each has its own density and generator), so a batch step
+//! runs them in parallel with rayon on the CPU, each with its own engine. On the GPU the
+//! batch holds one [`BatchEngine`] (one device for all environments) and a step moves every
+//! environment's agents in parallel, then integrates all of them in one submit and one
+//! read-back, then finishes them in parallel; the per-environment engines are CPU ones then,
+//! used only to render. The whole call releases the GIL.
 //! Autoreset is per environment: `step(actions, reset_mask)` resets the environments in
 //! the mask instead of stepping them (gymnasium's next-step autoreset, driven from
 //! `swarmcover.envs`). Observations and infos come back as fresh numpy arrays the batch no
@@ -17,7 +21,7 @@ use pyo3::prelude::*;
 use pyo3::types::{PyString, PyTuple};
 use rayon::prelude::*;
 use swarmcover::agents::Model;
-use swarmcover::{Density, Frame};
+use swarmcover::{Backend, BatchEngine, CellStats, Density, EngineConfig, Frame, WorldStep};
 
 /// B coverage environments; see the module docs and `swarmcover.envs` for the meaning of
 /// every option.
@@ -25,6 +29,73 @@ use swarmcover::{Density, Frame};
 pub struct PyCoverageBatch {
     pub cfg: EnvConfig,
     pub envs: Vec<Env>,
+    /// The batch's GPU engine, when the backend resolved to a GPU.
+    gpu: Option<BatchEngine>,
+}
+
+/// A GPU batch engine for `cfg` when its backend resolves to a GPU (`gpu`, or `auto` on a
+/// machine with a hardware adapter); `None` for the CPU.
+fn open_gpu(cfg: &EnvConfig, num_envs: usize) -> swarmcover::Result<Option<BatchEngine>> {
+    if cfg.backend == Backend::Cpu {
+        return Ok(None);
+    }
+    let engine = BatchEngine::new(
+        EngineConfig::new(cfg.frame.world, cfg.frame.grid)
+            .backend(cfg.backend)
+            .neighbours(true),
+        num_envs,
+    )?;
+    Ok((engine.config().backend == Backend::Gpu).then_some(engine))
+}
+
+/// Integrates the environments `which` on `engine`, in one batched call.
+fn integrate_on(
+    engine: &mut BatchEngine,
+    cfg: &EnvConfig,
+    envs: &[Env],
+    which: &[usize],
+) -> swarmcover::Result<Vec<CellStats>> {
+    let positions: Vec<Vec<DVec2>> = which.iter().map(|&i| envs[i].positions()).collect();
+    let steps: Vec<WorldStep<'_>> = which
+        .iter()
+        .zip(&positions)
+        .map(|(&i, p)| WorldStep {
+            world: i,
+            density: envs[i].density(),
+            t: envs[i].time(cfg),
+            positions: p,
+        })
+        .collect();
+    engine.integrate(&steps)
+}
+
+/// Resets the environments in `mask` (reseeding environment i with `seeds[i]` when given):
+/// each with its own engine, or all in one call on `gpu`.
+fn reset_envs(
+    cfg: &EnvConfig,
+    envs: &mut [Env],
+    gpu: Option<&mut BatchEngine>,
+    mask: &[bool],
+    seeds: Option<&[u64]>,
+) -> swarmcover::Result<()> {
+    let seed = |i: usize| seeds.map(|s| s[i]);
+    let Some(engine) = gpu else {
+        return envs
+            .par_iter_mut()
+            .enumerate()
+            .filter(|(i, _)| mask[*i])
+            .try_for_each(|(i, e)| e.reset(cfg, seed(i)));
+    };
+    envs.par_iter_mut()
+        .enumerate()
+        .filter(|(i, _)| mask[*i])
+        .try_for_each(|(i, e)| e.start_episode(cfg, seed(i)))?;
+    let which: Vec<usize> = (0..envs.len()).filter(|&i| mask[i]).collect();
+    let stats = integrate_on(engine, cfg, envs, &which)?;
+    for (&i, s) in which.iter().zip(stats) {
+        envs[i].finish_reset(cfg, s);
+    }
+    Ok(())
 }
 
 /// Seed of environment `i` of a batch seeded with `seed` (gymnasium's vector convention:
@@ -186,18 +257,26 @@ impl PyCoverageBatch {
         };
         cfg.validate().py_err()?;
         let seed = seed.unwrap_or_else(rand::random);
-        let envs = py
+        let (envs, gpu) = py
             .detach(|| {
-                (0..num_envs)
-                    .map(|i| {
-                        let mut e = Env::new(&cfg, env_seed(seed, i))?;
-                        e.reset(&cfg, None)?;
-                        Ok(e)
-                    })
-                    .collect::<swarmcover::Result<Vec<Env>>>()
+                let mut gpu = open_gpu(&cfg, num_envs)?;
+                // With a batch GPU engine the environments' own engines only render.
+                let own = EnvConfig {
+                    backend: if gpu.is_some() {
+                        Backend::Cpu
+                    } else {
+                        cfg.backend
+                    },
+                    ..cfg.clone()
+                };
+                let mut envs = (0..num_envs)
+                    .map(|i| Env::new(&own, env_seed(seed, i)))
+                    .collect::<swarmcover::Result<Vec<Env>>>()?;
+                reset_envs(&cfg, &mut envs, gpu.as_mut(), &vec![true; num_envs], None)?;
+                Ok::<_, swarmcover::Error>((envs, gpu))
             })
             .py_err()?;
-        Ok(PyCoverageBatch { cfg, envs })
+        Ok(PyCoverageBatch { cfg, envs, gpu })
     }
 
     /// Resets the environments in `mask` (all when None), reseeding environment i with
@@ -221,13 +300,9 @@ impl PyCoverageBatch {
         }
         let cfg = &self.cfg;
         let envs = &mut self.envs;
-        py.detach(|| {
-            envs.par_iter_mut()
-                .enumerate()
-                .filter(|(i, _)| mask[*i])
-                .try_for_each(|(i, e)| e.reset(cfg, seeds.as_ref().map(|s| s[i])))
-        })
-        .py_err()?;
+        let gpu = self.gpu.as_mut();
+        py.detach(|| reset_envs(cfg, envs, gpu, &mask, seeds.as_deref()))
+            .py_err()?;
         Ok((self.observations(py)?, self.infos(py)?))
     }
 
@@ -258,8 +333,12 @@ impl PyCoverageBatch {
         let resets = self.mask(reset_mask, false)?;
         let cfg = &self.cfg;
         let envs = &mut self.envs;
+        let gpu = self.gpu.as_mut();
         let rewards = py
             .detach(|| {
+                if let Some(engine) = gpu {
+                    return step_on(engine, cfg, envs, &acts, &resets);
+                }
                 envs.par_iter_mut()
                     .zip(acts.par_chunks(n * 2))
                     .zip(resets.par_iter())
@@ -407,10 +486,13 @@ impl PyCoverageBatch {
         (self.cfg.frame.grid.width, self.cfg.frame.grid.height)
     }
 
-    /// Where the numerics run (environment 0's engine).
+    /// Where the numerics run (the batch's GPU engine, else environment 0's).
     #[getter]
     fn adapter(&mut self) -> String {
-        self.envs[0].engine_mut().backend_name()
+        match &self.gpu {
+            Some(engine) => engine.backend_name(),
+            None => self.envs[0].engine_mut().backend_name(),
+        }
     }
 }
 
@@ -423,4 +505,43 @@ impl PyCoverageBatch {
             ))
         })
     }
+}
+
+/// One batched step on the GPU: every environment moves (or starts its next episode when
+/// `resets` says so) in parallel, all are integrated in one call, then finished in
+/// parallel. Returns the rewards (0 for a reset).
+fn step_on(
+    engine: &mut BatchEngine,
+    cfg: &EnvConfig,
+    envs: &mut [Env],
+    actions: &[f64],
+    resets: &[bool],
+) -> swarmcover::Result<Vec<f64>> {
+    let n2 = 2 * cfg.num_agents;
+    envs.par_iter_mut()
+        .zip(actions.par_chunks(n2))
+        .zip(resets.par_iter())
+        .try_for_each(|((e, a), &reset)| {
+            if reset {
+                e.start_episode(cfg, None)
+            } else {
+                e.advance(cfg, a);
+                Ok(())
+            }
+        })?;
+    let all: Vec<usize> = (0..envs.len()).collect();
+    let stats = integrate_on(engine, cfg, envs, &all)?;
+    Ok(envs
+        .par_iter_mut()
+        .zip(stats)
+        .zip(resets.par_iter())
+        .map(|((e, s), &reset)| {
+            if reset {
+                e.finish_reset(cfg, s);
+                0.0
+            } else {
+                e.finish_step(cfg, s)
+            }
+        })
+        .collect())
 }

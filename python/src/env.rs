@@ -194,6 +194,8 @@ pub struct Env {
     /// Normalised cost `H` now and at the episode's start.
     pub cost: f64,
     cost0: f64,
+    /// The normalised cost before the step in progress.
+    cost_before: f64,
     /// Largest density value over the world at the episode's start (patch normalisation).
     density_max: f64,
 }
@@ -236,6 +238,7 @@ impl Env {
             },
             cost: 0.0,
             cost0: 0.0,
+            cost_before: 0.0,
             density_max: 1.0,
         })
     }
@@ -258,6 +261,15 @@ impl Env {
     /// Starts a new episode (reseeding first when `seed` is given): a new density when
     /// it is random, new random poses, and the first integration.
     pub fn reset(&mut self, cfg: &EnvConfig, seed: Option<u64>) -> Result<()> {
+        self.start_episode(cfg, seed)?;
+        self.integrate(cfg)?;
+        self.cost0 = self.cost;
+        Ok(())
+    }
+
+    /// [`Env::reset`] but for the integration, which the caller runs (a batched engine) and
+    /// hands to [`Env::finish_reset`].
+    pub fn start_episode(&mut self, cfg: &EnvConfig, seed: Option<u64>) -> Result<()> {
         if let Some(s) = seed {
             self.rng = ChaCha8Rng::seed_from_u64(s);
         }
@@ -295,22 +307,43 @@ impl Env {
         self.steps = 0;
         self.episode += 1;
         self.density_max = self.density.at(0.0).bound().max(f64::MIN_POSITIVE);
-        self.integrate(cfg)?;
-        self.cost0 = self.cost;
         Ok(())
     }
 
-    fn integrate(&mut self, cfg: &EnvConfig) -> Result<()> {
-        let positions: Vec<DVec2> = self.agents.iter().map(|a| a.pose.position()).collect();
-        let t = self.time(cfg);
-        self.stats = self.engine.integrate(&self.density, t, &positions)?;
+    /// Ends a reset with the integration of the new episode's first state.
+    pub fn finish_reset(&mut self, cfg: &EnvConfig, stats: CellStats) {
+        self.set_stats(cfg, stats);
+        self.cost0 = self.cost;
+    }
+
+    /// The agents' positions (m), the input of the next integration.
+    pub fn positions(&self) -> Vec<DVec2> {
+        self.agents.iter().map(|a| a.pose.position()).collect()
+    }
+
+    fn set_stats(&mut self, cfg: &EnvConfig, stats: CellStats) {
+        self.stats = stats;
         self.cost = normalised_cost(&self.stats, &cfg.frame);
+    }
+
+    fn integrate(&mut self, cfg: &EnvConfig) -> Result<()> {
+        let t = self.time(cfg);
+        let stats = self.engine.integrate(&self.density, t, &self.positions())?;
+        self.set_stats(cfg, stats);
         Ok(())
     }
 
     /// Applies one action per agent (`actions`: N x 2, row-major), integrates and returns
     /// the reward; see the module docs.
     pub fn step(&mut self, cfg: &EnvConfig, actions: &[f64]) -> Result<f64> {
+        self.advance(cfg, actions);
+        self.integrate(cfg)?;
+        Ok(self.reward())
+    }
+
+    /// [`Env::step`] but for the integration, which the caller runs and hands to
+    /// [`Env::finish_step`].
+    pub fn advance(&mut self, cfg: &EnvConfig, actions: &[f64]) {
         let w = cfg.frame.world;
         for (agent, a) in self.agents.iter_mut().zip(actions.chunks_exact(2)) {
             let clip = |v: f64| {
@@ -332,14 +365,24 @@ impl Env {
             agent.pose.x = agent.pose.x.clamp(w.x0, w.x1);
             agent.pose.y = agent.pose.y.clamp(w.y0, w.y1);
         }
-        let before = self.cost;
+        self.cost_before = self.cost;
         self.steps += 1;
-        self.integrate(cfg)?;
-        Ok(if self.cost0 > 0.0 {
-            (before - self.cost) / self.cost0
+    }
+
+    /// Ends a step with the integration of the moved agents; returns the reward.
+    pub fn finish_step(&mut self, cfg: &EnvConfig, stats: CellStats) -> f64 {
+        self.set_stats(cfg, stats);
+        self.reward()
+    }
+
+    /// The team's decrease of the normalised cost over the last step, relative to the
+    /// episode's start.
+    fn reward(&self) -> f64 {
+        if self.cost0 > 0.0 {
+            (self.cost_before - self.cost) / self.cost0
         } else {
             0.0
-        })
+        }
     }
 
     /// Whether the episode has run its `max_steps`.

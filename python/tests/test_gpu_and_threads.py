@@ -111,3 +111,27 @@ def test_batch_step_and_simulation_release_the_gil():
     sim = sc.Simulation("paper", duration=4.0, backend="cpu")
     ticks, seconds = progress_during(lambda: sim.run())
     assert ticks > 5_000 * seconds, (ticks, seconds)
+
+
+def test_gpu_batch_equals_cpu_batch(rng):
+    """A CoverageBatch on the GPU (one BatchEngine: one device, one submit a step) steps like
+    the CPU batch: identical poses, centroids within the GPU's fixed-point tolerance."""
+    kw = dict(num_envs=5, num_agents=6, grid=(48, 40), seed=3)
+    try:
+        gpu = sc.CoverageBatch(backend="gpu", **kw)
+    except sc.NoAdapterError:
+        if os.environ.get("SWARMCOVER_REQUIRE_GPU") == "1":
+            raise
+        pytest.skip("no GPU adapter (set SWARMCOVER_REQUIRE_GPU=1 to make this a failure)")
+    cpu = sc.CoverageBatch(backend="cpu", **kw)
+    assert gpu.adapter.startswith("gpu: ") and cpu.adapter.startswith("cpu")
+    for step in range(6):
+        actions = rng.uniform(-1, 1, size=(5, 6, 2))
+        mask = np.array([step == 3, False, False, step == 4, False])
+        _, rg, _, _, ig = gpu.step(actions, mask)
+        _, rc, _, _, ic = cpu.step(actions, mask)
+        np.testing.assert_array_equal(ig[0], ic[0])  # positions
+        np.testing.assert_allclose(ig[1], ic[1], atol=2e-3)  # centroids (m)
+        np.testing.assert_allclose(ig[2], ic[2], rtol=2e-3)  # coverage cost
+        np.testing.assert_allclose(rg, rc, atol=2e-3)
+        assert rg[mask].tolist() == [0.0] * int(mask.sum())
