@@ -1,19 +1,35 @@
 #!/bin/sh
-# Issue 5's GPU run, prepared to fit one short call on a lent machine (H100/H200), where
-# nothing can be built (no network): it runs a release binary built and carried from here.
+# Issue 5's and issue 13's GPU run, prepared to fit one short call on a lent machine
+# (H100/H200), where nothing can be built (no network): it runs a release binary built and
+# carried from here, and times every GPU row against the CPU backend in the same call.
 #
 #   here:   cargo build --release
 #   device: run(command="sh benches/device/gpu_check.sh", carry=["target/release/swarmcover"],
 #               timeout_s=540)
+#   check here first, tiny sizes on lavapipe (a minute):
+#           QUICK=1 OUT=/tmp/gpu-check sh benches/device/gpu_check.sh
 #
 # If the device has no Vulkan loader (`ldconfig -p | grep libvulkan` prints nothing), fetch
 # the loader packages into .gl/ as the device tool's README says and carry .gl as well: this
-# script unpacks them. Results go to $OUT (the device tool brings them back): nvidia-smi.txt,
-# info.txt, bench.md (CPU and GPU, 1024^2 to 4096^2, N up to 1M), bench-cold.md (the GPU
-# without the warm-started flood) and paper.txt (the paper run on each backend).
+# script unpacks them. Results go to $OUT (the device tool brings them back):
+#   nvidia-smi.txt, info.txt
+#   bench.md, bench.json   CPU and GPU, 1024^2 to 4096^2, N up to 1M; the JSON has every
+#                          GPU row's submits, read-backs and bytes per step and per agent
+#   bench-cold.md          the GPU without the warm-started flood
+#   batch-B.md, batch-B.json  B = 1, 64, 1024 worlds x 16 agents on 128^2 in one batched
+#                          call (the Python environments' step), both backends: world-steps/s
+#   paper.txt              the paper run on each backend
 set -u
 BIN=${BIN:-target/release/swarmcover}
 OUT=${OUT:-/tmp/swarmcover-device}
+if [ "${QUICK:-0}" = 1 ]; then
+    GRIDS=64,96; AGENTS=5,100; COLD_GRIDS=64; COLD_AGENTS=100; BATCHES="1 8"
+    BATCH_GRID=32; REPEATS=2; BUDGET=5; PAPER_GRID=32; PAPER_T=2
+else
+    GRIDS=1024,2048,4096; AGENTS=5,32,1000,100000,1000000; COLD_GRIDS=1024,4096
+    COLD_AGENTS=1000,100000,1000000; BATCHES="1 64 1024"; BATCH_GRID=128; REPEATS=5
+    BUDGET=20; PAPER_GRID=256; PAPER_T=""
+fi
 mkdir -p "$OUT"
 if [ -d .gl ]; then
     for f in .gl/*.deb; do dpkg -x "$f" /; done
@@ -24,14 +40,29 @@ icd=/usr/local/nvidia/share/vulkan/icd.d/nvidia_icd.json
 (nvidia-smi || echo "no nvidia-smi") > "$OUT/nvidia-smi.txt" 2>&1
 "$BIN" info > "$OUT/info.txt" 2>&1 || { cat "$OUT/info.txt"; exit 1; }
 cat "$OUT/info.txt"
-"$BIN" bench --backend all --grid 1024,2048,4096 --agents 5,32,1000,100000,1000000 \
-    --repeats 5 --budget 20 > "$OUT/bench.md" 2> "$OUT/bench.err"
+"$BIN" bench --backend all --grid "$GRIDS" --agents "$AGENTS" --repeats "$REPEATS" \
+    --budget "$BUDGET" --json > "$OUT/bench.json" 2> "$OUT/bench.err"
+"$BIN" bench --backend all --grid "$GRIDS" --agents "$AGENTS" --repeats "$REPEATS" \
+    --budget "$BUDGET" > "$OUT/bench.md" 2>> "$OUT/bench.err"
 cat "$OUT/bench.md"
-"$BIN" bench --backend gpu --grid 1024,4096 --agents 1000,100000,1000000 --repeats 5 \
-    --budget 20 --cold-flood > "$OUT/bench-cold.md" 2>> "$OUT/bench.err"
+grep -E '"(backend|width|n|submits_per_step|readbacks_per_step|readback_bytes_per_agent)"' \
+    "$OUT/bench.json" | tr -d ' \n' | sed 's/"backend"/\n"backend"/g'; echo
+"$BIN" bench --backend gpu --grid "$COLD_GRIDS" --agents "$COLD_AGENTS" --repeats "$REPEATS" \
+    --budget "$BUDGET" --cold-flood > "$OUT/bench-cold.md" 2>> "$OUT/bench.err"
 cat "$OUT/bench-cold.md"
+for b in $BATCHES; do
+    "$BIN" bench --backend all --grid "$BATCH_GRID" --agents 16 --batch "$b" \
+        --density "gauss:cx=3,cy=6,sigma2=1,w=1 + uniform:value=0.01" \
+        --repeats "$REPEATS" --budget "$BUDGET" --json > "$OUT/batch-$b.json" 2>> "$OUT/bench.err"
+    "$BIN" bench --backend all --grid "$BATCH_GRID" --agents 16 --batch "$b" \
+        --density "gauss:cx=3,cy=6,sigma2=1,w=1 + uniform:value=0.01" \
+        --repeats "$REPEATS" --budget "$BUDGET" > "$OUT/batch-$b.md" 2>> "$OUT/bench.err"
+    tail -n 2 "$OUT/batch-$b.md"
+    grep -E '"(backend|world_steps_per_s|submits_per_step)"' "$OUT/batch-$b.json" | tr -d ' \n'; echo
+done
 for b in gpu cpu; do
-    "$BIN" run --preset paper --grid 256 --backend "$b" --no-frames --quiet --force \
-        --out "/tmp/paper-$b" | grep -E "paper:|wall time|steps/s"
+    "$BIN" run --preset paper --grid "$PAPER_GRID" ${PAPER_T:+--duration "$PAPER_T"} \
+        --backend "$b" --no-frames --quiet --force --out "/tmp/paper-$b" \
+        | grep -E "paper:|wall time|steps/s"
 done > "$OUT/paper.txt" 2>&1
 cat "$OUT/paper.txt"

@@ -10,7 +10,8 @@
    the cost. The loop is timed twice: evaluating the density every step, and with each
    environment's density grid cached (what the engine does for a static density).
 2. Environment-steps per second of `CoverageVecEnv` for 1, 64 and 1024 environments on the
-   CPU backend (and with --gpu on the first wgpu adapter, one engine per environment).
+   CPU backend (and with --gpu on the first wgpu adapter: one device and one submit a step for
+   the whole batch, `swarmcover::BatchEngine`).
 
 Timings are the median of repeated steps after a warm-up; the machine is printed first.
 """
@@ -125,8 +126,6 @@ def main() -> None:
     print("|---|---:|---:|---:|")
     for backend in backends:
         for n in (1, 64, 1024):
-            if backend == "gpu" and n > 64:
-                continue  # one device per environment: too many for a software adapter
             try:
                 e = CoverageVecEnv(n, AGENTS, grid=GRID, seed=1, backend=backend, max_steps=10**9)
             except sc.NoAdapterError as err:

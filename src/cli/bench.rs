@@ -10,7 +10,9 @@
 //! `--backend gpu` without an adapter is an error ([`Error::NoAdapter`]); `--backend all`
 //! then times the CPU and lists the GPU rows as skipped. On the GPU each row also reports the
 //! timed steps' host-device traffic per step (submits, read-backs, bytes; see
-//! [`crate::TransferCounts`]), in the JSON.
+//! [`crate::TransferCounts`]), in the JSON. `--batch B` times B independent worlds of each
+//! configuration stepped together ([`crate::BatchEngine`], as the Python environments do)
+//! and reports world-steps per second.
 
 use crate::error::{Error, Result};
 use crate::{Backend, Density, Engine, EngineConfig, Grid, World};
@@ -86,6 +88,10 @@ pub struct BenchArgs {
     /// back 20 bytes per agent instead of 24.
     #[arg(long)]
     pub no_costs: bool,
+    /// Time B independent worlds per configuration in one batched call (each with its own
+    /// random agents), as the batched Python environments step.
+    #[arg(long, allow_hyphen_values = true)]
+    pub batch: Option<usize>,
     /// Print JSON instead of the markdown table.
     #[arg(long)]
     pub json: bool,
@@ -124,6 +130,10 @@ pub struct BenchRow {
     pub readback_bytes_per_step: Option<f64>,
     /// The same per agent.
     pub readback_bytes_per_agent: Option<f64>,
+    /// Worlds per batched step (`--batch`).
+    pub batch: Option<usize>,
+    /// Worlds stepped per second at the median (`--batch`).
+    pub world_steps_per_s: Option<f64>,
 }
 
 fn parse_list<T>(flag: &str, s: &str, one: impl Fn(&str) -> Option<T>) -> Result<Vec<T>> {
@@ -252,12 +262,17 @@ fn skipped(backend: &str, name: &str, grid: Grid, n: usize, why: String) -> Benc
         readbacks_per_step: None,
         readback_bytes_per_step: None,
         readback_bytes_per_agent: None,
+        batch: None,
+        world_steps_per_s: None,
     }
 }
 
 /// Times every configuration of `args`; a progress line per configuration goes to `progress`.
 pub fn measure(args: &BenchArgs, progress: &mut dyn Write) -> Result<Vec<BenchRow>> {
     let p = plan(args)?;
+    if let Some(b) = args.batch {
+        return measure_batch(args, &p, b, progress);
+    }
     let mut rows = Vec::new();
     for &(label, backend) in &p.backends {
         // (width, height, n) of configurations that blew the budget on this backend.
@@ -350,12 +365,7 @@ pub fn measure(args: &BenchArgs, progress: &mut dyn Write) -> Result<Vec<BenchRo
                     std::hint::black_box(stats);
                 }
                 if let (Some(a), Some(b)) = (before, engine.transfers()) {
-                    let t = b.since(&a);
-                    let per = |v: u64| Some(v as f64 / repeats as f64);
-                    row.submits_per_step = per(t.submits);
-                    row.readbacks_per_step = per(t.readbacks);
-                    row.readback_bytes_per_step = per(t.readback_bytes);
-                    row.readback_bytes_per_agent = per(t.readback_bytes).map(|b| b / n as f64);
+                    set_transfers(&mut row, b.since(&a), repeats, n);
                 }
                 let ms = median(&row.samples_ms);
                 row.ms_per_step = Some(ms);
@@ -364,6 +374,117 @@ pub fn measure(args: &BenchArgs, progress: &mut dyn Write) -> Result<Vec<BenchRo
                 let _ = writeln!(
                     progress,
                     "bench: {name} {grid_s} N={n}: {ms:.3} ms/step (median of {repeats})"
+                );
+                rows.push(row);
+            }
+        }
+    }
+    Ok(rows)
+}
+
+/// Per-step traffic of `repeats` timed steps of `agents` agents in all.
+fn set_transfers(row: &mut BenchRow, t: crate::TransferCounts, repeats: usize, agents: usize) {
+    let per = |v: u64| Some(v as f64 / repeats as f64);
+    row.submits_per_step = per(t.submits);
+    row.readbacks_per_step = per(t.readbacks);
+    row.readback_bytes_per_step = per(t.readback_bytes);
+    row.readback_bytes_per_agent = per(t.readback_bytes).map(|b| b / agents as f64);
+}
+
+/// One batched step's input: world `w` with `sets[w]`, all at t = 0.
+fn world_steps<'a>(sets: &'a [Vec<DVec2>], density: &'a Density) -> Vec<crate::WorldStep<'a>> {
+    sets.iter()
+        .enumerate()
+        .map(|(world, positions)| crate::WorldStep {
+            world,
+            density,
+            t: 0.0,
+            positions,
+        })
+        .collect()
+}
+
+/// `--batch b`: every configuration as `b` worlds in one [`crate::BatchEngine`] call, world
+/// `w` with its own random agents (seed + w); one warm-up, then up to `--repeats` timed
+/// batched steps within the budget.
+fn measure_batch(
+    args: &BenchArgs,
+    p: &Plan,
+    b: usize,
+    progress: &mut dyn Write,
+) -> Result<Vec<BenchRow>> {
+    if b == 0 {
+        return Err(Error::Input("--batch must be at least 1".into()));
+    }
+    let mut rows = Vec::new();
+    for &(label, backend) in &p.backends {
+        for &grid in &p.grids {
+            let config = EngineConfig::new(p.world, grid)
+                .backend(backend)
+                .neighbours(!args.no_neighbours)
+                .warm_start(!args.cold_flood)
+                .costs(!args.no_costs);
+            let mut engine = match crate::BatchEngine::new(config, b) {
+                Ok(e) => e,
+                Err(e @ Error::NoAdapter { .. }) if args.backend == BenchBackend::Gpu => {
+                    return Err(e)
+                }
+                Err(e @ (Error::LimitExceeded { .. } | Error::NoAdapter { .. })) => {
+                    for set in &p.sets {
+                        rows.push(skipped(label, label, grid, set.len(), e.to_string()));
+                    }
+                    continue;
+                }
+                Err(e) => return Err(e),
+            };
+            let name = engine.backend_name();
+            let kind = if engine.transfers().is_some() {
+                "gpu"
+            } else {
+                "cpu"
+            };
+            let shift = DVec2::new(0.25 * p.world.width() / grid.width as f64, 0.0);
+            for set in &p.sets {
+                let n = set.len();
+                let worlds: Vec<Vec<DVec2>> = (0..b)
+                    .map(|w| random_positions(n, &p.world, args.seed.wrapping_add(w as u64)))
+                    .collect();
+                let moved: Vec<Vec<DVec2>> = worlds
+                    .iter()
+                    .map(|s| s.iter().map(|&q| q + shift).collect())
+                    .collect();
+                let (even, odd) = (
+                    world_steps(&moved, &p.density),
+                    world_steps(&worlds, &p.density),
+                );
+                let start = Instant::now();
+                engine.integrate(&odd)?;
+                let warm = start.elapsed().as_secs_f64();
+                let mut row = skipped(kind, &name, grid, n, String::new());
+                row.batch = Some(b);
+                row.warmup_ms = Some(warm * 1e3);
+                let repeats = args
+                    .repeats
+                    .min(((args.budget - warm) / warm.max(1e-9)).floor().max(1.0) as usize);
+                let before = engine.transfers();
+                for k in 0..repeats {
+                    let input = if k % 2 == 0 { &even } else { &odd };
+                    let start = Instant::now();
+                    std::hint::black_box(engine.integrate(input)?);
+                    row.samples_ms.push(start.elapsed().as_secs_f64() * 1e3);
+                }
+                if let (Some(a), Some(t)) = (before, engine.transfers()) {
+                    set_transfers(&mut row, t.since(&a), repeats, n * b);
+                }
+                let ms = median(&row.samples_ms);
+                row.ms_per_step = Some(ms);
+                row.mcells_per_s = Some((grid.cells() * b) as f64 / (ms * 1e-3) / 1e6);
+                row.world_steps_per_s = Some(b as f64 / (ms * 1e-3));
+                row.skipped = None;
+                let _ = writeln!(
+                    progress,
+                    "bench: {name} {}x{} N={n} x {b} worlds: {ms:.3} ms/step (median of {repeats})",
+                    grid.width, grid.height
                 );
                 rows.push(row);
             }
@@ -393,12 +514,15 @@ pub fn table(rows: &[BenchRow]) -> String {
                 ("skipped".to_string(), "-".to_string())
             }
         };
+        let n = match r.batch {
+            Some(b) => format!("{} x {b} worlds", r.n),
+            None => r.n.to_string(),
+        };
         out.push_str(&format!(
-            "| {} | {}x{} | {} | {ms} | {rate} | {} |\n",
+            "| {} | {}x{} | {n} | {ms} | {rate} | {} |\n",
             r.backend_name,
             r.width,
             r.height,
-            r.n,
             r.samples_ms.len()
         ));
     }
@@ -423,6 +547,7 @@ pub fn run(args: &BenchArgs, out: &mut dyn Write) -> Result<()> {
             "budget_s": args.budget,
             "neighbours": !args.no_neighbours,
             "costs": !args.no_costs,
+            "batch": args.batch,
             "results": rows,
         });
         serde_json::to_string_pretty(&v).expect("bench rows serialise") + "\n"

@@ -101,7 +101,8 @@ impl BatchEngine {
                 config.grid.height,
                 if cpu { "CPU" } else { "GPU" }
             ),
-            crate::memory::engine_bytes(cells, cpu).saturating_mul(worlds as u64),
+            // The worlds' cells, and the program's fixed allowance once.
+            crate::memory::engine_bytes(cells.saturating_mul(worlds), cpu),
         )?;
         let worlds = match probe.gpu_context() {
             None => Worlds::Cpu((0..worlds).map(|_| CpuBackend::default()).collect()),

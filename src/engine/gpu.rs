@@ -182,7 +182,9 @@ impl GpuBackend {
     fn layout(&self, n: usize, plan: &StepPlan, tree: bool) -> ReadbackLayout {
         let acc = IntegralStage::record_bytes(n, plan.costs);
         let pairs = if plan.neighbours {
-            let expected = self.pairs_hint + self.pairs_hint / 4 + 1024;
+            // The last step's count and a margin: agents move little between steps. More
+            // pairs than this cost a second read (the first step's, typically).
+            let expected = self.pairs_hint + self.pairs_hint / 4 + 64;
             expected.min(self.neighbours.capacity() as u64) * 8
         } else {
             0
