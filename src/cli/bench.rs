@@ -278,11 +278,7 @@ pub fn measure(args: &BenchArgs, progress: &mut dyn Write) -> Result<Vec<BenchRo
         // (width, height, n) of configurations that blew the budget on this backend.
         let mut over: Vec<(u32, u32, usize)> = Vec::new();
         for &grid in &p.grids {
-            let config = EngineConfig::new(p.world, grid)
-                .backend(backend)
-                .neighbours(!args.no_neighbours)
-                .warm_start(!args.cold_flood)
-                .costs(!args.no_costs);
+            let config = engine_config(args, p.world, grid, backend);
             let mut engine = match Engine::new(config) {
                 Ok(e) => Some(e),
                 // Asked for the GPU alone, no adapter means nothing to time: an error, not an
@@ -382,6 +378,15 @@ pub fn measure(args: &BenchArgs, progress: &mut dyn Write) -> Result<Vec<BenchRo
     Ok(rows)
 }
 
+/// The engine configuration the flags ask for.
+fn engine_config(args: &BenchArgs, world: World, grid: Grid, backend: Backend) -> EngineConfig {
+    EngineConfig::new(world, grid)
+        .backend(backend)
+        .neighbours(!args.no_neighbours)
+        .warm_start(!args.cold_flood)
+        .costs(!args.no_costs)
+}
+
 /// Per-step traffic of `repeats` timed steps of `agents` agents in all.
 fn set_transfers(row: &mut BenchRow, t: crate::TransferCounts, repeats: usize, agents: usize) {
     let per = |v: u64| Some(v as f64 / repeats as f64);
@@ -419,11 +424,7 @@ fn measure_batch(
     let mut rows = Vec::new();
     for &(label, backend) in &p.backends {
         for &grid in &p.grids {
-            let config = EngineConfig::new(p.world, grid)
-                .backend(backend)
-                .neighbours(!args.no_neighbours)
-                .warm_start(!args.cold_flood)
-                .costs(!args.no_costs);
+            let config = engine_config(args, p.world, grid, backend);
             let mut engine = match crate::BatchEngine::new(config, b) {
                 Ok(e) => e,
                 Err(e @ Error::NoAdapter { .. }) if args.backend == BenchBackend::Gpu => {

@@ -183,9 +183,14 @@ impl GpuBackend {
     fn layout(&self, n: usize, plan: &StepPlan, tree: bool) -> ReadbackLayout {
         let acc = IntegralStage::record_bytes(n, plan.costs);
         let pairs = if plan.neighbours {
-            // The last step's count and a margin: agents move little between steps. More
-            // pairs than this cost a second read (the first step's, typically).
-            let expected = self.pairs_hint + self.pairs_hint / 4 + 64;
+            // The last step's count and a margin (agents move little between steps), or 1024
+            // pairs before the first step. More pairs than this cost a second read.
+            let margin = if self.pairs_hint == 0 {
+                1024
+            } else {
+                self.pairs_hint / 4 + 64
+            };
+            let expected = self.pairs_hint + margin;
             expected.min(self.neighbours.capacity() as u64) * 8
         } else {
             0

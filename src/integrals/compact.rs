@@ -119,13 +119,7 @@ impl Record {
     /// the same empty rule and the same formulas as [`Moments::finish`].
     pub fn finish(&self, frame: &Frame, q: &Quantisation, shifts: [u32; 2], p: DVec2) -> AgentCell {
         if self.cells == 0 || self.s0 == 0 || q.scale <= 0.0 {
-            return AgentCell {
-                mass: 0.0,
-                centroid: p,
-                cost: 0.0,
-                cells: self.cells,
-                empty: true,
-            };
+            return AgentCell::empty_at(p, self.cells);
         }
         let d = frame.cell_size();
         let per_weight = d.x * d.y * q.per_weight();

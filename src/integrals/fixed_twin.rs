@@ -113,13 +113,7 @@ impl Moments {
     pub fn finish(&self, frame: &Frame, q: &Quantisation, p: DVec2) -> AgentCell {
         let empty = self.cells == 0 || self.s0 == 0 || q.scale <= 0.0;
         if empty {
-            return AgentCell {
-                mass: 0.0,
-                centroid: p,
-                cost: 0.0,
-                cells: self.cells,
-                empty: true,
-            };
+            return AgentCell::empty_at(p, self.cells);
         }
         let d = frame.cell_size();
         let area = d.x * d.y;

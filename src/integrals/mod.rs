@@ -61,6 +61,19 @@ pub struct CellStats {
     pub labels: Option<Vec<u32>>,
 }
 
+impl AgentCell {
+    /// An empty cell of `cells` grid cells (no mass): centroid at the agent's position `p`.
+    pub fn empty_at(p: DVec2, cells: u32) -> AgentCell {
+        AgentCell {
+            mass: 0.0,
+            centroid: p,
+            cost: 0.0,
+            cells,
+            empty: true,
+        }
+    }
+}
+
 impl CellStats {
     /// Centroids of all agents, in input order.
     pub fn centroids(&self) -> Vec<DVec2> {
