@@ -223,7 +223,7 @@ fn the_ratio_table_equals_the_one_computed_from_the_csv() {
     for name in [
         "robustness-printed.png",
         "robustness-tuned.png",
-        "fl-chatter.png",
+        "robustness-fl-chatter.png",
     ] {
         assert_png(&dir.join("plots").join(name));
     }
@@ -249,7 +249,7 @@ fn the_cli_prints_the_ratio_tables() {
     let out = swarmcover().arg("plot").arg(&dir).output().unwrap();
     assert!(out.status.success(), "{out:?}");
     let text = String::from_utf8(out.stdout).unwrap();
-    assert!(text.contains("robustness-printed.png") && text.contains("fl-chatter.png"));
+    assert!(text.contains("robustness-printed.png") && text.contains("robustness-fl-chatter.png"));
     let expected = expected_ratios(&runs);
     // The b1 = 0.5 row of the printed table: | **0.5** | r(0.5) | r(1) | r(1.5) |
     let cells: Vec<String> = [0.5, 1.0, 1.5]

@@ -17,7 +17,7 @@ use std::path::PathBuf;
     On a sweep directory (results.csv, sweep.toml) of FL and BGF runs over b1 x b2\n\
     (`sweep --controllers fl,bgf --set b1=... --set b2=...`): writes DIR/robustness.csv\n\
     (BGF/FL ISE ratio per gain set and grid point, median over seeds), DIR/fl_chatter.csv,\n\
-    DIR/plots/robustness-<set>.png and fl-chatter.png, and prints the tables.")]
+    DIR/plots/robustness-<set>.png and robustness-fl-chatter.png, and prints the tables.")]
 pub struct PlotArgs {
     /// A run's output directory (metrics.csv), or a sweep directory (results.csv).
     pub dir: PathBuf,

@@ -16,7 +16,7 @@
 //! - `fl_chatter.csv`: per grid point, FL's median largest `|w|` and median number of
 //!   forward/backward reversals over the seeds, and how many seeds chattered: FL
 //!   *chatters* on a run when its largest applied `|w|` exceeds [`CHATTER_MAX_W`];
-//! - `plots/robustness-<set>.png` (one per gain set) and `plots/fl-chatter.png`, heat maps
+//! - `plots/robustness-<set>.png` (one per gain set) and `plots/robustness-fl-chatter.png`, heat maps
 //!   ([`super::heatmap`]) of those figures, every cell's value printed.
 //!
 //! Invariants: every number comes from the table as written (shortest round-trip text, so
@@ -486,7 +486,7 @@ pub fn plot_sweep(dir: &Path) -> Result<SweepPlots> {
         written.push(p);
     }
     let values: Vec<f64> = study.chatter.iter().map(|c| c.max_abs_w.median).collect();
-    let p = plots.join("fl-chatter.png");
+    let p = plots.join("robustness-fl-chatter.png");
     draw_heatmap(
         &HeatMap {
             title: "FL: largest applied |w|, median over seeds",
