@@ -10,7 +10,9 @@
 //! right-hand test runs only where the cell column changes and the test below only on rows
 //! whose next row lies in another cell row; and a shape whose bounds miss the row's centre
 //! line is dropped from each tile's list once per row instead of once per pixel (the per-pixel
-//! bounds test would skip it anyway). Every pixel is bit-identical to [`shade`]'s (tested).
+//! bounds test would skip it anyway); a cell's paint is looked up once per run of pixels in
+//! it (the lookup, not the arithmetic, was most of a frame's time). Every pixel is
+//! bit-identical to [`shade`]'s (tested).
 
 use super::encode::{self, Encoded, Prim, KIND_BOX, KIND_SEGMENT, KIND_TRIANGLE, NO_CELL, TILE};
 use super::{Cells, Scene};
@@ -236,6 +238,7 @@ fn shade_row(
         .then(|| enc.pixel_cells[(p.width + py + 1) as usize])
         .filter(|&cj2| cj2 != cj && cj2 != NO_CELL);
     let y = py as f32 + 0.5;
+    let mut last = (enc.pixel_cells[0], paint(enc.pixel_cells[0], cj));
     for tx in 0..p.tiles_x {
         let tile = ((py / TILE) * p.tiles_x + tx) as usize;
         prims.clear();
@@ -249,7 +252,11 @@ fn shade_row(
         );
         for px in tx * TILE..((tx + 1) * TILE).min(p.width) {
             let ci = enc.pixel_cells[px as usize];
-            let cell = paint(ci, cj);
+            // Neighbouring pixels mostly share a cell: its paint is looked up once per run.
+            if ci != last.0 {
+                last = (ci, paint(ci, cj));
+            }
+            let cell = last.1;
             let mut c = cell.colour;
             let mut touched = false;
             if ci != NO_CELL && cj != NO_CELL {
