@@ -7,7 +7,7 @@
 //! `agents.gains` column of pairs; and, optionally, `bgf_gains` (`--bgf-gains`), one ratio
 //! map per BGF gain set. Any other swept column must hold a single value.
 //!
-//! Output ([`plot_sweep`]), in `DIR`:
+//! Output ([`plot_sweep`](crate::plots::robustness::plot_sweep)), in `DIR`:
 //! - `robustness.csv`: per gain set and grid point, over the seeds that have both runs, the
 //!   median, smallest and largest of the per-seed ratio `ISE_BGF / ISE_FL` (ISE: the
 //!   integral of `sum_k e_k^2 dt`, `integral_e2`). The ratio is taken per seed because a
@@ -15,9 +15,9 @@
 //!   which one law is unlucky should not move the cell;
 //! - `fl_chatter.csv`: per grid point, FL's median largest `|w|` and median number of
 //!   forward/backward reversals over the seeds, and how many seeds chattered: FL
-//!   *chatters* on a run when its largest applied `|w|` exceeds [`CHATTER_MAX_W`];
+//!   *chatters* on a run when its largest applied `|w|` exceeds [`CHATTER_MAX_W`](crate::plots::robustness::CHATTER_MAX_W);
 //! - `plots/robustness-<set>.png` (one per gain set) and `plots/robustness-fl-chatter.png`, heat maps
-//!   ([`super::heatmap`]) of those figures, every cell's value printed.
+//!   ([`heatmap`](crate::plots::heatmap)) of those figures, every cell's value printed.
 //!
 //! Invariants: every number comes from the table as written (shortest round-trip text, so
 //! a cell of `robustness.csv` parses back to the value computed); a grid point with no

@@ -4,7 +4,7 @@
 //! Input: an [`Encoded`] scene and the scene's host density and labels. Output: RGBA8, row 0 at
 //! the top. Keep every function here in step with its namesake in the shader.
 //!
-//! [`shade`] is the shader's `main()` for one pixel. [`shade_row`] draws a whole row with the
+//! `shade` is the shader's `main()` for one pixel. `shade_row` draws a whole row with the
 //! same arithmetic but skips the tests whose outcome is known for the row: a border needs a
 //! neighbour in another grid cell (a neighbour in the same cell has the same label), so the
 //! right-hand test runs only where the cell column changes and the test below only on rows
@@ -12,7 +12,7 @@
 //! line is dropped from each tile's list once per row instead of once per pixel (the per-pixel
 //! bounds test would skip it anyway); a cell's paint is looked up once per run of pixels in
 //! it (the lookup, not the arithmetic, was most of a frame's time). Every pixel is
-//! bit-identical to [`shade`]'s (tested).
+//! bit-identical to `shade`'s (tested).
 
 use super::encode::{self, Encoded, Prim, KIND_BOX, KIND_SEGMENT, KIND_TRIANGLE, NO_CELL, TILE};
 use super::{Cells, Scene};
