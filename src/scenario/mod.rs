@@ -12,8 +12,12 @@
 //! placement uses ChaCha8 seeded from `seed`).
 
 pub mod presets;
+mod starts;
 
-use crate::agents::{Limits, Pose};
+pub use crate::obstacles::AGENT_RADIUS;
+use starts::{free_start, in_obstacle};
+
+use crate::agents::Limits;
 use crate::control::{ControllerConfig, ControllerKind};
 use crate::density::{Density, Radius, Ring, Shape, Term};
 use crate::error::{Error, Result};
@@ -565,77 +569,6 @@ impl Scenario {
             .unwrap_or(&self.agents.gains);
         DVec2::from(*g)
     }
-
-    /// Initial poses: as listed, or drawn uniformly (positions at least `margin` from the
-    /// edges, headings in `[-pi, pi)`) from ChaCha8 seeded with `seed`. With obstacles a
-    /// random start is redrawn until it lies in free space ([`AGENT_RADIUS`] from every
-    /// obstacle, in a free cell); [`Scenario::validate`] has checked that one exists.
-    pub fn initial_poses(&self) -> Vec<Pose> {
-        if let Some(ps) = &self.agents.poses {
-            return ps.iter().map(|p| Pose::new(p[0], p[1], p[2])).collect();
-        }
-        if let (Ok(Some(o)), Ok(world), Ok(grid)) = (self.obstacles(), self.world(), self.grid()) {
-            if let Ok(frame) = crate::world::Frame::new(world, grid) {
-                let mut rng = self.rng();
-                let poses: Option<Vec<Pose>> = (0..self.agents.count)
-                    .map(|_| free_start(&o, &frame, self, &mut rng))
-                    .collect();
-                if let Some(p) = poses {
-                    return p;
-                }
-            }
-        }
-        use rand::Rng;
-        let mut rng = self.rng();
-        let m = self.agents.margin;
-        let w = &self.world;
-        (0..self.agents.count)
-            .map(|_| {
-                let x = rng.random_range(w.x0 + m..w.x1 - m);
-                let y = rng.random_range(w.y0 + m..w.y1 - m);
-                let phi = rng.random_range(-std::f64::consts::PI..std::f64::consts::PI);
-                Pose::new(x, y, phi)
-            })
-            .collect()
-    }
-}
-
-pub use crate::obstacles::AGENT_RADIUS;
-
-/// Draws to try for one random start in free space before giving up.
-const START_TRIES: usize = 10_000;
-
-/// Whether `q` lies in a blocked cell or within [`AGENT_RADIUS`] of an obstacle (tested at
-/// `q` and eight points on the circle of that radius around it).
-fn in_obstacle(o: &Obstacles, frame: &crate::world::Frame, q: DVec2) -> bool {
-    let (i, j) = frame.clamped_cell(q);
-    o.contains(frame.cell_centre(i, j))
-        || o.contains(q)
-        || (0..8).any(|k| {
-            let a = k as f64 * std::f64::consts::FRAC_PI_4;
-            o.contains(q + AGENT_RADIUS * DVec2::new(a.cos(), a.sin()))
-        })
-}
-
-/// One random pose (as [`Scenario::initial_poses`] draws it) in free space, or `None`
-/// after [`START_TRIES`] draws inside obstacles.
-fn free_start(
-    o: &Obstacles,
-    frame: &crate::world::Frame,
-    s: &Scenario,
-    rng: &mut rand_chacha::ChaCha8Rng,
-) -> Option<Pose> {
-    use rand::Rng;
-    let (m, w) = (s.agents.margin, &s.world);
-    for _ in 0..START_TRIES {
-        let x = rng.random_range(w.x0 + m..w.x1 - m);
-        let y = rng.random_range(w.y0 + m..w.y1 - m);
-        let phi = rng.random_range(-std::f64::consts::PI..std::f64::consts::PI);
-        if !in_obstacle(o, frame, DVec2::new(x, y)) {
-            return Some(Pose::new(x, y, phi));
-        }
-    }
-    None
 }
 
 /// The key named by a serde "unknown field `k`" message, if any.

@@ -1,0 +1,157 @@
+//! Tests of the spatial-order labels against brute force.
+
+use super::*;
+use crate::world::{Grid, World};
+
+fn lcg(mut s: u64) -> impl FnMut() -> f64 {
+    move || {
+        s = s
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        (s >> 11) as f64 / (1u64 << 53) as f64
+    }
+}
+
+/// Every cell's nearest agent and distance by brute force, ties to the lower index.
+fn brute(frame: &Frame, p: &[DVec2]) -> Vec<(f64, u32)> {
+    let (w, h) = (frame.grid.width, frame.grid.height);
+    (0..h)
+        .flat_map(|j| (0..w).map(move |i| (i, j)))
+        .map(|(i, j)| {
+            let c = frame.cell_centre(i, j);
+            p.iter()
+                .enumerate()
+                .fold((f64::INFINITY, u32::MAX), |b, (k, q)| {
+                    let d = (c - *q).length_squared();
+                    if d < b.0 {
+                        (d, k as u32)
+                    } else {
+                        b
+                    }
+                })
+        })
+        .collect()
+}
+
+/// Labels and distances from every bucket row of `order`, in input indices.
+fn tiled(frame: &Frame, order: &SpatialOrder<'_>) -> Vec<(f64, u32)> {
+    let w = frame.grid.width as usize;
+    let mut out = vec![(f64::NAN, u32::MAX); frame.grid.cells()];
+    let mut labels = vec![u32::MAX; frame.grid.cells()];
+    let rows = order.bucket_rows();
+    // Two bands, as the integrals split them.
+    for band in [0..rows / 2, rows / 2..rows] {
+        let cells = order.cell_rows(band.clone());
+        let lab = &mut labels[cells.start * w..cells.end * w];
+        order.label_rows(band, lab, |i, j, s, d| {
+            assert!(
+                out[j * w + i].1 == u32::MAX,
+                "cell ({i}, {j}) visited twice"
+            );
+            out[j * w + i] = (d, order.input_index(s));
+        });
+    }
+    for (l, o) in labels.iter().zip(&out) {
+        assert_eq!(order.input_index(*l), o.1, "label grid and visit disagree");
+    }
+    out
+}
+
+#[test]
+fn tiles_match_brute_force_on_adversarial_swarms() {
+    let mut r = lcg(2024);
+    for (world, (w, h)) in [
+        (World::new(0.0, 0.0, 10.0, 10.0).unwrap(), (40u32, 40u32)),
+        (World::new(1e5, -3.0, 1e5 + 7.0, 2.0).unwrap(), (37, 23)),
+    ] {
+        let frame = Frame::new(world, Grid::new(w, h).unwrap()).unwrap();
+        let d = frame.cell_size();
+        let (x0, y0) = (world.x0, world.y0);
+        let at = |u: f64, v: f64| DVec2::new(x0 + u * d.x, y0 + v * d.y);
+        let n = (w * h) as usize / 3;
+        let mut swarms: Vec<(&str, Vec<DVec2>)> = vec![
+            (
+                "uniform",
+                (0..n).map(|_| at(r() * w as f64, r() * h as f64)).collect(),
+            ),
+            (
+                "cell centres (ties)",
+                (0..n)
+                    .map(|_| {
+                        at(
+                            (r() * w as f64).floor() + 0.5,
+                            (r() * h as f64).floor() + 0.5,
+                        )
+                    })
+                    .collect(),
+            ),
+            (
+                "cell corners (bucket borders)",
+                (0..n)
+                    .map(|_| at((r() * w as f64).floor(), (r() * h as f64).floor()))
+                    .collect(),
+            ),
+            ("coincident", vec![at(3.3, 4.4); 200]),
+            (
+                "cluster",
+                (0..300).map(|_| at(5.0 + r(), 6.0 + r() * 0.5)).collect(),
+            ),
+            (
+                "diagonal",
+                (0..300)
+                    .map(|_| {
+                        let t = r();
+                        at(t * w as f64, t * h as f64)
+                    })
+                    .collect(),
+            ),
+            (
+                "outside",
+                (0..200)
+                    .map(|_| at(-30.0 + r() * 10.0, r() * h as f64 * 3.0 - h as f64))
+                    .collect(),
+            ),
+            (
+                "few, far apart",
+                vec![at(1.0, 1.0), at(w as f64 - 1.0, h as f64 - 2.0)],
+            ),
+        ];
+        // Shuffled duplicates: a later copy must never win.
+        for (_, p) in swarms.iter_mut() {
+            let copies: Vec<DVec2> = (0..p.len() / 5).map(|k| p[(k * 7) % p.len()]).collect();
+            let mid = p.len() / 2;
+            p.splice(mid..mid, copies);
+        }
+        for (name, p) in &swarms {
+            let want = brute(&frame, p);
+            for side in [1, 2, 3, 5, 16] {
+                let order = SpatialOrder::with_side(&frame, p, side, false).unwrap();
+                let got = tiled(&frame, &order);
+                for (c, (g, e)) in got.iter().zip(&want).enumerate() {
+                    assert_eq!(g.1, e.1, "{name}, side {side}, cell {c}: label");
+                    assert_eq!(g.0, e.0, "{name}, side {side}, cell {c}: distance");
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn clustered_swarms_are_left_to_the_adaptive_grid() {
+    let world = World::new(0.0, 0.0, 10.0, 10.0).unwrap();
+    let frame = Frame::new(world, Grid::new(64, 64).unwrap()).unwrap();
+    let mut r = lcg(5);
+    let uniform: Vec<DVec2> = (0..5000)
+        .map(|_| DVec2::new(r() * 10.0, r() * 10.0))
+        .collect();
+    let cluster: Vec<DVec2> = (0..5000)
+        .map(|_| DVec2::new(2.0 + r() * 0.3, 7.0 + r() * 0.3))
+        .collect();
+    assert!(SpatialOrder::new(&frame, &uniform).is_some());
+    assert!(SpatialOrder::new(&frame, &cluster).is_none());
+    // Fifteen agents a cell: every one-cell block would be crowded.
+    let packed: Vec<DVec2> = (0..64 * 64 * 15)
+        .map(|_| DVec2::new(r() * 10.0, r() * 10.0))
+        .collect();
+    assert!(SpatialOrder::new(&frame, &packed).is_none());
+}
