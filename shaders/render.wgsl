@@ -2,7 +2,8 @@
 //
 // Inputs (see src/render/encode.rs): params; density and labels per grid cell (row-major,
 // row 0 at the bottom); pixel_cells (grid column per picture column, then grid row per
-// picture row, NO_CELL outside the world); colours (colour map, then agent palette); prims
+// picture row, NO_CELL outside the world); colours (colour map, then agent palette, then the
+// blocked and the unreached cell colour: labels BLOCKED_LABEL and NO_LABEL are flat); prims
 // (vector shapes in drawing order, pixel coordinates) and the per-tile shape lists.
 // Output: out[y * width + x] = RGBA8 packed little-endian (r in the low byte), row 0 at the top.
 //
@@ -36,6 +37,8 @@ struct Prim {
 
 const TILE: u32 = 16u;
 const NO_CELL: u32 = 0xffffffffu;
+const NO_LABEL: u32 = 0xffffffffu;
+const BLOCKED_LABEL: u32 = 0xfffffffeu;
 const KIND_SEGMENT: u32 = 0u;
 const KIND_TRIANGLE: u32 = 1u;
 const KIND_BOX: u32 = 2u;
@@ -114,12 +117,16 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
         c = params.background.xyz;
     } else {
         let cell = cj * params.grid_w + ci;
-        let t = clamp((density[cell] - params.cmin) * params.inv_range, 0.0, 1.0);
-        c = lut(t);
         let label = labels[cell];
-        if (params.tint != 0u) {
-            let tint = colours[params.lut_len + label % params.palette_len].xyz;
-            c = mix3(c, tint, params.tint_alpha);
+        if (label == BLOCKED_LABEL || label == NO_LABEL) {
+            c = colours[params.lut_len + params.palette_len + select(0u, 1u, label == NO_LABEL)].xyz;
+        } else {
+            let t = clamp((density[cell] - params.cmin) * params.inv_range, 0.0, 1.0);
+            c = lut(t);
+            if (params.tint != 0u) {
+                let tint = colours[params.lut_len + label % params.palette_len].xyz;
+                c = mix3(c, tint, params.tint_alpha);
+            }
         }
         var border = false;
         if (px + 1u < params.width) {

@@ -12,7 +12,7 @@ use std::path::{Path, PathBuf};
 use swarmcover::render::colour::{self, agent_colour};
 use swarmcover::render::{
     assemble_video, find_program, AgentView, Cells, ColourScale, CpuRenderer, FrameWriter,
-    GpuRenderer, RenderOptions, Scene, VideoOutcome,
+    GpuRenderer, RenderOptions, Scene, VideoOutcome, BLOCKED_LABEL, NO_LABEL,
 };
 use swarmcover::{Error, Frame, Grid, World};
 
@@ -211,7 +211,8 @@ fn borders_lie_exactly_where_labels_change(render: Render<'_>) {
 type Pose = (DVec2, f64, DVec2);
 
 /// A busy scene: ring density, nearest-agent labels, five agents (to get trails and
-/// targets); the test turns tint and clock on.
+/// targets), a wall of blocked cells (x 4.5..5.5 m, y below 6 m) and unreached cells beyond
+/// 4.6 m of the centre; the test turns tint and clock on.
 fn busy_scene_data() -> (Frame, Vec<f32>, Vec<u32>, Vec<Pose>) {
     let fr = frame(10.0, 10.0, 48, 40);
     let agents: Vec<Pose> = (0..5)
@@ -239,7 +240,13 @@ fn busy_scene_data() -> (Frame, Vec<f32>, Vec<u32>, Vec<Pose>) {
                         .total_cmp(&(c - agents[b].0).length())
                 })
                 .unwrap();
-            labels.push(k as u32);
+            labels.push(if (4.5..5.5).contains(&c.x) && c.y < 6.0 {
+                BLOCKED_LABEL
+            } else if r > 4.6 {
+                NO_LABEL
+            } else {
+                k as u32
+            });
         }
     }
     (fr, density, labels, agents)
@@ -596,6 +603,66 @@ fn tint_blends_each_cell_towards_its_agent_colour() {
     }
 }
 
+/// Blocked cells (left two columns of an 8 x 6 grid) are the flat dark colour and unreached
+/// ones (right two columns) the flat pale one, whatever the density and tint under them; a
+/// border lies where they meet owned cells, none between two blocked cells.
+fn blocked_and_unreached_cells_are_flat(render: Render<'_>) {
+    let fr = frame(8.0, 6.0, 8, 6);
+    let labels: Vec<u32> = (0..6)
+        .flat_map(|_| {
+            (0..8).map(|i| match i {
+                0 | 1 => BLOCKED_LABEL,
+                6 | 7 => NO_LABEL,
+                _ => 0,
+            })
+        })
+        .collect();
+    // A density rising to the right, so a heat-mapped cell would differ column by column.
+    let density: Vec<f32> = (0..48).map(|c| (c % 8) as f32 / 7.0).collect();
+    let mut scene = small_scene(fr, &density, &labels, &[]);
+    scene.options.tint = true;
+    let img = render(&scene);
+    // Cells are 8 x 8 px; row 20 is inside a cell row (no border below it).
+    let (y, cell) = (20, |i: u32| i * 8 + 3);
+    for i in [0, 1] {
+        assert_eq!(rgb(&img, cell(i), y), colour::BLOCKED, "blocked column {i}");
+    }
+    for i in [6, 7] {
+        assert_eq!(
+            rgb(&img, cell(i), y),
+            colour::UNREACHED,
+            "unreached column {i}"
+        );
+    }
+    // The last pixel of blocked column 0 (no border: column 1 is blocked too) and of
+    // blocked column 1 (a border: column 2 is owned).
+    assert_eq!(rgb(&img, 7, y), colour::BLOCKED);
+    let wall_edge = rgb(&img, 15, y);
+    assert!(
+        wall_edge
+            .iter()
+            .zip(colour::BLOCKED)
+            .all(|(&e, b)| e > b + 40),
+        "no light border at the wall's edge: {wall_edge:?}"
+    );
+    // Owned cells keep the heat map: columns 2 and 5 differ and neither is flat.
+    let (a, b) = (rgb(&img, cell(2), y), rgb(&img, cell(5), y));
+    assert_ne!(a, b);
+    for c in [a, b] {
+        assert!(c != colour::BLOCKED && c != colour::UNREACHED);
+    }
+    // The owned cell's last pixel before the unreached column is a border.
+    assert_ne!(rgb(&img, 47, y), b);
+}
+
+fn blocked_cpu() {
+    on_cpu(blocked_and_unreached_cells_are_flat)
+}
+
+fn blocked_gpu() {
+    on_gpu(blocked_and_unreached_cells_are_flat)
+}
+
 fn triangle_cpu() {
     on_cpu(triangle_sits_on_the_agent_and_points_along_its_heading)
 }
@@ -621,6 +688,8 @@ fn trail_and_target_gpu() {
 }
 
 harness_main!(
+    blocked_cpu,
+    blocked_gpu,
     triangle_cpu,
     triangle_gpu,
     borders_cpu,

@@ -38,6 +38,14 @@ pub const AGENT_PALETTE: [[u8; 3]; 8] = [
     [0xbd, 0xbd, 0xbd], // light grey
 ];
 
+/// Flat colour of a blocked cell (an obstacle; label [`super::BLOCKED_LABEL`]): dark, so
+/// walls read as walls over any density.
+pub const BLOCKED: [u8; 3] = [38, 38, 44];
+
+/// Flat colour of a free cell no agent reaches (label [`crate::labels::NO_LABEL`], e.g.
+/// beyond every agent's limited range): a pale sand, unlike any viridis shade.
+pub const UNREACHED: [u8; 3] = [232, 226, 208];
+
 /// An 8-bit sRGB colour as `[0, 1]` floats.
 pub fn unit(c: [u8; 3]) -> [f32; 3] {
     [

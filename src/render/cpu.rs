@@ -15,7 +15,7 @@
 //! bit-identical to `shade`'s (tested).
 
 use super::encode::{self, Encoded, Prim, KIND_BOX, KIND_SEGMENT, KIND_TRIANGLE, NO_CELL, TILE};
-use super::{Cells, Scene};
+use super::{Cells, Scene, BLOCKED_LABEL, NO_LABEL};
 use crate::error::{Error, Result};
 use rayon::prelude::*;
 
@@ -97,16 +97,21 @@ pub(crate) fn coverage(p: &Prim, x: f32, y: f32) -> f32 {
 }
 
 /// A pixel's colour before borders and primitives: the heat map of its grid cell, tinted by
-/// the cell's owner; with that label. Background (and no label) outside the grid.
+/// the cell's owner, or the flat blocked / unreached colour; with that label. Background (and no label) outside the grid.
 fn cell_colour(enc: &Encoded, density: &[f32], labels: &[u32], ci: u32, cj: u32) -> (Rgb, u32) {
     let p = &enc.params;
     if ci == NO_CELL || cj == NO_CELL {
         return (rgb(p.background), NO_CELL);
     }
     let cell = (cj * p.grid_w + ci) as usize;
+    let label = labels[cell];
+    // Blocked and unreached cells are flat (as in the shader).
+    if label == BLOCKED_LABEL || label == NO_LABEL {
+        let k = p.lut_len + p.palette_len + u32::from(label == NO_LABEL);
+        return (rgb(enc.colours[k as usize]), label);
+    }
     let t = ((density[cell] - p.cmin) * p.inv_range).clamp(0.0, 1.0);
     let mut c = lut(enc, t);
-    let label = labels[cell];
     if p.tint != 0 {
         let tint = rgb(enc.colours[(p.lut_len + label % p.palette_len) as usize]);
         c = mix(c, tint, p.tint_alpha);

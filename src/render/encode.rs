@@ -6,7 +6,8 @@
 //!   picture row the grid row under its centre, or [`NO_CELL`] outside the world. Computing
 //!   these once in f64 makes the cell lookup (and so the borders) identical in both
 //!   renderers;
-//! - `colours`: the viridis table, then the agent palette (RGBA, `[0, 1]`);
+//! - `colours`: the viridis table, then the agent palette, then the blocked and the
+//!   unreached cell colours (RGBA, `[0, 1]`);
 //! - `prims`: the vector shapes in drawing order (trails, target lines, crosses, agents,
 //!   clock), in pixel coordinates with pixel `(x, y)` centred at `(x + 0.5, y + 0.5)`;
 //! - `tile_offsets` / `tile_prims`: for each [`TILE`]x[`TILE`] tile (row-major) the indices of
@@ -107,7 +108,7 @@ pub struct Encoded {
     pub params: Params,
     /// Grid column per picture column, then grid row per picture row.
     pub pixel_cells: Vec<u32>,
-    /// Colour map then palette.
+    /// Colour map, palette, then the blocked and unreached colours.
     pub colours: Vec<[f32; 4]>,
     /// Shapes in drawing order.
     pub prims: Vec<Prim>,
@@ -221,6 +222,8 @@ pub fn encode(scene: &Scene) -> Encoded {
             .iter()
             .map(|&c| rgba(colour::unit(c), 1.0)),
     );
+    colours.push(rgba(colour::unit(colour::BLOCKED), 1.0));
+    colours.push(rgba(colour::unit(colour::UNREACHED), 1.0));
 
     let range = scene.scale.max - scene.scale.min;
     let tiles_x = width.div_ceil(TILE);

@@ -14,6 +14,10 @@
 //! - the density as a viridis heat map, `t = (density - min) / (max - min)` clamped to
 //!   `[0, 1]`;
 //! - optionally a faint tint of each Voronoi cell in its agent's colour;
+//! - blocked cells (label [`BLOCKED_LABEL`]) in a flat dark colour and free cells no agent
+//!   reaches (label [`NO_LABEL`], e.g. beyond a limited range) in a flat pale one, with
+//!   neither heat map nor tint; a border is drawn where they meet owned cells, as between
+//!   any two labels, so walls and the reach of the agents are outlined;
 //! - the Voronoi borders: pixel `(x, y)` is a border pixel exactly when the label under it
 //!   differs from the label under pixel `(x + 1, y)` or `(x, y + 1)` (both inside the world),
 //!   so a border is one pixel wide and lies where the labels change;
@@ -62,9 +66,14 @@ pub use writer::{
 use crate::engine::Engine;
 use crate::error::{Error, Result};
 use crate::gpu::GridBuffers;
+pub use crate::labels::NO_LABEL;
 use crate::world::Frame;
 use glam::DVec2;
 use std::collections::VecDeque;
+
+/// The label a frame shows as an obstacle: the recorder gives it to the cells the obstacle
+/// mask blocks (the engine labels them [`NO_LABEL`], as it does unreached free cells).
+pub const BLOCKED_LABEL: u32 = NO_LABEL - 1;
 
 /// Largest picture side the renderers accept.
 pub const MAX_FRAME_SIDE: u32 = 8192;

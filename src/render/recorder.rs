@@ -22,11 +22,15 @@
 //! agent's position to its trail, draws the frame and queues it for writing. Trails hold the
 //! last `trail_frames` frame positions.
 
-use super::{AgentView, Cells, ColourScale, FrameWriter, RenderOptions, Renderer, Scene, Trails};
+use super::{
+    AgentView, Cells, ColourScale, FrameWriter, RenderOptions, Renderer, Scene, Trails,
+    BLOCKED_LABEL,
+};
 use crate::density::Density;
 use crate::engine::Engine;
 use crate::error::{Error, Result};
 use crate::gpu::GridBuffers;
+use crate::obstacles::Mask;
 use crate::world::Frame;
 use glam::DVec2;
 use std::path::{Path, PathBuf};
@@ -94,6 +98,10 @@ pub struct Recorder {
     psi: Vec<f32>,
     /// Times `record` sampled the density on the grid itself.
     density_samples: u64,
+    /// The obstacle mask's blocked cells ([`Recorder::with_obstacles`]), drawn as walls.
+    blocked: Option<Vec<bool>>,
+    /// The host labels of the current frame with blocked cells as [`BLOCKED_LABEL`].
+    shown_labels: Vec<u32>,
 }
 
 impl Recorder {
@@ -121,7 +129,28 @@ impl Recorder {
             config,
             psi: Vec::new(),
             density_samples: 0,
+            blocked: None,
+            shown_labels: Vec::new(),
         })
+    }
+
+    /// Draws the cells `mask` blocks as obstacles: the engine labels them [`NO_LABEL`](super::NO_LABEL) like
+    /// unreached free cells, so host frames relabel them [`BLOCKED_LABEL`] (the renderers'
+    /// flat dark colour). Frames drawn from device grids keep the engine's labels.
+    /// An error when the mask is not on this recorder's grid.
+    pub fn with_obstacles(mut self, mask: Option<&Mask>) -> Result<Recorder> {
+        self.blocked = match mask {
+            Some(m) if m.blocked_cells().len() != self.frame.grid.cells() => {
+                return Err(Error::Render(format!(
+                    "an obstacle mask of {} cells on a grid of {}",
+                    m.blocked_cells().len(),
+                    self.frame.grid.cells()
+                )))
+            }
+            Some(m) => Some(m.blocked_cells().to_vec()),
+            None => None,
+        };
+        Ok(self)
     }
 
     /// Whether frames of `engine`'s steps need the label grid on the host
@@ -213,6 +242,21 @@ impl Recorder {
                         self.psi.extend(grid.iter().map(|&v| v as f32));
                     }
                 }
+                let labels = match &self.blocked {
+                    Some(blocked) if blocked.len() == labels.len() => {
+                        self.shown_labels.clear();
+                        self.shown_labels
+                            .extend(labels.iter().zip(blocked).map(|(&l, &b)| {
+                                if b {
+                                    BLOCKED_LABEL
+                                } else {
+                                    l
+                                }
+                            }));
+                        &self.shown_labels
+                    }
+                    _ => labels,
+                };
                 Cells::Host {
                     density: &self.psi,
                     labels,

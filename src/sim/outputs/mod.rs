@@ -269,6 +269,7 @@ fn simulate_and_write(
                 scale,
                 config,
             )
+            .and_then(|r| r.with_obstacles(sim.engine().mask()))
             .map_err(|e| (e, 0))?;
             Some(FrameObserver::new(recorder, density, sim.engine()))
         }
