@@ -150,3 +150,51 @@ fn starts_are_in_free_space_or_refused() {
     let e = s.validate().unwrap_err();
     assert!(e.to_string().contains("world.obstacles"), "{e}");
 }
+
+/// The `rooms` preset on a coarse grid (50 x 50) with a 0.04 s step: no pose ever inside a
+/// wall, and after each hot spot appears (0, 20, 40, 60 s) the coverage cost falls: the
+/// cost 1 s after the appearance exceeds the cost just before the next one (or the end).
+#[test]
+fn rooms_preset_stays_out_of_the_walls_and_covers_each_new_hot_spot() {
+    let mut s = presets::preset("rooms").unwrap();
+    s.dt = 0.04;
+    s.grid.width = 50;
+    s.grid.height = 50;
+    s.validate().unwrap();
+    assert_eq!(s.agents.count, 12);
+    assert_eq!(s.controller.kind, ControllerKind::Bgf);
+    let walls = s.obstacles().unwrap().expect("rooms has walls");
+    let appear = [0.0, 20.0, 40.0, 60.0];
+    let ends = [20.0, 40.0, 60.0, s.duration];
+    let (mut inside, mut after, mut before) = (0usize, [f64::NAN; 4], [f64::NAN; 4]);
+    let mut sim = Simulation::new(s, Backend::Cpu).unwrap();
+    let mut observe = |v: &StepView<'_>| {
+        inside += v
+            .poses
+            .iter()
+            .filter(|p| walls.contains(glam::DVec2::new(p.x, p.y)))
+            .count();
+        for k in 0..4 {
+            if (v.t - (appear[k] + 1.0)).abs() < 0.5 * v.dt {
+                after[k] = v.stats.total_cost;
+            }
+            if v.t < ends[k] - 0.5 * v.dt {
+                before[k] = v.stats.total_cost;
+            }
+        }
+        Ok(())
+    };
+    sim.run(&mut [&mut observe]).unwrap();
+    println!("rooms: inside {inside}, cost after appearing {after:?}, before the next {before:?}");
+    assert_eq!(inside, 0, "poses inside a wall");
+    for k in 0..4 {
+        assert!(
+            before[k] < after[k],
+            "hot spot {k}: cost {} at {} s did not fall (to {} before {} s)",
+            after[k],
+            appear[k] + 1.0,
+            before[k],
+            ends[k]
+        );
+    }
+}

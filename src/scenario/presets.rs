@@ -5,17 +5,20 @@
 //!   ([`crate::control::BgfParams::tuned`]: `R = 100 I`, `k0 = 1`, `P0 = 0.5 I`,
 //!   `lambda_f = 10`);
 //! - `swarm`: a large holonomic Lloyd run for scaling (`presets/swarm.toml`; set N and the
-//!   grid with `--agents` and `--grid`).
+//!   grid with `--agents` and `--grid`);
+//! - `rooms`: four rooms joined by 1 m doors, hot spots appearing over time, 12 unicycles
+//!   under BGF (`presets/rooms.toml`).
 
 use super::Scenario;
 use crate::control::BgfParams;
 use crate::error::{Error, Result};
 
 /// Names of all presets.
-pub const NAMES: [&str; 3] = ["paper", "paper-tuned", "swarm"];
+pub const NAMES: [&str; 4] = ["paper", "paper-tuned", "swarm", "rooms"];
 
 const PAPER: &str = include_str!("presets/paper.toml");
 const SWARM: &str = include_str!("presets/swarm.toml");
+const ROOMS: &str = include_str!("presets/rooms.toml");
 
 /// The preset called `name`.
 pub fn preset(name: &str) -> Result<Scenario> {
@@ -28,6 +31,7 @@ pub fn preset(name: &str) -> Result<Scenario> {
             Ok(s)
         }
         "swarm" => Scenario::from_toml(SWARM, "preset swarm"),
+        "rooms" => Scenario::from_toml(ROOMS, "preset rooms"),
         other => Err(Error::Scenario {
             key: "preset".into(),
             reason: format!("unknown preset `{other}` (known: {})", NAMES.join(", ")),
