@@ -161,6 +161,23 @@ pub struct GpuContext {
     /// Bytes of every live [`buffers::GrowBuffer`] on this device, by label
     /// ([`GpuContext::device_bytes`]).
     ledger: buffers::Ledger,
+    /// Waits for the device's queue to drain when the last handle goes: see [`IdleOnDrop`].
+    _idle: Arc<IdleOnDrop>,
+}
+
+/// Held by every clone of a [`GpuContext`]; when the last one drops it waits (up to
+/// [`WAIT_TIMEOUT`]) for submitted work, so the device is destroyed idle. Software drivers
+/// (lavapipe) otherwise may still be running a queue's work while a test process tears down
+/// at exit, a rare heap corruption seen once in a few dozen test runs.
+struct IdleOnDrop(wgpu::Device);
+
+impl Drop for IdleOnDrop {
+    fn drop(&mut self) {
+        let _ = self.0.poll(wgpu::PollType::Wait {
+            submission_index: None,
+            timeout: Some(WAIT_TIMEOUT),
+        });
+    }
 }
 
 /// Compiled pipelines keyed by module label and entry point.
@@ -365,6 +382,7 @@ fn open(adapter: &wgpu::Adapter, summary: AdapterSummary) -> Result<GpuContext> 
         }
     });
     Ok(GpuContext {
+        _idle: Arc::new(IdleOnDrop(device.clone())),
         device,
         queue,
         adapter: summary,

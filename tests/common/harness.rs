@@ -22,8 +22,10 @@ pub fn skip_no_adapter(what: &str) {
     SKIPPED.with(|s| s.set(true));
 }
 
-/// Runs the listed tests under libtest's command line and output format.
-pub fn run(tests: &[(&'static str, fn())]) -> ! {
+/// Runs the listed tests under libtest's command line and output format, and returns the
+/// exit code from `main`, so that the process ends through a normal return (destructors of
+/// `main`'s values run) rather than `process::exit` in the middle of it.
+pub fn run(tests: &[(&'static str, fn())]) -> std::process::ExitCode {
     let args = libtest_mimic::Arguments::from_args();
     let trials = tests
         .iter()
@@ -39,15 +41,15 @@ pub fn run(tests: &[(&'static str, fn())]) -> ! {
             })
         })
         .collect();
-    libtest_mimic::run(&args, trials).exit()
+    libtest_mimic::run(&args, trials).exit_code()
 }
 
 /// `fn main` for a `harness = false` test file: every listed function is one test.
 #[macro_export]
 macro_rules! harness_main {
     ($($test:ident),+ $(,)?) => {
-        fn main() {
-            common::harness::run(&[$((stringify!($test), $test as fn())),+]);
+        fn main() -> std::process::ExitCode {
+            common::harness::run(&[$((stringify!($test), $test as fn())),+])
         }
     };
 }

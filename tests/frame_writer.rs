@@ -1,0 +1,209 @@
+//! The frame writer (whole PNGs only, write errors, video without ffmpeg), the recorder's
+//! schedule, and `swarmcover plot`'s errors. Pixel checks of the renderers: tests/render.rs.
+
+use glam::DVec2;
+use std::path::{Path, PathBuf};
+use swarmcover::render::{
+    assemble_video, find_program, ColourScale, CpuRenderer, FrameWriter, RenderOptions,
+    VideoOutcome,
+};
+use swarmcover::{Frame, Grid, World};
+
+fn frame(w: f64, h: f64, gw: u32, gh: u32) -> Frame {
+    Frame::new(
+        World::new(0.0, 0.0, w, h).unwrap(),
+        Grid::new(gw, gh).unwrap(),
+    )
+    .unwrap()
+}
+
+fn temp_dir(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("swarmcover-test-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn list(dir: &Path) -> Vec<String> {
+    let mut v: Vec<String> = std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    v.sort();
+    v
+}
+
+fn test_picture(k: u32) -> image::RgbaImage {
+    image::RgbaImage::from_fn(64, 48, |x, y| {
+        image::Rgba([(x * 4) as u8, (y * 5) as u8, k as u8, 255])
+    })
+}
+
+#[test]
+fn frames_appear_only_as_whole_pngs() {
+    let out = temp_dir("frames");
+    let frames = out.join("frames");
+    std::fs::create_dir_all(&frames).unwrap();
+    // Debris of an interrupted run: a half-written temporary file.
+    std::fs::write(frames.join(".frame_00003.png.tmp"), b"\x89PNG half").unwrap();
+
+    // Watch the folder while frames are written: every final name must decode the moment
+    // it appears.
+    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let watcher = {
+        let (frames, stop) = (frames.clone(), stop.clone());
+        std::thread::spawn(move || {
+            let mut checked = 0;
+            while !stop.load(std::sync::atomic::Ordering::Relaxed) {
+                for name in list(&frames) {
+                    if name.starts_with("frame_") {
+                        image::open(frames.join(&name))
+                            .unwrap_or_else(|e| panic!("{name} seen partial: {e}"));
+                        checked += 1;
+                    }
+                }
+            }
+            checked
+        })
+    };
+    let mut writer = FrameWriter::new(&out, 2, 2).unwrap();
+    assert!(
+        !frames.join(".frame_00003.png.tmp").exists(),
+        "stale temp file kept"
+    );
+    for k in 0..12 {
+        let p = writer.push(test_picture(k)).unwrap();
+        assert!(p.ends_with(format!("frame_{k:05}.png")));
+    }
+    // Stop mid-way: drop the writer without finish(), as an early return would.
+    drop(writer);
+    stop.store(true, std::sync::atomic::Ordering::Relaxed);
+    let checked = watcher.join().expect("a partial PNG was visible");
+    println!("watcher decoded {checked} frame files while they were written");
+
+    let names = list(&frames);
+    let expected: Vec<String> = (0..12).map(|k| format!("frame_{k:05}.png")).collect();
+    assert_eq!(names, expected, "only whole, final names remain");
+    for (k, name) in names.iter().enumerate() {
+        let img = image::open(frames.join(name)).unwrap().to_rgba8();
+        assert_eq!(
+            img,
+            test_picture(k as u32),
+            "{name} holds the wrong picture"
+        );
+    }
+    std::fs::remove_dir_all(&out).unwrap();
+}
+
+#[test]
+fn finish_reports_write_errors() {
+    let out = temp_dir("frames-error");
+    let mut writer = FrameWriter::new(&out, 1, 1).unwrap();
+    writer.push(test_picture(0)).unwrap();
+    std::fs::remove_dir_all(&out).unwrap();
+    // Later frames cannot be written: push may already see the error, finish must.
+    let _ = writer.push(test_picture(1));
+    let _ = writer.push(test_picture(2));
+    let e = writer.finish().unwrap_err().to_string();
+    assert!(e.contains("frame_0000"), "{e}");
+    assert!(!out.exists());
+}
+
+#[test]
+fn video_without_ffmpeg_is_one_line() {
+    let out = temp_dir("video");
+    let empty = out.join("empty-path");
+    std::fs::create_dir_all(&empty).unwrap();
+    match assemble_video(&out, Some(empty.as_os_str())).unwrap() {
+        VideoOutcome::Skipped(msg) => {
+            assert!(msg.contains("ffmpeg") && !msg.contains('\n'), "{msg}");
+            assert!(msg.contains("frames"), "{msg}");
+        }
+        VideoOutcome::Written(p) => panic!("wrote {} without ffmpeg", p.display()),
+    }
+    if find_program("ffmpeg", std::env::var_os("PATH").as_deref()).is_some() {
+        let mut w = FrameWriter::new(&out, 1, 1).unwrap();
+        for k in 0..5 {
+            w.push(test_picture(k * 40)).unwrap();
+        }
+        w.finish().unwrap();
+        let r = assemble_video(&out, std::env::var_os("PATH").as_deref()).unwrap();
+        assert_eq!(r, VideoOutcome::Written(out.join("run.mp4")));
+        assert!(std::fs::metadata(out.join("run.mp4")).unwrap().len() > 0);
+    } else {
+        println!("ffmpeg is not on PATH: only the no-ffmpeg path was tested");
+    }
+    std::fs::remove_dir_all(&out).unwrap();
+}
+
+#[test]
+fn plot_command_errors_cleanly_on_a_missing_directory_and_bad_flags() {
+    let missing = std::env::temp_dir().join("swarmcover-no-such-run-dir");
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_swarmcover"))
+        .arg("plot")
+        .arg(&missing)
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(err.lines().count(), 1, "not one line: {err}");
+    assert!(err.contains("no such directory"), "{err}");
+    assert!(out.stdout.is_empty());
+
+    let bad = std::process::Command::new(env!("CARGO_BIN_EXE_swarmcover"))
+        .args(["plot", "somewhere", "--triggers", "0,thirty"])
+        .output()
+        .unwrap();
+    assert!(!bad.status.success());
+    let err = String::from_utf8_lossy(&bad.stderr);
+    assert!(err.contains("--triggers"), "{err}");
+}
+
+#[test]
+fn recorder_draws_every_k_steps_and_needs_labels() {
+    use swarmcover::render::{Recorder, RecorderConfig, Renderer, StepCells};
+    let host = |labels| StepCells::Host { labels, psi: None };
+    let out = temp_dir("recorder");
+    let fr = frame(8.0, 6.0, 8, 6);
+    let density = swarmcover::Density::parse("ring:cx=4,cy=3,r=2,sigma2=0.3", &fr.world).unwrap();
+    let config = RecorderConfig {
+        options: RenderOptions::sized(64, 48),
+        every: 2,
+        trail_frames: 3,
+    };
+    let scale = ColourScale::for_density(&density, 1.0);
+    assert!(scale.min == 0.0 && scale.max > 0.9, "{scale:?}");
+    let mut rec = Recorder::new(
+        &out,
+        Renderer::Cpu(CpuRenderer::new()),
+        fr,
+        2,
+        scale,
+        config,
+    )
+    .unwrap();
+    let labels: Vec<u32> = (0..48).map(|c| (c % 8 >= 4) as u32).collect();
+    let targets = [DVec2::new(2.0, 3.0), DVec2::new(6.0, 3.0)];
+    for step in 0..7u64 {
+        let t = step as f64 * 0.1;
+        let poses = [[1.0 + 0.1 * t, 2.0, 0.0], [7.0, 4.0 - 0.1 * t, 3.0]];
+        let drawn = rec
+            .record(step, t, &density, host(Some(&labels)), &poses, &targets)
+            .unwrap();
+        assert_eq!(drawn.is_some(), step % 2 == 0, "step {step}");
+    }
+    let poses = [[1.0, 2.0, 0.0], [7.0, 4.0, 3.0]];
+    let e = rec
+        .record(8, 0.8, &density, host(None), &poses, &targets)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("set_read_labels"), "{e}");
+    assert_eq!(rec.finish().unwrap(), 4);
+    let names = list(&out.join("frames"));
+    assert_eq!(names.len(), 4, "{names:?}");
+    for n in names {
+        let img = image::open(out.join("frames").join(n)).unwrap();
+        assert_eq!((img.width(), img.height()), (64, 48));
+    }
+    std::fs::remove_dir_all(&out).unwrap();
+}
