@@ -29,4 +29,4 @@ pub use image_field::ImageField;
 pub use model::{Density, Gaussian, Radius, Ring, Shape, Term, Window};
 pub(crate) use resolved::Resolved;
 pub use resolved::ResolvedDensity;
-pub(crate) use spec::split_terms;
+pub(crate) use spec::{key_values, split_terms};

@@ -58,6 +58,35 @@ pub(super) fn parse_terms(spec: &str, world: &World) -> Result<Vec<Term>> {
         .collect()
 }
 
+/// A term's `key=value` pairs in order, values as trimmed text: each pair has an `=`, each
+/// key is in `allowed`, none is given twice; errors name `kind` and go through `bad` (the
+/// density and the obstacle SPECs share this rule and their messages).
+pub(crate) fn key_values<'a>(
+    kind: &str,
+    body: &'a str,
+    allowed: &[&str],
+    bad: fn(String) -> Error,
+) -> Result<Vec<(&'a str, &'a str)>> {
+    let mut out: Vec<(&str, &str)> = Vec::new();
+    for pair in body.split(',').map(str::trim).filter(|p| !p.is_empty()) {
+        let (k, v) = pair
+            .split_once('=')
+            .ok_or_else(|| bad(format!("{kind}: expected key=value, got `{pair}`")))?;
+        let (k, v) = (k.trim(), v.trim());
+        if !allowed.contains(&k) {
+            return Err(bad(format!(
+                "{kind}: unknown key `{k}` (allowed: {})",
+                allowed.join(", ")
+            )));
+        }
+        if out.iter().any(|&(seen, _)| seen == k) {
+            return Err(bad(format!("{kind}: key `{k}` given twice")));
+        }
+        out.push((k, v));
+    }
+    Ok(out)
+}
+
 struct Keys<'a> {
     term: &'a str,
     map: BTreeMap<&'a str, f64>,
@@ -65,27 +94,16 @@ struct Keys<'a> {
 
 impl<'a> Keys<'a> {
     fn parse(term: &'a str, body: &'a str, allowed: &[&str]) -> Result<Keys<'a>> {
+        let allowed = [allowed, &["from", "until"]].concat();
         let mut map = BTreeMap::new();
-        for pair in body.split(',').map(str::trim).filter(|p| !p.is_empty()) {
-            let (k, v) = pair
-                .split_once('=')
-                .ok_or_else(|| bad(format!("{term}: expected key=value, got `{pair}`")))?;
-            let (k, v) = (k.trim(), v.trim());
-            if !allowed.contains(&k) && k != "from" && k != "until" {
-                return Err(bad(format!(
-                    "{term}: unknown key `{k}` (allowed: {}, from, until)",
-                    allowed.join(", ")
-                )));
-            }
+        for (k, v) in key_values(term, body, &allowed, Error::InvalidDensity)? {
             let value: f64 = v
                 .parse()
                 .map_err(|_| bad(format!("{term}: `{k}` is not a number: `{v}`")))?;
             if !(value.is_finite() || k == "until" && value == f64::INFINITY) {
                 return Err(bad(format!("{term}: `{k}` must be finite, got `{v}`")));
             }
-            if map.insert(k, value).is_some() {
-                return Err(bad(format!("{term}: key `{k}` given twice")));
-            }
+            map.insert(k, value);
         }
         Ok(Keys { term, map })
     }

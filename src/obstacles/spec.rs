@@ -53,23 +53,11 @@ struct Pairs<'a> {
 
 impl<'a> Pairs<'a> {
     fn parse(kind: &'a str, body: &'a str, allowed: &[&str]) -> Result<Pairs<'a>> {
-        let mut map = BTreeMap::new();
-        for pair in body.split(',').map(str::trim).filter(|p| !p.is_empty()) {
-            let (k, v) = pair
-                .split_once('=')
-                .ok_or_else(|| bad(format!("{kind}: expected key=value, got `{pair}`")))?;
-            let k = k.trim();
-            if !allowed.contains(&k) {
-                return Err(bad(format!(
-                    "{kind}: unknown key `{k}` (allowed: {})",
-                    allowed.join(", ")
-                )));
-            }
-            if map.insert(k, v.trim()).is_some() {
-                return Err(bad(format!("{kind}: key `{k}` given twice")));
-            }
-        }
-        Ok(Pairs { kind, map })
+        let pairs = crate::density::key_values(kind, body, allowed, Error::InvalidObstacles)?;
+        Ok(Pairs {
+            kind,
+            map: pairs.into_iter().collect(),
+        })
     }
 
     fn text(&self, key: &str) -> Result<&'a str> {
