@@ -2,21 +2,14 @@
 //! agent files with quotes, headers and byte-order marks, and commands too big for memory.
 //! Each is answered or refused with one line on stderr, never mistaken for something else.
 
+#[path = "common/cli.rs"]
+mod cli;
+
 use std::io::Write;
 use std::process::{Command, Output, Stdio};
 
 fn swarmcover(args: &[&str], stdin: &str, env: &[(&str, &str)]) -> Output {
-    let mut child = Command::new(env!("CARGO_BIN_EXE_swarmcover"))
-        .args(args)
-        .envs(env.iter().copied())
-        .stdin(Stdio::piped())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    // The command may exit before reading stdin: ignore a broken pipe.
-    let _ = child.stdin.take().unwrap().write_all(stdin.as_bytes());
-    child.wait_with_output().unwrap()
+    cli::run_with_stdin(args, stdin, env)
 }
 
 fn text(bytes: &[u8]) -> String {

@@ -2,23 +2,16 @@
 //! the label file is the library's label grid (row 0 at y0, -1 for blocked and unowned
 //! cells), written whole; bad specs and the GPU backend get one-line errors and no file.
 
-use std::io::Write;
-use std::process::{Command, Output, Stdio};
+#[path = "common/cli.rs"]
+mod cli;
+
+use std::process::Output;
 use swarmcover::labels::NO_LABEL;
 use swarmcover::obstacles::Obstacles;
 use swarmcover::{Backend, Density, Engine, EngineConfig, Grid, World};
 
 fn cells(args: &[&str], stdin: &str) -> Output {
-    let mut child = Command::new(env!("CARGO_BIN_EXE_swarmcover"))
-        .arg("cells")
-        .args(args)
-        .stdin(Stdio::piped())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    let _ = child.stdin.take().unwrap().write_all(stdin.as_bytes());
-    child.wait_with_output().unwrap()
+    cli::run_with_stdin(&[&["cells"], args].concat(), stdin, &[])
 }
 
 const WALL: &str = "rect:x0=4.6,y0=0,x1=5.4,y1=7 + disc:cx=2,cy=8,r=1";

@@ -4,32 +4,23 @@
 //! times; a stopped run leaves a whole file; `--force` removes it; `--mcap` and the
 //! scenario key turn it on.
 
+#[path = "common/cli.rs"]
+mod cli;
+
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::Command;
-use swarmcover::scenario::{presets, Overrides};
 use swarmcover::sim::outputs::{self, RunHooks, RunOptions};
 use swarmcover::world::Frame;
 use swarmcover::{Backend, Scenario};
 
 fn tempdir(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("swarmcover-mcap-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
+    cli::tempdir("mcap", name)
 }
 
 /// The paper's scenario on a 32 x 32 grid for `duration` s (steps of 0.01 s).
 fn small(duration: f64, record_every: u64) -> Scenario {
-    let mut s = presets::preset("paper").unwrap();
-    s.apply(&Overrides {
-        grid: Some(32),
-        duration: Some(duration),
-        record_every: Some(record_every),
-        ..Default::default()
-    })
-    .unwrap();
-    s
+    cli::small_paper(duration, Some(record_every))
 }
 
 fn options(out: &Path) -> RunOptions {

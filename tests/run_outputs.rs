@@ -1,12 +1,13 @@
 //! `swarmcover run` end to end: frames, plots, the output-directory guard (`--force` and the
 //! manifest, the lock), and SIGINT / SIGTERM.
 
+#[path = "common/cli.rs"]
+mod cli;
+
 use std::path::Path;
 use std::process::{Command, Stdio};
 
-fn swarmcover() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_swarmcover"))
-}
+use cli::swarmcover;
 
 fn tiny_run(out: &Path, extra: &[&str]) -> std::process::Output {
     swarmcover()
@@ -319,8 +320,5 @@ fn a_second_run_into_a_locked_directory_fails_at_once_and_sigterm_exits_143() {
 }
 
 fn tempdir(name: &str) -> std::path::PathBuf {
-    let dir = std::env::temp_dir().join(format!("swarmcover-test-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
+    cli::tempdir("test", name)
 }

@@ -1,29 +1,21 @@
 //! Runs never lose or corrupt files: the library's run orchestration (`sim::outputs`) under
 //! concurrent runs and write failures, and `compare --force`.
 
+#[path = "common/cli.rs"]
+mod cli;
+
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::sync::mpsc;
-use swarmcover::scenario::{presets, Overrides};
 use swarmcover::sim::outputs::{self, RunHooks, RunOptions};
 use swarmcover::{Backend, Error, Scenario};
 
 fn tempdir(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("swarmcover-safety-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
+    cli::tempdir("safety", name)
 }
 
 fn small(duration: f64) -> Scenario {
-    let mut s = presets::preset("paper").unwrap();
-    s.apply(&Overrides {
-        grid: Some(32),
-        duration: Some(duration),
-        ..Default::default()
-    })
-    .unwrap();
-    s
+    cli::small_paper(duration, None)
 }
 
 fn options(out: &Path) -> RunOptions {
