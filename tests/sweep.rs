@@ -352,3 +352,40 @@ fn a_changed_definition_is_refused_unless_forced() {
     assert_eq!(s["steps"].as_u64(), Some(100));
     std::fs::remove_dir_all(&out).unwrap();
 }
+
+#[test]
+fn no_plots_leaves_every_run_without_plots_and_the_table_unchanged() {
+    let (plain, bare) = (tmp("plots"), tmp("noplots"));
+    ok(&sweep(Some(&plain), &[]));
+    ok(&sweep(Some(&bare), &["--no-plots"]));
+    for id in list() {
+        let with = plain.join("runs").join(&id);
+        let without = bare.join("runs").join(&id);
+        assert!(
+            with.join("plots").is_dir(),
+            "{id}: plots missing by default"
+        );
+        assert!(
+            !without.join("plots").exists(),
+            "{id}: --no-plots drew plots"
+        );
+        assert!(without.join("summary.json").is_file(), "{id}: no summary");
+        assert_eq!(manifest_state(&without), "complete", "{id}");
+        let listed = std::fs::read_to_string(without.join(".swarmcover-manifest.json")).unwrap();
+        assert!(
+            !listed.contains("plots"),
+            "{id}: manifest lists plots: {listed}"
+        );
+    }
+    // Every figure but the wall time is the same.
+    let figures = |dir: &Path| {
+        let mut rows = read_csv(&dir.join("results.csv"));
+        rows.iter_mut().for_each(|r| {
+            r.remove("wall_time_s").unwrap();
+        });
+        rows
+    };
+    assert_eq!(figures(&plain), figures(&bare));
+    std::fs::remove_dir_all(&plain).unwrap();
+    std::fs::remove_dir_all(&bare).unwrap();
+}

@@ -44,12 +44,12 @@ impl RunHooks for PythonSignals {
 
 /// Runs a preset (default `paper`) or a scenario file into `out`, writing what
 /// `swarmcover run` writes (`metrics.csv`, `summary.json`, `scenario.toml`, `plots/`, and
-/// `frames/` with `frames=True`, `run.mcap` with `mcap=True`), and returns the summary as a dict. Arguments left as None
+/// `frames/` with `frames=True`, `run.mcap` with `mcap=True`; `plots=False` skips `plots/`), and returns the summary as a dict. Arguments left as None
 /// keep the scenario's values. An `out` holding another run is refused unless `force`, which
 /// replaces only what that run recorded. Ctrl-C stops the run between steps with every file
 /// written so far whole, then raises `KeyboardInterrupt`.
 #[pyfunction]
-#[pyo3(signature = (preset = None, *, scenario = None, out = None, frames = false, duration = None, controller = None, gains = None, seed = None, backend = "auto", agents = None, grid = None, dt = None, record_every = None, force = false, video = false, mcap = false))]
+#[pyo3(signature = (preset = None, *, scenario = None, out = None, frames = false, duration = None, controller = None, gains = None, seed = None, backend = "auto", agents = None, grid = None, dt = None, record_every = None, force = false, video = false, mcap = false, plots = true))]
 #[allow(clippy::too_many_arguments)]
 pub fn run<'py>(
     py: Python<'py>,
@@ -69,6 +69,7 @@ pub fn run<'py>(
     force: bool,
     video: bool,
     mcap: bool,
+    plots: bool,
 ) -> PyResult<Bound<'py, PyAny>> {
     let s = ScenarioChoice {
         preset,
@@ -90,6 +91,7 @@ pub fn run<'py>(
         frames: frames.then(FrameSettings::default),
         video,
         mcap,
+        skip_plots: !plots,
     };
     let mut signals = PythonSignals {
         last: Instant::now(),

@@ -102,9 +102,10 @@ pub fn sweep_ids(definition: &str) -> PyResult<Vec<String>> {
 }
 
 /// Runs every unfinished run of `definition` into `out` (`only`: just that id), `jobs` at a
-/// time (0: the cores), and returns what happened as a dict.
+/// time (0: the cores), and returns what happened as a dict. `plots=False`: no run draws its
+/// `plots/`.
 #[pyfunction]
-#[pyo3(signature = (definition, out, *, only = None, jobs = 0, backend = "auto", frames = false, force = false))]
+#[pyo3(signature = (definition, out, *, only = None, jobs = 0, backend = "auto", frames = false, force = false, plots = true))]
 #[allow(clippy::too_many_arguments)]
 pub fn sweep_run<'py>(
     py: Python<'py>,
@@ -115,12 +116,14 @@ pub fn sweep_run<'py>(
     backend: &str,
     frames: bool,
     force: bool,
+    plots: bool,
 ) -> PyResult<Bound<'py, PyDict>> {
     let plan = plan_of(definition)?;
     let options = SweepOptions {
         backend: parse_backend(backend)?,
         frames: frames.then(FrameSettings::default),
         video: false,
+        skip_plots: !plots,
         jobs,
         force,
     };

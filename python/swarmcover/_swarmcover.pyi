@@ -135,6 +135,8 @@ def run(
     record_every: int | None = None,
     force: bool = False,
     video: bool = False,
+    mcap: bool = False,
+    plots: bool = True,
 ) -> dict[str, Any]: ...
 def presets() -> list[str]: ...
 def sweep_definition(
@@ -161,6 +163,7 @@ def sweep_run(
     backend: str = "auto",
     frames: bool = False,
     force: bool = False,
+    plots: bool = True,
 ) -> dict[str, Any]: ...
 def sweep_collect(out: str | PathLike[str]) -> list[str]: ...
 

@@ -83,6 +83,7 @@ def sweep(
     jobs: int = 0,
     backend: str = "auto",
     force: bool = False,
+    plots: bool = True,
 ) -> dict[str, Any]:
     """Runs the product of `controllers` x `seeds` x every `set` list into `out`.
 
@@ -90,7 +91,9 @@ def sweep(
     string as on the command line (`{"gains": "0.7,1.3"}` is one value, b = (0.7, 1.3)) or a
     list (`{"agents": [5, 20], "agents.gains": [[0.7, 1.3], [1, 1]]}`). Every run is validated
     before any runs (`ValueError` naming the key). Runs already finished in `out` are not
-    run again; a changed definition in `out` is a `ValueError` unless `force`.
+    run again; a changed definition in `out` is a `ValueError` unless `force`. `frames=True`
+    draws every run's frames; `plots=False` skips every run's `plots/` (four figures, about
+    0.5 MB a run: worth it for sweeps of thousands of runs).
 
     Returns a dict: `out`, `ids` (every run, in order), `ran`, `skipped` (finished before),
     `failed` (id, message) pairs, `missing` (ids without a row), `rows`, the rows of
@@ -113,10 +116,10 @@ def sweep(
     ids = _native.sweep_ids(definition)
     if executor == "local":
         report = _native.sweep_run(
-            definition, out, jobs=jobs, backend=backend, frames=frames, force=force
+            definition, out, jobs=jobs, backend=backend, frames=frames, force=force, plots=plots
         )
     elif executor == "ray":
-        report = _ray_sweep(definition, ids, out, backend, frames, force)
+        report = _ray_sweep(definition, ids, out, backend, frames, force, plots)
     else:
         raise ValueError(f"unknown executor {executor!r} (known: local, ray)")
     report["ids"] = ids
@@ -126,7 +129,7 @@ def sweep(
 
 
 def _ray_sweep(
-    definition: str, ids: list[str], out: str, backend: str, frames: bool, force: bool
+    definition: str, ids: list[str], out: str, backend: str, frames: bool, force: bool, plots: bool
 ) -> dict[str, Any]:
     try:
         import ray
@@ -145,7 +148,7 @@ def _ray_sweep(
         from swarmcover import _swarmcover as native
 
         return native.sweep_run(definition, out, only=run_id, jobs=1, backend=backend,
-                                frames=frames, force=force)
+                                frames=frames, force=force, plots=plots)
 
     reports = ray.get([one.remote(i) for i in ids])
     missing = _native.sweep_collect(out)

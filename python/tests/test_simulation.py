@@ -44,8 +44,9 @@ def test_run_from_scenario_file_and_output_refusal(tmp_path):
     first = tmp_path / "a"
     sc.run(preset="paper", out=first, duration=1.0, backend="cpu")
     again = tmp_path / "b"
-    s = sc.run(scenario=first / "scenario.toml", out=again, backend="cpu")
+    s = sc.run(scenario=first / "scenario.toml", out=again, backend="cpu", plots=False)
     assert (again / "metrics.csv").read_bytes() == (first / "metrics.csv").read_bytes()
+    assert (first / "plots").is_dir() and not (again / "plots").exists()
     assert s["steps"] == 100
     with pytest.raises(ValueError, match="already holds files from another run"):
         sc.run(preset="paper", out=first, duration=1.0, backend="cpu")

@@ -43,6 +43,10 @@ def test_local_sweep_runs_the_product_and_resumes(tmp_path):
     assert _figures(again["rows"]) == _figures(rep["rows"])
     with pytest.raises(ValueError, match="sweep.toml"):
         sc.sweep(**TINY, seeds=[5], out=out)
+    assert all((out / "runs" / i / "plots").is_dir() for i in want)
+    bare = _sweep(tmp_path / "bare", plots=False)
+    assert _figures(bare["rows"]) == _figures(rep["rows"])
+    assert not any((tmp_path / "bare" / "runs" / i / "plots").exists() for i in want)
 
 
 def test_bad_keys_fail_before_anything_runs(tmp_path):

@@ -1,5 +1,5 @@
 //! The frame flags shared by the commands that run a simulation (`run`, `compare`):
-//! `--frames-every K`, `--frame-size WxH`, `--no-frames`, `--video`, `--tint`.
+//! `--frames-every K`, `--frame-size WxH`, `--no-frames`, `--video`, `--tint`, `--no-plots`.
 //! Flatten [`FrameArgs`] into a command's arguments with `#[command(flatten)]`.
 
 use crate::render::recorder::RecorderConfig;
@@ -57,6 +57,9 @@ pub struct FrameArgs {
     /// Tint each Voronoi cell faintly in its agent's colour.
     #[arg(long)]
     pub tint: bool,
+    /// Draw no plots (DIR/plots stays absent): for sweeps of many runs, about 0.5 MB a run.
+    #[arg(long)]
+    pub no_plots: bool,
 }
 
 impl Default for FrameArgs {
@@ -71,6 +74,7 @@ impl Default for FrameArgs {
             no_frames: false,
             video: false,
             tint: false,
+            no_plots: false,
         }
     }
 }

@@ -153,6 +153,7 @@ impl ScenarioArgs {
             frames: self.frames.settings(),
             video: self.frames.video,
             mcap: self.mcap,
+            skip_plots: self.frames.no_plots,
         }
     }
 }

@@ -119,6 +119,7 @@ pub fn run(args: &SweepArgs, out: &mut dyn std::io::Write) -> Result<()> {
         backend: args.scenario.backend,
         frames: args.scenario.frames.settings(),
         video: args.scenario.frames.video,
+        skip_plots: args.scenario.frames.no_plots,
         jobs: args.jobs,
         force: args.scenario.force,
     };

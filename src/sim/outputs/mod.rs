@@ -7,7 +7,8 @@
 //! caller (progress, and a stop request such as Ctrl-C; [`NoHooks`] for none).
 //!
 //! Output, in the directory ([`out_dir`]; see [`dir`] for the guard that comes first):
-//! `metrics.csv`, `summary.json`, `scenario.toml`, `frames/frame_NNNNN.png`, `plots/*.png`,
+//! `metrics.csv`, `summary.json`, `scenario.toml`, `frames/frame_NNNNN.png`, `plots/*.png` (unless
+//! `skip_plots`),
 //! `run.mp4` (with `video`), `run.mcap` (with `mcap` or the scenario's `output.mcap`;
 //! [`mcap_log`]), and the bookkeeping `.swarmcover.lock` ([`lock`]) and
 //! `.swarmcover-manifest.json` ([`manifest`]). Returns a [`RunOutcome`]: the summary and
@@ -108,6 +109,9 @@ pub struct RunOptions {
     pub video: bool,
     /// Write `run.mcap` ([`mcap_log`]); the scenario's `output.mcap` turns it on too.
     pub mcap: bool,
+    /// Skip `plots/` (its four figures, about 0.5 MB a run): for sweeps of many runs, whose
+    /// `results.csv` holds the figures that matter. `plots/` is then not made.
+    pub skip_plots: bool,
 }
 
 /// What the caller hears from a run, and how it stops one. Every method has a default that
@@ -186,15 +190,14 @@ pub fn run_in(
             |c| c.every,
         ),
     });
-    plan(
-        dir.manifest_mut(),
-        &sim,
-        frames.as_ref(),
-        options.video,
-        mcap.is_some(),
-    );
+    let wants = Wants {
+        video: options.video,
+        mcap: mcap.is_some(),
+        plots: !options.skip_plots,
+    };
+    plan(dir.manifest_mut(), &sim, frames.as_ref(), wants);
     dir.save(RunState::Running)?;
-    let outcome = simulate_and_write(dir.path(), sim, frames, mcap, options.video, hooks);
+    let outcome = simulate_and_write(dir.path(), sim, frames, mcap, wants, hooks);
     let state = match &outcome {
         Ok(o) if o.summary.interrupted => RunState::Interrupted,
         Ok(_) => RunState::Complete,
@@ -209,21 +212,25 @@ pub fn run_in(
     }
 }
 
-/// Everything the run may write, recorded before it writes anything.
-fn plan(
-    m: &mut Manifest,
-    sim: &Simulation,
-    frames: Option<&RecorderConfig>,
+/// The optional outputs a run writes besides its frames.
+#[derive(Clone, Copy)]
+struct Wants {
     video: bool,
     mcap: bool,
-) {
-    let wanted = |f: &str| (f != VIDEO_FILE || video) && (f != MCAP_FILE || mcap);
+    plots: bool,
+}
+
+/// Everything the run may write, recorded before it writes anything.
+fn plan(m: &mut Manifest, sim: &Simulation, frames: Option<&RecorderConfig>, wants: Wants) {
+    let wanted = |f: &str| (f != VIDEO_FILE || wants.video) && (f != MCAP_FILE || wants.mcap);
     for f in RUN_FILES.iter().filter(|&&f| wanted(f)) {
         m.add_file(f);
     }
-    m.add_dir(PLOTS_DIR);
-    for f in Figure::ALL {
-        m.add_file(&format!("{PLOTS_DIR}/{}", f.file_name()));
+    if wants.plots {
+        m.add_dir(PLOTS_DIR);
+        for f in Figure::ALL {
+            m.add_file(&format!("{PLOTS_DIR}/{}", f.file_name()));
+        }
     }
     if let Some(c) = frames {
         m.add_dir(FRAMES_DIR);
@@ -246,7 +253,7 @@ fn simulate_and_write(
     mut sim: Simulation,
     frames: Option<RecorderConfig>,
     mcap: Option<McapRates>,
-    video: bool,
+    wants: Wants,
     hooks: &mut dyn RunHooks,
 ) -> std::result::Result<RunOutcome, (crate::Error, u64)> {
     let csv_path = dir.join("metrics.csv");
@@ -317,7 +324,7 @@ fn simulate_and_write(
     metrics.map_err(fail)?;
     mcap.map_err(fail)?;
     toml.map_err(fail)?;
-    finish(dir, summary, written.map(|n| (n, renderer)), video).map_err(fail)
+    finish(dir, summary, written.map(|n| (n, renderer)), wants).map_err(fail)
 }
 
 /// Writes `summary.json`, the video and the plots, and says what was written.
@@ -325,7 +332,7 @@ fn finish(
     dir: &Path,
     summary: Summary,
     frames: Option<(u64, String)>,
-    video: bool,
+    wants: Wants,
 ) -> Result<RunOutcome> {
     let json = serde_json::to_string_pretty(&summary).expect("a summary always serialises");
     write_atomic(&dir.join("summary.json"), (json + "\n").as_bytes())?;
@@ -335,26 +342,28 @@ fn finish(
             "wrote {n} frames to {} ({renderer} renderer)",
             dir.join(FRAMES_DIR).display()
         ));
-        if video && summary.interrupted {
+        if wants.video && summary.interrupted {
             notes.push(format!(
                 "--video: the run was interrupted, so no {VIDEO_FILE} was made"
             ));
-        } else if video {
+        } else if wants.video {
             match assemble_video(dir, std::env::var_os("PATH").as_deref())? {
                 VideoOutcome::Written(p) => notes.push(format!("wrote {}", p.display())),
                 VideoOutcome::Skipped(why) => notes.push(why),
             }
         }
     }
-    let triggers: Vec<f64> = summary.triggers.iter().map(|w| w.at).collect();
-    let report = crate::plots::plot_dir(dir, &triggers)?;
-    notes.push(format!(
-        "wrote {} plots to {}",
-        report.written.len(),
-        dir.join(PLOTS_DIR).display()
-    ));
-    for s in &report.skipped {
-        notes.push(format!("plot skipped: {s}"));
+    if wants.plots {
+        let triggers: Vec<f64> = summary.triggers.iter().map(|w| w.at).collect();
+        let report = crate::plots::plot_dir(dir, &triggers)?;
+        notes.push(format!(
+            "wrote {} plots to {}",
+            report.written.len(),
+            dir.join(PLOTS_DIR).display()
+        ));
+        for s in &report.skipped {
+            notes.push(format!("plot skipped: {s}"));
+        }
     }
     Ok(RunOutcome {
         summary,

@@ -47,6 +47,8 @@ pub struct SweepOptions {
     pub frames: Option<FrameSettings>,
     /// Assemble each run's `run.mp4` (ffmpeg on `PATH`).
     pub video: bool,
+    /// Draw no `plots/` for the runs ([`RunOptions::skip_plots`]).
+    pub skip_plots: bool,
     /// Runs at a time; 0: the number of cores.
     pub jobs: usize,
     /// Accept a changed definition and rerun every run, finished or not.
@@ -198,6 +200,7 @@ pub fn run_sweep(
                 video: options.video,
                 // `output.mcap` in the sweep's scenario still turns it on for every run.
                 mcap: false,
+                skip_plots: options.skip_plots,
             };
             let mut run_hooks = PerRun {
                 hooks,
