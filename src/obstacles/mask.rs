@@ -13,6 +13,7 @@
 //! is blocked: it may run along an obstacle's side and touch its corners, which is where
 //! shortest paths bend.
 
+use super::rects::BlockedRects;
 use crate::error::{Error, Result};
 use crate::world::Grid;
 use glam::DVec2;
@@ -22,6 +23,8 @@ use glam::DVec2;
 pub struct Mask {
     grid: Grid,
     blocked: Vec<bool>,
+    /// The same cells as merged rectangles, for a line of sight without the cell walk.
+    rects: BlockedRects,
 }
 
 impl Mask {
@@ -42,7 +45,12 @@ impl Mask {
                 grid.width, grid.height
             )));
         }
-        Ok(Mask { grid, blocked })
+        let rects = BlockedRects::new(grid.width as usize, &blocked);
+        Ok(Mask {
+            grid,
+            blocked,
+            rects,
+        })
     }
 
     /// The mask with every blocked cell grown by `cells` cells on each side (a square
@@ -122,7 +130,22 @@ impl Mask {
     /// (see the module docs). Exact for corners and cell centres (their crossing parameters
     /// are correctly rounded quotients of small integers, so equal rationals give equal
     /// floats); for arbitrary points it decides to within rounding of the crossing points.
+    ///
+    /// Decided against the merged rectangles (`obstacles/rects.rs`, the same answer) when
+    /// they are fewer tests than the cells the segment crosses, else by the cell walk.
     pub fn visible(&self, a: DVec2, b: DVec2) -> bool {
+        let d = (b - a).abs();
+        let crossed = d.x + d.y;
+        if (self.rects.tests() as f64) < RECT_TESTS_PER_CELL * crossed + RECT_TESTS_FREE {
+            if let Some(v) = self.rects.visible(a, b) {
+                return v;
+            }
+        }
+        self.walk_visible(a, b)
+    }
+
+    /// [`Mask::visible`] by walking the cells the segment crosses.
+    pub fn walk_visible(&self, a: DVec2, b: DVec2) -> bool {
         let d = b - a;
         // Grid lines are x = k + 1/2; `on_x_line`: the segment runs along one (vertical).
         let on_x_line = d.x == 0.0 && (a.x + 0.5).fract() == 0.0;
@@ -176,6 +199,12 @@ impl Mask {
         }
     }
 }
+
+/// Rectangle tests that cost about as much as walking one cell (a box test is a few
+/// compares, a walked cell a division, a floor and a lookup), and the tests that are
+/// cheaper than any walk.
+const RECT_TESTS_PER_CELL: f64 = 2.0;
+const RECT_TESTS_FREE: f64 = 16.0;
 
 /// The parameters `t` in [0, 1] at which `from + t (to - from)` crosses the grid lines
 /// `k + 1/2` (for one axis), ascending, with the index `k + 1` of the line (the corner
@@ -280,6 +309,55 @@ mod tests {
         assert!(m.corner_blocked(2, 2));
         assert!(!m.convex_corner(2, 2));
         assert!(m.convex_corner(1, 1));
+    }
+
+    /// The rectangle test against the cell walk on random masks (rectangles, scattered
+    /// cells, pinches, the grid's edge): the same answer for every segment between corners
+    /// and cell centres, and for random points.
+    #[test]
+    fn merged_rectangles_see_what_the_walk_sees() {
+        use rand::{Rng, SeedableRng};
+        let mut r = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+        let (w, h) = (17i64, 13i64);
+        let (mut decided, mut blocked_seen) = (0usize, 0usize);
+        for map in 0..40 {
+            let mut b = vec![false; (w * h) as usize];
+            for _ in 0..r.random_range(1..5) {
+                let (i0, j0) = (r.random_range(0..w), r.random_range(0..h));
+                let (i1, j1) = (r.random_range(i0..w), r.random_range(j0..h));
+                for j in j0..=j1 {
+                    for i in i0..=i1 {
+                        b[(j * w + i) as usize] = true;
+                    }
+                }
+            }
+            for _ in 0..map % 8 {
+                b[r.random_range(0..(w * h) as usize)] = true;
+            }
+            b[0] = false;
+            let m = Mask::new(Grid::new(w as u32, h as u32).unwrap(), b).unwrap();
+            let mut point = |kind: u32| -> DVec2 {
+                let (x, y) = (r.random_range(-1..=w), r.random_range(-1..=h));
+                match kind {
+                    0 => p(x as f64, y as f64),
+                    1 => p(x as f64 - 0.5, y as f64 - 0.5),
+                    _ => p(
+                        r.random_range(-0.5..w as f64 - 0.5),
+                        r.random_range(-0.5..h as f64 - 0.5),
+                    ),
+                }
+            };
+            for k in 0..3000u32 {
+                let (a, q) = (point(k % 3), point(k / 3 % 3));
+                let walk = m.walk_visible(a, q);
+                if let Some(v) = m.rects.visible(a, q) {
+                    assert_eq!(v, walk, "map {map}: {a} -> {q}");
+                    decided += 1;
+                    blocked_seen += usize::from(!v);
+                }
+            }
+        }
+        assert!(decided > 100_000 && blocked_seen > 20_000, "{decided} {blocked_seen}");
     }
 
     #[test]

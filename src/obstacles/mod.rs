@@ -11,6 +11,7 @@
 //! ([`Mask::visible`]), which the geodesic labels ([`crate::labels::geodesic`]) build on.
 
 mod mask;
+mod rects;
 pub mod spec;
 
 pub use mask::Mask;

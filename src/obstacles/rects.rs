@@ -1,0 +1,166 @@
+//! Line of sight against a mask's blocked cells merged into rectangles: a handful of
+//! segment-versus-box tests instead of a walk through every cell the segment crosses.
+//!
+//! Input: the row-major blocked flags of a grid. Output: [`BlockedRects`], the blocked cells
+//! as disjoint rectangles (maximal row runs merged down over rows with the same run) plus
+//! the pinch corners, and [`BlockedRects::visible`], which decides the free-space model of
+//! `obstacles/mask.rs` exactly as the cell walk does, or answers `None` where it does not
+//! apply (then the walk decides).
+//!
+//! Why it is exact: a segment is blocked when it meets the interior of the blocked union
+//! `B` (or the open outside of the grid) or a pinch corner. Let `x` be a point of the
+//! segment in the interior of `B`. Near `x` the segment lies in `B`, so each of its points
+//! there is inside one rectangle's open box or on a grid line; a straight segment of
+//! positive length that is not itself along a grid line meets grid lines in isolated
+//! points only, so it enters some rectangle's open box. Hence for every segment except a
+//! point and an axis-aligned one on a grid line (both answered `None`), "meets the interior
+//! of `B`" is "meets the open box of some rectangle", and corners all four of whose cells
+//! are blocked need no test of their own. The crossing parameters compared are quotients
+//! of differences of the endpoints and half-integers, so for corners and cell centres they
+//! are correctly rounded quotients of small integers and compare as the rationals do, as in
+//! the walk; for arbitrary points both decide to within rounding.
+
+use glam::DVec2;
+
+/// The blocked cells of a grid as open boxes in grid coordinates, and its pinch corners.
+#[derive(Clone, Debug, PartialEq)]
+pub(crate) struct BlockedRects {
+    /// Open boxes `[x0, x1, y0, y1]` (grid coordinates), one per merged rectangle.
+    boxes: Vec<[f64; 4]>,
+    /// Pinch corners (exactly two diagonally opposite cells blocked), grid coordinates.
+    pinches: Vec<DVec2>,
+    /// The closed grid rectangle's upper corner `(w - 1/2, h - 1/2)`; its lower is `-1/2`.
+    hi: DVec2,
+}
+
+impl BlockedRects {
+    /// The decomposition of `blocked` (row-major, `width` cells a row).
+    pub fn new(width: usize, blocked: &[bool]) -> BlockedRects {
+        let height = blocked.len() / width.max(1);
+        let at = |i: i64, j: i64| {
+            i >= 0
+                && j >= 0
+                && (i as usize) < width
+                && (j as usize) < height
+                && blocked[j as usize * width + i as usize]
+        };
+        // Open rectangles as (i0, i1, j0, j1) cell ranges, keyed by their row run while
+        // they can still grow down.
+        let mut done: Vec<[usize; 4]> = Vec::new();
+        let mut open: Vec<[usize; 4]> = Vec::new();
+        for j in 0..height {
+            let row = &blocked[j * width..(j + 1) * width];
+            let mut runs = Vec::new();
+            let mut i = 0;
+            while i < width {
+                if row[i] {
+                    let start = i;
+                    while i < width && row[i] {
+                        i += 1;
+                    }
+                    runs.push((start, i - 1));
+                } else {
+                    i += 1;
+                }
+            }
+            // Both lists ascend by first column: a run continues the open rectangle with
+            // the same columns, the others are finished.
+            let mut next = Vec::with_capacity(runs.len());
+            let mut k = 0;
+            for (i0, i1) in runs {
+                while k < open.len() && open[k][0] < i0 {
+                    done.push(open[k]);
+                    k += 1;
+                }
+                match open.get(k) {
+                    Some(r) if r[0] == i0 && r[1] == i1 => {
+                        next.push([i0, i1, r[2], j]);
+                        k += 1;
+                    }
+                    _ => next.push([i0, i1, j, j]),
+                }
+            }
+            done.extend_from_slice(&open[k..]);
+            open = next;
+        }
+        done.append(&mut open);
+        let boxes = done
+            .iter()
+            .map(|r| {
+                [
+                    r[0] as f64 - 0.5,
+                    r[1] as f64 + 0.5,
+                    r[2] as f64 - 0.5,
+                    r[3] as f64 + 0.5,
+                ]
+            })
+            .collect();
+        let mut pinches = Vec::new();
+        for v in 1..height as i64 {
+            for u in 1..width as i64 {
+                let (a, b, c, d) = (at(u - 1, v - 1), at(u, v - 1), at(u - 1, v), at(u, v));
+                if a && d && !b && !c || b && c && !a && !d {
+                    pinches.push(DVec2::new(u as f64 - 0.5, v as f64 - 0.5));
+                }
+            }
+        }
+        BlockedRects {
+            boxes,
+            pinches,
+            hi: DVec2::new(width as f64 - 0.5, height as f64 - 0.5),
+        }
+    }
+
+    /// How many tests a segment costs here (boxes and pinch corners).
+    pub fn tests(&self) -> usize {
+        self.boxes.len() + self.pinches.len()
+    }
+
+    /// Whether the segment `a -> b` (grid coordinates) is visible, or `None` for a point or
+    /// a segment along a grid line (see the module docs).
+    pub fn visible(&self, a: DVec2, b: DVec2) -> Option<bool> {
+        let d = b - a;
+        let on_line = |x: f64| (x + 0.5).fract() == 0.0;
+        if d == DVec2::ZERO || d.x == 0.0 && on_line(a.x) || d.y == 0.0 && on_line(a.y) {
+            return None;
+        }
+        let (lo, hi) = (a.min(b), a.max(b));
+        // Outside the closed grid rectangle is the open, blocked outside.
+        if lo.cmplt(DVec2::splat(-0.5)).any() || hi.cmpgt(self.hi).any() {
+            return Some(false);
+        }
+        let hit = self.boxes.iter().any(|&[x0, x1, y0, y1]| {
+            if hi.x <= x0 || lo.x >= x1 || hi.y <= y0 || lo.y >= y1 {
+                return false;
+            }
+            let (tx0, tx1) = open_slab(a.x, d.x, x0, x1);
+            let (ty0, ty1) = open_slab(a.y, d.y, y0, y1);
+            let (t0, t1) = (tx0.max(ty0), tx1.min(ty1));
+            t0 < t1 && t0 < 1.0 && t1 > 0.0
+        });
+        if hit {
+            return Some(false);
+        }
+        let pinched = self
+            .pinches
+            .iter()
+            .any(|&c| (c - a).perp_dot(d) == 0.0 && c.cmpge(lo).all() && c.cmple(hi).all());
+        Some(!pinched)
+    }
+}
+
+/// The open parameter interval in which `p + t dp` lies strictly between `l` and `u`
+/// (everything or nothing when `dp` is zero).
+#[inline]
+fn open_slab(p: f64, dp: f64, l: f64, u: f64) -> (f64, f64) {
+    if dp == 0.0 {
+        if p > l && p < u {
+            (f64::NEG_INFINITY, f64::INFINITY)
+        } else {
+            (1.0, 0.0)
+        }
+    } else {
+        let (t0, t1) = ((l - p) / dp, (u - p) / dp);
+        (t0.min(t1), t0.max(t1))
+    }
+}
