@@ -398,3 +398,85 @@ fn an_agent_in_an_obstacle_owns_nothing_and_range_cuts_cells() {
         }
     }
 }
+
+/// The visible-nearest shortcut (`labels::geodesic::labels`) against the propagation from
+/// the agents alone (`labels_by_full_propagation`), both against the exact reference, on
+/// every map and agent set above: the same cells reached; an owner that differs is a
+/// near-tie (the two owners' exact distances within `GEODESIC_ERROR_CELLS`), on at most 2%
+/// of the cells; every straight-path cell's distance is its owner's Euclidean distance; and
+/// the shortcut's total error over the exact distances is no larger than the full
+/// propagation's (its settled cells are exact).
+#[test]
+#[allow(clippy::needless_range_loop)] // `c` indexes five grids and the reference's rows
+fn the_shortcut_matches_the_full_propagation() {
+    let (mut differing, mut cells) = (0usize, 0usize);
+    for (name, spec, w, h) in [
+        ("wall", WALL, 40, 40),
+        ("rooms", ROOMS, 40, 40),
+        ("maze", MAZE, 40, 40),
+        ("disc", DISC, 36, 36),
+        ("diagonal wall", DIAGONAL, 40, 40),
+        ("rooms, rectangular cells", ROOMS, 48, 30),
+    ] {
+        let f = frame(w, h);
+        let mask = Obstacles::parse(spec, &f.world)
+            .unwrap()
+            .rasterise(&f)
+            .unwrap();
+        let cell = f.cell_size().max_element();
+        for (seed, n) in [(1u64, 1usize), (2, 5), (3, 12), (4, 30)] {
+            let p = free_agents(&f, spec, n, seed);
+            let fast = geodesic::labels(&f, &mask, &p, None);
+            let full = geodesic::labels_by_full_propagation(&f, &mask, &p, None);
+            let exact = reference(&f, &mask, &p);
+            let (mut here, mut err_fast, mut err_full) = (0usize, 0.0f64, 0.0f64);
+            for c in 0..f.grid.cells() {
+                let (lf, lp) = (fast.labels[c], full.labels[c]);
+                assert_eq!(
+                    lf == NO_LABEL,
+                    lp == NO_LABEL,
+                    "{name}: cell {c} reached by one"
+                );
+                if lf == NO_LABEL {
+                    continue;
+                }
+                err_fast += fast.distance[c] - exact[lf as usize][c];
+                err_full += full.distance[c] - exact[lp as usize][c];
+                if fast.first[c].is_nan() {
+                    let q = f.cell_centre(c as u32 % w, c as u32 / w);
+                    let straight = (q - p[lf as usize]).length();
+                    assert!(
+                        (fast.distance[c] - straight).abs() <= 1e-9 * straight.max(1.0),
+                        "{name}: straight cell {c}: {} vs {straight}",
+                        fast.distance[c]
+                    );
+                }
+                if lf != lp {
+                    here += 1;
+                    let gap = (exact[lf as usize][c] - exact[lp as usize][c]).abs() / cell;
+                    assert!(
+                        gap <= GEODESIC_ERROR_CELLS,
+                        "{name}, {n} agents: cell {c}: owners {lf} and {lp}, {gap} cells apart"
+                    );
+                }
+            }
+            assert!(
+                here * 50 <= f.grid.cells(),
+                "{name}, {n} agents: {here} cells change owner"
+            );
+            assert!(
+                err_fast <= err_full + 1e-9,
+                "{name}, {n} agents: total error {err_fast} above the full propagation's {err_full}"
+            );
+            println!(
+                "{name}, {n} agents: {here} near-tie cells change owner; total error {:.3} \
+                 cells (full propagation {:.3})",
+                err_fast / cell,
+                err_full / cell
+            );
+            differing += here;
+            cells += f.grid.cells();
+        }
+    }
+    println!("{differing} of {cells} cells change owner");
+}

@@ -6,8 +6,11 @@
 //! documented in `obstacles/mask.rs`), agent positions (m) and an optional range (m).
 //! Outputs: [`Geodesic`]: the owner and the path length (m) of every cell.
 //!
-//! Method: any-angle propagation with line-of-sight parents (Theta*-like, many sources), in
-//! Dijkstra order on the CPU. Every reached cell stores `(owner, anchor, g)`: the anchor is
+//! Method: first the visible-nearest shortcut (`labels/geodesic_seed.rs`): a free cell whose
+//! Euclidean-nearest agent sees its centre is that agent's, at the straight-line distance,
+//! exactly, and is settled (most cells in rooms). Then, from the settled cells next to the
+//! rest, any-angle propagation with line-of-sight parents (Theta*-like, many sources), in
+//! Dijkstra order on the CPU, into the unsettled cells only. Every reached cell stores `(owner, anchor, g)`: the anchor is
 //! the owner's position or a convex obstacle corner on the owner's path, `g` the path length
 //! from the owner to the anchor, and the cell's distance is `g + |anchor - centre|`. Taking
 //! cell `c` off the heap, each of its 8 neighbours `n` gets a candidate:
@@ -17,7 +20,7 @@
 //!    anchor `q`, `g + |anchor - q|`;
 //! 3. else `c`'s centre as the anchor, `g = dist(c)`.
 //!
-//! `n` takes the candidate when `(distance, owner)` is lexicographically smaller than what
+//! An unsettled `n` takes the candidate when `(distance, owner)` is lexicographically smaller than what
 //! it holds (ties to the lower index), and is pushed again. The heap orders by
 //! `(distance bits, owner, cell index)`, a total order, so the result does not depend on
 //! anything but the input. Every candidate is the length of a real visible polyline, so a
@@ -32,7 +35,7 @@
 //! that may differ from this Dijkstra order's at near-ties (when two candidates' distances
 //! differ by rounding, the order decides which anchor a cell keeps); it is not written yet.
 
-use super::NO_LABEL;
+use super::{geodesic_seed, NO_LABEL};
 use crate::obstacles::Mask;
 use crate::world::Frame;
 use glam::DVec2;
@@ -61,16 +64,16 @@ pub struct Geodesic {
 
 /// One cell's state: who reached it, through which anchor.
 #[derive(Clone, Copy)]
-struct State {
-    dist: f64,
-    owner: u32,
-    anchor: DVec2,
-    g: f64,
+pub(super) struct State {
+    pub dist: f64,
+    pub owner: u32,
+    pub anchor: DVec2,
+    pub g: f64,
     /// The first anchor after the owner, NaN while the anchor is the owner itself.
-    first: DVec2,
+    pub first: DVec2,
 }
 
-const UNREACHED: State = State {
+pub(super) const UNREACHED: State = State {
     dist: f64::INFINITY,
     owner: NO_LABEL,
     anchor: DVec2::ZERO,
@@ -91,11 +94,11 @@ impl State {
 
 /// Lengths in metres of vectors in grid coordinates (cells may be rectangular).
 #[derive(Clone, Copy)]
-struct Metric(DVec2);
+pub(super) struct Metric(pub DVec2);
 
 impl Metric {
     #[inline]
-    fn len(self, v: DVec2) -> f64 {
+    pub fn len(self, v: DVec2) -> f64 {
         (v * self.0).length()
     }
 }
@@ -103,15 +106,38 @@ impl Metric {
 /// Labels every cell by the geodesic rule (see the module docs). `range` (m), when given,
 /// unlabels cells farther than it from their owner.
 pub fn labels(frame: &Frame, mask: &Mask, positions: &[DVec2], range: Option<f64>) -> Geodesic {
-    let (state, _) = propagate(frame, mask, positions, false);
+    let (state, _) = propagate(frame, mask, positions, Start::Shortcut, false);
     finish(state, range)
+}
+
+/// [`labels`] by the propagation from the agents alone, without the visible-nearest
+/// shortcut (`labels/geodesic_seed.rs`): many times slower; the reference the shortcut is
+/// tested against.
+pub fn labels_by_full_propagation(
+    frame: &Frame,
+    mask: &Mask,
+    positions: &[DVec2],
+    range: Option<f64>,
+) -> Geodesic {
+    let (state, _) = propagate(frame, mask, positions, Start::Agents, false);
+    finish(state, range)
+}
+
+/// Where a propagation starts.
+#[derive(Clone, Copy, PartialEq)]
+enum Start {
+    /// From the agents' cells only.
+    Agents,
+    /// From the cells the visible-nearest shortcut settles, and the agents' cells among
+    /// the rest.
+    Shortcut,
 }
 
 /// The bends (grid coordinates, in order from the source) of the path from `source` (m)
 /// to cell `c`'s centre, by the same propagation with one source; empty for a straight
 /// path, `None` when `c` is not reached.
 pub fn path_bends(frame: &Frame, mask: &Mask, source: DVec2, c: usize) -> Option<Vec<DVec2>> {
-    let (state, parents) = propagate(frame, mask, &[source], true);
+    let (state, parents) = propagate(frame, mask, &[source], Start::Shortcut, true);
     let s = state[c];
     if s.owner != 0 {
         return None;
@@ -161,18 +187,30 @@ fn finish(state: Vec<State>, range: Option<f64>) -> Geodesic {
 }
 
 /// The propagation of the module docs; with `record`, also every new anchor's parent (the
-/// one of least `g`).
+/// one of least `g`). Settled cells (the shortcut's) keep their state.
 fn propagate(
     frame: &Frame,
     mask: &Mask,
     positions: &[DVec2],
+    start: Start,
     record: bool,
 ) -> (Vec<State>, Parents) {
     let mut parents = Parents::new();
     let (w, h) = (frame.grid.width as i64, frame.grid.height as i64);
     let metric = Metric(frame.cell_size());
-    let mut state = vec![UNREACHED; frame.grid.cells()];
     let mut heap = BinaryHeap::new();
+    let (mut state, settled) = match start {
+        Start::Agents => (vec![UNREACHED; frame.grid.cells()], None),
+        Start::Shortcut => {
+            let seeds = geodesic_seed::settle_visible(frame, mask, positions);
+            for &c in &seeds.frontier {
+                let s = &seeds.state[c];
+                heap.push(Reverse((s.dist.to_bits(), s.owner, c)));
+            }
+            (seeds.state, Some(seeds.settled))
+        }
+    };
+    let is_settled = |c: usize| settled.as_ref().is_some_and(|s| s[c]);
     let key = |s: &State| (s.dist, s.owner);
     let better = |a: (f64, u32), b: (f64, u32)| a.0 < b.0 || a.0 == b.0 && a.1 < b.1;
     let lo = DVec2::splat(-0.5);
@@ -195,7 +233,7 @@ fn propagate(
             first: DVec2::NAN,
         };
         let c = (j * w + i) as usize;
-        if better(key(&s), key(&state[c])) {
+        if !is_settled(c) && better(key(&s), key(&state[c])) {
             state[c] = s;
             heap.push(Reverse((s.dist.to_bits(), s.owner, c)));
         }
@@ -224,6 +262,9 @@ fn propagate(
                 continue;
             }
             let n = (nj * w + ni) as usize;
+            if is_settled(n) {
+                continue;
+            }
             let target = DVec2::new(ni as f64, nj as f64);
             let held = key(&state[n]);
             let direct = s.g + metric.len(target - s.anchor);

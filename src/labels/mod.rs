@@ -23,6 +23,7 @@ pub mod bucket_search;
 pub mod exact;
 pub mod flood_walk;
 pub mod geodesic;
+mod geodesic_seed;
 pub mod gpu;
 pub mod gpu_certify;
 pub mod jfa_twin;

@@ -23,8 +23,9 @@ use glam::DVec2;
 pub struct Mask {
     grid: Grid,
     blocked: Vec<bool>,
-    /// The same cells as merged rectangles, for a line of sight without the cell walk.
-    rects: BlockedRects,
+    /// The same cells as merged rectangles, for a line of sight without the cell walk
+    /// (boxed: the mask travels inside the CPU backend, which should stay small).
+    rects: Box<BlockedRects>,
 }
 
 impl Mask {
@@ -45,7 +46,7 @@ impl Mask {
                 grid.width, grid.height
             )));
         }
-        let rects = BlockedRects::new(grid.width as usize, &blocked);
+        let rects = Box::new(BlockedRects::new(grid.width as usize, &blocked));
         Ok(Mask {
             grid,
             blocked,
@@ -144,6 +145,31 @@ impl Mask {
         self.walk_visible(a, b)
     }
 
+    /// [`Mask::visible`] from `a` to the centres of cells `(i, j)`, `i` in `cols`, as
+    /// `see(i, visible)`: the rectangles near the run are picked once for all its cells.
+    pub fn visible_along_row(
+        &self,
+        a: DVec2,
+        j: i64,
+        cols: std::ops::Range<i64>,
+        mut see: impl FnMut(i64, bool),
+    ) {
+        if cols.is_empty() {
+            return;
+        }
+        let (first, last) = (
+            DVec2::new(cols.start as f64, j as f64),
+            DVec2::new((cols.end - 1) as f64, j as f64),
+        );
+        let near = (self.rects.tests() <= ROW_RECTS_MAX)
+            .then(|| self.rects.near(a.min(first), a.max(last)));
+        for i in cols {
+            let centre = DVec2::new(i as f64, j as f64);
+            let v = near.as_ref().and_then(|r| r.visible(a, centre));
+            see(i, v.unwrap_or_else(|| self.visible(a, centre)));
+        }
+    }
+
     /// [`Mask::visible`] by walking the cells the segment crosses.
     pub fn walk_visible(&self, a: DVec2, b: DVec2) -> bool {
         let d = b - a;
@@ -205,6 +231,10 @@ impl Mask {
 /// cheaper than any walk.
 const RECT_TESTS_PER_CELL: f64 = 2.0;
 const RECT_TESTS_FREE: f64 = 16.0;
+
+/// Above this many rectangle tests a row of cells is not narrowed to the rectangles near
+/// it (the picking would cost more than it saves); each cell then decides alone.
+const ROW_RECTS_MAX: usize = 4096;
 
 /// The parameters `t` in [0, 1] at which `from + t (to - from)` crosses the grid lines
 /// `k + 1/2` (for one axis), ascending, with the index `k + 1` of the line (the corner
@@ -357,7 +387,10 @@ mod tests {
                 }
             }
         }
-        assert!(decided > 100_000 && blocked_seen > 20_000, "{decided} {blocked_seen}");
+        assert!(
+            decided > 100_000 && blocked_seen > 20_000,
+            "{decided} {blocked_seen}"
+        );
     }
 
     #[test]

@@ -111,6 +111,29 @@ impl BlockedRects {
         }
     }
 
+    /// The boxes and pinch corners that can block a segment inside the closed box
+    /// `lo..hi` (the others are rejected by every such segment's bounding box), so each
+    /// such segment gets the same answer from the subset.
+    pub fn near(&self, lo: DVec2, hi: DVec2) -> BlockedRects {
+        BlockedRects {
+            boxes: self
+                .boxes
+                .iter()
+                .filter(|&&[x0, x1, y0, y1]| {
+                    !(hi.x <= x0 || lo.x >= x1 || hi.y <= y0 || lo.y >= y1)
+                })
+                .copied()
+                .collect(),
+            pinches: self
+                .pinches
+                .iter()
+                .filter(|c| c.cmpge(lo).all() && c.cmple(hi).all())
+                .copied()
+                .collect(),
+            hi: self.hi,
+        }
+    }
+
     /// How many tests a segment costs here (boxes and pinch corners).
     pub fn tests(&self) -> usize {
         self.boxes.len() + self.pinches.len()

@@ -1,0 +1,142 @@
+//! The visible-nearest shortcut of the geodesic labels: the cells it settles exactly before
+//! any propagation.
+//!
+//! Inputs: the frame, the mask, agent positions (m). Output: [`Seeds`]: for every cell the
+//! settled state or [`UNREACHED`], a settled flag, and the frontier (settled cells with a
+//! free unsettled 8-neighbour, ascending), from which `labels/geodesic.rs` propagates into
+//! the rest.
+//!
+//! Why it is exact: every obstacle-avoiding path is at least as long as the straight line,
+//! so every agent's geodesic distance to a cell centre is at least its Euclidean one (an
+//! agent outside the grid's rectangle starts from the nearest point of it, a longer way
+//! still). Let `k` be the Euclidean-nearest agent of a free cell among the agents that can
+//! own cells (their own cell free), ties to the lower index, as the obstacle-free labeller
+//! gives it. When `k` lies in the grid's rectangle and the cell's centre is visible from
+//! it, `k`'s geodesic distance is its Euclidean one, which no other agent's geodesic
+//! distance undercuts and only a higher index equals: the cell is `k`'s, its distance the
+//! straight line's, its path straight. Only the other cells (shadows behind walls) need
+//! propagation. Up to rounding: the obstacle-free labeller measures in metres, the
+//! propagation in grid units times the cell size, so at near-ties (distances within an
+//! ulp) the two may pick different owners.
+//!
+//! The propagation from the frontier then runs as before; its seeds are exact, where the
+//! full propagation's values for these cells are only at least exact, so its candidates
+//! (each a real path through a seed) are as good as the ones the full propagation would
+//! have built from the same cells. `tests/geodesic.rs` measures the result against the
+//! exact reference and counts the cells whose owner differs from the full propagation's.
+
+use super::geodesic::{Metric, State, UNREACHED};
+use super::{bucket_search, sweep};
+use crate::engine::SWEEP_AGENTS_PER_COLUMN;
+use crate::obstacles::Mask;
+use crate::world::Frame;
+use glam::DVec2;
+use rayon::prelude::*;
+
+/// What the shortcut settles (see the module docs).
+pub(super) struct Seeds {
+    /// The settled state of every cell, [`UNREACHED`] elsewhere.
+    pub state: Vec<State>,
+    /// Whether each cell is settled.
+    pub settled: Vec<bool>,
+    /// Settled cells next to a free unsettled one, ascending.
+    pub frontier: Vec<usize>,
+}
+
+/// Settles every free cell whose Euclidean-nearest eligible agent sees its centre.
+pub(super) fn settle_visible(frame: &Frame, mask: &Mask, positions: &[DVec2]) -> Seeds {
+    let cells = frame.grid.cells();
+    let w = frame.grid.width as usize;
+    // Agents that can own cells, in input order (so ties still go to the lower index).
+    let ids: Vec<u32> = (0..positions.len() as u32)
+        .filter(|&k| {
+            let (i, j) = frame.clamped_cell(positions[k as usize]);
+            !mask.blocked(i as i64, j as i64)
+        })
+        .collect();
+    let mut state = vec![UNREACHED; cells];
+    let mut settled = vec![false; cells];
+    if ids.is_empty() {
+        return Seeds {
+            state,
+            settled,
+            frontier: Vec::new(),
+        };
+    }
+    let eligible: Vec<DVec2> = ids.iter().map(|&k| positions[k as usize]).collect();
+    // The obstacle-free labeller the CPU step uses: row sweeps while they are cheap.
+    let runs =
+        (eligible.len() <= SWEEP_AGENTS_PER_COLUMN * w).then(|| sweep::runs(frame, &eligible));
+    let nearest = match runs {
+        Some(_) => Vec::new(),
+        None => bucket_search::exact_labels(frame, &eligible),
+    };
+    let metric = Metric(frame.cell_size());
+    let lo = DVec2::splat(-0.5);
+    let hi = DVec2::new(w as f64 - 0.5, frame.grid.height as f64 - 0.5);
+    // Grid coordinates of each eligible agent, `None` outside the grid's rectangle.
+    let inside: Vec<Option<DVec2>> = eligible
+        .iter()
+        .map(|&p| {
+            let g = frame.to_grid(p);
+            (g.clamp(lo, hi) == g).then_some(g)
+        })
+        .collect();
+    let blocked = mask.blocked_cells();
+    state
+        .par_chunks_mut(w)
+        .zip(settled.par_chunks_mut(w))
+        .enumerate()
+        .for_each(|(j, (row, done))| {
+            let mut settle = |i0: usize, i1: usize, k: usize| {
+                let Some(a) = inside[k] else { return };
+                mask.visible_along_row(a, j as i64, i0 as i64..i1 as i64, |i, seen| {
+                    let i = i as usize;
+                    if seen && !blocked[j * w + i] {
+                        let centre = DVec2::new(i as f64, j as f64);
+                        row[i] = State {
+                            dist: metric.len(centre - a),
+                            owner: ids[k],
+                            anchor: a,
+                            g: 0.0,
+                            first: DVec2::NAN,
+                        };
+                        done[i] = true;
+                    }
+                });
+            };
+            match &runs {
+                Some(r) => r
+                    .row(j)
+                    .for_each(|(i0, i1, k)| settle(i0 as usize, i1 as usize, k as usize)),
+                None => {
+                    let labels = &nearest[j * w..(j + 1) * w];
+                    let mut i0 = 0;
+                    for i in 1..=w {
+                        if i == w || labels[i] != labels[i0] {
+                            settle(i0, i, labels[i0] as usize);
+                            i0 = i;
+                        }
+                    }
+                }
+            }
+        });
+    let frontier = frontier(mask, &settled, w);
+    Seeds {
+        state,
+        settled,
+        frontier,
+    }
+}
+
+/// Settled cells with a free, unsettled 8-neighbour.
+fn frontier(mask: &Mask, settled: &[bool], w: usize) -> Vec<usize> {
+    let open = |i: i64, j: i64| !mask.blocked(i, j) && !settled[j as usize * w + i as usize];
+    (0..settled.len())
+        .filter(|&c| {
+            let (i, j) = ((c % w) as i64, (c / w) as i64);
+            settled[c]
+                && (-1..=1).any(|dj| (-1..=1).any(|di| (di, dj) != (0, 0) && open(i + di, j + dj)))
+        })
+        .collect()
+}
