@@ -39,6 +39,7 @@ use super::{geodesic_seed, NO_LABEL};
 use crate::obstacles::Mask;
 use crate::world::Frame;
 use glam::DVec2;
+use rayon::prelude::*;
 use std::cmp::Reverse;
 use std::collections::BinaryHeap;
 
@@ -106,7 +107,7 @@ impl Metric {
 /// Labels every cell by the geodesic rule (see the module docs). `range` (m), when given,
 /// unlabels cells farther than it from their owner.
 pub fn labels(frame: &Frame, mask: &Mask, positions: &[DVec2], range: Option<f64>) -> Geodesic {
-    let (state, _) = propagate(frame, mask, positions, Start::Shortcut, false);
+    let (state, _) = propagate(frame, mask, positions, Start::Shortcut, None);
     finish(state, range)
 }
 
@@ -119,7 +120,7 @@ pub fn labels_by_full_propagation(
     positions: &[DVec2],
     range: Option<f64>,
 ) -> Geodesic {
-    let (state, _) = propagate(frame, mask, positions, Start::Agents, false);
+    let (state, _) = propagate(frame, mask, positions, Start::Agents, None);
     finish(state, range)
 }
 
@@ -134,10 +135,12 @@ enum Start {
 }
 
 /// The bends (grid coordinates, in order from the source) of the path from `source` (m)
-/// to cell `c`'s centre, by the same propagation with one source; empty for a straight
-/// path, `None` when `c` is not reached.
+/// to cell `c`'s centre, by the same propagation with one source, stopped when `c` leaves
+/// the heap (its path is then a real visible polyline, the one found so far: the rule is
+/// not monotone, so a later cell could in rare cases still shorten it); empty for a
+/// straight path, `None` when `c` is not reached.
 pub fn path_bends(frame: &Frame, mask: &Mask, source: DVec2, c: usize) -> Option<Vec<DVec2>> {
-    let (state, parents) = propagate(frame, mask, &[source], Start::Shortcut, true);
+    let (state, parents) = propagate(frame, mask, &[source], Start::Shortcut, Some(c));
     let s = state[c];
     if s.owner != 0 {
         return None;
@@ -169,16 +172,17 @@ fn finish(state: Vec<State>, range: Option<f64>) -> Geodesic {
     let limit = range.unwrap_or(f64::INFINITY);
     let kept = |s: &State| s.owner != NO_LABEL && s.dist <= limit;
     let first = state
-        .iter()
+        .par_iter()
         .map(|s| if kept(s) { s.first } else { DVec2::NAN })
         .collect();
-    let (labels, distance) = state
-        .iter()
-        .map(|s| match kept(s) {
-            true => (s.owner, s.dist),
-            false => (NO_LABEL, f64::INFINITY),
-        })
-        .unzip();
+    let labels = state
+        .par_iter()
+        .map(|s| if kept(s) { s.owner } else { NO_LABEL })
+        .collect();
+    let distance = state
+        .par_iter()
+        .map(|s| if kept(s) { s.dist } else { f64::INFINITY })
+        .collect();
     Geodesic {
         labels,
         distance,
@@ -186,15 +190,17 @@ fn finish(state: Vec<State>, range: Option<f64>) -> Geodesic {
     }
 }
 
-/// The propagation of the module docs; with `record`, also every new anchor's parent (the
-/// one of least `g`). Settled cells (the shortcut's) keep their state.
+/// The propagation of the module docs; with `goal`, also every new anchor's parent (the
+/// one of least `g`), stopping when the goal cell leaves the heap. Settled cells (the
+/// shortcut's) keep their state.
 fn propagate(
     frame: &Frame,
     mask: &Mask,
     positions: &[DVec2],
     start: Start,
-    record: bool,
+    goal: Option<usize>,
 ) -> (Vec<State>, Parents) {
+    let record = goal.is_some();
     let mut parents = Parents::new();
     let (w, h) = (frame.grid.width as i64, frame.grid.height as i64);
     let metric = Metric(frame.cell_size());
@@ -242,6 +248,9 @@ fn propagate(
         let s = state[c];
         if s.dist.to_bits() != bits || s.owner != owner {
             continue;
+        }
+        if goal == Some(c) {
+            break;
         }
         let (ci, cj) = ((c as i64) % w, (c as i64) / w);
         let centre = DVec2::new(ci as f64, cj as f64);

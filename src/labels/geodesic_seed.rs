@@ -129,14 +129,28 @@ pub(super) fn settle_visible(frame: &Frame, mask: &Mask, positions: &[DVec2]) ->
     }
 }
 
-/// Settled cells with a free, unsettled 8-neighbour.
+/// Settled cells with a free, unsettled 8-neighbour, found from the unsettled free cells
+/// (few, in rooms) rather than from every settled one.
 fn frontier(mask: &Mask, settled: &[bool], w: usize) -> Vec<usize> {
-    let open = |i: i64, j: i64| !mask.blocked(i, j) && !settled[j as usize * w + i as usize];
-    (0..settled.len())
-        .filter(|&c| {
-            let (i, j) = ((c % w) as i64, (c / w) as i64);
-            settled[c]
-                && (-1..=1).any(|dj| (-1..=1).any(|di| (di, dj) != (0, 0) && open(i + di, j + dj)))
-        })
-        .collect()
+    let blocked = mask.blocked_cells();
+    let mut marked = vec![false; settled.len()];
+    for c in (0..settled.len()).filter(|&c| !settled[c] && !blocked[c]) {
+        let (i, j) = ((c % w) as i64, (c / w) as i64);
+        for (di, dj) in [
+            (-1, -1),
+            (0, -1),
+            (1, -1),
+            (-1, 0),
+            (1, 0),
+            (-1, 1),
+            (0, 1),
+            (1, 1),
+        ] {
+            let (ni, nj) = (i + di, j + dj);
+            if !mask.blocked(ni, nj) && settled[nj as usize * w + ni as usize] {
+                marked[nj as usize * w + ni as usize] = true;
+            }
+        }
+    }
+    (0..marked.len()).filter(|&c| marked[c]).collect()
 }

@@ -154,19 +154,22 @@ impl Mask {
         cols: std::ops::Range<i64>,
         mut see: impl FnMut(i64, bool),
     ) {
-        if cols.is_empty() {
-            return;
-        }
-        let (first, last) = (
-            DVec2::new(cols.start as f64, j as f64),
-            DVec2::new((cols.end - 1) as f64, j as f64),
-        );
-        let near = (self.rects.tests() <= ROW_RECTS_MAX)
-            .then(|| self.rects.near(a.min(first), a.max(last)));
-        for i in cols {
-            let centre = DVec2::new(i as f64, j as f64);
-            let v = near.as_ref().and_then(|r| r.visible(a, centre));
-            see(i, v.unwrap_or_else(|| self.visible(a, centre)));
+        // Short pieces, so that the rectangles near a piece's triangle are few (mostly none).
+        let (mut start, end) = (cols.start, cols.end);
+        while start < end {
+            let stop = (start + ROW_PIECE).min(end);
+            let (first, last) = (
+                DVec2::new(start as f64, j as f64),
+                DVec2::new((stop - 1) as f64, j as f64),
+            );
+            let near = (self.rects.tests() <= ROW_RECTS_MAX)
+                .then(|| self.rects.near(a.min(first), a.max(last)));
+            for i in start..stop {
+                let centre = DVec2::new(i as f64, j as f64);
+                let v = near.as_ref().and_then(|r| r.visible(a, centre));
+                see(i, v.unwrap_or_else(|| self.visible(a, centre)));
+            }
+            start = stop;
         }
     }
 
@@ -235,6 +238,9 @@ const RECT_TESTS_FREE: f64 = 16.0;
 /// Above this many rectangle tests a row of cells is not narrowed to the rectangles near
 /// it (the picking would cost more than it saves); each cell then decides alone.
 const ROW_RECTS_MAX: usize = 4096;
+
+/// Cells of a row narrowed to their nearby rectangles together.
+const ROW_PIECE: i64 = 32;
 
 /// The parameters `t` in [0, 1] at which `from + t (to - from)` crosses the grid lines
 /// `k + 1/2` (for one axis), ascending, with the index `k + 1` of the line (the corner
