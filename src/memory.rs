@@ -4,6 +4,8 @@
 //! backtrace halfway through a step. [`Engine::new`](crate::Engine::new) now estimates the
 //! bytes its backend will hold per cell ([`engine_bytes`]) and refuses with
 //! [`Error::OutOfMemory`], naming the need and what is available, before allocating anything.
+//! With obstacles the geodesic step's per-cell state is added ([`GEODESIC_BYTES_PER_CELL`],
+//! [`crate::EngineConfig::host_bytes`]).
 //!
 //! Available memory is the smallest of: `MemAvailable` in `/proc/meminfo`, the cgroup v2
 //! limit `/sys/fs/cgroup/memory.max` less `memory.current` (when a limit is set), and the
@@ -24,6 +26,22 @@ pub const CPU_BYTES_PER_CELL: u64 = 8 + 24 + 4 + 4 + 16;
 /// Bytes per grid cell the GPU backend holds on the host: the read-back label grid (4)
 /// and the f32 density samples for rendering (4).
 pub const GPU_HOST_BYTES_PER_CELL: u64 = 8;
+
+/// Bytes per grid cell the geodesic step adds when the world has obstacles (CPU, host):
+/// the propagation's state of every cell (56: distance 8, owner 4 and its padding 4,
+/// anchor 16, path length 8, first bend 16; `labels::geodesic`), its heap (24 per entry:
+/// distance bits 8, owner 4 and padding 4, cell index 8; every reached cell is pushed at
+/// least once), the labels, distances and first bends it hands back (4 + 8 + 16) and the two
+/// masks (blocked, and grown for motion: 1 each; `engine::geo`). The steering targets'
+/// single-source propagations need the state and heap again, one agent at a time, while the
+/// step's labels, distances and bends are held: the same sum.
+pub const GEODESIC_BYTES_PER_CELL: u64 = 56 + 24 + (4 + 8 + 16) + 2;
+
+/// The extra host bytes of the geodesic step over `cells` grid cells
+/// ([`GEODESIC_BYTES_PER_CELL`] each), added to [`engine_bytes`] when there are obstacles.
+pub fn geodesic_bytes(cells: usize) -> u64 {
+    (cells as u64).saturating_mul(GEODESIC_BYTES_PER_CELL)
+}
 
 /// The host bytes an engine over `cells` grid cells needs on the CPU backend (`cpu`) or
 /// the GPU backend's host side, plus a fixed allowance for the program itself.
@@ -142,6 +160,27 @@ mod tests {
         assert_eq!(parse_bytes("512 M"), Some(512 << 20));
         assert_eq!(parse_bytes("lots"), None);
         assert_eq!(parse_bytes("-1G"), None);
+    }
+
+    #[test]
+    fn obstacles_add_the_geodesic_state_to_the_estimate() {
+        use crate::obstacles::Obstacles;
+        use crate::{EngineConfig, Grid, World};
+        let world = World::new(0.0, 0.0, 10.0, 10.0).unwrap();
+        let grid = Grid::new(300, 200).unwrap();
+        let free = EngineConfig::new(world, grid).backend(crate::Backend::Cpu);
+        let wall = Obstacles::parse("rect:x0=4.6,y0=0,x1=5.4,y1=6", &world).unwrap();
+        let walled = free.clone().obstacles(Some(wall));
+        assert_eq!(free.host_bytes(), engine_bytes(60_000, true));
+        assert_eq!(
+            walled.host_bytes() - free.host_bytes(),
+            60_000 * GEODESIC_BYTES_PER_CELL
+        );
+        // A range alone keeps the obstacle-free labels (cut to the range): nothing added.
+        assert_eq!(
+            free.clone().range(Some(3.0)).host_bytes(),
+            free.host_bytes()
+        );
     }
 
     #[test]

@@ -10,9 +10,14 @@
 //! held over the step. Invariants: a pose that starts finite stays finite (non-finite
 //! commands are replaced by zero before they are applied, optional limits clip |u|, |w|
 //! and |v|), and the heading is kept wrapped to `(-pi, pi]`.
+//!
+//! With obstacles, [`safety`] filters every command before it is applied so that no pose
+//! comes within the body radius of an obstacle ([`clearance`]: the distance it keeps).
 
+pub mod clearance;
 pub mod holonomic;
 pub mod rk4;
+pub mod safety;
 pub mod unicycle;
 
 use glam::DVec2;

@@ -179,6 +179,18 @@ impl EngineConfig {
         self
     }
 
+    /// The host bytes an engine of this configuration plans to hold, which
+    /// [`Engine::new`] checks against the available memory ([`crate::memory`]): the
+    /// backend's grid buffers, plus the geodesic step's state with obstacles.
+    pub fn host_bytes(&self) -> u64 {
+        let cells = self.grid.cells();
+        let geodesic = match self.obstacles {
+            Some(_) => crate::memory::geodesic_bytes(cells),
+            None => 0,
+        };
+        crate::memory::engine_bytes(cells, self.backend != Backend::Gpu).saturating_add(geodesic)
+    }
+
     /// What a step asks of the backend.
     fn plan(&self) -> StepPlan {
         StepPlan {
@@ -221,16 +233,20 @@ impl Engine {
         let frame = Frame::new(config.world, config.grid)?;
         // The CPU backend's grid buffers are the larger: checked for every backend, as Auto
         // may fall back to it.
-        let cells = config.grid.cells();
         let cpu = config.backend != Backend::Gpu;
         crate::memory::check(
             &format!(
-                "a {}x{} grid on the {} backend",
+                "a {}x{} grid{} on the {} backend",
                 config.grid.width,
                 config.grid.height,
+                if config.obstacles.is_some() {
+                    " with obstacles"
+                } else {
+                    ""
+                },
                 if cpu { "CPU" } else { "GPU" }
             ),
-            crate::memory::engine_bytes(cells, cpu),
+            config.host_bytes(),
         )?;
         let geo = config.geo_step(&frame)?;
         let active = match config.backend {

@@ -474,10 +474,11 @@ impl Scenario {
         obstacles
             .rasterise(&frame)
             .map_err(|e| bad("world.obstacles", e.to_string()))?;
+        let clearance = crate::agents::clearance::Clearance::new(&obstacles, &frame);
         if let Some(ps) = &self.agents.poses {
             for (index, p) in ps.iter().enumerate() {
                 let q = DVec2::new(p[0], p[1]);
-                if in_obstacle(&obstacles, &frame, q) {
+                if in_obstacle(&obstacles, &clearance, &frame, q) {
                     return Err(Error::AgentInObstacle {
                         index,
                         x: q.x,
@@ -485,7 +486,7 @@ impl Scenario {
                     });
                 }
             }
-        } else if free_start(&obstacles, &frame, self, &mut self.rng()).is_none() {
+        } else if free_start(&obstacles, &clearance, &frame, self, &mut self.rng()).is_none() {
             return Err(bad(
                 "world.obstacles",
                 "leave no free point for a random start within agents.margin of the edges",

@@ -2,6 +2,7 @@
 //! lie in free space when the world has obstacles.
 
 use super::{Scenario, AGENT_RADIUS};
+use crate::agents::clearance::Clearance;
 use crate::agents::Pose;
 use crate::obstacles::Obstacles;
 use glam::DVec2;
@@ -18,8 +19,9 @@ impl Scenario {
         if let (Ok(Some(o)), Ok(world), Ok(grid)) = (self.obstacles(), self.world(), self.grid()) {
             if let Ok(frame) = crate::world::Frame::new(world, grid) {
                 let mut rng = self.rng();
+                let clearance = Clearance::new(&o, &frame);
                 let poses: Option<Vec<Pose>> = (0..self.agents.count)
-                    .map(|_| free_start(&o, &frame, self, &mut rng))
+                    .map(|_| free_start(&o, &clearance, &frame, self, &mut rng))
                     .collect();
                 if let Some(p) = poses {
                     return p;
@@ -44,22 +46,24 @@ impl Scenario {
 /// Draws to try for one random start in free space before giving up.
 const START_TRIES: usize = 10_000;
 
-/// Whether `q` lies in a blocked cell or within [`AGENT_RADIUS`] of an obstacle (tested at
-/// `q` and eight points on the circle of that radius around it).
-pub(super) fn in_obstacle(o: &Obstacles, frame: &crate::world::Frame, q: DVec2) -> bool {
+/// Whether `q` lies in a blocked cell or within [`AGENT_RADIUS`] of an obstacle (its exact
+/// distance, `clearance` of `o`): the start the motion safety filter
+/// ([`crate::agents::safety`]) needs to keep every later pose as clear.
+pub(super) fn in_obstacle(
+    o: &Obstacles,
+    clearance: &Clearance,
+    frame: &crate::world::Frame,
+    q: DVec2,
+) -> bool {
     let (i, j) = frame.clamped_cell(q);
-    o.contains(frame.cell_centre(i, j))
-        || o.contains(q)
-        || (0..8).any(|k| {
-            let a = k as f64 * std::f64::consts::FRAC_PI_4;
-            o.contains(q + AGENT_RADIUS * DVec2::new(a.cos(), a.sin()))
-        })
+    o.contains(frame.cell_centre(i, j)) || clearance.distance(q) < AGENT_RADIUS
 }
 
 /// One random pose (as [`Scenario::initial_poses`] draws it) in free space, or `None`
 /// after [`START_TRIES`] draws inside obstacles.
 pub(super) fn free_start(
     o: &Obstacles,
+    clearance: &Clearance,
     frame: &crate::world::Frame,
     s: &Scenario,
     rng: &mut rand_chacha::ChaCha8Rng,
@@ -70,7 +74,7 @@ pub(super) fn free_start(
         let x = rng.random_range(w.x0 + m..w.x1 - m);
         let y = rng.random_range(w.y0 + m..w.y1 - m);
         let phi = rng.random_range(-std::f64::consts::PI..std::f64::consts::PI);
-        if !in_obstacle(o, frame, DVec2::new(x, y)) {
+        if !in_obstacle(o, clearance, frame, DVec2::new(x, y)) {
             return Some(Pose::new(x, y, phi));
         }
     }

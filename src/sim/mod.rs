@@ -5,7 +5,9 @@
 //!    neighbour pairs;
 //! 2. each agent's controller gets an [`Observation`] (own pose, own last applied input,
 //!    target, its Voronoi neighbours' current estimates) and returns a command, which the
-//!    agent's limits clip;
+//!    agent's limits clip and, when the world has obstacles, the motion safety filter
+//!    ([`crate::agents::safety`]) trims so that no pose comes within the body radius of an
+//!    obstacle;
 //! 3. every [`Observer`] sees the state at `t` in a [`StepView`] (poses, targets, errors,
 //!    applied commands, estimates and the [`CellStats`] with labels when an observer asks);
 //! 4. every agent integrates its command over `dt` (RK4).
@@ -21,6 +23,7 @@ pub mod summary;
 #[cfg(all(feature = "render", feature = "plots"))]
 pub mod sweep;
 
+use crate::agents::safety::MotionGuard;
 use crate::agents::{Agent, Command, Model, Pose};
 use crate::control::{self, Controller, Observation, Polar};
 use crate::density::Density;
@@ -95,6 +98,10 @@ pub struct Simulation {
     controllers: Vec<Box<dyn Controller>>,
     applied: Vec<Option<Command>>,
     step: u64,
+    /// The motion safety filter, when the world has obstacles and it is on.
+    guard: Option<MotionGuard>,
+    /// Commands the filter changed so far.
+    interventions: u64,
 }
 
 impl Simulation {
@@ -127,6 +134,9 @@ impl Simulation {
             .obstacles(scenario.obstacles()?)
             .range(scenario.world.range);
         let engine = Engine::new(config)?;
+        let guard = scenario
+            .obstacles()?
+            .map(|o| MotionGuard::new(&o, engine.frame()));
         let density = scenario.density()?;
         let agents = scenario
             .initial_poses()
@@ -149,7 +159,24 @@ impl Simulation {
             agents,
             controllers,
             step: 0,
+            guard,
+            interventions: 0,
         })
+    }
+
+    /// Turns the motion safety filter off (or back on, `true`): for tests and diagnostics
+    /// that show what it prevents. Without obstacles there is no filter either way.
+    pub fn set_motion_safety(&mut self, on: bool) -> Result<()> {
+        self.guard = match (on, self.scenario.obstacles()?) {
+            (true, Some(o)) => Some(MotionGuard::new(&o, self.engine.frame())),
+            _ => None,
+        };
+        Ok(())
+    }
+
+    /// How many commands the motion safety filter has changed so far (0 without obstacles).
+    pub fn safety_interventions(&self) -> u64 {
+        self.interventions
     }
 
     /// The scenario being run.
@@ -212,8 +239,16 @@ impl Simulation {
                 applied: self.applied[k],
                 neighbour_estimates: &shared,
             };
-            let command = controller.command(&obs);
-            commands.push(self.agents[k].limits.apply(command));
+            let command = self.agents[k].limits.apply(controller.command(&obs));
+            let command = match &self.guard {
+                Some(guard) => {
+                    let safe = guard.filter(&self.agents[k], command, targets[k], dt);
+                    self.interventions += u64::from(safe != command);
+                    safe
+                }
+                None => command,
+            };
+            commands.push(command);
             let polar = Polar::new(poses[k], targets[k]);
             errors.push(match self.agents[k].model {
                 Model::Unicycle => polar,
