@@ -20,8 +20,9 @@ use crate::error::{Error, Result};
 use crate::world::{Frame, World};
 use glam::DVec2;
 
-/// The radius (m) of an agent's body: random starts keep this far from obstacles, and
-/// steering waypoints pass obstacle corners this far out on each axis.
+/// The radius (m) of an agent's body: starts keep this far from obstacles, the motion
+/// safety filter ([`crate::agents::safety`]) keeps every later pose this far, and steering
+/// waypoints pass obstacle corners this far out on each axis.
 pub const AGENT_RADIUS: f64 = 0.1;
 
 /// One obstacle shape, in world coordinates (m).
