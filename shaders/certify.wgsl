@@ -14,12 +14,19 @@
 // - `overflow_args`, `overflow`: the fallback, one workgroup of 256 per queued cell, each
 //   invocation scanning a strided share of all agents (at most 16384 iterations for the
 //   largest agent buffer a binding holds), then reducing.
+// With the reduction fused in (`certify_fused` or `brute_fused` for the first pass, then
+// `queued_args`, `queued_moments` after the fallback), the first pass also reads each cell's
+// Psi and adds the moments of the cells it labelled, tile row by tile row, to the agents'
+// accumulators (moments.wgsl); `queued_moments` adds those of the cells it queued, once the
+// later passes have labelled them. The separate reduction pass (integrals.wgsl) then does
+// not run, so the grid's labels and Psi are read once.
 // CPU twin: `AgentTree::nearest` in src/labels/tree.rs, pass for pass.
 //
 // The budget exists because lavapipe ends every shader invocation's loops after 65535
 // iterations in total (Mesa's LP_MAX_TGSI_LOOP_ITERATIONS). A tree query iteration visits one
 // node, a leaf with all its agents (at most LEAF = 8, written out).
-// Needs common.wgsl (Params, NO_LABEL) and wide.wgsl (64- and 128-bit integers).
+// Needs common.wgsl (Params, NO_LABEL), wide.wgsl (64- and 128-bit integers) and
+// moments.wgsl (the fused reduction).
 
 struct TreeNode {
     lo: vec2<f32>,
@@ -72,10 +79,17 @@ struct QueryInfo {
 // centres' fixed-point coordinates.
 @group(0) @binding(8) var<storage, read> exact: array<vec2<u32>>;
 @group(0) @binding(9) var<uniform> info: QueryInfo;
-// Indirect dispatch sizes: the exact pass's at [0..3], the fallback's at [4..7].
+// Indirect dispatch sizes: the exact pass's at [0..3], the fallback's at [4..7], the fused
+// reduction's pass over queued cells at [8..11].
 @group(0) @binding(10) var<storage, read_write> sizes: array<u32>;
 // Cells queued for the fallback: [0] the count, then the cells.
 @group(0) @binding(11) var<storage, read_write> queue_fallback: array<atomic<u32>>;
+// The fused reduction's inputs and output: Psi (prescaled, as the density stage wrote it),
+// the agents' accumulators, and the queue whose cells the first pass left unlabelled
+// (`queue_exact` after the tree query, `queue_fallback` after brute force).
+@group(0) @binding(12) var<storage, read> psi: array<f32>;
+@group(0) @binding(13) var<storage, read_write> acc: array<atomic<u32>>;
+@group(0) @binding(14) var<storage, read> queued: array<u32>;
 
 // f32 squared distance in the normalised metric from offsets in cells: the one formula for
 // agents and for boxes (src/labels/exact.rs: dist2_offsets).
@@ -368,32 +382,33 @@ fn enqueue_fallback(cell: u32) {
     atomicStore(&queue_fallback[1u + slot], cell);
 }
 
-@compute @workgroup_size(16, 16)
-fn certify(@builtin(global_invocation_id) id: vec3<u32>) {
+// The tree query of cell `id`: writes and returns its label, or queues it for the exact
+// pass and returns NO_LABEL (also for invocations outside the grid).
+fn certify_cell(id: vec3<u32>) -> u32 {
     if id.x >= params.width || id.y >= params.height {
-        return;
+        return NO_LABEL;
     }
     let cell = cell_index(id.x, id.y);
     let out = search(id.x, id.y, hint_of(cell), false);
     if out.status == LABELLED {
         labels[cell] = out.k;
-    } else {
-        enqueue_exact(cell);
+        return out.k;
     }
+    enqueue_exact(cell);
+    return NO_LABEL;
 }
 
-@compute @workgroup_size(16, 16)
-fn brute(@builtin(global_invocation_id) id: vec3<u32>) {
+// Brute force for cell `id`, in f32 alone: writes and returns its label, or queues it for
+// the fallback (which compares exactly) and returns NO_LABEL.
+fn brute_cell(id: vec3<u32>) -> u32 {
     if id.x >= params.width || id.y >= params.height {
-        return;
+        return NO_LABEL;
     }
     let cell = cell_index(id.x, id.y);
     if params.n_agents > info.budget {
         enqueue_fallback(cell);
-        return;
+        return NO_LABEL;
     }
-    // In f32 alone; a comparison only the exact distances decide sends the cell to the
-    // fallback, which compares exactly.
     let q = vec2<f32>(f32(id.x), f32(id.y));
     var best = no_best();
     for (var k = 0u; k < params.n_agents; k++) {
@@ -401,13 +416,73 @@ fn brute(@builtin(global_invocation_id) id: vec3<u32>) {
         let o = order(best, b);
         if o == 2u {
             enqueue_fallback(cell);
-            return;
+            return NO_LABEL;
         }
         if o == 1u {
             best = b;
         }
     }
     labels[cell] = best.k;
+    return best.k;
+}
+
+@compute @workgroup_size(16, 16)
+fn certify(@builtin(global_invocation_id) id: vec3<u32>) {
+    certify_cell(id);
+}
+
+@compute @workgroup_size(16, 16)
+fn brute(@builtin(global_invocation_id) id: vec3<u32>) {
+    brute_cell(id);
+}
+
+// The fused reduction over one 16 x 16 tile: every invocation leaves its cell's label
+// (NO_LABEL when queued or outside the grid) and weight in workgroup memory; then the first
+// invocation of each tile row walks the row's 16 cells as the reduction pass walks a row
+// segment (integrals.wgsl: tiles start at multiples of RUN = 16, so the runs are the same).
+var<workgroup> tile_label: array<u32, 256>;
+var<workgroup> tile_weight: array<u32, 256>;
+
+fn tile_moments(id: vec3<u32>, lid: vec3<u32>, label: u32) {
+    let t = lid.y * 16u + lid.x;
+    var w = 0u;
+    if label < params.n_agents {
+        w = cell_weight(psi[cell_index(id.x, id.y)]);
+    }
+    tile_label[t] = label;
+    tile_weight[t] = w;
+    workgroupBarrier();
+    if lid.x == 0u && id.y < params.height {
+        let cells = min(16u, params.width - id.x);
+        var r = empty_run();
+        var current = tile_label[t];
+        for (var k = 0u; k < cells; k++) {
+            let l = tile_label[t + k];
+            if l != current {
+                flush(current, r);
+                r = empty_run();
+                current = l;
+            }
+            add_cell(&r, tile_weight[t + k], id.x + k, id.y);
+        }
+        flush(current, r);
+    }
+}
+
+@compute @workgroup_size(16, 16)
+fn certify_fused(
+    @builtin(global_invocation_id) id: vec3<u32>,
+    @builtin(local_invocation_id) lid: vec3<u32>,
+) {
+    tile_moments(id, lid, certify_cell(id));
+}
+
+@compute @workgroup_size(16, 16)
+fn brute_fused(
+    @builtin(global_invocation_id) id: vec3<u32>,
+    @builtin(local_invocation_id) lid: vec3<u32>,
+) {
+    tile_moments(id, lid, brute_cell(id));
 }
 
 // Workgroup counts covering `items` groups, folded into 2-D below the per-dimension limit.
@@ -511,4 +586,27 @@ fn overflow(
     if live && t == 0u {
         labels[cell] = wg_k[0];
     }
+}
+
+@compute @workgroup_size(1)
+fn queued_args() {
+    write_size(8u, (queued[0] + 63u) / 64u);
+}
+
+// The fused reduction for the cells the first pass queued, now labelled by the exact pass
+// or the fallback: one cell per invocation.
+@compute @workgroup_size(64)
+fn queued_moments(
+    @builtin(workgroup_id) wg: vec3<u32>,
+    @builtin(num_workgroups) groups: vec3<u32>,
+    @builtin(local_invocation_index) t: u32,
+) {
+    let slot = (wg.y * groups.x + wg.x) * 64u + t;
+    if slot >= queued[0] {
+        return;
+    }
+    let cell = queued[1u + slot];
+    var r = empty_run();
+    add_cell(&r, cell_weight(psi[cell]), cell % params.width, cell / params.width);
+    flush(labels[cell], r);
 }

@@ -214,6 +214,16 @@ fn gpu_rows_report_one_submit_and_readback_per_step() {
                 bytes >= per_agent && bytes <= per_agent + 16.0 / n,
                 "{bytes} bytes per agent: {r}"
             );
+            // One fused pass over the grid (the static density was evaluated in the
+            // warm-up): brute force writes labels and reads Psi (8 bytes a cell), the tree
+            // query also reads its hint (12); the few queued cells add a little.
+            assert_eq!(r["grid_passes_per_step"].as_f64(), Some(1.0), "{r}");
+            let per_cell = r["grid_bytes_per_cell"].as_f64().unwrap();
+            let least = if n <= 32.0 { 8.0 } else { 12.0 };
+            assert!(
+                per_cell >= least && per_cell < least + 2.0,
+                "{per_cell} grid bytes per cell: {r}"
+            );
         }
     }
 }

@@ -207,9 +207,14 @@ fn transfer_counts_serialise_by_name() {
         submits: 1,
         readbacks: 2,
         readback_bytes: 3,
+        grid_passes: 4,
+        grid_bytes: 5,
     };
     let json = serde_json::to_string(&t).unwrap();
-    assert_eq!(json, r#"{"submits":1,"readbacks":2,"readback_bytes":3}"#);
+    assert_eq!(
+        json,
+        r#"{"submits":1,"readbacks":2,"readback_bytes":3,"grid_passes":4,"grid_bytes":5}"#
+    );
 }
 
 harness_main!(

@@ -77,8 +77,13 @@ fn every_shader_file_is_declared() {
     let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("shaders");
     for entry in std::fs::read_dir(&dir).unwrap() {
         let name = entry.unwrap().file_name().into_string().unwrap();
-        // common.wgsl is every stage's prelude; wide.wgsl is part of the certify and integrals modules.
-        if name == "common.wgsl" || name == "wide.wgsl" || !name.ends_with(".wgsl") {
+        // common.wgsl is every stage's prelude; wide.wgsl and moments.wgsl are part of the certify
+        // and integrals modules.
+        if name == "common.wgsl"
+            || name == "wide.wgsl"
+            || name == "moments.wgsl"
+            || !name.ends_with(".wgsl")
+        {
             continue;
         }
         // A file may also be part of another module's body (finalise.wgsl of integrals).
@@ -153,9 +158,10 @@ fn workgroup_sizes_agree_with_the_dispatches() {
                 ("integrals", "finalise") => [shader::FINALISE_WORKGROUP, 1, 1],
                 ("integrals", _) => [shader::INTEGRALS_WORKGROUP, 1, 1],
                 // One invocation writing indirect dispatch arguments.
-                ("certify", "exact_args" | "overflow_args") => [1, 1, 1],
+                ("certify", "exact_args" | "overflow_args" | "queued_args") => [1, 1, 1],
                 ("certify", "exact_query") => [shader::EXACT_QUERY_WORKGROUP, 1, 1],
                 ("certify", "overflow") => [shader::OVERFLOW_WORKGROUP, 1, 1],
+                ("certify", "queued_moments") => [shader::QUEUED_MOMENTS_WORKGROUP, 1, 1],
                 _ => [shader::TILE_2D, shader::TILE_2D, 1],
             };
             assert_eq!(ep.workgroup_size, expected, "{}::{}", m.label, ep.name);

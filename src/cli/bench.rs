@@ -136,6 +136,11 @@ pub struct BenchRow {
     pub readback_bytes_per_step: Option<f64>,
     /// The same per agent.
     pub readback_bytes_per_agent: Option<f64>,
+    /// GPU passes over the whole grid per timed step (dispatches and clears).
+    pub grid_passes_per_step: Option<f64>,
+    /// Bytes of per-cell buffers those passes read and wrote per timed step, per cell (a
+    /// model count: `swarmcover::gpu::traffic`).
+    pub grid_bytes_per_cell: Option<f64>,
     /// Worlds per batched step (`--batch`).
     pub batch: Option<usize>,
     /// Worlds stepped per second at the median (`--batch`).
@@ -274,6 +279,8 @@ fn skipped(backend: &str, name: &str, grid: Grid, n: usize, why: String) -> Benc
         readbacks_per_step: None,
         readback_bytes_per_step: None,
         readback_bytes_per_agent: None,
+        grid_passes_per_step: None,
+        grid_bytes_per_cell: None,
         batch: None,
         world_steps_per_s: None,
     }
@@ -373,7 +380,7 @@ pub fn measure(args: &BenchArgs, progress: &mut dyn Write) -> Result<Vec<BenchRo
                     std::hint::black_box(stats);
                 }
                 if let (Some(a), Some(b)) = (before, engine.transfers()) {
-                    set_transfers(&mut row, b.since(&a), repeats, n);
+                    set_transfers(&mut row, b.since(&a), repeats, n, grid.cells() as u64);
                 }
                 let ms = median(&row.samples_ms);
                 row.ms_per_step = Some(ms);
@@ -401,13 +408,22 @@ fn engine_config(args: &BenchArgs, p: &Plan, grid: Grid, backend: Backend) -> En
         .range(args.range)
 }
 
-/// Per-step traffic of `repeats` timed steps of `agents` agents in all.
-fn set_transfers(row: &mut BenchRow, t: crate::TransferCounts, repeats: usize, agents: usize) {
+/// Per-step traffic of `repeats` timed steps of `agents` agents in all over `cells` cells in
+/// all (a batch's worlds' together).
+fn set_transfers(
+    row: &mut BenchRow,
+    t: crate::TransferCounts,
+    repeats: usize,
+    agents: usize,
+    cells: u64,
+) {
     let per = |v: u64| Some(v as f64 / repeats as f64);
     row.submits_per_step = per(t.submits);
     row.readbacks_per_step = per(t.readbacks);
     row.readback_bytes_per_step = per(t.readback_bytes);
     row.readback_bytes_per_agent = per(t.readback_bytes).map(|b| b / agents as f64);
+    row.grid_passes_per_step = per(t.grid_passes);
+    row.grid_bytes_per_cell = per(t.grid_bytes).map(|b| b / cells as f64);
 }
 
 /// One batched step's input: world `w` with `sets[w]`, all at t = 0.
@@ -489,7 +505,13 @@ fn measure_batch(
                     row.samples_ms.push(start.elapsed().as_secs_f64() * 1e3);
                 }
                 if let (Some(a), Some(t)) = (before, engine.transfers()) {
-                    set_transfers(&mut row, t.since(&a), repeats, n * b);
+                    set_transfers(
+                        &mut row,
+                        t.since(&a),
+                        repeats,
+                        n * b,
+                        grid.cells() as u64 * b as u64,
+                    );
                 }
                 let ms = median(&row.samples_ms);
                 row.ms_per_step = Some(ms);

@@ -147,8 +147,8 @@ impl DensityStage {
     }
 
     /// Uploads the terms, amplitudes multiplied by `prescale`, and records the evaluation
-    /// pass, unless the grid already holds exactly this density on this frame. `params` is
-    /// the shared uniform buffer.
+    /// pass, unless the grid already holds exactly this density on this frame; returns
+    /// whether it recorded the pass. `params` is the shared uniform buffer.
     pub fn encode(
         &mut self,
         ctx: &GpuContext,
@@ -157,7 +157,7 @@ impl DensityStage {
         density: &ResolvedDensity<'_>,
         frame: &Frame,
         prescale: f64,
-    ) -> Result<()> {
+    ) -> Result<bool> {
         let (terms, images) = encode(density, frame, prescale);
         // An image's pixels never change after loading, so their address identifies them.
         let image_ids: Vec<usize> = images.iter().map(|p| p.as_ptr() as usize).collect();
@@ -168,7 +168,7 @@ impl DensityStage {
             (frame.grid.width, frame.grid.height),
         );
         if self.last.as_ref() == Some(&key) {
-            return Ok(());
+            return Ok(false);
         }
         let mut rebind = self.terms.ensure(ctx, (terms.len().max(1) * 48) as u64)?;
         let images_moved = self.images.ensure(ctx, (texels.max(1) * 4) as u64)?;
@@ -208,6 +208,6 @@ impl DensityStage {
             groups,
         );
         self.last = Some(key);
-        Ok(())
+        Ok(true)
     }
 }

@@ -54,14 +54,9 @@ struct GpuWorlds {
 
 impl GpuWorlds {
     fn total(&self) -> TransferCounts {
-        self.worlds.iter().fold(self.own, |t, w| {
-            let c = w.transfers();
-            TransferCounts {
-                submits: t.submits + c.submits,
-                readbacks: t.readbacks + c.readbacks,
-                readback_bytes: t.readback_bytes + c.readback_bytes,
-            }
-        })
+        self.worlds
+            .iter()
+            .fold(self.own, |t, w| t.plus(&w.transfers()))
     }
 }
 

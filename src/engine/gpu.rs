@@ -5,7 +5,12 @@
 //! compact record of `shaders/finalise.wgsl` (20 bytes, 24 with costs; see
 //! [`crate::integrals::compact`]), not the 64 bytes of raw moments. Every submit and
 //! read-back is counted ([`TransferCounts`]) so tests and `bench --json` can show a step is
-//! one of each.
+//! one of each, and so is the step's grid traffic ([`crate::gpu::traffic`]).
+//!
+//! With exact labels the reduction runs inside the labelling's first pass (see
+//! [`crate::labels::gpu_certify::Fusion`]): the grid's labels and Psi are read once, and the
+//! separate reduction pass is skipped. [`GpuBackend::set_fused_reduction`] turns that off
+//! (for tests comparing the two; the sums are the same bits).
 
 use super::plan::{StepPlan, TransferCounts};
 use crate::density::gpu::DensityStage;
@@ -13,6 +18,7 @@ use crate::density::ResolvedDensity;
 use crate::error::{Error, Result};
 use crate::gpu::buffers::Staging;
 use crate::gpu::params::Params;
+use crate::gpu::traffic::{buffers, GridTraffic};
 use crate::gpu::{AdapterSummary, GpuContext, GridBuffers};
 use crate::integrals::compact::{self, Record};
 use crate::integrals::fixed_twin::Quantisation;
@@ -20,6 +26,7 @@ use crate::integrals::gpu::{IntegralStage, RUN};
 use crate::integrals::{self, CellStats};
 use crate::labels::flood_walk;
 use crate::labels::gpu::LabelStage;
+use crate::labels::gpu_certify::Fusion;
 use crate::labels::jfa_twin::seed_cells;
 use crate::neighbours::gpu::NeighbourStage;
 use crate::world::Frame;
@@ -50,6 +57,8 @@ pub(crate) struct GpuBackend {
     total: TransferCounts,
     /// Those of the last [`GpuBackend::integrate`] call.
     last_step: TransferCounts,
+    /// Whether exact labelling takes the reduction in (where the device allows).
+    fuse: bool,
 }
 
 /// Byte layout of one read-back: compact records, pair counter (16 bytes), pairs, labels,
@@ -72,6 +81,10 @@ impl ReadbackLayout {
 /// A step recorded into an encoder whose results are not read back yet.
 pub(super) struct Pending {
     pub(super) layout: ReadbackLayout,
+    /// Whether the first labelling pass was the tree query (else brute force), and whether
+    /// it took the reduction in: what the queued cells' passes touch.
+    tree: bool,
+    fused: bool,
     quant: Quantisation,
     shifts: [u32; 2],
     params: Params,
@@ -102,6 +115,7 @@ impl GpuBackend {
             density_scale: 1.0,
             total: TransferCounts::default(),
             last_step: TransferCounts::default(),
+            fuse: true,
             params,
             frame,
             ctx,
@@ -159,6 +173,12 @@ impl GpuBackend {
     /// Sets the tree query's per-cell iteration budget (for tests of the fallback).
     pub fn set_certify_budget(&mut self, budget: u32) {
         self.labels.set_certify_budget(budget);
+    }
+
+    /// Sets whether exact labelling takes the reduction in (on by default; off, the
+    /// separate reduction pass runs as with the flood).
+    pub fn set_fused_reduction(&mut self, on: bool) {
+        self.fuse = on;
     }
 
     /// Destroys the device, as a driver reset would (for tests of the error path).
@@ -294,17 +314,26 @@ impl GpuBackend {
         if plan.neighbours {
             self.neighbours.clear(encoder);
         }
+        let fused = self.fuse && self.labels.can_fuse(labelling);
+        let cells = frame.grid.cells() as u64;
+        let mut traffic = GridTraffic::default();
         {
             let mut pass = encoder.begin_compute_pass(&Default::default());
-            self.density.encode(
+            if self.density.encode(
                 &self.ctx,
                 &mut pass,
                 &self.params,
                 density,
                 &frame,
                 quant.prescale(),
-            )?;
+            )? {
+                traffic.pass(cells, buffers::DENSITY);
+            }
             self.density_scale = quant.prescale();
+            let fusion = fused.then_some(Fusion {
+                psi: self.density.psi(),
+                acc: self.integrals.accumulators(),
+            });
             self.labels.encode(
                 &self.ctx,
                 &mut pass,
@@ -313,24 +342,33 @@ impl GpuBackend {
                 &grid_pos,
                 labelling,
                 plan.warm_start,
+                fusion,
             );
+            traffic = traffic.plus(self.labels.grid_traffic());
             let labels = self.labels.output().clone();
-            self.integrals.encode(
-                &self.ctx,
-                &mut pass,
-                &self.params,
-                self.density.psi(),
-                &labels,
-                &frame,
-            );
+            if !fused {
+                self.integrals.encode(
+                    &self.ctx,
+                    &mut pass,
+                    &self.params,
+                    self.density.psi(),
+                    &labels,
+                    &frame,
+                );
+                traffic.pass(cells, buffers::INTEGRALS);
+            }
             self.integrals
                 .encode_finalise(&self.ctx, &mut pass, &self.params, n);
             if plan.neighbours {
                 self.neighbours
                     .encode(&self.ctx, &mut pass, &self.params, &labels, &frame);
+                traffic.pass(cells, buffers::NEIGHBOURS);
             }
         }
+        self.total.add_grid(traffic);
         Ok(Pending {
+            tree: labelling.uses_tree(),
+            fused,
             layout: self.layout(n, plan, labelling.is_exact()),
             quant,
             shifts,
@@ -350,6 +388,8 @@ impl GpuBackend {
     ) -> Result<CellStats> {
         let Pending {
             layout,
+            tree,
+            fused,
             quant,
             shifts,
             mut params,
@@ -359,6 +399,15 @@ impl GpuBackend {
         if layout.queue > 0 {
             let at_queue = at(layout.acc + layout.counter + layout.pairs + layout.labels);
             self.label_queues = [words[at_queue], words[at_queue + 1]];
+            let [exact, fallback] = self.label_queues.map(u64::from);
+            let mut queued = GridTraffic::default();
+            queued.visit(exact, buffers::EXACT_QUERY);
+            queued.visit(fallback, buffers::OVERFLOW);
+            if fused {
+                // The cells the first pass queued: the exact pass's, or brute force's.
+                queued.visit(if tree { exact } else { fallback }, buffers::QUEUED_MOMENTS);
+            }
+            self.total.add_grid(queued);
         }
         let agents = words[..at(layout.acc)]
             .chunks_exact(compact::record_words(plan.costs))

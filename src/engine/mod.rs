@@ -398,6 +398,16 @@ impl Engine {
         }
     }
 
+    /// Sets whether the GPU's exact labelling takes the reduction into its first pass (on by
+    /// default; off, the separate reduction pass runs). The results are the same bits; for
+    /// tests and benchmarks of the fusion. Does nothing on the CPU backend.
+    #[doc(hidden)]
+    pub fn set_fused_reduction(&mut self, on: bool) {
+        if let Active::Gpu(p) = &mut self.active {
+            p.set_fused_reduction(on);
+        }
+    }
+
     /// Sets whether the label grid is read back from now on.
     pub fn set_read_labels(&mut self, on: bool) {
         self.config.read_labels = on;

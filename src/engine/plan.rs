@@ -20,8 +20,10 @@ pub struct StepPlan {
     pub costs: bool,
 }
 
-/// Host-device traffic of the GPU backend: command-buffer submits, buffer mappings read
-/// back, and the bytes those mappings held.
+/// Traffic of the GPU backend: command-buffer submits, buffer mappings read back and the
+/// bytes those mappings held (host-device), and the passes over the grid and the bytes of
+/// per-cell buffers they touch on the device (counted as the passes are recorded: see
+/// [`crate::gpu::traffic`]).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize)]
 pub struct TransferCounts {
     /// Queue submits.
@@ -30,6 +32,11 @@ pub struct TransferCounts {
     pub readbacks: u64,
     /// Bytes read back.
     pub readback_bytes: u64,
+    /// Passes over the whole grid (dispatches and clears).
+    pub grid_passes: u64,
+    /// Bytes of per-cell buffers the passes read and wrote (a model count, see
+    /// [`crate::gpu::traffic`]).
+    pub grid_bytes: u64,
 }
 
 impl TransferCounts {
@@ -39,6 +46,25 @@ impl TransferCounts {
             submits: self.submits - earlier.submits,
             readbacks: self.readbacks - earlier.readbacks,
             readback_bytes: self.readback_bytes - earlier.readback_bytes,
+            grid_passes: self.grid_passes - earlier.grid_passes,
+            grid_bytes: self.grid_bytes - earlier.grid_bytes,
         }
+    }
+
+    /// Both counts added.
+    pub fn plus(&self, other: &TransferCounts) -> TransferCounts {
+        TransferCounts {
+            submits: self.submits + other.submits,
+            readbacks: self.readbacks + other.readbacks,
+            readback_bytes: self.readback_bytes + other.readback_bytes,
+            grid_passes: self.grid_passes + other.grid_passes,
+            grid_bytes: self.grid_bytes + other.grid_bytes,
+        }
+    }
+
+    /// Adds a step's grid traffic.
+    pub(crate) fn add_grid(&mut self, t: crate::gpu::traffic::GridTraffic) {
+        self.grid_passes += t.passes;
+        self.grid_bytes += t.bytes;
     }
 }

@@ -12,6 +12,7 @@
 pub mod buffers;
 pub mod params;
 pub mod shader;
+pub mod traffic;
 
 use crate::error::{Error, Result};
 use std::sync::{Arc, Mutex};

@@ -67,6 +67,11 @@ pub const FINALISE_WORKGROUP: u32 = 64;
 pub const EXACT_QUERY_WORKGROUP: u32 = 64;
 /// Workgroup size of the brute-force fallback over queued cells (`overflow`).
 pub const OVERFLOW_WORKGROUP: u32 = 256;
+/// Workgroup size of the fused reduction's pass over queued cells (`queued_moments`).
+pub const QUEUED_MOMENTS_WORKGROUP: u32 = 64;
+/// Storage buffers the fused tree query (`certify_fused`) binds: where the device allows
+/// fewer, the tree query keeps the separate reduction pass.
+pub const CERTIFY_FUSED_STORAGE_BUFFERS: u32 = 9;
 
 /// Psi at every cell centre.
 pub const DENSITY: ShaderModule = ShaderModule {
@@ -79,13 +84,15 @@ pub const DENSITY: ShaderModule = ShaderModule {
 };
 
 /// Exact labels: the k-d tree query with error bounds, the exact fixed-point pass for the
-/// cells it cannot decide, and the brute-force fallback (with the wide-integer helpers of
-/// `wide.wgsl` before it).
+/// cells it cannot decide, and the brute-force fallback; and their variants with the
+/// reduction fused in (with the wide-integer helpers of `wide.wgsl` and the moments of
+/// `moments.wgsl` before them).
 pub const CERTIFY: ShaderModule = ShaderModule {
     label: "certify",
     file: "certify.wgsl",
     body: concat!(
         include_str!("../../shaders/wide.wgsl"),
+        include_str!("../../shaders/moments.wgsl"),
         include_str!("../../shaders/certify.wgsl")
     ),
     common: true,
@@ -97,6 +104,10 @@ pub const CERTIFY: ShaderModule = ShaderModule {
         "exact_query",
         "overflow_args",
         "overflow",
+        "certify_fused",
+        "brute_fused",
+        "queued_args",
+        "queued_moments",
     ],
 };
 
@@ -149,6 +160,7 @@ pub const INTEGRALS: ShaderModule = ShaderModule {
     file: "integrals.wgsl",
     body: concat!(
         include_str!("../../shaders/wide.wgsl"),
+        include_str!("../../shaders/moments.wgsl"),
         include_str!("../../shaders/integrals.wgsl"),
         include_str!("../../shaders/finalise.wgsl")
     ),

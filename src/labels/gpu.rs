@@ -13,10 +13,11 @@
 //! floods from scratch. Tested against the exact labels and the full flood over simulated
 //! motion (`tests/gpu_vs_cpu.rs`).
 
-use super::gpu_certify::CertifyStage;
+use super::gpu_certify::{CertifyStage, Fusion};
 use super::LabelPlan;
 use crate::error::Result;
 use crate::gpu::buffers::{bind_group, dispatch, GrowBuffer};
+use crate::gpu::traffic::{buffers, GridTraffic};
 use crate::gpu::{shader, GpuContext};
 use crate::world::Frame;
 use glam::DVec2;
@@ -64,6 +65,8 @@ pub struct LabelStage {
     certify: CertifyStage,
     /// Whether the output label grid holds labels of the current grid.
     has_labels: bool,
+    /// The grid traffic of the last encode's full-grid passes.
+    traffic: GridTraffic,
 }
 
 struct Groups {
@@ -107,6 +110,7 @@ impl LabelStage {
             passes: 0,
             certify: CertifyStage::new(ctx)?,
             has_labels: false,
+            traffic: GridTraffic::default(),
         })
     }
 
@@ -133,6 +137,13 @@ impl LabelStage {
     /// and benchmarks of the warm start.
     pub fn passes(&self) -> usize {
         self.passes
+    }
+
+    /// The full-grid passes of the last [`LabelStage::encode`] and the per-cell bytes they
+    /// touch (the exact labelling's passes over queued cells are not in it: their counts
+    /// come back with the step).
+    pub fn grid_traffic(&self) -> GridTraffic {
+        self.traffic
     }
 
     /// Whether the flood for `grid_pos` may start from the previous labels.
@@ -270,10 +281,17 @@ impl LabelStage {
         }
     }
 
+    /// Whether `plan`'s labelling can take the reduction in (see [`Fusion`]): the exact
+    /// plans, where the device binds enough storage buffers for their first pass.
+    pub fn can_fuse(&self, plan: LabelPlan) -> bool {
+        plan.is_exact() && self.certify.can_fuse(plan.uses_tree())
+    }
+
     /// Records the labelling passes of `plan`: brute force, the tree query from the previous
     /// labels, or the flood (warm started from the previous labels when `warm` allows and the
     /// agents, `grid_pos` in grid units as uploaded, moved little enough), certified by the
-    /// tree query when the plan says so.
+    /// tree query when the plan says so. With `fusion` (only where [`LabelStage::can_fuse`]),
+    /// the exact labelling also reduces Psi into the accumulators.
     #[allow(clippy::too_many_arguments)]
     pub fn encode(
         &mut self,
@@ -284,6 +302,7 @@ impl LabelStage {
         grid_pos: &[[f32; 2]],
         plan: LabelPlan,
         warm: bool,
+        fusion: Option<Fusion<'_>>,
     ) {
         let n = grid_pos.len();
         let cells = (
@@ -303,6 +322,7 @@ impl LabelStage {
         });
         self.bind(ctx, params);
         self.passes = 0;
+        self.traffic = GridTraffic::default();
         if let Some(variant) = plan.flood() {
             self.encode_flood(ctx, pass, frame, n, variant, warm_run.is_some());
         }
@@ -320,9 +340,21 @@ impl LabelStage {
                 src,
                 plan.uses_tree(),
                 cells,
+                fusion,
             );
             self.output = 1 - src;
-            self.passes += 5;
+            self.passes += if fusion.is_some() { 7 } else { 5 };
+            let first = if plan.uses_tree() {
+                buffers::CERTIFY
+            } else {
+                buffers::BRUTE
+            };
+            let fused = if fusion.is_some() {
+                buffers::FUSED_REDUCTION
+            } else {
+                0
+            };
+            self.traffic.pass(frame.grid.cells() as u64, first + fused);
         }
         self.has_labels = true;
     }
@@ -357,18 +389,24 @@ impl LabelStage {
         let agent_groups = ctx.dispatch_2d(n as u32, shader::BINS_WORKGROUP);
         let groups = self.groups.as_ref().expect("bound above");
         dispatch(pass, &self.bins, &groups.bins, agent_groups);
+        let n_cells = frame.grid.cells() as u64;
+        self.traffic.pass(n_cells, buffers::CLEAR_HEADS);
         let mut src = if warm_start {
             // From the previous output into the other grid.
             dispatch(pass, &self.init_warm, &groups.init_warm[self.output], cells);
+            self.traffic.pass(n_cells, buffers::FLOOD_INIT_WARM);
             1 - self.output
         } else {
             dispatch(pass, &self.init, &groups.init, cells);
+            self.traffic.pass(n_cells, buffers::FLOOD_INIT);
             0
         };
         // A warm init seeds from the 3x3 bins, so single agents suffice, as after 1+JFA.
         let e = usize::from(!warm_start && variant.expands_bins());
+        let step_buffers = [buffers::FLOOD_STEP, buffers::FLOOD_STEP_BINS][e];
         for k in 0..steps.len() {
             dispatch(pass, &self.flood[e], &groups.flood[e][src][k], cells);
+            self.traffic.pass(n_cells, step_buffers);
             src = 1 - src;
         }
         self.output = src;

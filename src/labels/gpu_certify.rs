@@ -15,6 +15,15 @@
 //! hardware GPU has no such limit, and the budget costs nothing there. The later passes are
 //! dispatched indirectly (their sizes computed on the device), so a step stays one submit.
 //!
+//! Fused reduction (when the engine asks for it): the first pass also reads each labelled
+//! cell's Psi and adds its moments to the agents' accumulators, tile row by tile row in
+//! workgroup memory (`certify_fused`, `brute_fused`); one more pass adds the moments of the
+//! cells it queued once the exact pass or the fallback has labelled them
+//! (`queued_moments`). The sums are the reduction pass's bit for bit (integer moments are
+//! order-independent), and that pass (`shaders/integrals.wgsl`) is then skipped. The tree
+//! query's fused variant binds [`shader::CERTIFY_FUSED_STORAGE_BUFFERS`] storage buffers; a
+//! device that allows fewer keeps the separate pass for it.
+//!
 //! The tree is built on the host; while the set of agents that can own cells stays the same,
 //! later steps refit its boxes to the new positions instead (O(N)), and rebuild it every
 //! [`REBUILD_EVERY`] steps so that drift does not slow the queries down.
@@ -47,6 +56,39 @@ struct QueryInfo {
     pad: u32,
 }
 
+/// The buffers the fused reduction reads and adds to.
+#[derive(Clone, Copy)]
+pub struct Fusion<'a> {
+    /// Psi per cell (prescaled), as the density stage wrote it.
+    pub psi: &'a wgpu::Buffer,
+    /// The agents' moment accumulators, cleared before the pass.
+    pub acc: &'a wgpu::Buffer,
+}
+
+/// The pipelines of the fused reduction; the tree query's is absent where the device binds
+/// too few storage buffers.
+struct FusedPipelines {
+    certify: Option<wgpu::ComputePipeline>,
+    brute: wgpu::ComputePipeline,
+    queued_args: wgpu::ComputePipeline,
+    queued_moments: wgpu::ComputePipeline,
+}
+
+/// The fused passes' bind groups for one hint grid and first pass.
+struct FusedGroups {
+    first: wgpu::BindGroup,
+    queued_args: wgpu::BindGroup,
+    queued_moments: wgpu::BindGroup,
+}
+
+/// Fused bind groups for the Psi and accumulator buffers they were built with, indexed by
+/// `2 * tree + src` (`None` where the tree query has no fused pipeline).
+struct FusedCache {
+    psi: wgpu::Buffer,
+    acc: wgpu::Buffer,
+    groups: [Option<FusedGroups>; 4],
+}
+
 /// Owns the exact-label pipelines, the tree and fixed-point buffers and the fallback queue.
 pub struct CertifyStage {
     certify: wgpu::ComputePipeline,
@@ -68,6 +110,8 @@ pub struct CertifyStage {
     refits: u32,
     /// Bind groups for labels[p] as hint and labels[1 - p] as output.
     groups: Option<[Groups; 2]>,
+    fused: FusedPipelines,
+    fused_groups: Option<FusedCache>,
 }
 
 struct Groups {
@@ -90,6 +134,15 @@ impl CertifyStage {
             exact_query: ctx.stage_pipeline(m, "exact_query"),
             overflow_args: ctx.stage_pipeline(m, "overflow_args"),
             overflow: ctx.stage_pipeline(m, "overflow"),
+            fused: FusedPipelines {
+                certify: (ctx.limits.max_storage_buffers_per_shader_stage
+                    >= shader::CERTIFY_FUSED_STORAGE_BUFFERS)
+                    .then(|| ctx.stage_pipeline(m, "certify_fused")),
+                brute: ctx.stage_pipeline(m, "brute_fused"),
+                queued_args: ctx.stage_pipeline(m, "queued_args"),
+                queued_moments: ctx.stage_pipeline(m, "queued_moments"),
+            },
+            fused_groups: None,
             nodes: GrowBuffer::storage(ctx, "agent tree nodes", 32)?,
             boxes: GrowBuffer::storage(ctx, "agent tree fixed-point boxes", 32)?,
             tree_agents: GrowBuffer::storage(ctx, "agent tree leaves", 16)?,
@@ -98,8 +151,8 @@ impl CertifyStage {
             queue_fallback: GrowBuffer::storage(ctx, "fallback queue", 16)?,
             sizes: GrowBuffer::new(
                 ctx,
-                "exact pass and fallback sizes",
-                32,
+                "exact pass, fallback and queued-moment sizes",
+                48,
                 wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::INDIRECT,
             )?,
             info: ctx.device.create_buffer(&wgpu::BufferDescriptor {
@@ -140,7 +193,7 @@ impl CertifyStage {
         grown |= self.queue_exact.ensure(ctx, queue)?;
         grown |= self.queue_fallback.ensure(ctx, queue)?;
         if grown {
-            self.groups = None;
+            self.invalidate();
         }
         Ok(())
     }
@@ -148,6 +201,12 @@ impl CertifyStage {
     /// Forgets bind groups (a buffer they use was replaced).
     pub fn invalidate(&mut self) {
         self.groups = None;
+        self.fused_groups = None;
+    }
+
+    /// Whether the reduction can be fused into the tree query (`tree`) or brute force.
+    pub fn can_fuse(&self, tree: bool) -> bool {
+        !tree || self.fused.certify.is_some()
     }
 
     /// Computes and uploads this step's fixed-point frame and, when `tree`, the agent tree
@@ -231,26 +290,16 @@ impl CertifyStage {
             return;
         }
         let make = |p: usize| {
-            let entry = |b: u32| -> (u32, wgpu::BindingResource<'_>) {
-                let buffer = match b {
-                    0 => params,
-                    1 => agents,
-                    2 => self.nodes.buffer(),
-                    3 => self.boxes.buffer(),
-                    4 => self.tree_agents.buffer(),
-                    5 => labels[p],
-                    6 => labels[1 - p],
-                    7 => self.queue_exact.buffer(),
-                    8 => self.exact.buffer(),
-                    9 => &self.info,
-                    10 => self.sizes.buffer(),
-                    _ => self.queue_fallback.buffer(),
-                };
-                (b, buffer.as_entire_binding())
-            };
             let group = |pipeline: &wgpu::ComputePipeline, bindings: &[u32]| {
-                let entries: Vec<_> = bindings.iter().map(|&b| entry(b)).collect();
-                bind_group(ctx, pipeline, &entries)
+                let at = Bindings {
+                    params,
+                    agents,
+                    labels,
+                    src: p,
+                    fusion: None,
+                    tree: false,
+                };
+                self.bind_group(ctx, pipeline, bindings, &at)
             };
             // The bindings each entry point uses (its layout is derived from them).
             Groups {
@@ -265,8 +314,99 @@ impl CertifyStage {
         self.groups = Some([make(0), make(1)]);
     }
 
+    /// A bind group of `pipeline` with the buffers `bindings` name (the shader's numbers).
+    fn bind_group(
+        &self,
+        ctx: &GpuContext,
+        pipeline: &wgpu::ComputePipeline,
+        bindings: &[u32],
+        at: &Bindings<'_>,
+    ) -> wgpu::BindGroup {
+        let fusion = || at.fusion.expect("fused bindings come with a Fusion");
+        let entries: Vec<_> = bindings
+            .iter()
+            .map(|&b| {
+                let buffer = match b {
+                    0 => at.params,
+                    1 => at.agents,
+                    2 => self.nodes.buffer(),
+                    3 => self.boxes.buffer(),
+                    4 => self.tree_agents.buffer(),
+                    5 => at.labels[at.src],
+                    6 => at.labels[1 - at.src],
+                    7 => self.queue_exact.buffer(),
+                    8 => self.exact.buffer(),
+                    9 => &self.info,
+                    10 => self.sizes.buffer(),
+                    11 => self.queue_fallback.buffer(),
+                    12 => fusion().psi,
+                    13 => fusion().acc,
+                    // The cells the first pass queued.
+                    _ if at.tree => self.queue_exact.buffer(),
+                    _ => self.queue_fallback.buffer(),
+                };
+                (b, buffer.as_entire_binding())
+            })
+            .collect();
+        bind_group(ctx, pipeline, &entries)
+    }
+
+    /// Builds (or keeps) the fused passes' bind groups for `fusion`'s buffers.
+    fn bind_fused(
+        &mut self,
+        ctx: &GpuContext,
+        params: &wgpu::Buffer,
+        agents: &wgpu::Buffer,
+        labels: [&wgpu::Buffer; 2],
+        fusion: Fusion<'_>,
+    ) {
+        if let Some(cache) = &self.fused_groups {
+            if &cache.psi == fusion.psi && &cache.acc == fusion.acc {
+                return;
+            }
+        }
+        let make = |k: usize| {
+            let (tree, src) = (k >= 2, k % 2);
+            let first = if tree {
+                self.fused.certify.as_ref()?
+            } else {
+                &self.fused.brute
+            };
+            let at = Bindings {
+                params,
+                agents,
+                labels,
+                src,
+                fusion: Some(fusion),
+                tree,
+            };
+            let first_bindings: &[u32] = if tree {
+                &[0, 2, 3, 4, 5, 6, 7, 8, 9, 12, 13]
+            } else {
+                &[0, 1, 6, 9, 11, 12, 13]
+            };
+            Some(FusedGroups {
+                first: self.bind_group(ctx, first, first_bindings, &at),
+                queued_args: self.bind_group(ctx, &self.fused.queued_args, &[10, 14], &at),
+                queued_moments: self.bind_group(
+                    ctx,
+                    &self.fused.queued_moments,
+                    &[0, 6, 12, 13, 14],
+                    &at,
+                ),
+            })
+        };
+        self.fused_groups = Some(FusedCache {
+            psi: fusion.psi.clone(),
+            acc: fusion.acc.clone(),
+            groups: [make(0), make(1), make(2), make(3)],
+        });
+    }
+
     /// Records the labelling of every cell into `labels[1 - src]`: by the tree query from the
-    /// hint `labels[src]`, or by brute force when `tree` is false; then the fallback.
+    /// hint `labels[src]`, or by brute force when `tree` is false; then the fallback. With
+    /// `fusion` (where [`CertifyStage::can_fuse`]), also the reduction of the cells' Psi
+    /// into `fusion.acc`.
     #[allow(clippy::too_many_arguments)]
     pub fn encode(
         &mut self,
@@ -278,13 +418,25 @@ impl CertifyStage {
         src: usize,
         tree: bool,
         cell_groups: (u32, u32),
+        fusion: Option<Fusion<'_>>,
     ) {
         self.bind(ctx, params, agents, labels);
+        if let Some(f) = fusion {
+            self.bind_fused(ctx, params, agents, labels, f);
+        }
+        let fused = fusion.and_then(|_| {
+            let cache = self.fused_groups.as_ref().expect("bound above");
+            cache.groups[2 * usize::from(tree) + src].as_ref()
+        });
         let groups = &self.groups.as_ref().expect("bound above")[src];
-        if tree {
-            dispatch(pass, &self.certify, &groups.certify, cell_groups);
-        } else {
-            dispatch(pass, &self.brute, &groups.brute, cell_groups);
+        match (fused, tree) {
+            (Some(f), true) => {
+                let pipeline = self.fused.certify.as_ref().expect("a fused group");
+                dispatch(pass, pipeline, &f.first, cell_groups);
+            }
+            (Some(f), false) => dispatch(pass, &self.fused.brute, &f.first, cell_groups),
+            (None, true) => dispatch(pass, &self.certify, &groups.certify, cell_groups),
+            (None, false) => dispatch(pass, &self.brute, &groups.brute, cell_groups),
         }
         dispatch(pass, &self.exact_args, &groups.exact_args, (1, 1));
         pass.set_pipeline(&self.exact_query);
@@ -294,6 +446,12 @@ impl CertifyStage {
         pass.set_pipeline(&self.overflow);
         pass.set_bind_group(0, &groups.overflow, &[]);
         pass.dispatch_workgroups_indirect(self.sizes.buffer(), 16);
+        if let Some(f) = fused {
+            dispatch(pass, &self.fused.queued_args, &f.queued_args, (1, 1));
+            pass.set_pipeline(&self.fused.queued_moments);
+            pass.set_bind_group(0, &f.queued_moments, &[]);
+            pass.dispatch_workgroups_indirect(self.sizes.buffer(), 32);
+        }
     }
 
     /// The queues of the exact pass and of the brute-force fallback; the first word of each
@@ -301,4 +459,16 @@ impl CertifyStage {
     pub fn queues(&self) -> [&wgpu::Buffer; 2] {
         [self.queue_exact.buffer(), self.queue_fallback.buffer()]
     }
+}
+
+/// The buffers behind the shader's binding numbers for one bind group.
+struct Bindings<'a> {
+    params: &'a wgpu::Buffer,
+    agents: &'a wgpu::Buffer,
+    labels: [&'a wgpu::Buffer; 2],
+    /// The hint grid: labels[src] is read, labels[1 - src] written.
+    src: usize,
+    fusion: Option<Fusion<'a>>,
+    /// Whether the first pass is the tree query (its queue is `queue_exact`).
+    tree: bool,
 }
