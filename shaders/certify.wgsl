@@ -438,13 +438,16 @@ fn brute(@builtin(global_invocation_id) id: vec3<u32>) {
 
 // The fused reduction over one 16 x 16 tile: every invocation leaves its cell's label
 // (NO_LABEL when queued or outside the grid) and weight in workgroup memory; then the first
-// invocation of each tile row walks the row's 16 cells as the reduction pass walks a row
-// segment (integrals.wgsl: tiles start at multiples of RUN = 16, so the runs are the same).
-var<workgroup> tile_label: array<u32, 256>;
-var<workgroup> tile_weight: array<u32, 256>;
+// 16 invocations (adjacent lanes, so one SIMD group works and the rest idle) each walk one
+// tile row's 16 cells as the reduction pass walks a row segment (integrals.wgsl: tiles start
+// at multiples of RUN = 16, so the runs are the same). Rows are 17 words apart, so the
+// walkers' reads fall in different banks.
+const TILE_STRIDE: u32 = 17u;
+var<workgroup> tile_label: array<u32, 272>;
+var<workgroup> tile_weight: array<u32, 272>;
 
 fn tile_moments(id: vec3<u32>, lid: vec3<u32>, label: u32) {
-    let t = lid.y * 16u + lid.x;
+    let t = lid.y * TILE_STRIDE + lid.x;
     var w = 0u;
     if label < params.n_agents {
         w = cell_weight(psi[cell_index(id.x, id.y)]);
@@ -452,18 +455,22 @@ fn tile_moments(id: vec3<u32>, lid: vec3<u32>, label: u32) {
     tile_label[t] = label;
     tile_weight[t] = w;
     workgroupBarrier();
-    if lid.x == 0u && id.y < params.height {
-        let cells = min(16u, params.width - id.x);
+    // Walker lid.x (of row 0 of the tile) takes tile row lid.x.
+    let i0 = id.x - lid.x;
+    let j = id.y + lid.x;
+    if lid.y == 0u && j < params.height {
+        let row = lid.x * TILE_STRIDE;
+        let cells = min(16u, params.width - i0);
         var r = empty_run();
-        var current = tile_label[t];
+        var current = tile_label[row];
         for (var k = 0u; k < cells; k++) {
-            let l = tile_label[t + k];
+            let l = tile_label[row + k];
             if l != current {
                 flush(current, r);
                 r = empty_run();
                 current = l;
             }
-            add_cell(&r, tile_weight[t + k], id.x + k, id.y);
+            add_cell(&r, tile_weight[row + k], i0 + k, j);
         }
         flush(current, r);
     }

@@ -19,12 +19,10 @@ fn engine(world: World, grid: Grid, fused: bool, neighbours: bool) -> Option<Eng
         .backend(Backend::Gpu)
         .labels(LabelMethod::Auto)
         .read_labels(true)
-        .neighbours(neighbours);
+        .neighbours(neighbours)
+        .fused_reduction(fused);
     match Engine::new(config) {
-        Ok(mut e) => {
-            e.set_fused_reduction(fused);
-            Some(e)
-        }
+        Ok(e) => Some(e),
         Err(swarmcover::Error::NoAdapter { .. }) => {
             harness::skip_no_adapter("fused reduction");
             None

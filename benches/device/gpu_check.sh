@@ -13,8 +13,12 @@
 # the loader packages into .gl/ as the device tool's README says and carry .gl as well: this
 # script unpacks them. Results go to $OUT (the device tool brings them back):
 #   nvidia-smi.txt, info.txt
-#   bench.md, bench.json   CPU and GPU, 1024^2 to 4096^2, N up to 1M; the JSON has every
-#                          GPU row's submits, read-backs and bytes per step and per agent
+#   bench.md, bench.json   CPU and GPU (the fused step: exact labels with the reduction in
+#                          their first pass), 1024^2 to 4096^2, N up to 1M; the JSON has every
+#                          GPU row's submits, read-backs and bytes per step and per agent, and
+#                          its grid passes and per-cell bytes
+#   bench-separate.md      the GPU with the reduction as its own pass (`--separate-reduction`),
+#                          to compare with bench.md's GPU rows
 #   bench-cold.md          the GPU without the warm-started flood
 #   batch-B.md, batch-B.json  B = 1, 64, 1024 worlds x 16 agents on 128^2 in one batched
 #                          call (the Python environments' step), both backends: world-steps/s
@@ -24,10 +28,12 @@ BIN=${BIN:-target/release/swarmcover}
 OUT=${OUT:-/tmp/swarmcover-device}
 if [ "${QUICK:-0}" = 1 ]; then
     GRIDS=64,96; AGENTS=5,100; COLD_GRIDS=64; COLD_AGENTS=100; BATCHES="1 8"
+    SEP_GRIDS=64,96; SEP_AGENTS=5,100
     BATCH_GRID=32; REPEATS=2; BUDGET=5; PAPER_GRID=32; PAPER_T=2
 else
     GRIDS=1024,2048,4096; AGENTS=5,32,1000,100000,1000000; COLD_GRIDS=1024,4096
     COLD_AGENTS=1000,100000,1000000; BATCHES="1 64 1024"; BATCH_GRID=128; REPEATS=5
+    SEP_GRIDS=1024,4096; SEP_AGENTS=32,1000,1000000
     BUDGET=20; PAPER_GRID=256; PAPER_T=""
 fi
 mkdir -p "$OUT"
@@ -45,8 +51,11 @@ cat "$OUT/info.txt"
 "$BIN" bench --backend all --grid "$GRIDS" --agents "$AGENTS" --repeats "$REPEATS" \
     --budget "$BUDGET" > "$OUT/bench.md" 2>> "$OUT/bench.err"
 cat "$OUT/bench.md"
-grep -E '"(backend|width|n|submits_per_step|readbacks_per_step|readback_bytes_per_agent)"' \
+grep -E '"(backend|width|n|submits_per_step|readbacks_per_step|readback_bytes_per_agent|grid_passes_per_step|grid_bytes_per_cell)"' \
     "$OUT/bench.json" | tr -d ' \n' | sed 's/"backend"/\n"backend"/g'; echo
+"$BIN" bench --backend gpu --grid "$SEP_GRIDS" --agents "$SEP_AGENTS" --repeats "$REPEATS" \
+    --budget "$BUDGET" --separate-reduction > "$OUT/bench-separate.md" 2>> "$OUT/bench.err"
+cat "$OUT/bench-separate.md"
 "$BIN" bench --backend gpu --grid "$COLD_GRIDS" --agents "$COLD_AGENTS" --repeats "$REPEATS" \
     --budget "$BUDGET" --cold-flood > "$OUT/bench-cold.md" 2>> "$OUT/bench.err"
 cat "$OUT/bench-cold.md"

@@ -84,6 +84,10 @@ pub struct BenchArgs {
     /// labels (the agents move a quarter cell between timed steps).
     #[arg(long)]
     pub cold_flood: bool,
+    /// Run the GPU's reduction as its own pass instead of fused into the exact labelling
+    /// (the same sums; to time the fusion).
+    #[arg(long)]
+    pub separate_reduction: bool,
     /// Skip per-agent costs (on by default, as the metrics need them): the GPU then reads
     /// back 20 bytes per agent instead of 24.
     #[arg(long)]
@@ -403,6 +407,7 @@ fn engine_config(args: &BenchArgs, p: &Plan, grid: Grid, backend: Backend) -> En
         .backend(backend)
         .neighbours(!args.no_neighbours)
         .warm_start(!args.cold_flood)
+        .fused_reduction(!args.separate_reduction)
         .costs(!args.no_costs)
         .obstacles(p.obstacles.clone())
         .range(args.range)

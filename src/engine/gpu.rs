@@ -9,8 +9,8 @@
 //!
 //! With exact labels the reduction runs inside the labelling's first pass (see
 //! [`crate::labels::gpu_certify::Fusion`]): the grid's labels and Psi are read once, and the
-//! separate reduction pass is skipped. [`GpuBackend::set_fused_reduction`] turns that off
-//! (for tests comparing the two; the sums are the same bits).
+//! separate reduction pass is skipped, unless the plan turns that off (for tests and timings
+//! comparing the two; the sums are the same bits).
 
 use super::plan::{StepPlan, TransferCounts};
 use crate::density::gpu::DensityStage;
@@ -57,8 +57,6 @@ pub(crate) struct GpuBackend {
     total: TransferCounts,
     /// Those of the last [`GpuBackend::integrate`] call.
     last_step: TransferCounts,
-    /// Whether exact labelling takes the reduction in (where the device allows).
-    fuse: bool,
 }
 
 /// Byte layout of one read-back: compact records, pair counter (16 bytes), pairs, labels,
@@ -115,7 +113,6 @@ impl GpuBackend {
             density_scale: 1.0,
             total: TransferCounts::default(),
             last_step: TransferCounts::default(),
-            fuse: true,
             params,
             frame,
             ctx,
@@ -173,12 +170,6 @@ impl GpuBackend {
     /// Sets the tree query's per-cell iteration budget (for tests of the fallback).
     pub fn set_certify_budget(&mut self, budget: u32) {
         self.labels.set_certify_budget(budget);
-    }
-
-    /// Sets whether exact labelling takes the reduction in (on by default; off, the
-    /// separate reduction pass runs as with the flood).
-    pub fn set_fused_reduction(&mut self, on: bool) {
-        self.fuse = on;
     }
 
     /// Destroys the device, as a driver reset would (for tests of the error path).
@@ -314,7 +305,7 @@ impl GpuBackend {
         if plan.neighbours {
             self.neighbours.clear(encoder);
         }
-        let fused = self.fuse && self.labels.can_fuse(labelling);
+        let fused = plan.fused_reduction && self.labels.can_fuse(labelling);
         let cells = frame.grid.cells() as u64;
         let mut traffic = GridTraffic::default();
         {

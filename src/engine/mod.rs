@@ -73,6 +73,11 @@ pub struct EngineConfig {
     /// results, but one call in isolation may differ from a cold flood within the JFA bound.
     /// Off, every step floods from scratch.
     pub warm_start: bool,
+    /// Whether the GPU's exact labelling takes the reduction into its first pass, so the
+    /// grid's labels and Psi are read once (see [`crate::labels::gpu_certify::Fusion`]). The
+    /// sums are the same bits either way; off, the separate reduction pass runs (for timing
+    /// the fusion).
+    pub fused_reduction: bool,
     /// Whether per-agent costs `J_k` (and their total) are computed. Off, every cost is 0
     /// on both backends and the GPU reads back 20 bytes per agent instead of 24: for
     /// callers that use only masses and centroids.
@@ -99,6 +104,7 @@ impl EngineConfig {
             neighbours: true,
             read_labels: false,
             warm_start: true,
+            fused_reduction: true,
             costs: true,
             obstacles: None,
             range: None,
@@ -149,6 +155,12 @@ impl EngineConfig {
         Ok(Some(geo::GeoStep::new(frame, mask, self.range)))
     }
 
+    /// Sets whether the GPU's exact labelling takes the reduction in.
+    pub fn fused_reduction(mut self, on: bool) -> EngineConfig {
+        self.fused_reduction = on;
+        self
+    }
+
     /// Sets whether the GPU flood may warm start from the previous labels.
     pub fn warm_start(mut self, on: bool) -> EngineConfig {
         self.warm_start = on;
@@ -186,6 +198,7 @@ impl EngineConfig {
             neighbours: self.neighbours,
             read_labels: self.read_labels,
             warm_start: self.warm_start,
+            fused_reduction: self.fused_reduction,
             costs: self.costs,
         }
     }
@@ -395,16 +408,6 @@ impl Engine {
     pub fn set_certify_budget(&mut self, budget: u32) {
         if let Active::Gpu(p) = &mut self.active {
             p.set_certify_budget(budget);
-        }
-    }
-
-    /// Sets whether the GPU's exact labelling takes the reduction into its first pass (on by
-    /// default; off, the separate reduction pass runs). The results are the same bits; for
-    /// tests and benchmarks of the fusion. Does nothing on the CPU backend.
-    #[doc(hidden)]
-    pub fn set_fused_reduction(&mut self, on: bool) {
-        if let Active::Gpu(p) = &mut self.active {
-            p.set_fused_reduction(on);
         }
     }
 

@@ -15,6 +15,8 @@ pub struct StepPlan {
     pub read_labels: bool,
     /// Whether the GPU flood may start from the previous step's labels.
     pub warm_start: bool,
+    /// Whether the GPU's exact labelling takes the reduction in (where the device allows).
+    pub fused_reduction: bool,
     /// Whether to compute per-agent costs (off, the GPU reads back 20 bytes per agent
     /// instead of 24, and every cost is 0).
     pub costs: bool,
