@@ -79,8 +79,8 @@ struct QueryInfo {
 // centres' fixed-point coordinates.
 @group(0) @binding(8) var<storage, read> exact: array<vec2<u32>>;
 @group(0) @binding(9) var<uniform> info: QueryInfo;
-// Indirect dispatch sizes: the exact pass's at [0..3], the fallback's at [4..7], the fused
-// reduction's pass over queued cells at [8..11].
+// Indirect dispatch sizes: the exact pass's at [0..3], the fallback's at [4..7]; after the
+// fallback, the fused reduction's pass over queued cells reuses [0..3].
 @group(0) @binding(10) var<storage, read_write> sizes: array<u32>;
 // Cells queued for the fallback: [0] the count, then the cells.
 @group(0) @binding(11) var<storage, read_write> queue_fallback: array<atomic<u32>>;
@@ -597,7 +597,7 @@ fn overflow(
 
 @compute @workgroup_size(1)
 fn queued_args() {
-    write_size(8u, (queued[0] + 63u) / 64u);
+    write_size(0u, (queued[0] + 63u) / 64u);
 }
 
 // The fused reduction for the cells the first pass queued, now labelled by the exact pass

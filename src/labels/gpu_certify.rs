@@ -151,8 +151,8 @@ impl CertifyStage {
             queue_fallback: GrowBuffer::storage(ctx, "fallback queue", 16)?,
             sizes: GrowBuffer::new(
                 ctx,
-                "exact pass, fallback and queued-moment sizes",
-                48,
+                "exact pass and fallback sizes",
+                32,
                 wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::INDIRECT,
             )?,
             info: ctx.device.create_buffer(&wgpu::BufferDescriptor {
@@ -450,7 +450,7 @@ impl CertifyStage {
             dispatch(pass, &self.fused.queued_args, &f.queued_args, (1, 1));
             pass.set_pipeline(&self.fused.queued_moments);
             pass.set_bind_group(0, &f.queued_moments, &[]);
-            pass.dispatch_workgroups_indirect(self.sizes.buffer(), 32);
+            pass.dispatch_workgroups_indirect(self.sizes.buffer(), 0);
         }
     }
 
