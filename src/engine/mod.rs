@@ -73,6 +73,11 @@ pub struct EngineConfig {
     /// results, but one call in isolation may differ from a cold flood within the JFA bound.
     /// Off, every step floods from scratch.
     pub warm_start: bool,
+    /// Whether the GPU's exact labelling takes the reduction into its first pass, so the
+    /// grid's labels and Psi are read once (see [`crate::labels::gpu_certify::Fusion`]). The
+    /// sums are the same bits either way; off, the separate reduction pass runs (for timing
+    /// the fusion).
+    pub fused_reduction: bool,
     /// Whether per-agent costs `J_k` (and their total) are computed. Off, every cost is 0
     /// on both backends and the GPU reads back 20 bytes per agent instead of 24: for
     /// callers that use only masses and centroids.
@@ -99,6 +104,7 @@ impl EngineConfig {
             neighbours: true,
             read_labels: false,
             warm_start: true,
+            fused_reduction: true,
             costs: true,
             obstacles: None,
             range: None,
@@ -147,6 +153,12 @@ impl EngineConfig {
             None => None,
         };
         Ok(Some(geo::GeoStep::new(frame, mask, self.range)))
+    }
+
+    /// Sets whether the GPU's exact labelling takes the reduction in.
+    pub fn fused_reduction(mut self, on: bool) -> EngineConfig {
+        self.fused_reduction = on;
+        self
     }
 
     /// Sets whether the GPU flood may warm start from the previous labels.
@@ -198,6 +210,7 @@ impl EngineConfig {
             neighbours: self.neighbours,
             read_labels: self.read_labels,
             warm_start: self.warm_start,
+            fused_reduction: self.fused_reduction,
             costs: self.costs,
         }
     }
