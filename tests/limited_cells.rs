@@ -1,7 +1,7 @@
 //! The engine with a limited range and with obstacles (layer 3 of issue 12), on the CPU:
 //! r-limited labels, masses, uncovered mass and neighbour pairs exact against brute force
 //! without obstacles; with obstacles, blocked cells unowned and massless, mass conserved,
-//! cells separated by a wall not neighbours; the GPU backend refused with a typed error.
+//! cells separated by a wall not neighbours; bad ranges refused with a typed error.
 
 mod common;
 #[path = "common/swarms.rs"]
@@ -165,24 +165,20 @@ fn obstacles_own_nothing_and_separate_neighbours() {
 }
 
 #[test]
-fn the_gpu_backend_and_bad_ranges_are_refused() {
+fn auto_picks_the_cpu_and_bad_ranges_are_refused() {
     let grid = Grid::new(16, 16).unwrap();
     let o = Obstacles::parse("disc:cx=5,cy=5,r=1", &world()).unwrap();
-    let e = Engine::new(
-        EngineConfig::new(world(), grid)
-            .backend(Backend::Gpu)
-            .obstacles(Some(o.clone())),
-    );
-    assert!(
-        matches!(e, Err(Error::Unsupported(ref m)) if m.contains("--backend cpu")),
-        "{e:?}"
-    );
-    let e = Engine::new(
-        EngineConfig::new(world(), grid)
-            .backend(Backend::Gpu)
-            .range(Some(2.0)),
-    );
-    assert!(matches!(e, Err(Error::Unsupported(_))), "{e:?}");
+    // The GPU backend takes obstacles and ranges (tests/geodesic_gpu.rs), or says it has
+    // no adapter.
+    for config in [
+        EngineConfig::new(world(), grid).obstacles(Some(o.clone())),
+        EngineConfig::new(world(), grid).range(Some(2.0)),
+    ] {
+        match Engine::new(config.backend(Backend::Gpu)) {
+            Ok(e) => assert!(e.adapter().is_some()),
+            Err(e) => assert!(matches!(e, Error::NoAdapter { .. }), "{e:?}"),
+        }
+    }
     // Auto picks the CPU.
     let e = Engine::new(EngineConfig::new(world(), grid).obstacles(Some(o))).unwrap();
     assert!(e.adapter().is_none() && e.mask().is_some());

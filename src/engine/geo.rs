@@ -121,7 +121,7 @@ impl GeoStep {
 /// the step's own propagation, the obstacle corner pushed out along both axes away from
 /// its blocked cell by [`AGENT_RADIUS`] plus half a cell. An agent with an empty cell keeps its position.
 #[allow(clippy::too_many_arguments)]
-fn steering_targets(
+pub(super) fn steering_targets(
     frame: &Frame,
     mask: &Mask,
     motion: Option<&Mask>,

@@ -25,6 +25,8 @@ use crate::neighbours::gpu::NeighbourStage;
 use crate::world::Frame;
 use glam::DVec2;
 
+mod geo;
+
 /// The GPU backend of [`crate::Engine`].
 pub(crate) struct GpuBackend {
     ctx: GpuContext,
@@ -50,6 +52,8 @@ pub(crate) struct GpuBackend {
     total: TransferCounts,
     /// Those of the last [`GpuBackend::integrate`] call.
     last_step: TransferCounts,
+    /// Obstacles or a range: steps go to [`GpuBackend::integrate_geo`].
+    geo: Option<geo::GpuGeo>,
 }
 
 /// Byte layout of one read-back: compact records, pair counter (16 bytes), pairs, labels,
@@ -102,6 +106,7 @@ impl GpuBackend {
             density_scale: 1.0,
             total: TransferCounts::default(),
             last_step: TransferCounts::default(),
+            geo: None,
             params,
             frame,
             ctx,
@@ -109,6 +114,35 @@ impl GpuBackend {
         pipeline.ensure(1)?;
         pipeline.ctx.check()?;
         Ok(pipeline)
+    }
+
+    /// A backend whose steps label by the geodesic relaxation (obstacles or a range).
+    pub fn with_geo(
+        ctx: GpuContext,
+        frame: Frame,
+        step: super::geo::GeoStep,
+    ) -> Result<GpuBackend> {
+        let mut backend = GpuBackend::new(ctx, frame)?;
+        backend.geo = Some(geo::GpuGeo::new(&backend.ctx, &frame, step)?);
+        Ok(backend)
+    }
+
+    /// The blocked-cell mask, when there are obstacles.
+    pub fn mask(&self) -> Option<&crate::obstacles::Mask> {
+        self.geo.as_ref().and_then(|g| g.step.mask.as_ref())
+    }
+
+    /// Iterations of the last step's geodesic relaxation (`None` without one).
+    pub fn geodesic_iterations(&self) -> Option<u32> {
+        self.geo.as_ref().map(|g| g.iterations)
+    }
+
+    /// The label grid steps leave on the device.
+    fn label_output(&self) -> &wgpu::Buffer {
+        match &self.geo {
+            Some(g) => g.stage.labels(),
+            None => self.labels.output(),
+        }
     }
 
     pub fn adapter(&self) -> &AdapterSummary {
@@ -126,7 +160,7 @@ impl GpuBackend {
             context: &self.ctx,
             density: self.density.psi(),
             density_scale: self.density_scale,
-            labels: self.labels.output(),
+            labels: self.label_output(),
         }
     }
 
@@ -227,6 +261,9 @@ impl GpuBackend {
         density: &ResolvedDensity<'_>,
         positions: &[DVec2],
     ) -> Result<CellStats> {
+        if self.geo.is_some() {
+            return self.integrate_geo(plan, density, positions);
+        }
         let mut encoder = self.ctx.device.create_command_encoder(&Default::default());
         let pending = self.encode_step(&mut encoder, plan, density, positions)?;
         let bytes = pending.layout.total();
@@ -269,26 +306,7 @@ impl GpuBackend {
         self.labels.upload(&self.ctx, &grid_pos, &bin_of);
         self.labels
             .prepare(&self.ctx, &frame, positions, &grid_pos, labelling)?;
-        let quant = Quantisation::for_bound(density.bound());
-        let cell = frame.cell_size();
-        let shifts = compact::shifts(&frame);
-        let params = Params {
-            width: frame.grid.width,
-            height: frame.grid.height,
-            n_agents: n as u32,
-            n_terms: density.terms.len() as u32,
-            cell_w: cell.x as f32,
-            cell_h: cell.y as f32,
-            weight_scale: quant.scale,
-            seg_per_row: frame.grid.width.div_ceil(RUN),
-            pair_capacity: self.neighbours.capacity(),
-            fix_shift_x: shifts[0],
-            fix_shift_y: shifts[1],
-            record_words: compact::record_words(plan.costs) as u32,
-        };
-        self.ctx
-            .queue
-            .write_buffer(&self.params, 0, bytemuck::bytes_of(&params));
+        let (quant, shifts, params) = self.write_params(plan, density, n);
         self.labels.clear(encoder, &frame, labelling);
         self.integrals.clear(encoder, n);
         if plan.neighbours {
@@ -336,6 +354,38 @@ impl GpuBackend {
             shifts,
             params,
         })
+    }
+
+    /// Writes the uniform block of a step over `n_agents` accumulators; returns the
+    /// density's quantisation, the centroid shifts and the block.
+    fn write_params(
+        &self,
+        plan: &StepPlan,
+        density: &ResolvedDensity<'_>,
+        n_agents: usize,
+    ) -> (Quantisation, [u32; 2], Params) {
+        let frame = self.frame;
+        let quant = Quantisation::for_bound(density.bound());
+        let cell = frame.cell_size();
+        let shifts = compact::shifts(&frame);
+        let params = Params {
+            width: frame.grid.width,
+            height: frame.grid.height,
+            n_agents: n_agents as u32,
+            n_terms: density.terms.len() as u32,
+            cell_w: cell.x as f32,
+            cell_h: cell.y as f32,
+            weight_scale: quant.scale,
+            seg_per_row: frame.grid.width.div_ceil(RUN),
+            pair_capacity: self.neighbours.capacity(),
+            fix_shift_x: shifts[0],
+            fix_shift_y: shifts[1],
+            record_words: compact::record_words(plan.costs) as u32,
+        };
+        self.ctx
+            .queue
+            .write_buffer(&self.params, 0, bytemuck::bytes_of(&params));
+        (quant, shifts, params)
     }
 
     /// Decodes a step's read-back `words` (laid out as `pending.layout`), fetching the
@@ -477,7 +527,7 @@ impl GpuBackend {
         }
         if layout.labels > 0 {
             encoder.copy_buffer_to_buffer(
-                self.labels.output(),
+                self.label_output(),
                 0,
                 dst,
                 at + layout.counter + layout.pairs,
@@ -540,7 +590,7 @@ impl GpuBackend {
         self.neighbours.clear(&mut encoder);
         {
             let mut pass = encoder.begin_compute_pass(&Default::default());
-            let labels = self.labels.output().clone();
+            let labels = self.label_output().clone();
             self.neighbours
                 .encode(&self.ctx, &mut pass, &self.params, &labels, frame);
         }

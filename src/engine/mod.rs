@@ -78,12 +78,12 @@ pub struct EngineConfig {
     /// callers that use only masses and centroids.
     pub costs: bool,
     /// Obstacles: cells are then labelled by the geodesic rule
-    /// ([`crate::labels::geodesic`]). CPU backend only for now (`Backend::Auto` picks it,
-    /// `Backend::Gpu` is refused with [`Error::Unsupported`]).
+    /// ([`crate::labels::geodesic`] on the CPU, [`crate::labels::geodesic_gpu`]'s Jacobi
+    /// relaxation with `Backend::Gpu`; `Backend::Auto` picks the CPU for them).
     pub obstacles: Option<Obstacles>,
     /// Sensing range (m): cells farther than it (geodesically, with obstacles) from their
-    /// nearest agent belong to nobody and count as [`CellStats::uncovered_mass`]. CPU backend
-    /// only for now, like `obstacles`.
+    /// nearest agent belong to nobody and count as [`CellStats::uncovered_mass`]. Backends as
+    /// for `obstacles`.
     pub range: Option<f64>,
 }
 
@@ -134,13 +134,6 @@ impl EngineConfig {
         }
         if self.obstacles.is_none() && self.range.is_none() {
             return Ok(None);
-        }
-        if self.backend == Backend::Gpu {
-            return Err(Error::Unsupported(
-                "obstacles and a limited range have no GPU stage yet; use --backend cpu \
-                 (or auto, which picks the CPU for them)"
-                    .into(),
-            ));
         }
         let mask = match &self.obstacles {
             Some(o) => Some(o.rasterise(frame)?),
@@ -234,6 +227,14 @@ impl Engine {
         )?;
         let geo = config.geo_step(&frame)?;
         let active = match config.backend {
+            Backend::Gpu if geo.is_some() => {
+                let step = geo.expect("a geodesic step");
+                Active::Gpu(Box::new(GpuBackend::with_geo(
+                    GpuContext::new()?,
+                    frame,
+                    step,
+                )?))
+            }
             _ if geo.is_some() => Active::Cpu(CpuBackend::with_geo(&frame, geo)?),
             Backend::Cpu => Active::Cpu(CpuBackend::new(&frame)?),
             Backend::Gpu => Active::Gpu(Box::new(GpuBackend::new(GpuContext::new()?, frame)?)),
@@ -270,7 +271,7 @@ impl Engine {
     pub fn mask(&self) -> Option<&crate::obstacles::Mask> {
         match &self.active {
             Active::Cpu(c) => c.geo.as_ref().and_then(|g| g.mask.as_ref()),
-            Active::Gpu(_) => None,
+            Active::Gpu(p) => p.mask(),
         }
     }
 
@@ -385,6 +386,16 @@ impl Engine {
     pub fn label_queues(&self) -> Option<[u32; 2]> {
         match &self.active {
             Active::Gpu(p) => Some(p.label_queues()),
+            Active::Cpu(_) => None,
+        }
+    }
+
+    /// Iterations of the last GPU step's geodesic relaxation (`None` on the CPU backend or
+    /// without obstacles and range). For tests and benchmarks.
+    #[doc(hidden)]
+    pub fn geodesic_iterations(&self) -> Option<u32> {
+        match &self.active {
+            Active::Gpu(p) => p.geodesic_iterations(),
             Active::Cpu(_) => None,
         }
     }

@@ -68,6 +68,9 @@ pub const EXACT_QUERY_WORKGROUP: u32 = 64;
 /// Workgroup size of the brute-force fallback over queued cells (`overflow`).
 pub const OVERFLOW_WORKGROUP: u32 = 256;
 
+/// Workgroup size of the geodesic seeding pass (`geodesic.wgsl`'s `seed`).
+pub const GEODESIC_SEED_WORKGROUP: u32 = 64;
+
 /// Psi at every cell centre.
 pub const DENSITY: ShaderModule = ShaderModule {
     label: "density",
@@ -167,6 +170,20 @@ pub const NEIGHBOURS: ShaderModule = ShaderModule {
     entries: &["main"],
 };
 
+/// Geodesic labels: the Jacobi relaxation with line of sight (its own uniform block, with the
+/// wide-integer helpers of `wide.wgsl` before it).
+pub const GEODESIC: ShaderModule = ShaderModule {
+    label: "geodesic",
+    file: "geodesic.wgsl",
+    body: concat!(
+        include_str!("../../shaders/wide.wgsl"),
+        include_str!("../../shaders/geodesic.wgsl")
+    ),
+    common: false,
+    defines: &[],
+    entries: &["init", "seed", "relax", "finish"],
+};
+
 /// The frame renderer (its own bindings; no coverage prelude).
 pub const RENDER: ShaderModule = ShaderModule {
     label: "render",
@@ -186,5 +203,6 @@ pub const ALL: &[ShaderModule] = &[
     JFA_EXPAND_BINS,
     INTEGRALS,
     NEIGHBOURS,
+    GEODESIC,
     RENDER,
 ];

@@ -23,6 +23,8 @@ pub mod bucket_search;
 pub mod exact;
 pub mod flood_walk;
 pub mod geodesic;
+pub mod geodesic_gpu;
+pub mod geodesic_sweep;
 pub mod gpu;
 pub mod gpu_certify;
 pub mod jfa_twin;
