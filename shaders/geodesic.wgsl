@@ -45,6 +45,12 @@ const SUB: i32 = 64;
 @group(0) @binding(6) var<storage, read_write> labels: array<u32>;
 @group(0) @binding(7) var<storage, read_write> mass_labels: array<u32>;
 @group(0) @binding(8) var<storage, read_write> first: array<vec2<u32>>;
+// The cells `relax` recomputes this iteration (those with a changed neighbour); work_args:
+// words 3 and 4 the list's length and the count being built; work_dispatch: the indirect
+// dispatch size of `relax` (a buffer of its own: `relax` binds work_args).
+@group(0) @binding(9) var<storage, read_write> work: array<u32>;
+@group(0) @binding(10) var<storage, read_write> work_args: array<atomic<u32>>;
+@group(0) @binding(11) var<storage, read_write> work_dispatch: array<u32>;
 
 fn blocked(i: i32, j: i32) -> bool {
     if i < 0 || j < 0 || i >= i32(gp.width) || j >= i32(gp.height) {
@@ -283,41 +289,93 @@ fn seed(@builtin(global_invocation_id) id: vec3<u32>) {
         seed_list[b + 4u], seed_list[b + 5u], seed_list[b + 6u], seed_list[b + 7u], seed_list[b + 8u]);
 }
 
-// One iteration: dst from src (geodesic_sweep::relax_cell); counts the changed cells.
+fn in_grid(i: i32, j: i32) -> bool {
+    return i >= 0 && j >= 0 && i < i32(gp.width) && j < i32(gp.height);
+}
+
+// One iteration, first half: every cell copied to dst unchanged; the free cells with a
+// neighbour that changed in the last iteration listed for `relax` (only they can change:
+// an unchanged neighbour offers what it offered before). A software adapter runs masked
+// lanes through the whole of `relax`'s code, so the list keeps that code off the many cells
+// that have nothing to do.
 @compute @workgroup_size(16, 16)
-fn relax(@builtin(global_invocation_id) id: vec3<u32>) {
+fn mark(@builtin(global_invocation_id) id: vec3<u32>) {
     if id.x >= gp.width || id.y >= gp.height {
         return;
     }
     let ni = i32(id.x);
     let nj = i32(id.y);
-    let w = i32(gp.width);
-    var best = src[nj * w + ni];
-    best.changed = 0u;
-    if !blocked(ni, nj) {
-        let tx = centre(ni);
-        let ty = centre(nj);
-        for (var k = 0; k < 8; k++) {
-            // geodesic_sweep::NEIGHBOURS: the 3x3 block row by row, the centre left out.
-            let at = select(k, k + 1, k >= 4);
-            let di = at % 3 - 1;
-            let dj = at / 3 - 1;
-            let ci = ni + di;
-            let cj = nj + dj;
-            if blocked(ci, cj) || (di != 0 && dj != 0 && corner_blocked(max(ci, ni), max(cj, nj))) {
-                continue;
-            }
-            let s = src[cj * w + ci];
-            if s.changed == 0u {
-                continue;
-            }
-            let c = candidate(s, ci, cj, tx, ty, best.dist, best.owner);
-            if c.changed == 1u {
-                best = c;
-            }
+    let n = id.y * gp.width + id.x;
+    var own = src[n];
+    own.changed = 0u;
+    dst[n] = own;
+    var any = false;
+    for (var k = 0; k < 9; k++) {
+        let ci = ni + k % 3 - 1;
+        let cj = nj + k / 3 - 1;
+        if k != 4 && in_grid(ci, cj) && src[u32(cj) * gp.width + u32(ci)].changed == 1u {
+            any = true;
         }
     }
-    dst[nj * w + ni] = best;
+    if any && !blocked(ni, nj) {
+        work[atomicAdd(&work_args[4], 1u)] = n;
+    }
+}
+
+// The dispatch size of `relax` over the list (64 cells a workgroup, in 2D past 32768
+// workgroups), and the count reset for the next `mark`.
+@compute @workgroup_size(1)
+fn work_size() {
+    let c = atomicLoad(&work_args[4]);
+    let groups = (c + 63u) / 64u;
+    let x = min(groups, 32768u);
+    work_dispatch[0] = max(x, 1u);
+    work_dispatch[1] = select(1u, (groups + x - 1u) / max(x, 1u), x > 0u);
+    work_dispatch[2] = 1u;
+    atomicStore(&work_args[3], c);
+    atomicStore(&work_args[4], 0u);
+}
+
+// One iteration, second half: each listed cell's state from src (geodesic_sweep::relax_cell);
+// counts the changed cells.
+@compute @workgroup_size(64)
+fn relax(
+    @builtin(workgroup_id) wg: vec3<u32>,
+    @builtin(num_workgroups) groups: vec3<u32>,
+    @builtin(local_invocation_index) t: u32,
+) {
+    let slot = (wg.y * groups.x + wg.x) * 64u + t;
+    if slot >= atomicLoad(&work_args[3]) {
+        return;
+    }
+    let n = work[slot];
+    let ni = i32(n % gp.width);
+    let nj = i32(n / gp.width);
+    let w = i32(gp.width);
+    var best = src[n];
+    best.changed = 0u;
+    let tx = centre(ni);
+    let ty = centre(nj);
+    for (var k = 0; k < 8; k++) {
+        // geodesic_sweep::NEIGHBOURS: the 3x3 block row by row, the centre left out.
+        let at = select(k, k + 1, k >= 4);
+        let di = at % 3 - 1;
+        let dj = at / 3 - 1;
+        let ci = ni + di;
+        let cj = nj + dj;
+        if blocked(ci, cj) || (di != 0 && dj != 0 && corner_blocked(max(ci, ni), max(cj, nj))) {
+            continue;
+        }
+        let s = src[cj * w + ci];
+        if s.changed == 0u {
+            continue;
+        }
+        let c = candidate(s, ci, cj, tx, ty, best.dist, best.owner);
+        if c.changed == 1u {
+            best = c;
+        }
+    }
+    dst[n] = best;
     if best.changed == 1u {
         atomicAdd(&counter[0], 1u);
     }

@@ -88,10 +88,10 @@ pub struct BenchArgs {
     /// back 20 bytes per agent instead of 24.
     #[arg(long)]
     pub no_costs: bool,
-    /// Obstacle SPEC (as `cells --obstacles`): times geodesic labels (CPU backend).
+    /// Obstacle SPEC (as `cells --obstacles`): times geodesic labels (both backends).
     #[arg(long)]
     pub obstacles: Option<String>,
-    /// Sensing range (m): times r-limited cells (CPU backend).
+    /// Sensing range (m): times r-limited cells (both backends).
     #[arg(long, allow_hyphen_values = true)]
     pub range: Option<f64>,
     /// Time B independent worlds per configuration in one batched call (each with its own

@@ -308,21 +308,10 @@ impl GpuBackend {
             .prepare(&self.ctx, &frame, positions, &grid_pos, labelling)?;
         let (quant, shifts, params) = self.write_params(plan, density, n);
         self.labels.clear(encoder, &frame, labelling);
-        self.integrals.clear(encoder, n);
-        if plan.neighbours {
-            self.neighbours.clear(encoder);
-        }
+        self.clear_sums(encoder, plan, n);
         {
             let mut pass = encoder.begin_compute_pass(&Default::default());
-            self.density.encode(
-                &self.ctx,
-                &mut pass,
-                &self.params,
-                density,
-                &frame,
-                quant.prescale(),
-            )?;
-            self.density_scale = quant.prescale();
+            self.encode_density(&mut pass, density, &quant)?;
             self.labels.encode(
                 &self.ctx,
                 &mut pass,
@@ -333,20 +322,7 @@ impl GpuBackend {
                 plan.warm_start,
             );
             let labels = self.labels.output().clone();
-            self.integrals.encode(
-                &self.ctx,
-                &mut pass,
-                &self.params,
-                self.density.psi(),
-                &labels,
-                &frame,
-            );
-            self.integrals
-                .encode_finalise(&self.ctx, &mut pass, &self.params, n);
-            if plan.neighbours {
-                self.neighbours
-                    .encode(&self.ctx, &mut pass, &self.params, &labels, &frame);
-            }
+            self.encode_sums(&mut pass, plan, &labels, &labels, n);
         }
         Ok(Pending {
             layout: self.layout(n, plan, labelling.is_exact()),
@@ -354,6 +330,57 @@ impl GpuBackend {
             shifts,
             params,
         })
+    }
+
+    /// Records the clears of the accumulators of `n` records and of the pair counter
+    /// (outside any compute pass).
+    fn clear_sums(&self, encoder: &mut wgpu::CommandEncoder, plan: &StepPlan, n: usize) {
+        self.integrals.clear(encoder, n);
+        if plan.neighbours {
+            self.neighbours.clear(encoder);
+        }
+    }
+
+    /// Records the density pass (prescaled by `quant`).
+    fn encode_density(
+        &mut self,
+        pass: &mut wgpu::ComputePass<'_>,
+        density: &ResolvedDensity<'_>,
+        quant: &Quantisation,
+    ) -> Result<()> {
+        let frame = self.frame;
+        self.density.encode(
+            &self.ctx,
+            pass,
+            &self.params,
+            density,
+            &frame,
+            quant.prescale(),
+        )?;
+        self.density_scale = quant.prescale();
+        Ok(())
+    }
+
+    /// Records the reduction of Psi over `mass_labels` into `n` records and, when asked,
+    /// the neighbour pairs of `labels`.
+    fn encode_sums(
+        &mut self,
+        pass: &mut wgpu::ComputePass<'_>,
+        plan: &StepPlan,
+        mass_labels: &wgpu::Buffer,
+        labels: &wgpu::Buffer,
+        n: usize,
+    ) {
+        let frame = self.frame;
+        let psi = self.density.psi().clone();
+        self.integrals
+            .encode(&self.ctx, pass, &self.params, &psi, mass_labels, &frame);
+        self.integrals
+            .encode_finalise(&self.ctx, pass, &self.params, n);
+        if plan.neighbours {
+            self.neighbours
+                .encode(&self.ctx, pass, &self.params, labels, &frame);
+        }
     }
 
     /// Writes the uniform block of a step over `n_agents` accumulators; returns the

@@ -68,8 +68,9 @@ pub const EXACT_QUERY_WORKGROUP: u32 = 64;
 /// Workgroup size of the brute-force fallback over queued cells (`overflow`).
 pub const OVERFLOW_WORKGROUP: u32 = 256;
 
-/// Workgroup size of the geodesic seeding pass (`geodesic.wgsl`'s `seed`).
-pub const GEODESIC_SEED_WORKGROUP: u32 = 64;
+/// Workgroup size of the geodesic seeding pass and of its relaxation over the cell list
+/// (`geodesic.wgsl`'s `seed` and `relax`).
+pub const GEODESIC_LIST_WORKGROUP: u32 = 64;
 
 /// Psi at every cell centre.
 pub const DENSITY: ShaderModule = ShaderModule {
@@ -181,7 +182,7 @@ pub const GEODESIC: ShaderModule = ShaderModule {
     ),
     common: false,
     defines: &[],
-    entries: &["init", "seed", "relax", "finish"],
+    entries: &["init", "seed", "mark", "work_size", "relax", "finish"],
 };
 
 /// The frame renderer (its own bindings; no coverage prelude).

@@ -9,8 +9,9 @@
 //! owns carry the label `uncovered`, so their mass is summed as one extra agent) and each
 //! cell's first path bend.
 //!
-//! Iteration: [`BATCH`] relaxation dispatches per submit, each counting its changed cells
-//! into its own counter slot; the host reads the slots after each submit and stops at the
+//! Iteration: [`BATCH`] iterations per submit, each three dispatches (list the cells with a
+//! changed neighbour, size the list, relax the listed cells; the rest keep their state), each
+//! counting its changed cells into its own counter slot; the host reads the slots after each submit and stops at the
 //! first iteration that changed nothing (later ones in the batch change nothing either), or
 //! errors past [`geodesic_sweep::iteration_bound`].
 
@@ -51,6 +52,8 @@ pub struct RunStats {
 struct Groups {
     init: wgpu::BindGroup,
     seed: wgpu::BindGroup,
+    mark: [wgpu::BindGroup; 2],
+    work_size: wgpu::BindGroup,
     relax: Vec<wgpu::BindGroup>,
     finish: wgpu::BindGroup,
 }
@@ -59,6 +62,8 @@ struct Groups {
 pub struct GeodesicStage {
     init: wgpu::ComputePipeline,
     seed: wgpu::ComputePipeline,
+    mark: wgpu::ComputePipeline,
+    work_size: wgpu::ComputePipeline,
     relax: wgpu::ComputePipeline,
     finish: wgpu::ComputePipeline,
     params: wgpu::Buffer,
@@ -66,6 +71,10 @@ pub struct GeodesicStage {
     states: [GrowBuffer; 2],
     seeds: GrowBuffer,
     counters: GrowBuffer,
+    /// The cells each iteration recomputes, and the indirect dispatch size over them.
+    work: GrowBuffer,
+    work_args: GrowBuffer,
+    work_dispatch: GrowBuffer,
     labels: GrowBuffer,
     mass_labels: GrowBuffer,
     first: GrowBuffer,
@@ -85,6 +94,8 @@ impl GeodesicStage {
         let stage = GeodesicStage {
             init: ctx.stage_pipeline(&shader::GEODESIC, "init"),
             seed: ctx.stage_pipeline(&shader::GEODESIC, "seed"),
+            mark: ctx.stage_pipeline(&shader::GEODESIC, "mark"),
+            work_size: ctx.stage_pipeline(&shader::GEODESIC, "work_size"),
             relax: ctx.stage_pipeline(&shader::GEODESIC, "relax"),
             finish: ctx.stage_pipeline(&shader::GEODESIC, "finish"),
             params: ctx.device.create_buffer(&wgpu::BufferDescriptor {
@@ -100,6 +111,16 @@ impl GeodesicStage {
             ],
             seeds: storage("geodesic seeds", 36)?,
             counters: storage("geodesic counters", BATCH as u64 * slot)?,
+            work: storage("geodesic cell list", cells * 4)?,
+            work_args: storage("geodesic cell list length", 32)?,
+            work_dispatch: GrowBuffer::new(
+                ctx,
+                "geodesic cell list dispatch",
+                16,
+                wgpu::BufferUsages::STORAGE
+                    | wgpu::BufferUsages::INDIRECT
+                    | wgpu::BufferUsages::COPY_DST,
+            )?,
             labels: storage("geodesic labels", cells * 4)?,
             mass_labels: storage("geodesic mass labels", cells * 4)?,
             first: storage("geodesic first bends", cells * 8)?,
@@ -124,6 +145,23 @@ impl GeodesicStage {
         let (seeds, labels, mass, first) =
             (&self.seeds, &self.labels, &self.mass_labels, &self.first);
         let (init, seed, relax, finish) = (&self.init, &self.seed, &self.relax, &self.finish);
+        let (mark, work_size, work, args) =
+            (&self.mark, &self.work_size, &self.work, &self.work_args);
+        let dispatch_args = &self.work_dispatch;
+        let mark_group = |k: usize| {
+            bind_group(
+                ctx,
+                mark,
+                &[
+                    (0, p.as_entire_binding()),
+                    (1, m.buffer().as_entire_binding()),
+                    (2, s[k].buffer().as_entire_binding()),
+                    (3, s[1 - k].buffer().as_entire_binding()),
+                    (9, work.buffer().as_entire_binding()),
+                    (10, args.buffer().as_entire_binding()),
+                ],
+            )
+        };
         self.groups.get_or_insert_with(|| Groups {
             init: bind_group(
                 ctx,
@@ -142,6 +180,15 @@ impl GeodesicStage {
                     (5, seeds.buffer().as_entire_binding()),
                 ],
             ),
+            mark: [mark_group(0), mark_group(1)],
+            work_size: bind_group(
+                ctx,
+                work_size,
+                &[
+                    (10, args.buffer().as_entire_binding()),
+                    (11, dispatch_args.buffer().as_entire_binding()),
+                ],
+            ),
             relax: (0..BATCH as usize)
                 .map(|k| {
                     let counter = wgpu::BufferBinding {
@@ -158,6 +205,8 @@ impl GeodesicStage {
                             (2, s[k % 2].buffer().as_entire_binding()),
                             (3, s[1 - k % 2].buffer().as_entire_binding()),
                             (4, wgpu::BindingResource::Buffer(counter)),
+                            (9, work.buffer().as_entire_binding()),
+                            (10, args.buffer().as_entire_binding()),
                         ],
                     )
                 })
@@ -224,9 +273,14 @@ impl GeodesicStage {
         loop {
             let mut encoder = ctx.device.create_command_encoder(&Default::default());
             encoder.clear_buffer(self.counters.buffer(), 0, None);
+            if stats.submits == 0 {
+                encoder.clear_buffer(self.work_args.buffer(), 0, None);
+            }
             {
                 let (init, seed, relax) =
                     (self.init.clone(), self.seed.clone(), self.relax.clone());
+                let (mark, work_size) = (self.mark.clone(), self.work_size.clone());
+                let args = self.work_dispatch.buffer().clone();
                 let n_seeds = seeds.len() as u32;
                 let first_batch = stats.submits == 0;
                 let groups = self.groups(ctx);
@@ -238,12 +292,16 @@ impl GeodesicStage {
                             &mut pass,
                             &seed,
                             &groups.seed,
-                            (n_seeds.div_ceil(shader::GEODESIC_SEED_WORKGROUP), 1),
+                            (n_seeds.div_ceil(shader::GEODESIC_LIST_WORKGROUP), 1),
                         );
                     }
                 }
-                for group in &groups.relax {
-                    dispatch(&mut pass, &relax, group, tiles);
+                for (k, group) in groups.relax.iter().enumerate() {
+                    dispatch(&mut pass, &mark, &groups.mark[k % 2], tiles);
+                    dispatch(&mut pass, &work_size, &groups.work_size, (1, 1));
+                    pass.set_pipeline(&relax);
+                    pass.set_bind_group(0, group, &[]);
+                    pass.dispatch_workgroups_indirect(&args, 0);
                 }
             }
             encoder.copy_buffer_to_buffer(

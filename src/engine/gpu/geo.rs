@@ -148,39 +148,15 @@ impl GpuBackend {
     ) -> Result<(Pending, u64)> {
         let frame = self.frame;
         let (quant, shifts, params) = self.write_params(plan, density, n + 1);
-        self.integrals.clear(encoder, n + 1);
-        if plan.neighbours {
-            self.neighbours.clear(encoder);
-        }
+        self.clear_sums(encoder, plan, n + 1);
         {
             let mut pass = encoder.begin_compute_pass(&Default::default());
-            self.density.encode(
-                &self.ctx,
-                &mut pass,
-                &self.params,
-                density,
-                &frame,
-                quant.prescale(),
-            )?;
-            self.density_scale = quant.prescale();
+            self.encode_density(&mut pass, density, &quant)?;
             let geo = self.geo.as_mut().expect("a geodesic step");
             geo.stage.encode_finish(&self.ctx, &mut pass, &frame);
-            let (labels, mass_labels) =
-                (geo.stage.labels().clone(), geo.stage.mass_labels().clone());
-            self.integrals.encode(
-                &self.ctx,
-                &mut pass,
-                &self.params,
-                self.density.psi(),
-                &mass_labels,
-                &frame,
-            );
-            self.integrals
-                .encode_finalise(&self.ctx, &mut pass, &self.params, n + 1);
-            if plan.neighbours {
-                self.neighbours
-                    .encode(&self.ctx, &mut pass, &self.params, &labels, &frame);
-            }
+            let labels = geo.stage.labels().clone();
+            let mass_labels = geo.stage.mass_labels().clone();
+            self.encode_sums(&mut pass, plan, &mass_labels, &labels, n + 1);
         }
         let first = if obstacles {
             frame.grid.cells() as u64 * 8
