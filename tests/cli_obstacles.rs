@@ -80,7 +80,7 @@ fn label_grid_file_equals_the_library_grid() {
 }
 
 #[test]
-fn bad_obstacles_and_the_gpu_get_one_line_errors_and_no_file() {
+fn bad_obstacles_get_one_line_errors_and_no_file() {
     let dir = tempfile::tempdir().unwrap();
     let file = dir.path().join("labels.csv");
     let f = file.to_str().unwrap();
@@ -94,10 +94,6 @@ fn bad_obstacles_and_the_gpu_get_one_line_errors_and_no_file() {
             vec!["--obstacles", "rect:x0=-1,y0=-1,x1=11,y1=11"],
             "no free space",
         ),
-        (
-            vec!["--obstacles", "disc:cx=5,cy=5,r=1", "--backend", "gpu"],
-            "--backend cpu",
-        ),
         (vec!["--range", "-2"], "range must be"),
     ] {
         let mut a = args.clone();
@@ -108,5 +104,38 @@ fn bad_obstacles_and_the_gpu_get_one_line_errors_and_no_file() {
         assert!(err.contains(needle), "{args:?}: {err}");
         assert_eq!(err.trim().lines().count(), 1, "{err}");
         assert!(!file.exists());
+    }
+    // The GPU backend takes obstacles: the same label grid as the CPU's, or a one-line
+    // error when there is no adapter.
+    let grids: Vec<Option<String>> = ["cpu", "gpu"]
+        .iter()
+        .map(|backend| {
+            let out = cells(
+                &[
+                    "--obstacles",
+                    "disc:cx=5,cy=5,r=1",
+                    "--backend",
+                    backend,
+                    "--grid",
+                    "16",
+                    "--label-grid",
+                    f,
+                ],
+                "1,1\n8,8\n",
+            );
+            let err = String::from_utf8_lossy(&out.stderr);
+            if !out.status.success() {
+                assert!(
+                    err.contains("adapter") && err.trim().lines().count() == 1,
+                    "{backend}: {err}"
+                );
+                return None;
+            }
+            Some(std::fs::read_to_string(&file).unwrap())
+        })
+        .collect();
+    assert!(grids[0].is_some());
+    if let Some(gpu) = &grids[1] {
+        assert_eq!(grids[0].as_ref(), Some(gpu));
     }
 }
