@@ -73,6 +73,10 @@ pub const QUEUED_MOMENTS_WORKGROUP: u32 = 64;
 /// fewer, the tree query keeps the separate reduction pass.
 pub const CERTIFY_FUSED_STORAGE_BUFFERS: u32 = 9;
 
+/// Workgroup size of the geodesic seeding pass and of its relaxation over the cell list
+/// (`geodesic.wgsl`'s `seed` and `relax`).
+pub const GEODESIC_LIST_WORKGROUP: u32 = 64;
+
 /// Psi at every cell centre.
 pub const DENSITY: ShaderModule = ShaderModule {
     label: "density",
@@ -179,6 +183,20 @@ pub const NEIGHBOURS: ShaderModule = ShaderModule {
     entries: &["main"],
 };
 
+/// Geodesic labels: the Jacobi relaxation with line of sight (its own uniform block, with the
+/// wide-integer helpers of `wide.wgsl` before it).
+pub const GEODESIC: ShaderModule = ShaderModule {
+    label: "geodesic",
+    file: "geodesic.wgsl",
+    body: concat!(
+        include_str!("../../shaders/wide.wgsl"),
+        include_str!("../../shaders/geodesic.wgsl")
+    ),
+    common: false,
+    defines: &[],
+    entries: &["init", "seed", "mark", "work_size", "relax", "finish"],
+};
+
 /// The frame renderer (its own bindings; no coverage prelude).
 pub const RENDER: ShaderModule = ShaderModule {
     label: "render",
@@ -198,5 +216,6 @@ pub const ALL: &[ShaderModule] = &[
     JFA_EXPAND_BINS,
     INTEGRALS,
     NEIGHBOURS,
+    GEODESIC,
     RENDER,
 ];
