@@ -1,10 +1,14 @@
 //! Issue 13's frame benchmark: one 800 x 800 frame of the paper scene drawn by the CPU
-//! renderer and encoded as the frame writer encodes it (PNG through `image`), apart and
-//! together.
+//! renderer and encoded as the frame writer encodes it, apart and together.
 //!
-//! Ids: `draw` (the CPU renderer: [`swarmcover::render::encode::encode`] then the raster),
-//! `encode_scene` (that encoding alone: shapes and tile bins), `encode_png`, and
-//! `draw_and_encode` (a frame as the recorder makes it, less the file write).
+//! Two groups with the same ids: `frame_800` in wall time and `frame_800_cpu` in process
+//! CPU time (user + system of every thread, rayon's included: the issue's target is CPU
+//! time, and the rows are drawn in parallel). Ids: `draw` (what the recorder does: the
+//! CPU renderer's RGB into a reused buffer, [`CpuRenderer::render_rgb`]), `draw_rgba`
+//! ([`CpuRenderer::render`], a fresh RGBA picture), `encode_scene` (the scene encoding
+//! alone: shapes and tile bins), `encode_png` (the writer's [`encode_png`] of that RGB
+//! frame into memory), and `draw_and_encode` (a frame as the recorder makes it, less the
+//! file write).
 //!
 //! The scene: the `paper` preset (CPU backend) run to t = 40 s (after the second trigger),
 //! its density sampled on the 200 x 200 grid, every cell labelled with its nearest agent,
@@ -13,11 +17,13 @@
 //!
 //! `cargo bench --bench frames`.
 
-use criterion::{criterion_group, criterion_main, Criterion};
+use criterion::{criterion_group, criterion_main, Bencher, Criterion};
 use glam::DVec2;
-use std::io::Cursor;
+use std::time::Duration;
 use swarmcover::render::cpu::CpuRenderer;
-use swarmcover::render::{AgentView, Cells, ColourScale, RenderOptions, Scene};
+use swarmcover::render::{
+    encode_png, AgentView, Cells, ColourScale, Picture, RenderOptions, Scene,
+};
 use swarmcover::scenario::presets;
 use swarmcover::{Backend, Frame, Simulation};
 
@@ -94,12 +100,38 @@ fn paper_frame() -> PaperFrame {
     }
 }
 
-fn encode_png(image: &image::RgbaImage) -> Vec<u8> {
-    let mut out = Cursor::new(Vec::new());
-    image
-        .write_to(&mut out, image::ImageFormat::Png)
-        .expect("PNG encoding into memory");
-    out.into_inner()
+fn png_bytes(picture: &Picture) -> Vec<u8> {
+    let mut out = Vec::new();
+    encode_png(picture, &mut out).expect("PNG encoding into memory");
+    out
+}
+
+/// CPU time used so far by the whole process, every thread.
+fn process_cpu_time() -> Duration {
+    let mut t = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: `t` is a valid, writable timespec, and CLOCK_PROCESS_CPUTIME_ID is a clock
+    // every Linux has; clock_gettime writes nothing else.
+    let rc = unsafe { libc::clock_gettime(libc::CLOCK_PROCESS_CPUTIME_ID, &mut t) };
+    assert_eq!(rc, 0, "clock_gettime(CLOCK_PROCESS_CPUTIME_ID) failed");
+    Duration::new(t.tv_sec as u64, t.tv_nsec as u32)
+}
+
+/// Times `f` in wall time, or in process CPU time when `cpu`.
+fn measure<R>(b: &mut Bencher, cpu: bool, mut f: impl FnMut() -> R) {
+    if cpu {
+        b.iter_custom(|iters| {
+            let start = process_cpu_time();
+            for _ in 0..iters {
+                std::hint::black_box(f());
+            }
+            process_cpu_time() - start
+        })
+    } else {
+        b.iter(f)
+    }
 }
 
 fn frames(c: &mut Criterion) {
@@ -129,24 +161,43 @@ fn frames(c: &mut Criterion) {
         options: RenderOptions::sized(800, 800),
     };
     let mut renderer = CpuRenderer::new();
-    let image = renderer.render(&scene).expect("a frame");
+    let picture = Picture::Rgb(renderer.render_rgb(&scene, Vec::new()).expect("a frame"));
     eprintln!(
         "frames: 800x800 paper frame at t = {} s, {} bytes as PNG",
         data.time,
-        encode_png(&image).len()
+        png_bytes(&picture).len()
     );
-    let mut g = c.benchmark_group("frame_800");
-    g.bench_function("draw", |b| {
-        b.iter(|| renderer.render(&scene).expect("a frame"))
-    });
-    g.bench_function("encode_scene", |b| {
-        b.iter(|| swarmcover::render::encode::encode(&scene))
-    });
-    g.bench_function("encode_png", |b| b.iter(|| encode_png(&image)));
-    g.bench_function("draw_and_encode", |b| {
-        b.iter(|| encode_png(&renderer.render(&scene).expect("a frame")))
-    });
-    g.finish();
+    let mut buffer = Some(Vec::new());
+    for (group, cpu) in [("frame_800", false), ("frame_800_cpu", true)] {
+        let mut g = c.benchmark_group(group);
+        g.bench_function("draw", |b| {
+            measure(b, cpu, || {
+                let rgb = renderer
+                    .render_rgb(&scene, buffer.take().unwrap_or_default())
+                    .expect("a frame");
+                buffer = Some(rgb.into_raw());
+            })
+        });
+        g.bench_function("draw_rgba", |b| {
+            measure(b, cpu, || renderer.render(&scene).expect("a frame"))
+        });
+        g.bench_function("encode_scene", |b| {
+            measure(b, cpu, || swarmcover::render::encode::encode(&scene))
+        });
+        g.bench_function("encode_png", |b| measure(b, cpu, || png_bytes(&picture)));
+        g.bench_function("draw_and_encode", |b| {
+            measure(b, cpu, || {
+                let rgb = renderer
+                    .render_rgb(&scene, buffer.take().unwrap_or_default())
+                    .expect("a frame");
+                let picture = Picture::Rgb(rgb);
+                let len = png_bytes(&picture).len();
+                buffer = Some(picture.into_raw());
+                len
+            })
+        });
+        g.finish();
+    }
 }
 
 criterion_group!(benches, frames);

@@ -207,3 +207,84 @@ fn recorder_draws_every_k_steps_and_needs_labels() {
     }
     std::fs::remove_dir_all(&out).unwrap();
 }
+
+/// The recorder's path, frame by frame: the CPU renderer's RGB drawn into the buffers of
+/// frames already written (one worker, a queue of one, so they come back and are reused at
+/// other sizes), written as 8-bit RGB PNGs that decode to the RGBA reference drawing
+/// (`CpuRenderer::render`) less its alpha, pixel for pixel.
+#[test]
+fn written_frames_decode_to_the_reference_drawing() {
+    use swarmcover::render::{AgentView, Cells, Scene};
+    let out = temp_dir("frames-exact");
+    let fr = frame(10.0, 8.0, 40, 32);
+    let centre = |k: usize, t: f64| {
+        let a = k as f64 * 2.1 + t;
+        DVec2::new(5.0 + 3.0 * a.cos(), 4.0 + 2.5 * a.sin())
+    };
+    let mut writer = FrameWriter::new(&out, 1, 1).unwrap();
+    let mut renderer = CpuRenderer::new();
+    let mut references = Vec::new();
+    for f in 0..6 {
+        let t = f as f64 * 0.3;
+        let (mut density, mut labels) = (Vec::new(), Vec::new());
+        for j in 0..fr.grid.height {
+            for i in 0..fr.grid.width {
+                let c = fr.cell_centre(i, j);
+                density.push((0.05 + (-(c - centre(0, t)).length_squared()).exp()) as f32);
+                let k = (0..3)
+                    .min_by(|&a, &b| {
+                        c.distance(centre(a, t))
+                            .total_cmp(&c.distance(centre(b, t)))
+                    })
+                    .unwrap();
+                labels.push(k as u32);
+            }
+        }
+        let trails: Vec<Vec<DVec2>> = (0..3)
+            .map(|k| {
+                (0..8)
+                    .map(|n| centre(k, t - 0.1 * (8 - n) as f64))
+                    .collect()
+            })
+            .collect();
+        let agents: Vec<AgentView> = (0..3)
+            .map(|k| AgentView {
+                x: centre(k, t).x,
+                y: centre(k, t).y,
+                phi: t + k as f64,
+                target: Some(centre(k, t) * 0.9),
+                trail: &trails[k],
+            })
+            .collect();
+        // Sizes change so recycled buffers are both too long and too short.
+        let (w, h) = [(200, 160), (120, 90), (260, 150)][f % 3];
+        let scene = Scene {
+            frame: fr,
+            cells: Cells::Host {
+                density: &density,
+                labels: &labels,
+            },
+            agents: &agents,
+            time: t,
+            scale: ColourScale::of(&density),
+            options: RenderOptions {
+                tint: f % 2 == 1,
+                ..RenderOptions::sized(w, h)
+            },
+        };
+        references.push(image::DynamicImage::from(renderer.render(&scene).unwrap()).to_rgb8());
+        let rgb = renderer.render_rgb(&scene, writer.spare_buffer()).unwrap();
+        writer.push(rgb).unwrap();
+    }
+    assert_eq!(writer.finish().unwrap(), 6);
+    for (k, want) in references.iter().enumerate() {
+        let path = out.join("frames").join(format!("frame_{k:05}.png"));
+        let img = image::open(&path).unwrap();
+        assert_eq!(img.color(), image::ColorType::Rgb8, "{}", path.display());
+        assert!(
+            img.to_rgb8() == *want,
+            "frame {k} differs from the reference drawing"
+        );
+    }
+    std::fs::remove_dir_all(&out).unwrap();
+}

@@ -40,7 +40,8 @@
 //! the pixels.
 //!
 //! [`FrameWriter`] encodes PNGs on worker threads behind a bounded queue and publishes each
-//! file atomically (temporary name, then rename); [`assemble_video`] calls `ffmpeg` if it is
+//! file atomically (temporary name, then rename), RGB from the CPU twin (drawn into the
+//! buffers of frames already written), RGBA from the GPU; [`assemble_video`] calls `ffmpeg` if it is
 //! on `PATH`. [`Recorder`] ties renderer, writer and trails together for a run loop that
 //! draws a frame every K steps (see [`recorder`] for the calls it expects).
 //! [`Renderer::for_engine`] picks the renderer for a run: on a hardware GPU the GPU renderer
@@ -59,8 +60,8 @@ pub use cpu::CpuRenderer;
 pub use gpu::GpuRenderer;
 pub use recorder::{Recorder, RecorderConfig, StepCells};
 pub use writer::{
-    assemble_video, find_program, frame_path, FrameWriter, VideoOutcome, FRAMES_DIR, VIDEO_FILE,
-    VIDEO_FPS,
+    assemble_video, encode_png, find_program, frame_path, FrameWriter, Picture, VideoOutcome,
+    FRAMES_DIR, VIDEO_FILE, VIDEO_FPS,
 };
 
 use crate::engine::Engine;
@@ -353,6 +354,16 @@ impl Renderer {
         match self {
             Renderer::Gpu(r) => r.render(scene),
             Renderer::Cpu(r) => r.render(scene),
+        }
+    }
+
+    /// Draws `scene` for the frame writer: the CPU twin's RGB into `buffer` (a
+    /// [`FrameWriter::spare_buffer`], reused whole), the GPU renderer's RGBA as it comes
+    /// back (`buffer` is then dropped). Both hold the pixels [`Renderer::render`] draws.
+    pub fn render_picture(&mut self, scene: &Scene, buffer: Vec<u8>) -> Result<Picture> {
+        match self {
+            Renderer::Gpu(r) => r.render(scene).map(Picture::Rgba),
+            Renderer::Cpu(r) => r.render_rgb(scene, buffer).map(Picture::Rgb),
         }
     }
 

@@ -285,8 +285,10 @@ impl Recorder {
             scale: self.scale,
             options: self.config.options,
         };
-        let image = self.renderer.render(&scene)?;
-        self.writer.push(image).map(Some)
+        let picture = self
+            .renderer
+            .render_picture(&scene, self.writer.spare_buffer())?;
+        self.writer.push(picture).map(Some)
     }
 
     /// Waits for every queued frame; returns how many were written.

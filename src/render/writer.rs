@@ -12,6 +12,15 @@
 //! PNGs under the final names (plus at most a few hidden `.tmp` files, which the next writer
 //! on that directory removes). The video is written the same way: ffmpeg writes
 //! `.run.mp4.tmp`, renamed to `run.mp4` once ffmpeg has succeeded.
+//!
+//! Encoding ([`encode_png`]): 8-bit RGB (the CPU renderer's frames) or RGBA (the GPU
+//! renderer's) as given, lossless, with the Paeth row filter and `png`'s fast deflate
+//! (fdeflate). The frames are mostly flat cells several pixels wide, which Paeth turns into
+//! runs of zeros: on the 800 x 800 paper frame this is about half the time of the adaptive
+//! filter for a file 1 % larger, and 8 % smaller than the RGBA file `image` wrote before.
+//! An exact palette does not fit: that frame has about 1800 colours (the heat map's shades
+//! and the anti-aliased edges), more than PNG's 256. A written picture's buffer goes back to
+//! a small pool ([`FrameWriter::spare_buffer`]) for the next frame to be drawn into.
 
 use crate::atomic_file::{temp_path, AtomicFile};
 use crate::error::{Error, Result};
@@ -33,10 +42,71 @@ pub fn frame_path(frames_dir: &Path, index: u64) -> PathBuf {
     frames_dir.join(format!("frame_{index:05}.png"))
 }
 
+/// A picture for the writer: the CPU renderer's RGB or the GPU renderer's RGBA.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Picture {
+    /// 8-bit RGB.
+    Rgb(image::RgbImage),
+    /// 8-bit RGBA.
+    Rgba(image::RgbaImage),
+}
+
+impl Picture {
+    /// Width and height in pixels.
+    pub fn dimensions(&self) -> (u32, u32) {
+        match self {
+            Picture::Rgb(p) => p.dimensions(),
+            Picture::Rgba(p) => p.dimensions(),
+        }
+    }
+
+    /// The picture's bytes, e.g. to draw the next picture into.
+    pub fn into_raw(self) -> Vec<u8> {
+        match self {
+            Picture::Rgb(p) => p.into_raw(),
+            Picture::Rgba(p) => p.into_raw(),
+        }
+    }
+}
+
+impl From<image::RgbImage> for Picture {
+    fn from(p: image::RgbImage) -> Picture {
+        Picture::Rgb(p)
+    }
+}
+
+impl From<image::RgbaImage> for Picture {
+    fn from(p: image::RgbaImage) -> Picture {
+        Picture::Rgba(p)
+    }
+}
+
+/// Writes `picture` to `out` as a PNG in its own colour type; see the module docs for the
+/// settings.
+pub fn encode_png(picture: &Picture, out: impl std::io::Write) -> Result<()> {
+    let (w, h) = picture.dimensions();
+    let (colour, data) = match picture {
+        Picture::Rgb(p) => (png::ColorType::Rgb, p.as_raw()),
+        Picture::Rgba(p) => (png::ColorType::Rgba, p.as_raw()),
+    };
+    let mut encoder = png::Encoder::new(out, w, h);
+    encoder.set_color(colour);
+    encoder.set_depth(png::BitDepth::Eight);
+    encoder.set_compression(png::Compression::Fast);
+    encoder.set_filter(png::Filter::Paeth);
+    let fail = |e: png::EncodingError| Error::Render(format!("encoding PNG: {e}"));
+    let mut writer = encoder.write_header().map_err(fail)?;
+    writer.write_image_data(data).map_err(fail)?;
+    writer.finish().map_err(fail)
+}
+
 struct Job {
     index: u64,
-    image: image::RgbaImage,
+    picture: Picture,
 }
+
+/// Written pictures' buffers waiting to be drawn into again.
+type Spares = Arc<Mutex<Vec<Vec<u8>>>>;
 
 /// Encodes and writes frames in the background; see the module docs.
 pub struct FrameWriter {
@@ -45,6 +115,7 @@ pub struct FrameWriter {
     tx: Option<SyncSender<Job>>,
     workers: Vec<JoinHandle<()>>,
     errors: Arc<Mutex<Vec<Error>>>,
+    spares: Spares,
 }
 
 impl FrameWriter {
@@ -64,10 +135,14 @@ impl FrameWriter {
         let (tx, rx) = sync_channel::<Job>(queue);
         let rx = Arc::new(Mutex::new(rx));
         let errors = Arc::new(Mutex::new(Vec::new()));
+        let spares: Spares = Arc::new(Mutex::new(Vec::new()));
+        // As many buffers as can be in flight: the queue, one per worker, one being drawn.
+        let keep = queue + workers.max(1) + 1;
         let workers = (0..workers.max(1))
             .map(|_| {
                 let (rx, errors, dir) = (rx.clone(), errors.clone(), dir.clone());
-                std::thread::spawn(move || worker(&rx, &errors, &dir))
+                let spares = spares.clone();
+                std::thread::spawn(move || worker(&rx, &errors, &spares, keep, &dir))
             })
             .collect();
         Ok(FrameWriter {
@@ -76,6 +151,7 @@ impl FrameWriter {
             tx: Some(tx),
             workers,
             errors,
+            spares,
         })
     }
 
@@ -95,15 +171,24 @@ impl FrameWriter {
         self.next
     }
 
-    /// Queues `image` as the next frame and returns the path it will have; blocks while the
-    /// queue is full. Errors early if a previous frame failed to write.
-    pub fn push(&mut self, image: image::RgbaImage) -> Result<PathBuf> {
+    /// The bytes of a picture already written, to draw the next one into (e.g.
+    /// [`super::CpuRenderer::render_rgb`]), or an empty `Vec` when none is spare yet.
+    pub fn spare_buffer(&self) -> Vec<u8> {
+        let mut spares = self.spares.lock().unwrap_or_else(|p| p.into_inner());
+        spares.pop().unwrap_or_default()
+    }
+
+    /// Queues `picture` (an [`image::RgbImage`] or [`image::RgbaImage`]) as the next frame
+    /// and returns the path it will have; blocks while the queue is full. Errors early if a
+    /// previous frame failed to write.
+    pub fn push(&mut self, picture: impl Into<Picture>) -> Result<PathBuf> {
         if let Some(e) = self.take_error() {
             return Err(e);
         }
         let index = self.next;
         let tx = self.tx.as_ref().expect("sender lives until finish");
-        tx.send(Job { index, image })
+        let picture = picture.into();
+        tx.send(Job { index, picture })
             .map_err(|_| Error::Render("frame writer threads have stopped".into()))?;
         self.next += 1;
         Ok(frame_path(&self.dir, index))
@@ -142,25 +227,36 @@ impl Drop for FrameWriter {
     }
 }
 
-fn worker(rx: &Mutex<Receiver<Job>>, errors: &Mutex<Vec<Error>>, dir: &Path) {
+fn worker(
+    rx: &Mutex<Receiver<Job>>,
+    errors: &Mutex<Vec<Error>>,
+    spares: &Mutex<Vec<Vec<u8>>>,
+    keep: usize,
+    dir: &Path,
+) {
     loop {
         let job = match rx.lock() {
             Ok(rx) => rx.recv(),
             Err(_) => return,
         };
         let Ok(job) = job else { return };
-        if let Err(e) = write_frame(dir, job) {
+        if let Err(e) = write_frame(dir, job.index, &job.picture) {
             errors.lock().unwrap_or_else(|p| p.into_inner()).push(e);
+        }
+        let mut spares = spares.lock().unwrap_or_else(|p| p.into_inner());
+        if spares.len() < keep {
+            spares.push(job.picture.into_raw());
         }
     }
 }
 
-fn write_frame(dir: &Path, job: Job) -> Result<()> {
-    let dest = frame_path(dir, job.index);
+fn write_frame(dir: &Path, index: u64, picture: &Picture) -> Result<()> {
+    let dest = frame_path(dir, index);
     let mut file = AtomicFile::create(&dest)?;
-    job.image
-        .write_to(&mut file, image::ImageFormat::Png)
-        .map_err(|e| Error::Render(format!("{}: encoding PNG: {e}", dest.display())))?;
+    encode_png(picture, &mut file).map_err(|e| match e {
+        Error::Render(m) => Error::Render(format!("{}: {m}", dest.display())),
+        e => e,
+    })?;
     file.commit()
 }
 
