@@ -13,9 +13,11 @@
 use super::geo::GeoStep;
 use super::plan::StepPlan;
 use crate::density::ResolvedDensity;
+use crate::integrals::cpu::SpreadSums;
 use crate::integrals::rows::RowSums;
 use crate::integrals::{self, CellStats};
 use crate::labels;
+use crate::labels::bucket_search::{OrderBuffers, SpatialOrder};
 use crate::world::Frame;
 use glam::DVec2;
 
@@ -35,6 +37,16 @@ pub(super) struct CpuBackend {
     grid_samples: u64,
     /// Obstacles or a limited range: the step goes to [`GeoStep`] instead.
     pub(super) geo: Option<GeoStep>,
+    /// The spread step's per-agent buffers, kept between steps (at a million agents a step
+    /// otherwise allocates and page-faults about 70 MB afresh); boxed, as the GPU backend is.
+    spread: Box<SpreadBuffers>,
+}
+
+/// The buffers [`spread_step`] reuses.
+#[derive(Default)]
+struct SpreadBuffers {
+    order: OrderBuffers,
+    sums: SpreadSums,
 }
 
 /// The CPU backend labels by row sweeps while `N <= SWEEP_AGENTS_PER_COLUMN * width` (cost
@@ -57,6 +69,7 @@ impl CpuBackend {
             step_used_psi: false,
             grid_samples: 0,
             geo: None,
+            spread: Box::default(),
         })
     }
 }
@@ -126,8 +139,18 @@ impl CpuBackend {
         if let Some(geo) = &self.geo {
             return geo.integrate(frame, plan, &self.psi, bound, positions);
         }
-        if let Some(order) = labels::bucket_search::SpatialOrder::new(frame, positions) {
-            return spread_step(frame, plan, &self.psi, &order, positions, bound);
+        if let Some(order) = SpatialOrder::new_in(frame, positions, &mut self.spread.order) {
+            let stats = spread_step(
+                frame,
+                plan,
+                &self.psi,
+                &order,
+                positions,
+                bound,
+                &mut self.spread.sums,
+            );
+            self.spread.order = order.into_buffers();
+            return stats;
         }
         let labels = labels::bucket_search::exact_labels(frame, positions);
         let agents = integrals::cpu::integrate(frame, &self.psi, &labels, positions, bound);
@@ -141,23 +164,23 @@ impl CpuBackend {
 }
 
 /// The per-cell step of a spread swarm: labels and integrals in one pass in the agents'
-/// spatial order ([`integrals::cpu::integrate_spatial`]), neighbour pairs from the sorted
-/// label grid mapped back to input indices as they are found.
+/// spatial order ([`integrals::cpu::integrate_spatial`], in the kept buffers `sums`),
+/// neighbour pairs from the sorted label grid mapped back to input indices as they are found.
 fn spread_step(
     frame: &Frame,
     plan: &StepPlan,
     psi: &[f64],
-    order: &labels::bucket_search::SpatialOrder<'_>,
+    order: &SpatialOrder<'_>,
     positions: &[DVec2],
     bound: f64,
+    sums: &mut SpreadSums,
 ) -> CellStats {
     let want = plan.neighbours || plan.read_labels;
-    let (agents, sorted) =
-        integrals::cpu::integrate_spatial(frame, psi, order, positions, bound, want);
-    let sorted = sorted.unwrap_or_default();
+    let agents = integrals::cpu::integrate_spatial(frame, psi, order, positions, bound, want, sums);
+    let sorted = &sums.labels;
     let width = frame.grid.width as usize;
     let neighbours = if plan.neighbours {
-        crate::neighbours::pairs_mapped(&sorted, width, |s| order.input_index(s))
+        crate::neighbours::pairs_mapped(sorted, width, |s| order.input_index(s))
     } else {
         Vec::new()
     };

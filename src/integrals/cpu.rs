@@ -10,10 +10,11 @@
 //! the threshold is zero too, gives every agent its own position, not 0/0).
 
 use super::{empty_threshold, AgentCell};
-use crate::labels::bucket_search::SpatialOrder;
+use crate::labels::bucket_search::{permute, split_by, SpatialOrder};
 use crate::world::Frame;
 use glam::DVec2;
 use rayon::prelude::*;
+use std::ops::Range;
 
 /// One agent's running sums, in scaled Psi units (`Psi * s`, [`super::sum_scale`]) and
 /// cell-index coordinates (cell (i, j)'s centre
@@ -89,13 +90,43 @@ pub(crate) fn finish(
     bound: f64,
     scale: f64,
 ) -> Vec<AgentCell> {
-    let d = frame.cell_size();
-    let area = d.x * d.y;
-    let threshold = empty_threshold(bound * scale, area);
-    let unscale = 1.0 / scale;
-    let cell = |(a, &p): (Acc, &DVec2)| {
-        let mass = a.mass * area;
-        if a.cells == 0 || mass <= 0.0 || mass < threshold {
+    let rule = Finish::new(frame, bound, scale);
+    let cell = |(a, &p): (Acc, &DVec2)| rule.cell(&a, p);
+    // Each agent on its own, so in parallel for many (the order of the output is kept).
+    if sums.len() < crate::parallel::SMALL_WORK {
+        sums.into_iter().zip(positions).map(cell).collect()
+    } else {
+        sums.into_par_iter().zip(positions).map(cell).collect()
+    }
+}
+
+/// [`finish`]'s rule for one agent, its constants computed once.
+struct Finish {
+    d: DVec2,
+    origin: DVec2,
+    area: f64,
+    threshold: f64,
+    unscale: f64,
+}
+
+impl Finish {
+    fn new(frame: &Frame, bound: f64, scale: f64) -> Finish {
+        let d = frame.cell_size();
+        let area = d.x * d.y;
+        Finish {
+            d,
+            origin: DVec2::new(frame.world.x0, frame.world.y0),
+            area,
+            threshold: empty_threshold(bound * scale, area),
+            unscale: 1.0 / scale,
+        }
+    }
+
+    /// The integrals of the agent at `p` with sums `a`.
+    #[inline]
+    fn cell(&self, a: &Acc, p: DVec2) -> AgentCell {
+        let mass = a.mass * self.area;
+        if a.cells == 0 || mass <= 0.0 || mass < self.threshold {
             AgentCell {
                 mass: 0.0,
                 centroid: p,
@@ -105,22 +136,16 @@ pub(crate) fn finish(
             }
         } else {
             AgentCell {
-                mass: mass * unscale,
+                mass: mass * self.unscale,
                 centroid: DVec2::new(
-                    frame.world.x0 + (a.mi / a.mass + 0.5) * d.x,
-                    frame.world.y0 + (a.mj / a.mass + 0.5) * d.y,
+                    self.origin.x + (a.mi / a.mass + 0.5) * self.d.x,
+                    self.origin.y + (a.mj / a.mass + 0.5) * self.d.y,
                 ),
-                cost: (a.cost * area).max(0.0) * unscale,
+                cost: (a.cost * self.area).max(0.0) * self.unscale,
                 cells: a.cells,
                 empty: false,
             }
         }
-    };
-    // Each agent on its own, so in parallel for many (the order of the output is kept).
-    if sums.len() < crate::parallel::SMALL_WORK {
-        sums.into_iter().zip(positions).map(cell).collect()
-    } else {
-        sums.into_par_iter().zip(positions).map(cell).collect()
     }
 }
 
@@ -157,17 +182,23 @@ pub fn integrate(
     finish(frame, sums, positions, bound, scale)
 }
 
-/// One band's sums: the first sorted index of its window, the window's accumulators, and the
-/// cells owned from outside the window (sorted index, one cell's terms).
-type BandSums = (usize, Vec<Acc>, Vec<(u32, Acc)>);
+/// The sums of a spread step ([`integrate_spatial`]), kept between steps: one accumulator per
+/// agent in sorted order and the label grid in sorted indices.
+#[derive(Debug, Default)]
+pub(crate) struct SpreadSums {
+    acc: Vec<Acc>,
+    /// Sorted index of every cell's nearest agent, row-major, when the step asked for labels.
+    pub labels: Vec<u32>,
+}
 
 /// Labels and integrates a spread swarm in one pass over the grid, in the spatial order of
-/// [`SpatialOrder`]: each band of bucket rows sums into the accumulators of the agents that
-/// can own its cells (a contiguous window of sorted indices, so the sums touch memory in
-/// order), with the rare cell owned from outside the window kept aside; the bands are added
-/// in order, so the result does not depend on the thread count. Returns the integrals in
-/// input order and, when `want_labels`, the label grid in sorted indices
-/// ([`SpatialOrder::input_index`] maps them back).
+/// [`SpatialOrder`]: each band of bucket rows sums into the accumulators of its own agents (a
+/// contiguous range of sorted indices, so the sums touch memory in order and the bands write
+/// disjoint memory), with the rare cell owned from another band kept aside and added after
+/// all bands, in band order, so the result does not depend on the thread count. Returns the
+/// integrals in input order and, when `want_labels`, leaves the label grid in sorted indices
+/// in `sums.labels` ([`SpatialOrder::input_index`] maps them back). `sums` is reused: a step
+/// allocates only its output.
 ///
 /// Error budget: the same f64 terms as [`integrate`] (`Psi s`, its moments, `Psi s |c - p|^2`
 /// with the labelling's own distance), summed per agent in a different order: within a few
@@ -180,20 +211,43 @@ pub(crate) fn integrate_spatial(
     positions: &[DVec2],
     bound: f64,
     want_labels: bool,
-) -> (Vec<AgentCell>, Option<Vec<u32>>) {
+    sums: &mut SpreadSums,
+) -> Vec<AgentCell> {
     let w = frame.grid.width as usize;
     let n = positions.len();
     let scale = super::sum_scale(bound);
     let rows = order.bucket_rows();
     // A fixed band count (grid and agents only), several per core for balance.
     let per_band = rows.div_ceil(32).max(1);
-    let bands = rows.div_ceil(per_band);
-    let band = |b: usize, labels: &mut [u32]| {
-        let mine = b * per_band..((b + 1) * per_band).min(rows);
-        let window = order.sorted_range(mine.start.saturating_sub(1)..(mine.end + 1).min(rows));
-        let mut acc = vec![Acc::default(); window.len()];
+    let bands: Vec<Range<usize>> = (0..rows.div_ceil(per_band))
+        .map(|b| b * per_band..((b + 1) * per_band).min(rows))
+        .collect();
+    let SpreadSums { acc, labels } = sums;
+    acc.clear();
+    acc.resize(n, Acc::default());
+    labels.clear();
+    labels.resize(if want_labels { frame.grid.cells() } else { 0 }, 0);
+    let owned: Vec<Range<usize>> = bands
+        .iter()
+        .map(|b| order.sorted_range(b.clone()))
+        .collect();
+    let cells: Vec<Range<usize>> = bands
+        .iter()
+        .map(|b| {
+            let r = order.cell_rows(b.clone());
+            if want_labels {
+                r.start * w..r.end * w
+            } else {
+                0..0
+            }
+        })
+        .collect();
+    let accs = split_by(acc, &owned);
+    let grids = split_by(labels, &cells);
+    let band = |((mine, acc), labels): ((&Range<usize>, &mut [Acc]), &mut [u32])| {
+        let from = order.sorted_range(mine.clone()).start;
         let mut aside: Vec<(u32, Acc)> = Vec::new();
-        order.label_rows(mine, labels, |i, j, s, d| {
+        order.label_rows(mine.clone(), labels, |i, j, s, d| {
             let m = psi[j * w + i] * scale;
             let add = Acc {
                 mass: m,
@@ -202,39 +256,31 @@ pub(crate) fn integrate_spatial(
                 cost: m * d,
                 cells: 1,
             };
-            match acc.get_mut((s as usize).wrapping_sub(window.start)) {
+            match acc.get_mut((s as usize).wrapping_sub(from)) {
                 Some(a) => a.merge(&add),
                 None => aside.push((s, add)),
             }
         });
-        (window.start, acc, aside)
+        aside
     };
-    let mut labels = vec![0u32; if want_labels { frame.grid.cells() } else { 0 }];
-    let parts: Vec<BandSums> = if want_labels {
-        let chunk = order.cell_rows(0..per_band).len() * w;
-        labels
-            .par_chunks_mut(chunk)
-            .enumerate()
-            .map(|(b, l)| band(b, l))
-            .collect()
-    } else {
-        (0..bands)
-            .into_par_iter()
-            .map(|b| band(b, &mut []))
-            .collect()
-    };
-    let mut sums = vec![Acc::default(); n];
-    let index = order.input_indices();
-    for (from, acc, aside) in &parts {
-        for (&k, a) in index[*from..].iter().zip(acc) {
-            sums[k as usize].merge(a);
-        }
-        for (s, a) in aside {
-            sums[index[*s as usize] as usize].merge(a);
-        }
+    let parts: Vec<Vec<(u32, Acc)>> = bands.par_iter().zip(accs).zip(grids).map(band).collect();
+    for (s, a) in parts.iter().flatten() {
+        acc[*s as usize].merge(a);
     }
-    (
-        finish(frame, sums, positions, bound, scale),
-        want_labels.then_some(labels),
-    )
+    let rule = Finish::new(frame, bound, scale);
+    let index = order.input_indices();
+    let blank = AgentCell {
+        mass: 0.0,
+        centroid: DVec2::ZERO,
+        cost: 0.0,
+        cells: 0,
+        empty: true,
+    };
+    let mut out = vec![blank; n];
+    permute(
+        index,
+        |s| rule.cell(&acc[s], positions[index[s] as usize]),
+        &mut out,
+    );
+    out
 }

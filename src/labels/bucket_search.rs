@@ -14,10 +14,12 @@
 //! result is exact, and degenerate swarms cost within a small factor of random ones instead
 //! of a thousand times more (`cargo bench --bench integrate -- degenerate`, BENCHMARKS.md).
 
+mod counting_sort;
 mod kdtree;
 mod tiles;
 
-pub use tiles::SpatialOrder;
+pub(crate) use counting_sort::{counting_sort, permute, split_by};
+pub use tiles::{OrderBuffers, SpatialOrder};
 
 use crate::world::Frame;
 use glam::DVec2;

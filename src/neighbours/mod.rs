@@ -21,33 +21,50 @@ pub fn pairs_mapped(
     width: usize,
     to_label: impl Fn(u32) -> u32 + Sync,
 ) -> Vec<(u32, u32)> {
+    const ROWS: usize = 16;
     let height = labels.len() / width;
-    let mut out: Vec<(u32, u32)> = (0..height)
-        .into_par_iter()
-        .flat_map_iter(|j| {
-            let mut row_pairs = Vec::new();
-            for i in 0..width {
-                let a = labels[j * width + i];
-                if i + 1 < width && labels[j * width + i + 1] != a {
-                    push_pair(
-                        &mut row_pairs,
-                        to_label(a),
-                        to_label(labels[j * width + i + 1]),
-                    );
-                }
-                if j + 1 < height && labels[(j + 1) * width + i] != a {
-                    push_pair(
-                        &mut row_pairs,
-                        to_label(a),
-                        to_label(labels[(j + 1) * width + i]),
-                    );
+    let found: Vec<Vec<(u32, u32)>> =
+        crate::parallel::map_indexed(height.div_ceil(ROWS), labels.len(), |c| {
+            let mut found = Vec::new();
+            for j in c * ROWS..((c + 1) * ROWS).min(height) {
+                let row = &labels[j * width..(j + 1) * width];
+                for (i, &a) in row.iter().enumerate() {
+                    if i + 1 < width && row[i + 1] != a {
+                        push_pair(&mut found, to_label(a), to_label(row[i + 1]));
+                    }
+                    if j + 1 < height && labels[(j + 1) * width + i] != a {
+                        push_pair(
+                            &mut found,
+                            to_label(a),
+                            to_label(labels[(j + 1) * width + i]),
+                        );
+                    }
                 }
             }
-            row_pairs
-        })
-        .collect();
-    sort_dedup(&mut out);
-    out
+            found
+        });
+    dedup_parts(&found)
+}
+
+/// The sorted, deduplicated union of the pair lists `parts`: for long lists a parallel
+/// counting sort by the first label ([`grouped`]), else a comparison sort.
+fn dedup_parts(parts: &[Vec<(u32, u32)>]) -> Vec<(u32, u32)> {
+    let len: usize = parts.iter().map(Vec::len).sum();
+    let labels = parts
+        .iter()
+        .flatten()
+        .map(|p| p.0 as usize + 1)
+        .max()
+        .unwrap_or(0);
+    if len < crate::parallel::SMALL_WORK || labels > 4 * len {
+        let mut out = parts.concat();
+        out.sort_unstable();
+        out.dedup();
+        out
+    } else {
+        let parts: Vec<&[(u32, u32)]> = parts.iter().map(Vec::as_slice).collect();
+        grouped(&parts, labels)
+    }
 }
 
 /// How many of the latest pairs [`push_pair`] checks before appending: neighbouring rows
@@ -66,45 +83,44 @@ fn push_pair(out: &mut Vec<(u32, u32)>, a: u32, b: u32) {
 
 /// Sorts pairs and removes repeats.
 pub(crate) fn sort_dedup(pairs: &mut Vec<(u32, u32)>) {
-    let labels = pairs.iter().map(|p| p.0 as usize + 1).max().unwrap_or(0);
-    if pairs.len() < crate::parallel::SMALL_WORK || labels > 4 * pairs.len() {
-        pairs.sort_unstable();
-        pairs.dedup();
-    } else {
-        group_dedup(pairs, labels);
-    }
+    let sorted = dedup_parts(std::slice::from_ref(pairs));
+    *pairs = sorted;
 }
 
-/// [`sort_dedup`] for long lists over labels below `labels`: a counting sort by the first
-/// label, then each first label's short list of second labels sorted and deduplicated.
-/// O(pairs + labels) instead of O(pairs log pairs): at a million agents the comparison sort
-/// of about three million pairs was a fifth of a CPU step.
-fn group_dedup(pairs: &mut Vec<(u32, u32)>, labels: usize) {
-    let mut start = vec![0u32; labels + 1];
-    for &(a, _) in pairs.iter() {
-        start[a as usize + 1] += 1;
-    }
-    for a in 0..labels {
-        start[a + 1] += start[a];
-    }
-    let mut fill = start.clone();
-    let mut seconds = vec![0u32; pairs.len()];
-    for &(a, b) in pairs.iter() {
-        seconds[fill[a as usize] as usize] = b;
-        fill[a as usize] += 1;
-    }
-    pairs.clear();
-    for a in 0..labels {
-        let group = &mut seconds[start[a] as usize..start[a + 1] as usize];
-        group.sort_unstable();
-        let mut last = None;
-        for &b in group.iter() {
-            if last != Some(b) {
-                pairs.push((a as u32, b));
-                last = Some(b);
+/// [`sort_dedup`] for long lists over labels below `labels`: a stable parallel counting sort
+/// by the first label ([`crate::labels::bucket_search`]'s), then each first label's short list
+/// of second labels sorted and deduplicated, in parallel over ranges of first labels.
+/// O(pairs + labels) instead of O(pairs log pairs): at a million agents the comparison sort of
+/// about three million pairs was a fifth of a CPU step, and the sequential counting sort that
+/// replaced it still a tenth.
+fn grouped(parts: &[&[(u32, u32)]], labels: usize) -> Vec<(u32, u32)> {
+    const LABELS: usize = 1 << 14;
+    let (mut start, mut seconds) = (Vec::new(), Vec::new());
+    crate::labels::bucket_search::counting_sort(
+        parts,
+        labels,
+        |p| p.0,
+        |_, p| p.1,
+        &mut start,
+        &mut seconds,
+    );
+    let (start, seconds) = (&start, &seconds);
+    let pieces: Vec<Vec<(u32, u32)>> = (0..labels.div_ceil(LABELS))
+        .into_par_iter()
+        .map(|c| {
+            let mut out = Vec::new();
+            let mut group = Vec::new();
+            for a in c * LABELS..((c + 1) * LABELS).min(labels) {
+                group.clear();
+                group.extend_from_slice(&seconds[start[a] as usize..start[a + 1] as usize]);
+                group.sort_unstable();
+                group.dedup();
+                out.extend(group.iter().map(|&b| (a as u32, b)));
             }
-        }
-    }
+            out
+        })
+        .collect();
+    pieces.concat()
 }
 
 /// All neighbour pairs from label runs (the same pairs as [`pairs`] over the label grid),
@@ -113,7 +129,7 @@ fn group_dedup(pairs: &mut Vec<(u32, u32)>, labels: usize) {
 pub fn pairs_from_runs(runs: &crate::labels::sweep::Runs) -> Vec<(u32, u32)> {
     const ROWS: usize = 64;
     let h = runs.height();
-    let mut out: Vec<(u32, u32)> =
+    let found: Vec<Vec<(u32, u32)>> =
         crate::parallel::map_indexed(h.div_ceil(ROWS), runs.start.len(), |c| {
             let mut found = Vec::new();
             for j in c * ROWS..((c + 1) * ROWS).min(h) {
@@ -139,10 +155,8 @@ pub fn pairs_from_runs(runs: &crate::labels::sweep::Runs) -> Vec<(u32, u32)> {
                 }
             }
             found
-        })
-        .concat();
-    sort_dedup(&mut out);
-    out
+        });
+    dedup_parts(&found)
 }
 
 #[cfg(test)]

@@ -22,9 +22,11 @@
 //! distances themselves, and the border test keeps a slack far above the rounding of the
 //! bucket assignment.
 
+use super::counting_sort::counting_sort;
 use super::kdtree::KdTree;
 use crate::world::Frame;
 use glam::DVec2;
+use rayon::prelude::*;
 use std::ops::Range;
 use std::sync::OnceLock;
 
@@ -43,6 +45,9 @@ const RING_SEARCH_AGENTS: usize = 256;
 
 /// Tiles of at least this many cells prune their candidates before the scan.
 const PRUNE_CELLS: usize = 16;
+
+/// Agents per parallel piece of the bucket-key pass.
+const KEY_CHUNK: usize = 1 << 14;
 
 /// Largest tile side (cells): beyond it the per-tile scratch would outgrow L1.
 const MAX_SIDE: usize = 32;
@@ -70,6 +75,18 @@ pub struct SpatialOrder<'a> {
     /// The exact tree (input indices) and the sorted index of each input index, built when a
     /// cell first needs them.
     tree: OnceLock<(KdTree, Vec<u32>)>,
+    /// Each agent's bucket, in input order (kept only for [`SpatialOrder::into_buffers`]).
+    keys: Vec<u32>,
+}
+
+/// The per-agent buffers of a [`SpatialOrder`], kept between steps.
+#[derive(Debug, Default)]
+pub struct OrderBuffers {
+    keys: Vec<u32>,
+    start: Vec<u32>,
+    xs: Vec<f64>,
+    ys: Vec<f64>,
+    index: Vec<u32>,
 }
 
 impl<'a> SpatialOrder<'a> {
@@ -78,6 +95,18 @@ impl<'a> SpatialOrder<'a> {
     /// outnumber the cells several times, where the adaptive bucket grid of
     /// [`super::Locator`] serves better.
     pub fn new(frame: &Frame, positions: &'a [DVec2]) -> Option<SpatialOrder<'a>> {
+        Self::new_in(frame, positions, &mut OrderBuffers::default())
+    }
+
+    /// [`SpatialOrder::new`] in `buffers` (taken, and left there again when the swarm is
+    /// not spread; [`SpatialOrder::into_buffers`] gives them back after the step), so that a
+    /// step reuses the last step's memory instead of allocating and page-faulting 20 bytes
+    /// per agent afresh.
+    pub fn new_in(
+        frame: &Frame,
+        positions: &'a [DVec2],
+        buffers: &mut OrderBuffers,
+    ) -> Option<SpatialOrder<'a>> {
         let (w, h) = (frame.grid.width as usize, frame.grid.height as usize);
         let per_cell = positions.len() as f64 / (w * h) as f64;
         let side = ((AGENTS_PER_BUCKET / per_cell).sqrt().round() as usize).clamp(1, MAX_SIDE);
@@ -86,7 +115,7 @@ impl<'a> SpatialOrder<'a> {
         if 9.0 * per_cell * (side * side) as f64 > 0.75 * CROWDED as f64 {
             return None;
         }
-        Self::with_side(frame, positions, side, true)
+        Self::with_side(frame, positions, side, true, buffers)
     }
 
     /// [`SpatialOrder::new`] with a given bucket side; `check_spread` off accepts any swarm
@@ -96,6 +125,7 @@ impl<'a> SpatialOrder<'a> {
         positions: &'a [DVec2],
         side: usize,
         check_spread: bool,
+        spare: &mut OrderBuffers,
     ) -> Option<SpatialOrder<'a>> {
         let (w, h) = (frame.grid.width as usize, frame.grid.height as usize);
         let side = side.clamp(1, MAX_SIDE);
@@ -107,43 +137,80 @@ impl<'a> SpatialOrder<'a> {
             let by = (((p.y - y0) / d.y / side as f64).max(0.0) as usize).min(nby - 1);
             (by * nbx + bx) as u32
         };
-        let keys: Vec<u32> =
-            crate::parallel::map_indexed(positions.len().div_ceil(4096), positions.len(), |c| {
-                positions[c * 4096..((c + 1) * 4096).min(positions.len())]
-                    .iter()
-                    .map(bucket)
-                    .collect::<Vec<u32>>()
-            })
-            .concat();
-        let mut start = vec![0u32; nbx * nby + 1];
-        for &k in &keys {
-            start[k as usize + 1] += 1;
-        }
+        let n = positions.len();
+        let mut buffers = std::mem::take(spare);
+        // Bucket keys and the largest coordinate in one parallel pass.
+        buffers.keys.resize(n, 0);
+        let chunk = |(keys, points): (&mut [u32], &[DVec2])| {
+            let mut largest = 0.0f64;
+            for (key, p) in keys.iter_mut().zip(points) {
+                *key = bucket(p);
+                largest = largest.max(p.x.abs()).max(p.y.abs());
+            }
+            largest
+        };
+        let pieces = buffers
+            .keys
+            .chunks_mut(KEY_CHUNK)
+            .zip(positions.chunks(KEY_CHUNK));
+        let largest = if n < crate::parallel::SMALL_WORK {
+            pieces.map(chunk).fold(0.0, f64::max)
+        } else {
+            let pieces = buffers.keys.par_chunks_mut(KEY_CHUNK);
+            pieces
+                .zip(positions.par_chunks(KEY_CHUNK))
+                .map(chunk)
+                .reduce(|| 0.0, f64::max)
+        };
+        let largest = [
+            frame.world.x0,
+            frame.world.x1,
+            frame.world.y0,
+            frame.world.y1,
+        ]
+        .iter()
+        .fold(largest, |m, v| m.max(v.abs()));
+        let OrderBuffers {
+            keys,
+            start,
+            xs,
+            ys,
+            index,
+        } = &mut buffers;
+        counting_sort(&[keys], nbx * nby, |&k| k, |k, _| k as u32, start, index);
         if check_spread {
-            let empty = start[1..].iter().filter(|&&c| c == 0).count() as f64;
+            let empty = start.windows(2).filter(|s| s[0] == s[1]).count() as f64;
             let buckets = (nbx * nby) as f64;
-            let expected = (-(positions.len() as f64) / buckets).exp();
+            let expected = (-(n as f64) / buckets).exp();
             if empty > (2.0 * expected + 0.1) * buckets {
+                *spare = buffers;
                 return None;
             }
         }
-        for b in 0..nbx * nby {
-            start[b + 1] += start[b];
+        // Positions in sorted order (structure of arrays for the tile kernel).
+        xs.resize(n, 0.0);
+        ys.resize(n, 0.0);
+        let gather = |((x, y), &k): ((&mut f64, &mut f64), &u32)| {
+            (*x, *y) = (positions[k as usize].x, positions[k as usize].y);
+        };
+        if n < crate::parallel::SMALL_WORK {
+            xs.iter_mut()
+                .zip(ys.iter_mut())
+                .zip(index.iter())
+                .for_each(gather);
+        } else {
+            xs.par_iter_mut()
+                .zip(ys.par_iter_mut())
+                .zip(index.par_iter())
+                .for_each(gather);
         }
-        let n = positions.len();
-        let (mut xs, mut ys, mut index) = (vec![0.0; n], vec![0.0; n], vec![0u32; n]);
-        let mut fill = start.clone();
-        for (k, (&b, p)) in keys.iter().zip(positions).enumerate() {
-            let at = fill[b as usize] as usize;
-            (xs[at], ys[at], index[at]) = (p.x, p.y, k as u32);
-            fill[b as usize] += 1;
-        }
-        let largest = positions
-            .iter()
-            .fold(frame.world.x0.abs().max(frame.world.x1.abs()), |m, p| {
-                m.max(p.x.abs()).max(p.y.abs())
-            })
-            .max(frame.world.y0.abs().max(frame.world.y1.abs()));
+        let OrderBuffers {
+            keys,
+            start,
+            xs,
+            ys,
+            index,
+        } = buffers;
         Some(SpatialOrder {
             positions,
             side,
@@ -159,7 +226,19 @@ impl<'a> SpatialOrder<'a> {
             border_y: (0..=nby).map(|b| y0 + (b * side) as f64 * d.y).collect(),
             slack: 1e-9 * side as f64 * d.x.max(d.y) + 1e-13 * largest,
             tree: OnceLock::new(),
+            keys,
         })
+    }
+
+    /// The buffers of this order, for the next [`SpatialOrder::new_in`].
+    pub fn into_buffers(self) -> OrderBuffers {
+        OrderBuffers {
+            keys: self.keys,
+            start: self.start,
+            xs: self.xs,
+            ys: self.ys,
+            index: self.index,
+        }
     }
 
     /// Number of bucket rows; row `r` holds the cell rows [`SpatialOrder::cell_rows`]`(r)`.

@@ -125,7 +125,9 @@ fn tiles_match_brute_force_on_adversarial_swarms() {
         for (name, p) in &swarms {
             let want = brute(&frame, p);
             for side in [1, 2, 3, 5, 16] {
-                let order = SpatialOrder::with_side(&frame, p, side, false).unwrap();
+                let order =
+                    SpatialOrder::with_side(&frame, p, side, false, &mut Default::default())
+                        .unwrap();
                 let got = tiled(&frame, &order);
                 for (c, (g, e)) in got.iter().zip(&want).enumerate() {
                     assert_eq!(g.1, e.1, "{name}, side {side}, cell {c}: label");

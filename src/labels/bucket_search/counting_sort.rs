@@ -1,0 +1,212 @@
+//! A stable counting sort, parallel and without shared writes.
+//!
+//! Inputs: items in one or more slices (taken in order, as one list), a key per item below
+//! `buckets`, a value to store per item. Outputs: `start` (`buckets + 1` offsets: bucket `b`
+//! holds sorted slots `start[b]..start[b + 1]`) and the values in key order, items of equal
+//! key in input order (stable), so the result does not depend on the thread count.
+//!
+//! The keys are split into as many contiguous ranges as there are threads; each thread reads
+//! every key and handles only its range's, counting them and later writing them into its own
+//! contiguous part of the output. Every key is read twice per thread, but no two threads
+//! write the same memory, so the sort needs neither atomics nor unsafe code, and it runs at
+//! the speed of sequential reads (the sequential sort it replaces was a seventh of a step at
+//! a million agents).
+
+use rayon::prelude::*;
+use std::ops::Range;
+
+/// Below this many items the sort runs on the calling thread.
+const PARALLEL_ITEMS: usize = 1 << 15;
+
+/// Sorts the items of `parts` by `key(item)` (below `buckets`) into `start` and `out`,
+/// storing `value(position, item)` per item, `position` counting items across all parts.
+/// Both buffers are resized (so they can be reused between calls).
+pub(crate) fn counting_sort<T: Sync, V: Copy + Default + Send>(
+    parts: &[&[T]],
+    buckets: usize,
+    key: impl Fn(&T) -> u32 + Sync,
+    value: impl Fn(usize, &T) -> V + Sync,
+    start: &mut Vec<u32>,
+    out: &mut Vec<V>,
+) {
+    let n: usize = parts.iter().map(|p| p.len()).sum();
+    start.clear();
+    start.resize(buckets + 1, 0);
+    out.clear();
+    out.resize(n, V::default());
+    let threads = if n < PARALLEL_ITEMS {
+        1
+    } else {
+        rayon::current_num_threads().clamp(1, 16)
+    };
+    let per = buckets.div_ceil(threads).max(1);
+    let ranges: Vec<Range<usize>> = (0..buckets.div_ceil(per))
+        .map(|r| r * per..((r + 1) * per).min(buckets))
+        .collect();
+    // Counts: each range counts its own keys into its own part of `start` (shifted by one).
+    let counts = &mut start[1..];
+    let mut slices = split_by(counts, &ranges);
+    let count = |(range, slice): (&Range<usize>, &mut &mut [u32])| {
+        for part in parts {
+            for item in *part {
+                let k = key(item) as usize;
+                if range.contains(&k) {
+                    slice[k - range.start] += 1;
+                }
+            }
+        }
+    };
+    if threads == 1 {
+        ranges.iter().zip(slices.iter_mut()).for_each(count);
+    } else {
+        ranges.par_iter().zip(slices.par_iter_mut()).for_each(count);
+    }
+    for b in 0..buckets {
+        start[b + 1] += start[b];
+    }
+    // Scatter: each range writes its items into its own contiguous part of `out`.
+    let bounds: Vec<Range<usize>> = ranges
+        .iter()
+        .map(|r| start[r.start] as usize..start[r.end] as usize)
+        .collect();
+    let mut outs = split_by(out, &bounds);
+    let start = &start[..];
+    let scatter = |(range, slice): (&Range<usize>, &mut &mut [V])| {
+        let base = start[range.start] as usize;
+        let mut fill: Vec<u32> = start[range.clone()]
+            .iter()
+            .map(|&s| s - base as u32)
+            .collect();
+        let mut position = 0;
+        for part in parts {
+            for item in *part {
+                let k = key(item) as usize;
+                if range.contains(&k) {
+                    let at = &mut fill[k - range.start];
+                    slice[*at as usize] = value(position, item);
+                    *at += 1;
+                }
+                position += 1;
+            }
+        }
+    };
+    if threads == 1 {
+        ranges.iter().zip(outs.iter_mut()).for_each(scatter);
+    } else {
+        ranges.par_iter().zip(outs.par_iter_mut()).for_each(scatter);
+    }
+}
+
+/// `out[index[s]] = value(s)` for every `s`, in parallel over chunks of `s`.
+///
+/// # Panics
+/// When `index` is not a permutation of `0..out.len()` (checked before any write).
+pub(crate) fn permute<V: Send + Sync>(
+    index: &[u32],
+    value: impl Fn(usize) -> V + Sync,
+    out: &mut [V],
+) {
+    let n = out.len();
+    assert!(
+        is_permutation(index, n),
+        "permute: the index is not a permutation"
+    );
+    /// Where the chunks write; shared between threads only as a base pointer.
+    struct Base<V>(*mut V);
+    // SAFETY: the threads write through the pointer to disjoint elements only (below).
+    unsafe impl<V: Send> Sync for Base<V> {}
+    let base = Base(out.as_mut_ptr());
+    let write = |(c, chunk): (usize, &[u32])| {
+        let base = &base;
+        for (o, &k) in chunk.iter().enumerate() {
+            // SAFETY: `index` is a permutation of 0..n (asserted above), so each element of
+            // `out` (length n) is written exactly once, by one thread, while no one reads it;
+            // the old value is a plain value of `V` and is dropped by the assignment.
+            unsafe { *base.0.add(k as usize) = value(c * PERMUTE_CHUNK + o) };
+        }
+    };
+    if n < PARALLEL_ITEMS {
+        index.chunks(PERMUTE_CHUNK).enumerate().for_each(write);
+    } else {
+        index.par_chunks(PERMUTE_CHUNK).enumerate().for_each(write);
+    }
+}
+
+/// Agents per parallel piece of [`permute`].
+const PERMUTE_CHUNK: usize = 1 << 14;
+
+/// Whether `index` holds every number of `0..n` once (one pass over a bit set).
+fn is_permutation(index: &[u32], n: usize) -> bool {
+    if index.len() != n {
+        return false;
+    }
+    let mut seen = vec![0u64; n.div_ceil(64)];
+    for &k in index {
+        let (word, bit) = (k as usize / 64, 1u64 << (k % 64));
+        match seen.get_mut(word) {
+            Some(w) if *w & bit == 0 => *w |= bit,
+            _ => return false,
+        }
+    }
+    true
+}
+
+/// `data` cut into the consecutive, disjoint `ranges` (which cover it from 0 in order).
+pub(crate) fn split_by<'s, X>(mut data: &'s mut [X], ranges: &[Range<usize>]) -> Vec<&'s mut [X]> {
+    let mut pieces = Vec::with_capacity(ranges.len());
+    for r in ranges {
+        let (head, tail) = data.split_at_mut(r.len());
+        pieces.push(head);
+        data = tail;
+    }
+    pieces
+}
+
+#[cfg(test)]
+mod tests {
+    use super::counting_sort;
+
+    #[test]
+    fn equals_a_stable_sort_for_any_split() {
+        let mut state = 0x9E37_79B9_7F4A_7C15u64;
+        let mut next = |m: u64| {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state % m) as u32
+        };
+        // Sequential and parallel sizes, few and many buckets, empty buckets and parts.
+        for (n, buckets) in [
+            (0usize, 3usize),
+            (1000, 7),
+            (100_000, 5),
+            (200_000, 150_000),
+        ] {
+            let keys: Vec<u32> = (0..n).map(|_| next(buckets as u64)).collect();
+            let cut = n / 3;
+            let parts = [&keys[..cut], &keys[cut..cut], &keys[cut..]];
+            let (mut start, mut out) = (vec![7; 2], vec![9u32; 5]);
+            counting_sort(
+                &parts,
+                buckets,
+                |&k| k,
+                |p, _| p as u32,
+                &mut start,
+                &mut out,
+            );
+            let mut want: Vec<u32> = (0..n as u32).collect();
+            want.sort_by_key(|&p| keys[p as usize]);
+            assert_eq!(out, want, "{n} items in {buckets} buckets");
+            assert_eq!(start.len(), buckets + 1);
+            for b in 0..buckets {
+                let span = start[b] as usize..start[b + 1] as usize;
+                assert!(out[span].iter().all(|&p| keys[p as usize] == b as u32));
+            }
+            assert_eq!(start[buckets] as usize, n);
+            // And back: the inverse permutation restores input order.
+            let mut back = vec![u32::MAX; n];
+            super::permute(&out, |s| keys[out[s] as usize], &mut back);
+            assert_eq!(back, keys);
+        }
+    }
+}
