@@ -76,3 +76,74 @@ fn spread_swarms_match_the_reference() {
         }
     }
 }
+
+/// Every pair of labels meeting across a cell side, by a plain set (independent of
+/// `swarmcover::neighbours`).
+fn plain_pairs(labels: &[u32], w: usize) -> Vec<(u32, u32)> {
+    let mut set = std::collections::BTreeSet::new();
+    for (c, &a) in labels.iter().enumerate() {
+        let right = (c % w + 1 < w).then(|| labels[c + 1]);
+        let below = labels.get(c + w).copied();
+        for b in right.into_iter().chain(below).filter(|&b| b != a) {
+            set.insert((a.min(b), a.max(b)));
+        }
+    }
+    set.into_iter().collect()
+}
+
+/// Sizes where the step's sorts and scatters run in parallel (tens of thousands of agents,
+/// a hundred thousand neighbour pairs), and one engine reusing its per-agent buffers across
+/// swarms of other sizes and shapes: each step equals a fresh engine's bit for bit, and the
+/// large swarm's labels and pairs equal the exact row-by-row search's.
+#[test]
+fn large_spread_swarms_reuse_buffers_exactly() {
+    let world = World::new(0.0, 0.0, 256.0, 256.0).unwrap();
+    let grid = Grid::new(256, 256).unwrap();
+    let frame = Frame::new(world, grid).unwrap();
+    let density = Density::parse(
+        "gauss:cx=100,cy=140,sxx=900,sxy=0,syy=600,w=1e4 + uniform:value=0.01",
+        &world,
+    )
+    .unwrap();
+    let large = random_positions(&mut rng(7), &world, 60_000);
+    let small = random_positions(&mut rng(8), &world, 3_000);
+    let mut cluster = random_positions(
+        &mut rng(9),
+        &World::new(10.0, 10.0, 20.0, 20.0).unwrap(),
+        5_000,
+    );
+    cluster.extend(random_positions(&mut rng(10), &world, 600));
+    let mut reused = cpu_engine(world, grid);
+    for (name, p) in [
+        ("large", &large),
+        ("small", &small),
+        ("cluster", &cluster),
+        ("large again", &large),
+    ] {
+        let got = reused.integrate(&density, 0.0, p).unwrap();
+        let fresh = cpu_engine(world, grid).integrate(&density, 0.0, p).unwrap();
+        assert_eq!(
+            got, fresh,
+            "{name}: a reused engine differs from a fresh one"
+        );
+        if std::ptr::eq(p, &large) {
+            assert!(
+                SpatialOrder::new(&frame, p).is_some(),
+                "the test means the spread path"
+            );
+            let labels = swarmcover::labels::bucket_search::row_labels(&frame, p);
+            assert_eq!(got.labels.as_ref(), Some(&labels), "{name}: labels");
+            let pairs = plain_pairs(&labels, 256);
+            assert!(
+                pairs.len() > 100_000,
+                "{} pairs: the test means the parallel sort",
+                pairs.len()
+            );
+            assert_eq!(got.neighbours, pairs, "{name}: neighbour pairs");
+            assert_eq!(
+                got.agents.iter().map(|a| a.cells as usize).sum::<usize>(),
+                grid.cells()
+            );
+        }
+    }
+}
