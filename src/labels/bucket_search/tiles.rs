@@ -204,29 +204,22 @@ impl<'a> SpatialOrder<'a> {
                 .zip(index.par_iter())
                 .for_each(gather);
         }
-        let OrderBuffers {
-            keys,
-            start,
-            xs,
-            ys,
-            index,
-        } = buffers;
         Some(SpatialOrder {
             positions,
             side,
             nbx,
             nby,
-            start,
-            xs,
-            ys,
-            index,
+            start: buffers.start,
+            xs: buffers.xs,
+            ys: buffers.ys,
+            index: buffers.index,
             cx: (0..w as u32).map(|i| frame.cell_centre(i, 0).x).collect(),
             cy: (0..h as u32).map(|j| frame.cell_centre(0, j).y).collect(),
             border_x: (0..=nbx).map(|b| x0 + (b * side) as f64 * d.x).collect(),
             border_y: (0..=nby).map(|b| y0 + (b * side) as f64 * d.y).collect(),
             slack: 1e-9 * side as f64 * d.x.max(d.y) + 1e-13 * largest,
             tree: OnceLock::new(),
-            keys,
+            keys: buffers.keys,
         })
     }
 
