@@ -294,14 +294,7 @@ fn free_agents(frame: &Frame, spec: &str, n: usize, seed: u64) -> Vec<DVec2> {
     out
 }
 
-const WALL: &str = "rect:x0=4.6,y0=0,x1=5.4,y1=7.5";
-const ROOMS: &str = "rect:x0=0,y0=4.8,x1=4,y1=5.2 + rect:x0=5,y0=4.8,x1=10,y1=5.2 \
-    + rect:x0=4.8,y0=0,x1=5.2,y1=2 + rect:x0=4.8,y0=3,x1=5.2,y1=7 + rect:x0=4.8,y0=8,x1=5.2,y1=10";
-const MAZE: &str = "rect:x0=1,y0=1,x1=9,y1=1.6 + rect:x0=1,y0=1,x1=1.6,y1=8 \
-    + rect:x0=3,y0=3,x1=10,y1=3.6 + rect:x0=3,y0=5.4,x1=8,y1=6 + rect:x0=7.4,y0=5.4,x1=8,y1=9 \
-    + rect:x0=2.5,y0=8,x1=6,y1=8.6";
-const DISC: &str = "disc:cx=5,cy=5,r=2.3";
-const DIAGONAL: &str = "polygon:x=1;8.5;9;1.5,y=1.5;9;8.5;1";
+use common::maps::{DIAGONAL, DISC, MAZE, ROOMS, WALL};
 
 #[test]
 fn random_agents_on_several_maps_are_within_the_bound() {

@@ -8,7 +8,6 @@ mod common;
 mod swarms;
 
 use common::*;
-use swarmcover::integrals::{compact, fixed_twin as fixed};
 use swarmcover::{Backend, Density, Engine, EngineConfig, Frame, Grid, LabelMethod, World};
 use swarms::Shape;
 
@@ -42,35 +41,13 @@ fn assert_twin(
     positions: &[glam::DVec2],
     what: &str,
 ) {
-    let bound = density.at(0.0).bound();
-    let quant = fixed::Quantisation::for_bound(bound);
-    let prescaled: Vec<f32> = gpu
-        .sample_density(density, 0.0)
-        .unwrap()
-        .iter()
-        .map(|&v| (v as f64 * quant.prescale()) as f32)
-        .collect();
+    let psi = gpu.sample_density(density, 0.0).unwrap();
     let labels = stats.labels.as_ref().unwrap();
-    let twin = fixed::moments(frame, &prescaled, labels, quant.scale, positions.len());
-    let shifts = compact::shifts(frame);
-    let cell = [frame.cell_size().x as f32, frame.cell_size().y as f32];
-    for (k, a) in stats.agents.iter().enumerate() {
-        let exact = compact::Record::of(&twin[k], shifts, cell, true).finish(
-            frame,
-            &quant,
-            shifts,
-            positions[k],
-        );
-        let same_but_cost = swarmcover::integrals::AgentCell {
-            cost: exact.cost,
-            ..*a
-        };
-        assert_eq!(same_but_cost, exact, "{what}: agent {k} against the twin");
+    let exact = twin::fixed_cells(frame, &psi, labels, positions, density.at(0.0).bound());
+    for (k, (a, e)) in stats.agents.iter().zip(&exact).enumerate() {
         assert!(
-            (a.cost - exact.cost).abs() <= 2f64.powi(-20) * exact.cost,
-            "{what}: agent {k} cost {} vs {}",
-            a.cost,
-            exact.cost
+            twin::agrees(a, e),
+            "{what}: agent {k}: GPU {a:?} against the twin {e:?}"
         );
     }
 }

@@ -6,7 +6,7 @@ use common::*;
 use glam::DVec2;
 use rand::Rng;
 use swarmcover::density::ImageField;
-use swarmcover::integrals::{compact, cpu as cpu_integrals, fixed_twin as fixed};
+use swarmcover::integrals::{cpu as cpu_integrals, fixed_twin as fixed};
 use swarmcover::labels::{bucket_search as cpu_labels, jfa_twin as jfa};
 use swarmcover::{
     Density, Frame, Gaussian, Grid, JfaVariant, LabelMethod, Radius, Ring, Shape, Term, World,
@@ -127,32 +127,15 @@ fn check_integrals(
     gpu: &swarmcover::CellStats,
 ) -> Result<(), String> {
     let quant = fixed::Quantisation::for_bound(bound);
-    let scale = quant.scale;
-    // The shader's values: Psi from terms prescaled by a power of two (exact in f32 here).
-    let prescaled: Vec<f32> = psi
-        .iter()
-        .map(|&v| (v as f64 * quant.prescale()) as f32)
-        .collect();
-    let twin = fixed::moments(frame, &prescaled, labels, scale, positions.len());
+    let exact = twin::fixed_cells(frame, psi, labels, positions, bound);
     let psi64: Vec<f64> = psi.iter().map(|&v| v as f64).collect();
     let reference = cpu_integrals::integrate(frame, &psi64, labels, positions, bound);
     let dx = frame.cell_size().x.min(frame.cell_size().y);
-    let shifts = compact::shifts(frame);
-    let cell = [frame.cell_size().x as f32, frame.cell_size().y as f32];
     for (k, a) in gpu.agents.iter().enumerate() {
-        let exact = compact::Record::of(&twin[k], shifts, cell, true).finish(
-            frame,
-            &quant,
-            shifts,
-            positions[k],
-        );
-        let same_but_cost = swarmcover::integrals::AgentCell {
-            cost: exact.cost,
-            ..*a
-        };
-        if same_but_cost != exact || (a.cost - exact.cost).abs() > 2f64.powi(-20) * exact.cost {
+        if !twin::agrees(a, &exact[k]) {
             return Err(format!(
-                "agent {k}: GPU {a:?} differs from the integer twin {exact:?}"
+                "agent {k}: GPU {a:?} differs from the integer twin {:?}",
+                exact[k]
             ));
         }
         let r = &reference[k];

@@ -31,9 +31,10 @@
 //! distance to that point added); an agent whose cell (the one its position rounds to,
 //! [`Frame::clamped_cell`]) is blocked reaches nothing and owns no cells.
 //!
-//! A synchronous (Jacobi) sweep of the same rule, for a GPU port, would reach a fixed point
-//! that may differ from this Dijkstra order's at near-ties (when two candidates' distances
-//! differ by rounding, the order decides which anchor a cell keeps); it is not written yet.
+//! The GPU stage relaxes the same rule synchronously (Jacobi, in integer arithmetic:
+//! `shaders/geodesic.wgsl`, its twin [`super::geodesic_sweep`]); its fixed point may differ
+//! from this Dijkstra order's at near-ties (when two candidates' distances differ by rounding,
+//! the order decides which anchor a cell keeps), measured in `tests/geodesic_gpu.rs`.
 
 use super::{geodesic_seed, NO_LABEL};
 use crate::obstacles::Mask;
@@ -42,6 +43,19 @@ use glam::DVec2;
 use rayon::prelude::*;
 use std::cmp::Reverse;
 use std::collections::BinaryHeap;
+
+/// The 8 neighbour offsets `(di, dj)` of a cell, in the order its candidates are taken (row
+/// below first; the first strictly better candidate wins, so the order is part of the rule).
+pub const NEIGHBOURS: [(i64, i64); 8] = [
+    (-1, -1),
+    (0, -1),
+    (1, -1),
+    (-1, 0),
+    (1, 0),
+    (-1, 1),
+    (0, 1),
+    (1, 1),
+];
 
 /// The documented bound of the grid distance's error over the true Euclidean geodesic
 /// distance of the owner, in cells (the larger cell side), measured by `tests/geodesic.rs`
@@ -254,16 +268,7 @@ fn propagate(
         }
         let (ci, cj) = ((c as i64) % w, (c as i64) / w);
         let centre = DVec2::new(ci as f64, cj as f64);
-        for (di, dj) in [
-            (-1, -1),
-            (0, -1),
-            (1, -1),
-            (-1, 0),
-            (1, 0),
-            (-1, 1),
-            (0, 1),
-            (1, 1),
-        ] {
+        for (di, dj) in NEIGHBOURS {
             let (ni, nj) = (ci + di, cj + dj);
             if mask.blocked(ni, nj)
                 || di != 0 && dj != 0 && mask.corner_blocked_between(ci, cj, ni, nj)

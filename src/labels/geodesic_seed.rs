@@ -136,16 +136,7 @@ fn frontier(mask: &Mask, settled: &[bool], w: usize) -> Vec<usize> {
     let mut marked = vec![false; settled.len()];
     for c in (0..settled.len()).filter(|&c| !settled[c] && !blocked[c]) {
         let (i, j) = ((c % w) as i64, (c / w) as i64);
-        for (di, dj) in [
-            (-1, -1),
-            (0, -1),
-            (1, -1),
-            (-1, 0),
-            (1, 0),
-            (-1, 1),
-            (0, 1),
-            (1, 1),
-        ] {
+        for (di, dj) in super::geodesic::NEIGHBOURS {
             let (ni, nj) = (i + di, j + dj);
             if !mask.blocked(ni, nj) && settled[nj as usize * w + ni as usize] {
                 marked[nj as usize * w + ni as usize] = true;

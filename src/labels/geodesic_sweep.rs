@@ -160,9 +160,15 @@ fn centre(i: i64) -> u32 {
 }
 
 /// The seeded states (cell index, state), one per seeded cell, ascending: each agent seeds
-/// the cell its position rounds to ([`Frame::clamped_cell`]) unless it is blocked; an agent
+/// the cell its position rounds to ([`Frame::clamped_cell`]) unless it is blocked, and each
+/// free neighbour of that cell whose centre it sees, with itself as the anchor; an agent
 /// outside the grid's rectangle starts from the nearest point of it, the distance to it
-/// added. Where agents share a cell the lower `(dist, owner)` seeds it.
+/// added. Where seeds meet in a cell the lower `(dist, owner)` keeps it.
+///
+/// The neighbours are seeded so that agents sharing a cell (a cluster) each keep the cells
+/// next to them they are nearest to: with one state per cell, an agent that loses its own
+/// cell would otherwise own nothing, where the CPU labels (which settle every cell that
+/// sees its Euclidean-nearest agent exactly) give it its neighbourhood.
 pub fn seeds(
     frame: &Frame,
     mask: &Mask,
@@ -182,17 +188,28 @@ pub fn seeds(
         let anchor = raw.clamp(lo, hi);
         let g = units.from_metres(((raw - anchor) * frame.cell_size()).length());
         let (ax, ay) = (to_fixed(anchor.x, w), to_fixed(anchor.y, h));
-        let s = CellState {
-            dist: add(g, units.len(ax, ay, centre(i as i64), centre(j as i64))),
-            owner: k as u32,
-            ax,
-            ay,
-            g,
-            fx: NONE,
-            fy: NONE,
-            changed: 1,
-        };
-        out.push((j * w + i, s));
+        for (di, dj) in std::iter::once((0, 0)).chain(NEIGHBOURS) {
+            let (ni, nj) = (i as i64 + di, j as i64 + dj);
+            let inside = (0..w as i64).contains(&ni) && (0..h as i64).contains(&nj);
+            if !inside || mask.blocked(ni, nj) {
+                continue;
+            }
+            let (cx, cy) = (centre(ni), centre(nj));
+            if (di, dj) != (0, 0) && !visible(mask, ax, ay, cx, cy) {
+                continue;
+            }
+            let s = CellState {
+                dist: add(g, units.len(ax, ay, cx, cy)),
+                owner: k as u32,
+                ax,
+                ay,
+                g,
+                fx: NONE,
+                fy: NONE,
+                changed: 1,
+            };
+            out.push((nj as u32 * w + ni as u32, s));
+        }
     }
     out.sort_by_key(|(c, s)| (*c, s.key()));
     out.dedup_by_key(|(c, _)| *c);
@@ -283,17 +300,9 @@ pub fn visible(mask: &Mask, ax: u32, ay: u32, bx: u32, by: u32) -> bool {
     }
 }
 
-/// The neighbour offsets in the order candidates are taken (the first strictly better wins).
-pub const NEIGHBOURS: [(i64, i64); 8] = [
-    (-1, -1),
-    (0, -1),
-    (1, -1),
-    (-1, 0),
-    (1, 0),
-    (-1, 1),
-    (0, 1),
-    (1, 1),
-];
+/// The neighbour offsets in the order candidates are taken (the first strictly better wins):
+/// the CPU propagation's order.
+pub use super::geodesic::NEIGHBOURS;
 
 /// The candidate neighbour `s` (in cell `(ci, cj)`) offers the cell whose centre is `(tx, ty)`,
 /// when it may beat `best`.

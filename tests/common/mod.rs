@@ -2,6 +2,8 @@
 #![allow(dead_code)]
 
 pub mod harness;
+pub mod maps;
+pub mod twin;
 
 use glam::DVec2;
 use rand::{Rng, SeedableRng};
