@@ -119,6 +119,11 @@ def fmt_ms(ms: float) -> str:
     return f"{ms:.3g}" if ms < 100 else f"{ms:.0f}"
 
 
+def fmt_n(n: int) -> str:
+    """An agent count as people write it: 10^5 and 10^6 rather than 100000 and 1e+06."""
+    return f"10^{len(str(n)) - 1}" if n >= 100_000 and str(n).strip("0") == "1" else str(n)
+
+
 def rows_by(results: list[dict]) -> dict:
     """(backend, width, n) -> result, skipping configurations the bench skipped."""
     return {(r["backend"], r["width"], r["n"]): r for r in results if r.get("skipped") is None}
@@ -155,13 +160,13 @@ def step_table(run: Run, cpu: dict, gpu: dict) -> str:
     c, g = rows_by(cpu["results"]), rows_by(gpu["results"])
     grids = sorted({w for (_, w, _) in c} | {w for (_, w, _) in g})
     ns = sorted({n for (_, _, n) in c} | {n for (_, _, n) in g})
-    gpu_name = next((r["backend_name"] for r in gpu["results"]), "gpu")
+    gpu_name = next((r["backend_name"] for r in gpu["results"]), "gpu").removeprefix("gpu: ")
     out = [
         f"Median ms per step (density + labels + integrals + neighbours), agents uniform at random, "
         f"world 10 x 10 m, density `{cpu['density']}`. `cpu`: the f64 backend on both cores; "
         f"`gpu`: {gpu_name}. A dash: skipped (its warm-up exceeded the budget, or the adapter's limits).",
         "",
-        "| grid | backend | " + " | ".join(f"N={n:g}" for n in ns) + " |",
+        "| grid | backend | " + " | ".join(f"N={fmt_n(n)}" for n in ns) + " |",
         "|---|---|" + "---:|" * len(ns),
     ]
     for w in grids:
@@ -225,7 +230,7 @@ def measure_scale(run: Run) -> tuple[dict, str]:
         target = SCALE_TARGETS.get((row["grid"], row["n"]))
         ratio = k / c if k and c else None
         verdict = "-" if target is None else f"{target:.0f}x ({'met' if ratio and ratio >= target else 'not met'})"
-        out.append(f"| {row['grid']}^2 | {row['n']:g} | {fmt_ms(k) if k else '-'} | {fmt_ms(c) if c else '-'} | "
+        out.append(f"| {row['grid']}^2 | {fmt_n(row['n'])} | {fmt_ms(k) if k else '-'} | {fmt_ms(c) if c else '-'} | "
                    f"{f'{ratio:.1f}x' if ratio else '-'} | {verdict} |")
     out += ["", run.stamp(data["load"])]
     return data, "\n".join(out)
