@@ -22,7 +22,7 @@ use crate::gpu::traffic::{buffers, GridTraffic};
 use crate::gpu::{AdapterSummary, GpuContext, GridBuffers};
 use crate::integrals::compact::{self, Record};
 use crate::integrals::fixed_twin::Quantisation;
-use crate::integrals::gpu::{IntegralStage, RUN};
+use crate::integrals::gpu::IntegralStage;
 use crate::integrals::{self, CellStats};
 use crate::labels::flood_walk;
 use crate::labels::gpu::LabelStage;
@@ -33,6 +33,7 @@ use crate::world::Frame;
 use glam::DVec2;
 
 mod geo;
+mod passes;
 
 /// The GPU backend of [`crate::Engine`].
 pub(crate) struct GpuBackend {
@@ -362,93 +363,6 @@ impl GpuBackend {
             shifts,
             params,
         })
-    }
-
-    /// Records the clears of the accumulators of `n` records and of the pair counter
-    /// (outside any compute pass).
-    fn clear_sums(&self, encoder: &mut wgpu::CommandEncoder, plan: &StepPlan, n: usize) {
-        self.integrals.clear(encoder, n);
-        if plan.neighbours {
-            self.neighbours.clear(encoder);
-        }
-    }
-
-    /// Records the density pass (prescaled by `quant`); whether it evaluated the density
-    /// (a static one already on the device is not evaluated again).
-    fn encode_density(
-        &mut self,
-        pass: &mut wgpu::ComputePass<'_>,
-        density: &ResolvedDensity<'_>,
-        quant: &Quantisation,
-    ) -> Result<bool> {
-        let frame = self.frame;
-        let evaluated = self.density.encode(
-            &self.ctx,
-            pass,
-            &self.params,
-            density,
-            &frame,
-            quant.prescale(),
-        )?;
-        self.density_scale = quant.prescale();
-        Ok(evaluated)
-    }
-
-    /// Records the reduction of Psi over `mass_labels` (`None`: the labelling pass already
-    /// summed the moments, [`Fusion`]), the finish of `n` records and, when asked, the
-    /// neighbour pairs of `labels`.
-    fn encode_sums(
-        &mut self,
-        pass: &mut wgpu::ComputePass<'_>,
-        plan: &StepPlan,
-        mass_labels: Option<&wgpu::Buffer>,
-        labels: &wgpu::Buffer,
-        n: usize,
-    ) {
-        let frame = self.frame;
-        if let Some(mass_labels) = mass_labels {
-            let psi = self.density.psi().clone();
-            self.integrals
-                .encode(&self.ctx, pass, &self.params, &psi, mass_labels, &frame);
-        }
-        self.integrals
-            .encode_finalise(&self.ctx, pass, &self.params, n);
-        if plan.neighbours {
-            self.neighbours
-                .encode(&self.ctx, pass, &self.params, labels, &frame);
-        }
-    }
-
-    /// Writes the uniform block of a step over `n_agents` accumulators; returns the
-    /// density's quantisation, the centroid shifts and the block.
-    fn write_params(
-        &self,
-        plan: &StepPlan,
-        density: &ResolvedDensity<'_>,
-        n_agents: usize,
-    ) -> (Quantisation, [u32; 2], Params) {
-        let frame = self.frame;
-        let quant = Quantisation::for_bound(density.bound());
-        let cell = frame.cell_size();
-        let shifts = compact::shifts(&frame);
-        let params = Params {
-            width: frame.grid.width,
-            height: frame.grid.height,
-            n_agents: n_agents as u32,
-            n_terms: density.terms.len() as u32,
-            cell_w: cell.x as f32,
-            cell_h: cell.y as f32,
-            weight_scale: quant.scale,
-            seg_per_row: frame.grid.width.div_ceil(RUN),
-            pair_capacity: self.neighbours.capacity(),
-            fix_shift_x: shifts[0],
-            fix_shift_y: shifts[1],
-            record_words: compact::record_words(plan.costs) as u32,
-        };
-        self.ctx
-            .queue
-            .write_buffer(&self.params, 0, bytemuck::bytes_of(&params));
-        (quant, shifts, params)
     }
 
     /// Decodes a step's read-back `words` (laid out as `pending.layout`), fetching the
