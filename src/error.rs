@@ -256,6 +256,16 @@ pub enum Error {
     /// to use instead.
     #[error("not supported on this backend: {0}")]
     Unsupported(String),
+    /// One world of a [`crate::BatchEngine`] call refused its step or failed in it: `source`
+    /// is that world's error, of the type a single [`crate::Engine`] returns for it.
+    #[error("world {world}: {source}")]
+    InWorld {
+        /// The world's index in the batch.
+        world: usize,
+        /// What went wrong there.
+        #[source]
+        source: Box<Error>,
+    },
 }
 
 impl Error {
@@ -265,6 +275,7 @@ impl Error {
         match self {
             Error::Stopped { exit_code, .. } | Error::SweepStopped { exit_code, .. } => *exit_code,
             Error::Interrupted { .. } => 130,
+            Error::InWorld { source, .. } => source.exit_code(),
             _ => 1,
         }
     }

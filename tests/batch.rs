@@ -151,11 +151,26 @@ fn bad_input_fails_the_whole_call_naming_the_world() {
     let mut nan = data[2].2.clone();
     nan[0].x = f64::NAN;
     s[2].positions = &nan;
-    let e = batch.integrate(&s).unwrap_err().to_string();
+    let err = batch.integrate(&s).unwrap_err();
+    let e = err.to_string();
     assert!(
         e.contains("world 2") && e.to_lowercase().contains("finite"),
         "{e}"
     );
+    // The world's own error, of the type one engine returns for the same input.
+    let mut alone = Engine::new(config(Backend::Cpu)).unwrap();
+    let own = alone.integrate(s[2].density, s[2].t, &nan).unwrap_err();
+    match err {
+        swarmcover::Error::InWorld { world, source } => {
+            assert_eq!(world, 2);
+            assert_eq!(source.to_string(), own.to_string());
+            assert_eq!(
+                std::mem::discriminant(&*source),
+                std::mem::discriminant(&own)
+            );
+        }
+        other => panic!("expected InWorld, got {other:?}"),
+    }
     let mut s = steps(&data);
     s[1].world = 0;
     let e = batch.integrate(&s).unwrap_err().to_string();

@@ -26,6 +26,11 @@ create_exception!(
 /// The Python exception for a library error.
 pub fn to_py(e: Error) -> PyErr {
     let msg = e.to_string();
+    // A batched world's error is raised as its own kind, with the world in the message.
+    let mut e = e;
+    while let Error::InWorld { source, .. } = e {
+        e = *source;
+    }
     match e {
         Error::NoAdapter { .. } => NoAdapterError::new_err(msg),
         Error::Device { .. } | Error::Gpu(_) | Error::LimitExceeded { .. } => {

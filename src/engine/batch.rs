@@ -199,7 +199,7 @@ impl BatchEngine {
             }
             resolved.push(
                 checked_step(&self.frame, s.density, s.t, s.positions)
-                    .map_err(|e| Error::Input(format!("world {}: {e}", s.world)))?,
+                    .map_err(|e| in_world(s.world, e))?,
             );
         }
         let plan = self.config.plan();
@@ -272,7 +272,15 @@ fn integrate_gpu(
             let slice = &words[(at / 4) as usize..((at + p.layout.total()) / 4) as usize];
             g.worlds[s.world]
                 .decode_step(p, slice, plan, r, s.positions)
-                .map_err(|e| Error::Gpu(format!("world {}: {e}", s.world)))
+                .map_err(|e| in_world(s.world, e))
         })
         .collect()
+}
+
+/// `e` as world `world`'s error ([`Error::InWorld`]), its type kept.
+fn in_world(world: usize, e: Error) -> Error {
+    Error::InWorld {
+        world,
+        source: Box::new(e),
+    }
 }
