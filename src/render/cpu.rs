@@ -5,13 +5,13 @@
 //! the top. Keep every function here in step with its namesake in the shader.
 //!
 //! `shade` is the shader's `main()` for one pixel, the reference the fast path is tested
-//! against. The fast path ([`rasterise_into`]) draws each row from what is known for it:
+//! against. The fast path (`rasterise_into`) draws each row from what is known for it:
 //! without shapes, a pixel is its cell's colour, mixed with white on a border, and a border
 //! needs a neighbour in another cell, so a row is filled run by run of columns over one
-//! cell ([`base_row`]: the right-hand test only at a run's end, the test below only on rows
+//! cell (`base_row`: the right-hand test only at a run's end, the test below only on rows
 //! whose next row lies in another cell row), and rows over the same cells are copies of one
 //! another. The pixels within the bounds of a shape are then drawn again with the full
-//! per-pixel arithmetic ([`overlay_row`]); a cell's paint is computed once per frame. Every
+//! per-pixel arithmetic (`overlay_row`); a cell's paint is computed once per frame. Every
 //! pixel is bit-identical to `shade`'s (tested), in RGBA8 or in RGB8 (the same bytes less
 //! alpha, which is always 255), into a buffer that may be reused between frames.
 
