@@ -11,6 +11,8 @@
 //! `cargo bench --bench geodesic` (a few seconds a configuration; `SWARMCOVER_BENCH_QUICK=1`:
 //! 256^2 only).
 
+mod common;
+
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, SamplingMode};
 use glam::DVec2;
 use std::time::Duration;
@@ -26,24 +28,10 @@ const ROOMS: &str = "rect:x0=4.9,y0=0,x1=5.1,y1=2 + rect:x0=4.9,y0=3,x1=5.1,y1=7
 
 /// `n` seeded agents in the free space of `obstacles`.
 fn free_positions(n: usize, world: &World, obstacles: &Obstacles) -> Vec<DVec2> {
-    let mut s = 0x2545_f491_4f6c_dd1du64;
-    let mut next = move || {
-        s ^= s << 13;
-        s ^= s >> 7;
-        s ^= s << 17;
-        (s >> 11) as f64 / (1u64 << 53) as f64
-    };
-    let mut out = Vec::with_capacity(n);
-    while out.len() < n {
-        let p = DVec2::new(
-            world.x0 + world.width() * next(),
-            world.y0 + world.height() * next(),
-        );
-        if !obstacles.contains(p) {
-            out.push(p);
-        }
-    }
-    out
+    common::uniform_points(world)
+        .filter(|&p| !obstacles.contains(p))
+        .take(n)
+        .collect()
 }
 
 fn geodesic_bench(c: &mut Criterion) {

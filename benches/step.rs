@@ -13,6 +13,8 @@
 //! `cargo bench --bench step` (`SWARMCOVER_BENCH_QUICK=1`: grids up to 1024, N up to 100000,
 //! and a 12 s `paper` run; `cargo bench --bench step -- paper` for the paper run only).
 
+mod common;
+
 use criterion::{
     criterion_group, criterion_main, BenchmarkId, Criterion, SamplingMode, Throughput,
 };
@@ -33,21 +35,7 @@ fn max_seconds() -> f64 {
 }
 
 fn positions(n: usize, world: &World) -> Vec<DVec2> {
-    let mut s = 0x2545_f491_4f6c_dd1du64;
-    let mut next = move || {
-        s ^= s << 13;
-        s ^= s >> 7;
-        s ^= s << 17;
-        (s >> 11) as f64 / (1u64 << 53) as f64
-    };
-    (0..n)
-        .map(|_| {
-            DVec2::new(
-                world.x0 + world.width() * next(),
-                world.y0 + world.height() * next(),
-            )
-        })
-        .collect()
+    common::uniform_points(world).take(n).collect()
 }
 
 /// `(id prefix, backend)` for the CPU and, when an adapter exists, the GPU.

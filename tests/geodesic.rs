@@ -294,19 +294,12 @@ fn free_agents(frame: &Frame, spec: &str, n: usize, seed: u64) -> Vec<DVec2> {
     out
 }
 
-use common::maps::{DIAGONAL, DISC, MAZE, ROOMS, WALL};
+use common::maps::{MAPS, WALL};
 
 #[test]
 fn random_agents_on_several_maps_are_within_the_bound() {
     let mut worst = 0.0f64;
-    for (name, spec, w, h) in [
-        ("wall", WALL, 40, 40),
-        ("rooms", ROOMS, 40, 40),
-        ("maze", MAZE, 40, 40),
-        ("disc", DISC, 36, 36),
-        ("diagonal wall", DIAGONAL, 40, 40),
-        ("rooms, rectangular cells", ROOMS, 48, 30),
-    ] {
+    for &(name, spec, w, h) in MAPS {
         let f = frame(w, h);
         for (seed, n) in [(1u64, 1usize), (2, 5), (3, 12)] {
             let p = free_agents(&f, spec, n, seed);
@@ -403,14 +396,7 @@ fn an_agent_in_an_obstacle_owns_nothing_and_range_cuts_cells() {
 #[allow(clippy::needless_range_loop)] // `c` indexes five grids and the reference's rows
 fn the_shortcut_matches_the_full_propagation() {
     let (mut differing, mut cells) = (0usize, 0usize);
-    for (name, spec, w, h) in [
-        ("wall", WALL, 40, 40),
-        ("rooms", ROOMS, 40, 40),
-        ("maze", MAZE, 40, 40),
-        ("disc", DISC, 36, 36),
-        ("diagonal wall", DIAGONAL, 40, 40),
-        ("rooms, rectangular cells", ROOMS, 48, 30),
-    ] {
+    for &(name, spec, w, h) in MAPS {
         let f = frame(w, h);
         let mask = Obstacles::parse(spec, &f.world)
             .unwrap()

@@ -35,17 +35,7 @@ fn frame(w: u32, h: u32) -> Frame {
     Frame::new(world(), Grid::new(w, h).unwrap()).unwrap()
 }
 
-use common::maps::{DIAGONAL, DISC, MAZE, ROOMS, WALL};
-
-/// The maps: name, spec, grid.
-const MAPS: &[(&str, &str, u32, u32)] = &[
-    ("wall", WALL, 40, 40),
-    ("rooms", ROOMS, 40, 40),
-    ("maze", MAZE, 40, 40),
-    ("disc", DISC, 36, 36),
-    ("diagonal", DIAGONAL, 40, 40),
-    ("rooms, rectangular cells", ROOMS, 48, 30),
-];
+use common::maps::{MAPS, MAZE, ROOMS};
 
 fn mask(frame: &Frame, spec: &str) -> Mask {
     Obstacles::parse(spec, &frame.world)

@@ -15,3 +15,14 @@ pub const MAZE: &str = "rect:x0=1,y0=1,x1=9,y1=1.6 + rect:x0=1,y0=1,x1=1.6,y1=8 
 pub const DISC: &str = "disc:cx=5,cy=5,r=2.3";
 /// A thin quadrilateral along the diagonal.
 pub const DIAGONAL: &str = "polygon:x=1;8.5;9;1.5,y=1.5;9;8.5;1";
+
+/// The maps every geodesic test runs on: name, SPEC and grid (width, height); the last has
+/// rectangular cells.
+pub const MAPS: &[(&str, &str, u32, u32)] = &[
+    ("wall", WALL, 40, 40),
+    ("rooms", ROOMS, 40, 40),
+    ("maze", MAZE, 40, 40),
+    ("disc", DISC, 36, 36),
+    ("diagonal wall", DIAGONAL, 40, 40),
+    ("rooms, rectangular cells", ROOMS, 48, 30),
+];
