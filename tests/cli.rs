@@ -111,9 +111,42 @@ fn info_lists_adapters_and_says_what_auto_takes() {
     }
 }
 
+/// GL is a fallback: beside a Vulkan adapter it is not searched (nor its driver loaded), and
+/// with no Vulkan driver (the loader pointed at none) `info` finds the GL adapter instead.
+fn gl_is_searched_only_when_vulkan_finds_no_adapter() {
+    if swarmcover::gpu::adapter_chosen_by_env() {
+        return;
+    }
+    let adapters = swarmcover::gpu::list_adapters();
+    if !adapters.iter().any(|a| a.backend == "Vulkan") {
+        common::harness::skip_no_adapter("a Vulkan adapter beside GL");
+        return;
+    }
+    assert!(
+        adapters.iter().all(|a| a.backend != "Gl"),
+        "GL listed beside Vulkan: {adapters:?}"
+    );
+    let without_vulkan = Command::new(env!("CARGO_BIN_EXE_swarmcover"))
+        .arg("info")
+        .env("VK_ICD_FILENAMES", "/nonexistent/icd.json")
+        .env("VK_DRIVER_FILES", "/nonexistent/icd.json")
+        .output()
+        .unwrap();
+    let text = String::from_utf8(without_vulkan.stdout).unwrap();
+    assert!(!text.contains("(Vulkan,"), "{text}");
+    // A machine with Vulkan but no EGL has no fallback to find; where EGL is, it is found.
+    if std::path::Path::new("/usr/lib/x86_64-linux-gnu/libEGL_mesa.so.0").exists() {
+        assert!(
+            text.contains("(Gl,"),
+            "no GL adapter without Vulkan:\n{text}"
+        );
+    }
+}
+
 harness_main!(
     prints_one_row_per_agent_then_pairs,
     cpu_and_gpu_backends_agree,
     bad_input_is_one_line_on_stderr_and_nothing_on_stdout,
     info_lists_adapters_and_says_what_auto_takes,
+    gl_is_searched_only_when_vulkan_finds_no_adapter,
 );

@@ -1,9 +1,11 @@
 //! The wgpu device every GPU stage shares: adapter choice, limits, and safe waiting.
 //!
 //! Adapter order for `Backend::Gpu`: a hardware GPU, else a software Vulkan adapter (Mesa
-//! lavapipe), else GL (llvmpipe). [`crate::Backend::Auto`] takes only a hardware GPU and
-//! otherwise the CPU backend, which measured faster than every software adapter
-//! (BENCHMARKS.md), unless the environment variables below pick an adapter. `WGPU_BACKEND` (e.g. `vulkan`, `gl`) restricts the
+//! lavapipe), else GL (llvmpipe). GL is searched only when Vulkan, Metal and DX12 find no
+//! adapter at all (a GPU that only a GL driver sees needs `WGPU_BACKEND=gl` beside lavapipe).
+//! [`crate::Backend::Auto`] takes only a hardware GPU and otherwise the CPU backend, which
+//! measured faster than every software adapter (BENCHMARKS.md), unless the environment
+//! variables below pick an adapter. `WGPU_BACKEND` (e.g. `vulkan`, `gl`) restricts the
 //! backends searched and `WGPU_ADAPTER_NAME` keeps only adapters whose name contains it
 //! (case-insensitive). Validation errors and device loss are recorded and surface as
 //! [`Error::Gpu`] on the next wait; every wait has a timeout, so a stuck driver is an error,
@@ -84,7 +86,9 @@ fn rank(s: &AdapterSummary) -> u32 {
     }
 }
 
-fn instance() -> wgpu::Instance {
+/// A wgpu instance searching `backends` (and taking `WGPU_*` debugging flags from the
+/// environment).
+fn instance(backends: wgpu::Backends) -> wgpu::Instance {
     // Mesa's window-system probing prints "XDG_RUNTIME_DIR is invalid" to stderr on headless
     // machines even though compute never touches a display; give it a private directory.
     static QUIET: std::sync::Once = std::sync::Once::new();
@@ -96,10 +100,26 @@ fn instance() -> wgpu::Instance {
             }
         }
     });
-    let mut desc = wgpu::InstanceDescriptor::new_without_display_handle();
-    desc.backends =
-        wgpu::Backends::VULKAN | wgpu::Backends::GL | wgpu::Backends::METAL | wgpu::Backends::DX12;
-    wgpu::Instance::new(desc.with_env())
+    let mut desc = wgpu::InstanceDescriptor::new_without_display_handle().with_env();
+    desc.backends = backends;
+    wgpu::Instance::new(desc)
+}
+
+/// The backends searched, in order: those `WGPU_BACKEND` names, else the primary ones
+/// (Vulkan, Metal, DX12) and then GL only when they find no adapter. GL is the last resort
+/// (its software adapter, llvmpipe, is the slowest) and is not even loaded beside a working
+/// Vulkan driver: EGL's per-thread state, created in every thread that opens an instance
+/// with GL and freed when the thread exits, is a known source of rare heap corruption in
+/// multi-threaded processes (wgpu issue 4285), which this crate's parallel GPU tests hit at
+/// exit on lavapipe machines.
+fn backend_tiers() -> Vec<wgpu::Backends> {
+    match wgpu::Backends::from_env() {
+        Some(chosen) => vec![chosen],
+        None => vec![
+            wgpu::Backends::VULKAN | wgpu::Backends::METAL | wgpu::Backends::DX12,
+            wgpu::Backends::GL,
+        ],
+    }
 }
 
 fn name_filter() -> Option<String> {
@@ -111,33 +131,37 @@ fn name_filter() -> Option<String> {
 
 /// Every adapter wgpu finds (after `WGPU_BACKEND` and `WGPU_ADAPTER_NAME`), best first.
 pub fn list_adapters() -> Vec<AdapterSummary> {
-    let inst = instance();
-    let mut found = candidates(&inst)
-        .into_iter()
-        .map(|(_, s)| s)
-        .collect::<Vec<_>>();
+    let mut found = candidates().into_iter().map(|(_, s)| s).collect::<Vec<_>>();
     found.dedup();
     found
 }
 
-fn candidates(inst: &wgpu::Instance) -> Vec<(wgpu::Adapter, AdapterSummary)> {
+/// The adapters of the first backend tier ([`backend_tiers`]) that has any (after
+/// `WGPU_ADAPTER_NAME`), best first.
+fn candidates() -> Vec<(wgpu::Adapter, AdapterSummary)> {
     let filter = name_filter();
-    let mut found: Vec<(wgpu::Adapter, AdapterSummary)> =
-        pollster::block_on(inst.enumerate_adapters(wgpu::Backends::all()))
-            .into_iter()
-            .map(|a| {
-                let s = summarise(&a);
-                (a, s)
-            })
-            .filter(|(_, s)| {
-                filter
-                    .as_ref()
-                    .is_none_or(|f| s.name.to_lowercase().contains(f))
-            })
-            .collect();
-    // Stable sort keeps wgpu's order among equals.
-    found.sort_by_key(|(_, s)| std::cmp::Reverse(rank(s)));
-    found
+    for backends in backend_tiers() {
+        let inst = instance(backends);
+        let mut found: Vec<(wgpu::Adapter, AdapterSummary)> =
+            pollster::block_on(inst.enumerate_adapters(backends))
+                .into_iter()
+                .map(|a| {
+                    let s = summarise(&a);
+                    (a, s)
+                })
+                .filter(|(_, s)| {
+                    filter
+                        .as_ref()
+                        .is_none_or(|f| s.name.to_lowercase().contains(f))
+                })
+                .collect();
+        if !found.is_empty() {
+            // Stable sort keeps wgpu's order among equals.
+            found.sort_by_key(|(_, s)| std::cmp::Reverse(rank(s)));
+            return found;
+        }
+    }
+    Vec::new()
 }
 
 /// The opened device and queue, with error capture.
@@ -235,9 +259,8 @@ impl GpuContext {
     /// Opens the best adapter, or with `hardware_only` the best hardware one
     /// ([`Error::NoAdapter`] when there is none).
     pub fn open(hardware_only: bool) -> Result<GpuContext> {
-        let inst = instance();
         let mut last_error = None;
-        for (adapter, summary) in candidates(&inst) {
+        for (adapter, summary) in candidates() {
             if hardware_only && summary.software {
                 continue;
             }
