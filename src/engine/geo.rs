@@ -211,18 +211,87 @@ fn corner_push(mask: &Mask, q: DVec2) -> DVec2 {
 }
 
 /// For an agent that owns no cell (it stands in a blocked cell): the centre of the free cell
-/// nearest to it, outside the motion margin when there is one, so it steps back out.
+/// nearest to it, outside the motion margin when there is one, so it steps back out (ties
+/// to the lower cell index). Searched in square rings around the agent's cell, stopping
+/// once a ring lies farther than the best cell outside the margin: a few rings, where
+/// scanning every cell cost a whole-grid pass per such agent.
 fn nearest_free(frame: &Frame, mask: &Mask, motion: Option<&Mask>, p: DVec2) -> DVec2 {
-    let w = frame.grid.width;
-    let margin = |c: usize| motion.is_some_and(|m| m.blocked_cells()[c]);
-    mask.blocked_cells()
-        .iter()
-        .enumerate()
-        .filter(|(_, &b)| !b)
-        .map(|(c, _)| {
-            let q = frame.cell_centre(c as u32 % w, c as u32 / w);
-            ((margin(c), (q - p).length_squared()), q)
-        })
-        .min_by(|a, b| a.0.partial_cmp(&b.0).unwrap_or(std::cmp::Ordering::Equal))
-        .map_or(p, |(_, q)| q)
+    let (w, h) = (frame.grid.width as i64, frame.grid.height as i64);
+    let margin = |i: i64, j: i64| motion.is_some_and(|m| m.blocked(i, j));
+    let (ci, cj) = frame.clamped_cell(p);
+    let (ci, cj) = (ci as i64, cj as i64);
+    let side = frame.cell_size().min_element();
+    // Best as (in the margin, squared distance, cell index, centre).
+    let mut best: Option<(bool, f64, i64, DVec2)> = None;
+    for r in 0..w.max(h) {
+        // Every cell of ring r is at least (r - 1/2) cells from the agent along one axis
+        // (the agent lies in its clamped cell or beyond the grid's edge): r - 1 is safe.
+        let bound = ((r - 1).max(0) as f64 * side).powi(2);
+        if best.is_some_and(|b| !b.0 && bound > b.1) {
+            break;
+        }
+        let (j0, j1) = ((cj - r).max(0), (cj + r).min(h - 1));
+        for j in j0..=j1 {
+            let edge = j == cj - r || j == cj + r;
+            let step = if edge { 1 } else { 2 * r.max(1) };
+            let mut i = ci - r;
+            while i <= ci + r {
+                if (0..w).contains(&i) && !mask.blocked(i, j) {
+                    let q = frame.cell_centre(i as u32, j as u32);
+                    let key = (margin(i, j), (q - p).length_squared(), j * w + i);
+                    if best.is_none_or(|b| key < (b.0, b.1, b.2)) {
+                        best = Some((key.0, key.1, key.2, q));
+                    }
+                }
+                i += step;
+            }
+        }
+    }
+    best.map_or(p, |b| b.3)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::world::{Grid, World};
+    use rand::{Rng, SeedableRng};
+
+    /// The ring search against a scan of every cell (the rule it replaces): the same centre
+    /// on random masks with a motion margin, for agents inside, on the edge of and outside
+    /// the grid, on rectangular cells.
+    #[test]
+    fn nearest_free_is_the_scan_of_every_cell() {
+        let mut r = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+        let world = World::new(0.0, 0.0, 6.0, 4.0).unwrap();
+        let mut far = 0;
+        for case in 0..60 {
+            let (w, h) = (r.random_range(3..25u32), r.random_range(3..25u32));
+            let frame = Frame::new(world, Grid::new(w, h).unwrap()).unwrap();
+            let fill = [0.2, 0.6, 0.95][case % 3];
+            let mut blocked: Vec<bool> = (0..w * h).map(|_| r.random_bool(fill)).collect();
+            blocked[r.random_range(0..(w * h) as usize)] = false;
+            let mask = Mask::new(frame.grid, blocked).unwrap();
+            let motion = mask.dilated(1);
+            for _ in 0..20 {
+                let p = DVec2::new(r.random_range(-2.0..8.0), r.random_range(-2.0..6.0));
+                let scan = mask
+                    .blocked_cells()
+                    .iter()
+                    .enumerate()
+                    .filter(|(_, &b)| !b)
+                    .map(|(c, _)| {
+                        let q = frame.cell_centre(c as u32 % w, c as u32 / w);
+                        let m = motion.as_ref().is_some_and(|m| m.blocked_cells()[c]);
+                        ((m, (q - p).length_squared()), q)
+                    })
+                    .min_by(|a, b| a.0.partial_cmp(&b.0).unwrap())
+                    .map(|(_, q)| q)
+                    .unwrap();
+                let ring = nearest_free(&frame, &mask, motion.as_ref(), p);
+                assert_eq!(ring, scan, "case {case}: {w}x{h}, agent {p}");
+                far += usize::from((ring - p).length() > 1.0);
+            }
+        }
+        assert!(far > 100, "{far}");
+    }
 }

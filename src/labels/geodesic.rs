@@ -154,6 +154,13 @@ enum Start {
 /// not monotone, so a later cell could in rare cases still shorten it); empty for a
 /// straight path, `None` when `c` is not reached.
 pub fn path_bends(frame: &Frame, mask: &Mask, source: DVec2, c: usize) -> Option<Vec<DVec2>> {
+    // A blocked source cell reaches nothing and a blocked goal is never reached: the
+    // answer is known without the propagation's whole-grid work.
+    let w = frame.grid.width as usize;
+    let (i, j) = frame.clamped_cell(source);
+    if mask.blocked(i as i64, j as i64) || mask.blocked((c % w) as i64, (c / w) as i64) {
+        return None;
+    }
     let (state, parents) = propagate(frame, mask, &[source], Start::Shortcut, Some(c));
     let s = state[c];
     if s.owner != 0 {
