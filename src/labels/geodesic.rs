@@ -88,13 +88,97 @@ pub(super) struct State {
     pub first: DVec2,
 }
 
-pub(super) const UNREACHED: State = State {
-    dist: f64::INFINITY,
-    owner: NO_LABEL,
+/// The part of a state beyond `(dist, owner)`, kept only for the cells the propagation may
+/// change.
+#[derive(Clone, Copy)]
+struct Path {
+    anchor: DVec2,
+    g: f64,
+    first: DVec2,
+}
+
+const UNREACHED_PATH: Path = Path {
     anchor: DVec2::ZERO,
     g: f64::INFINITY,
     first: DVec2::NAN,
 };
+
+/// Marks a cell the propagation never changes (settled by the shortcut, or blocked).
+const FIXED: u32 = u32::MAX;
+
+/// Every cell's state, compactly: the owner and distance of every cell, dense (they are the
+/// output), and the rest ([`Path`]) only for the free cells the shortcut did not settle (a
+/// few percent in rooms): a settled cell's anchor is its owner's position, its `g` zero and
+/// its path straight. A 56-byte state for every cell cost more in memory traffic and page
+/// faults than the propagation itself.
+struct Reach {
+    labels: Vec<u32>,
+    dist: Vec<f64>,
+    /// Index into `paths` (and `open`) of each changeable cell, [`FIXED`] for the others.
+    slot: Vec<u32>,
+    /// The changeable cells, ascending.
+    open: Vec<usize>,
+    paths: Vec<Path>,
+    /// Each agent's position in grid coordinates: the anchor of its settled cells.
+    origin: Vec<DVec2>,
+}
+
+impl Reach {
+    /// `labels` and `dist` as given, the cells of `open` (ascending) changeable and
+    /// unreached beyond their `(dist, owner)`.
+    fn new(labels: Vec<u32>, dist: Vec<f64>, open: Vec<usize>, origin: Vec<DVec2>) -> Reach {
+        let mut slot = vec![FIXED; labels.len()];
+        for (k, &c) in open.iter().enumerate() {
+            slot[c] = k as u32;
+        }
+        Reach {
+            paths: vec![UNREACHED_PATH; open.len()],
+            labels,
+            dist,
+            slot,
+            open,
+            origin,
+        }
+    }
+
+    fn fixed(&self, c: usize) -> bool {
+        self.slot[c] == FIXED
+    }
+
+    fn key(&self, c: usize) -> (f64, u32) {
+        (self.dist[c], self.labels[c])
+    }
+
+    fn state(&self, c: usize) -> State {
+        let (dist, owner) = self.key(c);
+        let p = match self.slot[c] {
+            FIXED => Path {
+                anchor: self.origin[owner as usize],
+                g: 0.0,
+                first: DVec2::NAN,
+            },
+            k => self.paths[k as usize],
+        };
+        State {
+            dist,
+            owner,
+            anchor: p.anchor,
+            g: p.g,
+            first: p.first,
+        }
+    }
+
+    /// Sets a changeable cell's state.
+    fn set(&mut self, c: usize, s: State) {
+        self.labels[c] = s.owner;
+        self.dist[c] = s.dist;
+        self.paths[self.slot[c] as usize] = Path {
+            anchor: s.anchor,
+            g: s.g,
+            first: s.first,
+        };
+    }
+}
 
 impl State {
     /// The first bend of a path that leaves this state's anchor for a new one, `next`.
@@ -121,8 +205,8 @@ impl Metric {
 /// Labels every cell by the geodesic rule (see the module docs). `range` (m), when given,
 /// unlabels cells farther than it from their owner.
 pub fn labels(frame: &Frame, mask: &Mask, positions: &[DVec2], range: Option<f64>) -> Geodesic {
-    let (state, _) = propagate(frame, mask, positions, Start::Shortcut, None);
-    finish(state, range)
+    let (reach, _) = propagate(frame, mask, positions, Start::Shortcut, None);
+    finish(reach, range)
 }
 
 /// [`labels`] by the propagation from the agents alone, without the visible-nearest
@@ -134,8 +218,8 @@ pub fn labels_by_full_propagation(
     positions: &[DVec2],
     range: Option<f64>,
 ) -> Geodesic {
-    let (state, _) = propagate(frame, mask, positions, Start::Agents, None);
-    finish(state, range)
+    let (reach, _) = propagate(frame, mask, positions, Start::Agents, None);
+    finish(reach, range)
 }
 
 /// Where a propagation starts.
@@ -161,8 +245,8 @@ pub fn path_bends(frame: &Frame, mask: &Mask, source: DVec2, c: usize) -> Option
     if mask.blocked(i as i64, j as i64) || mask.blocked((c % w) as i64, (c / w) as i64) {
         return None;
     }
-    let (state, parents) = propagate(frame, mask, &[source], Start::Shortcut, Some(c));
-    let s = state[c];
+    let (reach, parents) = propagate(frame, mask, &[source], Start::Shortcut, Some(c));
+    let s = reach.state(c);
     if s.owner != 0 {
         return None;
     }
@@ -172,7 +256,7 @@ pub fn path_bends(frame: &Frame, mask: &Mask, source: DVec2, c: usize) -> Option
         // Each anchor's parent was recorded when it was made; the chain ends at the source.
         while let Some(&(_, parent)) = parents.get(&point_key(a)) {
             bends.push(a);
-            if bends.len() > state.len() {
+            if bends.len() > reach.labels.len() {
                 break;
             }
             a = parent;
@@ -189,24 +273,34 @@ fn point_key(p: DVec2) -> (u64, u64) {
 /// Parents of anchors made during a propagation: anchor -> (g, the anchor it was seen from).
 type Parents = std::collections::HashMap<(u64, u64), (f64, DVec2)>;
 
-fn finish(state: Vec<State>, range: Option<f64>) -> Geodesic {
-    let limit = range.unwrap_or(f64::INFINITY);
-    let kept = |s: &State| s.owner != NO_LABEL && s.dist <= limit;
-    let first = state
-        .par_iter()
-        .map(|s| if kept(s) { s.first } else { DVec2::NAN })
-        .collect();
-    let labels = state
-        .par_iter()
-        .map(|s| if kept(s) { s.owner } else { NO_LABEL })
-        .collect();
-    let distance = state
-        .par_iter()
-        .map(|s| if kept(s) { s.dist } else { f64::INFINITY })
-        .collect();
+fn finish(reach: Reach, range: Option<f64>) -> Geodesic {
+    let Reach {
+        mut labels,
+        mut dist,
+        open,
+        paths,
+        ..
+    } = reach;
+    if let Some(limit) = range {
+        labels
+            .par_iter_mut()
+            .zip(dist.par_iter_mut())
+            .filter(|(_, d)| **d > limit)
+            .for_each(|(l, d)| {
+                *l = NO_LABEL;
+                *d = f64::INFINITY;
+            });
+    }
+    // Only changeable cells bend; an unlabelled one has no bend.
+    let mut first = vec![DVec2::NAN; labels.len()];
+    for (&c, p) in open.iter().zip(&paths) {
+        if labels[c] != NO_LABEL {
+            first[c] = p.first;
+        }
+    }
     Geodesic {
         labels,
-        distance,
+        distance: dist,
         first,
     }
 }
@@ -220,24 +314,33 @@ fn propagate(
     positions: &[DVec2],
     start: Start,
     goal: Option<usize>,
-) -> (Vec<State>, Parents) {
+) -> (Reach, Parents) {
     let record = goal.is_some();
     let mut parents = Parents::new();
     let (w, h) = (frame.grid.width as i64, frame.grid.height as i64);
     let metric = Metric(frame.cell_size());
     let mut heap = BinaryHeap::new();
-    let (mut state, settled) = match start {
-        Start::Agents => (vec![UNREACHED; frame.grid.cells()], None),
+    let origin = positions.iter().map(|&p| frame.to_grid(p)).collect();
+    let mut reach = match start {
+        Start::Agents => {
+            let cells = frame.grid.cells();
+            let blocked = mask.blocked_cells();
+            let free = (0..cells).filter(|&c| !blocked[c]).collect();
+            Reach::new(
+                vec![NO_LABEL; cells],
+                vec![f64::INFINITY; cells],
+                free,
+                origin,
+            )
+        }
         Start::Shortcut => {
             let seeds = geodesic_seed::settle_visible(frame, mask, positions);
             for &c in &seeds.frontier {
-                let s = &seeds.state[c];
-                heap.push(Reverse((s.dist.to_bits(), s.owner, c)));
+                heap.push(Reverse((seeds.dist[c].to_bits(), seeds.labels[c], c)));
             }
-            (seeds.state, Some(seeds.settled))
+            Reach::new(seeds.labels, seeds.dist, seeds.unsettled, origin)
         }
     };
-    let is_settled = |c: usize| settled.as_ref().is_some_and(|s| s[c]);
     let key = |s: &State| (s.dist, s.owner);
     let better = |a: (f64, u32), b: (f64, u32)| a.0 < b.0 || a.0 == b.0 && a.1 < b.1;
     let lo = DVec2::splat(-0.5);
@@ -260,16 +363,17 @@ fn propagate(
             first: DVec2::NAN,
         };
         let c = (j * w + i) as usize;
-        if !is_settled(c) && better(key(&s), key(&state[c])) {
-            state[c] = s;
+        if !reach.fixed(c) && better(key(&s), reach.key(c)) {
+            reach.set(c, s);
             heap.push(Reverse((s.dist.to_bits(), s.owner, c)));
         }
     }
     while let Some(Reverse((bits, owner, c))) = heap.pop() {
-        let s = state[c];
-        if s.dist.to_bits() != bits || s.owner != owner {
+        let (dist, held_owner) = reach.key(c);
+        if dist.to_bits() != bits || held_owner != owner {
             continue;
         }
+        let s = reach.state(c);
         if goal == Some(c) {
             break;
         }
@@ -283,11 +387,11 @@ fn propagate(
                 continue;
             }
             let n = (nj * w + ni) as usize;
-            if is_settled(n) {
+            if reach.fixed(n) {
                 continue;
             }
             let target = DVec2::new(ni as f64, nj as f64);
-            let held = key(&state[n]);
+            let held = reach.key(n);
             let direct = s.g + metric.len(target - s.anchor);
             if !better((direct, owner), held) {
                 continue;
@@ -312,12 +416,12 @@ fn propagate(
                         *e = (cand.g, s.anchor);
                     }
                 }
-                state[n] = cand;
+                reach.set(n, cand);
                 heap.push(Reverse((cand.dist.to_bits(), owner, n)));
             }
         }
     }
-    (state, parents)
+    (reach, parents)
 }
 
 /// The best anchor among cell `(ci, cj)`'s convex corners visible from `s`'s anchor and from

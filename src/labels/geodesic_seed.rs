@@ -2,9 +2,10 @@
 //! any propagation.
 //!
 //! Inputs: the frame, the mask, agent positions (m). Output: [`Seeds`]: for every cell the
-//! settled state or [`UNREACHED`], a settled flag, and the frontier (settled cells with a
-//! free unsettled 8-neighbour, ascending), from which `labels/geodesic.rs` propagates into
-//! the rest.
+//! settled owner and distance ([`NO_LABEL`] and infinity elsewhere: a settled cell's path
+//! is straight, so the rest of its state is its owner's position), the free unsettled
+//! cells, and the frontier (settled cells with a free unsettled 8-neighbour, ascending),
+//! from which `labels/geodesic.rs` propagates into the rest.
 //!
 //! Why it is exact: every obstacle-avoiding path is at least as long as the straight line,
 //! so every agent's geodesic distance to a cell centre is at least its Euclidean one (an
@@ -25,8 +26,8 @@
 //! have built from the same cells. `tests/geodesic.rs` measures the result against the
 //! exact reference and counts the cells whose owner differs from the full propagation's.
 
-use super::geodesic::{Metric, State, UNREACHED};
-use super::{bucket_search, sweep};
+use super::geodesic::Metric;
+use super::{bucket_search, sweep, NO_LABEL};
 use crate::engine::SWEEP_AGENTS_PER_COLUMN;
 use crate::obstacles::Mask;
 use crate::world::Frame;
@@ -35,10 +36,12 @@ use rayon::prelude::*;
 
 /// What the shortcut settles (see the module docs).
 pub(super) struct Seeds {
-    /// The settled state of every cell, [`UNREACHED`] elsewhere.
-    pub state: Vec<State>,
-    /// Whether each cell is settled.
-    pub settled: Vec<bool>,
+    /// The owner of every settled cell, [`NO_LABEL`] elsewhere.
+    pub labels: Vec<u32>,
+    /// The (straight-line) distance of every settled cell, infinity elsewhere.
+    pub dist: Vec<f64>,
+    /// The free cells not settled, ascending.
+    pub unsettled: Vec<usize>,
     /// Settled cells next to a free unsettled one, ascending.
     pub frontier: Vec<usize>,
 }
@@ -54,12 +57,14 @@ pub(super) fn settle_visible(frame: &Frame, mask: &Mask, positions: &[DVec2]) ->
             !mask.blocked(i as i64, j as i64)
         })
         .collect();
-    let mut state = vec![UNREACHED; cells];
-    let mut settled = vec![false; cells];
+    let mut labels = vec![NO_LABEL; cells];
+    let mut dist = vec![f64::INFINITY; cells];
+    let blocked = mask.blocked_cells();
     if ids.is_empty() {
         return Seeds {
-            state,
-            settled,
+            labels,
+            dist,
+            unsettled: (0..cells).filter(|&c| !blocked[c]).collect(),
             frontier: Vec::new(),
         };
     }
@@ -82,26 +87,19 @@ pub(super) fn settle_visible(frame: &Frame, mask: &Mask, positions: &[DVec2]) ->
             (g.clamp(lo, hi) == g).then_some(g)
         })
         .collect();
-    let blocked = mask.blocked_cells();
-    state
+    labels
         .par_chunks_mut(w)
-        .zip(settled.par_chunks_mut(w))
+        .zip(dist.par_chunks_mut(w))
         .enumerate()
-        .for_each(|(j, (row, done))| {
+        .for_each(|(j, (owners, lengths))| {
             let mut settle = |i0: usize, i1: usize, k: usize| {
                 let Some(a) = inside[k] else { return };
                 mask.visible_along_row(a, j as i64, i0 as i64..i1 as i64, |i, seen| {
                     let i = i as usize;
                     if seen && !blocked[j * w + i] {
                         let centre = DVec2::new(i as f64, j as f64);
-                        row[i] = State {
-                            dist: metric.len(centre - a),
-                            owner: ids[k],
-                            anchor: a,
-                            g: 0.0,
-                            first: DVec2::NAN,
-                        };
-                        done[i] = true;
+                        owners[i] = ids[k];
+                        lengths[i] = metric.len(centre - a);
                     }
                 });
             };
@@ -121,27 +119,33 @@ pub(super) fn settle_visible(frame: &Frame, mask: &Mask, positions: &[DVec2]) ->
                 }
             }
         });
-    let frontier = frontier(mask, &settled, w);
+    let unsettled: Vec<usize> = (0..cells)
+        .filter(|&c| labels[c] == NO_LABEL && !blocked[c])
+        .collect();
+    let frontier = frontier(mask, &labels, &unsettled, w);
     Seeds {
-        state,
-        settled,
+        labels,
+        dist,
+        unsettled,
         frontier,
     }
 }
 
-/// Settled cells with a free, unsettled 8-neighbour, found from the unsettled free cells
-/// (few, in rooms) rather than from every settled one.
-fn frontier(mask: &Mask, settled: &[bool], w: usize) -> Vec<usize> {
-    let blocked = mask.blocked_cells();
-    let mut marked = vec![false; settled.len()];
-    for c in (0..settled.len()).filter(|&c| !settled[c] && !blocked[c]) {
+/// Settled cells (an owner in `labels`) with a free, unsettled 8-neighbour, found from the
+/// unsettled free cells (few, in rooms) rather than from every settled one.
+fn frontier(mask: &Mask, labels: &[u32], unsettled: &[usize], w: usize) -> Vec<usize> {
+    let mut marked = Vec::with_capacity(4 * unsettled.len());
+    for &c in unsettled {
         let (i, j) = ((c % w) as i64, (c / w) as i64);
         for (di, dj) in super::geodesic::NEIGHBOURS {
             let (ni, nj) = (i + di, j + dj);
-            if !mask.blocked(ni, nj) && settled[nj as usize * w + ni as usize] {
-                marked[nj as usize * w + ni as usize] = true;
+            let n = nj * w as i64 + ni;
+            if !mask.blocked(ni, nj) && labels[n as usize] != NO_LABEL {
+                marked.push(n as usize);
             }
         }
     }
-    (0..marked.len()).filter(|&c| marked[c]).collect()
+    marked.sort_unstable();
+    marked.dedup();
+    marked
 }
