@@ -13,7 +13,7 @@
 //! is blocked: it may run along an obstacle's side and touch its corners, which is where
 //! shortest paths bend.
 
-use super::rects::BlockedRects;
+use super::rects::{BlockedRects, SHADOW_BAND};
 use crate::error::{Error, Result};
 use crate::world::Grid;
 use glam::DVec2;
@@ -154,6 +154,34 @@ impl Mask {
         cols: std::ops::Range<i64>,
         mut see: impl FnMut(i64, bool),
     ) {
+        if cols.is_empty() {
+            return;
+        }
+        // The boxes' shadows on the row, once for the run: a cell well inside one is hidden,
+        // well outside all is seen; only cells near a shadow's end take the exact test.
+        let shadows = (self.rects.tests() <= ROW_RECTS_MAX)
+            .then(|| {
+                self.rects
+                    .row_shadows(a, j as f64, cols.start as f64, (cols.end - 1) as f64)
+            })
+            .flatten();
+        if let Some(shadows) = shadows {
+            for i in cols {
+                let centre = DVec2::new(i as f64, j as f64);
+                let x = i as f64;
+                let mut hidden = false;
+                let mut unsure = false;
+                for &(l, r) in &shadows {
+                    if x > l + SHADOW_BAND && x < r - SHADOW_BAND {
+                        hidden = true;
+                        break;
+                    }
+                    unsure |= (x - l).abs() <= SHADOW_BAND || (x - r).abs() <= SHADOW_BAND;
+                }
+                see(i, !hidden && (!unsure || self.visible(a, centre)));
+            }
+            return;
+        }
         // Short pieces, so that the rectangles near a piece's triangle are few (mostly none).
         let (mut start, end) = (cols.start, cols.end);
         while start < end {
@@ -350,6 +378,26 @@ mod tests {
     /// The rectangle test against the cell walk on random masks (rectangles, scattered
     /// cells, pinches, the grid's edge): the same answer for every segment between corners
     /// and cell centres, and for random points.
+    /// A random `w x h` mask: a few rectangles, then `scattered` single cells (which make
+    /// pinches), cell 0 kept free.
+    fn random_mask(r: &mut impl rand::Rng, w: i64, h: i64, scattered: usize) -> Mask {
+        let mut b = vec![false; (w * h) as usize];
+        for _ in 0..r.random_range(1..5) {
+            let (i0, j0) = (r.random_range(0..w), r.random_range(0..h));
+            let (i1, j1) = (r.random_range(i0..w), r.random_range(j0..h));
+            for j in j0..=j1 {
+                for i in i0..=i1 {
+                    b[(j * w + i) as usize] = true;
+                }
+            }
+        }
+        for _ in 0..scattered {
+            b[r.random_range(0..(w * h) as usize)] = true;
+        }
+        b[0] = false;
+        Mask::new(Grid::new(w as u32, h as u32).unwrap(), b).unwrap()
+    }
+
     #[test]
     fn merged_rectangles_see_what_the_walk_sees() {
         use rand::{Rng, SeedableRng};
@@ -357,21 +405,7 @@ mod tests {
         let (w, h) = (17i64, 13i64);
         let (mut decided, mut blocked_seen) = (0usize, 0usize);
         for map in 0..40 {
-            let mut b = vec![false; (w * h) as usize];
-            for _ in 0..r.random_range(1..5) {
-                let (i0, j0) = (r.random_range(0..w), r.random_range(0..h));
-                let (i1, j1) = (r.random_range(i0..w), r.random_range(j0..h));
-                for j in j0..=j1 {
-                    for i in i0..=i1 {
-                        b[(j * w + i) as usize] = true;
-                    }
-                }
-            }
-            for _ in 0..map % 8 {
-                b[r.random_range(0..(w * h) as usize)] = true;
-            }
-            b[0] = false;
-            let m = Mask::new(Grid::new(w as u32, h as u32).unwrap(), b).unwrap();
+            let m = random_mask(&mut r, w, h, map % 8);
             let mut point = |kind: u32| -> DVec2 {
                 let (x, y) = (r.random_range(-1..=w), r.random_range(-1..=h));
                 match kind {
@@ -396,6 +430,48 @@ mod tests {
         assert!(
             decided > 100_000 && blocked_seen > 20_000,
             "{decided} {blocked_seen}"
+        );
+    }
+
+    /// A row run decided by the boxes' shadows (`BlockedRects::row_shadows`) sees exactly
+    /// what the per-cell test sees, on random masks (with and without pinches), from
+    /// agents at random points, cell centres, corners, and just off grid lines (inside and
+    /// outside the guard); most runs take the shadows, and they hide cells.
+    #[test]
+    fn row_shadows_see_what_each_cell_sees() {
+        use rand::{Rng, SeedableRng};
+        let mut r = rand_chacha::ChaCha8Rng::seed_from_u64(8);
+        let (w, h) = (23i64, 19i64);
+        let (mut runs, mut by_shadow, mut hidden) = (0usize, 0usize, 0usize);
+        for map in 0..60 {
+            let m = random_mask(&mut r, w, h, [0, 0, 3][map % 3]);
+            for k in 0..200 {
+                let (x, y) = (r.random_range(0..w) as f64, r.random_range(0..h) as f64);
+                let off = [0.0, 0.5, 0.5 + 1e-5, 0.5 - 3e-4, r.random_range(-0.5..0.5)];
+                let a = p(
+                    (x + off[k % 5]).min(w as f64 - 0.5),
+                    (y + off[k / 5 % 5]).min(h as f64 - 0.5),
+                );
+                let j = r.random_range(0..h);
+                let i0 = r.random_range(0..w);
+                let i1 = r.random_range(i0 + 1..=w);
+                let mut seen = Vec::new();
+                m.visible_along_row(a, j, i0..i1, |i, v| seen.push((i, v)));
+                let each: Vec<_> = (i0..i1)
+                    .map(|i| (i, m.visible(a, p(i as f64, j as f64))))
+                    .collect();
+                assert_eq!(seen, each, "map {map}: from {a} along row {j}, {i0}..{i1}");
+                runs += 1;
+                let shadows = m.rects.row_shadows(a, j as f64, i0 as f64, (i1 - 1) as f64);
+                if shadows.is_some() {
+                    by_shadow += 1;
+                    hidden += each.iter().filter(|(_, v)| !v).count();
+                }
+            }
+        }
+        assert!(
+            by_shadow * 2 > runs && hidden > 5000,
+            "{runs} {by_shadow} {hidden}"
         );
     }
 

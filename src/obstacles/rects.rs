@@ -172,6 +172,70 @@ impl BlockedRects {
     }
 }
 
+/// How far (grid units) an agent must be from every nearby box's side lines, and from the
+/// row, for [`BlockedRects::row_shadows`] to answer: farther, the shadow ends are computed
+/// to within [`SHADOW_BAND`] (quotients whose divisors are at least this large).
+const SHADOW_GUARD: f64 = 1e-4;
+
+/// Half the band of columns around a computed shadow end that the exact test decides.
+pub(crate) const SHADOW_BAND: f64 = 1e-3;
+
+impl BlockedRects {
+    /// The shadows on row `j` (the line `y = j`, columns `x0..=x1`) of the boxes seen from
+    /// `a`: for each box that can block a segment from `a` to the row, the open interval of
+    /// `x` whose segment `a -> (x, j)` meets its open box, to within [`SHADOW_BAND`].
+    /// `None` where this does not apply and each cell must be tested alone: `a` outside the
+    /// grid's rectangle, `a` on the row, pinch corners near, or `a` within [`SHADOW_GUARD`]
+    /// of a nearby box's side line.
+    ///
+    /// Why an interval: a box is convex, so the points whose segment from `a` meets it form
+    /// a convex set, and its trace on a line is an interval. With `s = j - a.y`, the segment
+    /// is inside the box's `y` slab for `t` in an open interval `(t0, t1)` of `(0, 1]`, and
+    /// at such a `t` inside its `x` slab when `x` lies in `(a.x + (x0 - a.x) / t,
+    /// a.x + (x1 - a.x) / t)`; both ends are monotone in `t`, so the union over `t` is the
+    /// open interval between their extremes at `t0` and `t1` (an end at `t = 0` is
+    /// infinite: `a` within the slab sees the box's shadow run to the grid's edge).
+    pub fn row_shadows(&self, a: DVec2, j: f64, x0: f64, x1: f64) -> Option<Vec<(f64, f64)>> {
+        let s = j - a.y;
+        let (lo, hi) = (a.min(DVec2::new(x0, j)), a.max(DVec2::new(x1, j)));
+        if s.abs() < SHADOW_GUARD
+            || a.cmplt(DVec2::splat(-0.5)).any()
+            || a.cmpgt(self.hi).any()
+            || self
+                .pinches
+                .iter()
+                .any(|c| c.cmpge(lo).all() && c.cmple(hi).all())
+        {
+            return None;
+        }
+        let mut shadows = Vec::new();
+        for &[bx0, bx1, by0, by1] in &self.boxes {
+            if hi.x <= bx0 || lo.x >= bx1 || hi.y <= by0 || lo.y >= by1 {
+                continue;
+            }
+            let near = |p: f64, l: f64| (p - l).abs() < SHADOW_GUARD;
+            if near(a.x, bx0) || near(a.x, bx1) || near(a.y, by0) || near(a.y, by1) {
+                return None;
+            }
+            if a.x > bx0 && a.x < bx1 && a.y > by0 && a.y < by1 {
+                return None;
+            }
+            let (ta, tb) = ((by0 - a.y) / s, (by1 - a.y) / s);
+            let (t0, t1) = (ta.min(tb).max(0.0), ta.max(tb).min(1.0));
+            if t0 >= t1 {
+                continue;
+            }
+            let end = |d: f64, t: f64| a.x + d / t;
+            let left = end(bx0 - a.x, t0).min(end(bx0 - a.x, t1));
+            let right = end(bx1 - a.x, t0).max(end(bx1 - a.x, t1));
+            if left < right {
+                shadows.push((left, right));
+            }
+        }
+        Some(shadows)
+    }
+}
+
 /// The open parameter interval in which `p + t dp` lies strictly between `l` and `u`
 /// (everything or nothing when `dp` is zero).
 #[inline]
