@@ -288,3 +288,54 @@ fn written_frames_decode_to_the_reference_drawing() {
     }
     std::fs::remove_dir_all(&out).unwrap();
 }
+
+/// `encode_png` round trips, RGB and RGBA, on pictures whose rows repeat the one above
+/// (the frames' common case, filtered differently), repeat it but for one byte, or are
+/// random; sizes down to one pixel wide or high.
+#[test]
+fn encoded_pngs_decode_to_their_pictures() {
+    use swarmcover::render::{encode_png, Picture};
+    let mut seed = 0x9e37_79b9_7f4a_7c15u64;
+    let mut next = move || {
+        seed ^= seed << 13;
+        seed ^= seed >> 7;
+        seed ^= seed << 17;
+        seed
+    };
+    for (w, h) in [(1, 1), (1, 9), (9, 1), (33, 20), (200, 64)] {
+        for channels in [3usize, 4] {
+            let row = w as usize * channels;
+            let mut data: Vec<u8> = Vec::with_capacity(row * h as usize);
+            for y in 0..h as usize {
+                match next() % 4 {
+                    // A repeat of the row above (or a random first row).
+                    0 | 1 if y > 0 => data.extend_from_within((y - 1) * row..y * row),
+                    2 if y > 0 => {
+                        data.extend_from_within((y - 1) * row..y * row);
+                        let i = y * row + next() as usize % row;
+                        data[i] = data[i].wrapping_add(1);
+                    }
+                    _ => data.extend((0..row).map(|_| next() as u8)),
+                }
+            }
+            let picture = if channels == 3 {
+                Picture::Rgb(image::RgbImage::from_raw(w, h, data).unwrap())
+            } else {
+                Picture::Rgba(image::RgbaImage::from_raw(w, h, data).unwrap())
+            };
+            let mut png = Vec::new();
+            encode_png(&picture, &mut png).unwrap();
+            let decoded = image::load_from_memory(&png).unwrap();
+            assert_eq!(usize::from(decoded.color().channel_count()), channels);
+            let back = if channels == 3 {
+                Picture::Rgb(decoded.to_rgb8())
+            } else {
+                Picture::Rgba(decoded.to_rgba8())
+            };
+            assert!(
+                back == picture,
+                "{w}x{h}, {channels} channels: decodes differently"
+            );
+        }
+    }
+}

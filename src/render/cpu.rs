@@ -1,22 +1,23 @@
 //! The CPU twin of `shaders/render.wgsl`: the same per-pixel f32 arithmetic in the same
-//! order, over rows in parallel (rayon).
+//! order, over bands of rows in parallel (rayon).
 //!
 //! Input: an [`Encoded`] scene and the scene's host density and labels. Output: RGBA8, row 0 at
-//! the top. Keep every function here in step with its namesake in the shader.
+//! the top, or the same bytes less alpha (always 255) as RGB8, into a buffer that may be
+//! reused between frames. Keep the arithmetic in step with the shader.
 //!
-//! `shade` is the shader's `main()` for one pixel, the reference the fast path is tested
-//! against. The fast path (`rasterise_into`) draws each row from what is known for it:
-//! without shapes, a pixel is its cell's colour, mixed with white on a border, and a border
-//! needs a neighbour in another cell, so a row is filled run by run of columns over one
-//! cell (`base_row`: the right-hand test only at a run's end, the test below only on rows
-//! whose next row lies in another cell row), and rows over the same cells are copies of one
-//! another. The pixels within the bounds of a shape are then drawn again with the full
-//! per-pixel arithmetic (`overlay_row`); a cell's paint is computed once per frame. Every
-//! pixel is bit-identical to `shade`'s (tested), in RGBA8 or in RGB8 (the same bytes less
-//! alpha, which is always 255), into a buffer that may be reused between frames.
+//! The drawing uses what is known about each row rather than shading every pixel alone.
+//! Each cell's paint is computed once per frame (`paint.rs`). Without shapes a pixel is its
+//! cell's colour, mixed with white on a border, and a border needs a neighbour in another
+//! cell, so a row is filled run by run of columns over one cell (`base_row`: the right-hand
+//! test only at a run's end, the test below only on rows whose next row lies in another
+//! cell row), and rows over the same cells are copies of one another. The shapes are then
+//! mixed into the pixels they can cover (`overlay.rs`). Every pixel is bit-identical to the
+//! per-pixel reference (`reference.rs`, tested here on a busy scene and on random ones).
 
-use super::encode::{self, Encoded, Prim, KIND_BOX, KIND_SEGMENT, KIND_TRIANGLE, NO_CELL, TILE};
-use super::{Cells, Scene, BLOCKED_LABEL, NO_LABEL};
+use super::encode::{self, Encoded, NO_CELL, TILE};
+use super::overlay::{RowScratch, Shapes};
+use super::paint::{mix, quantise, CellPaint, CellPaints, Rgb};
+use super::{Cells, Scene};
 use crate::error::{Error, Result};
 use rayon::prelude::*;
 
@@ -63,161 +64,6 @@ fn host_cells<'a>(scene: &Scene<'a>) -> Result<(&'a [f32], &'a [u32])> {
     }
 }
 
-type Rgb = [f32; 3];
-
-fn mix(a: Rgb, b: Rgb, t: f32) -> Rgb {
-    [
-        a[0] + (b[0] - a[0]) * t,
-        a[1] + (b[1] - a[1]) * t,
-        a[2] + (b[2] - a[2]) * t,
-    ]
-}
-
-fn rgb(c: [f32; 4]) -> Rgb {
-    [c[0], c[1], c[2]]
-}
-
-/// The colour map lookup, as the shader's `lut()`.
-fn lut(enc: &Encoded, t: f32) -> Rgb {
-    super::colour::lut_lookup(enc.params.lut_len as usize, |i| rgb(enc.colours[i]), t)
-}
-
-fn length(x: f32, y: f32) -> f32 {
-    (x * x + y * y).sqrt()
-}
-
-/// Coverage of pixel centre `(x, y)` by `p`, in `[0, 1]`: `clamp(0.5 - d)` of the signed
-/// distance `d` (px, negative inside).
-pub(crate) fn coverage(p: &Prim, x: f32, y: f32) -> f32 {
-    let d = match p.kind {
-        KIND_SEGMENT => {
-            let (pax, pay) = (x - p.p0[0], y - p.p0[1]);
-            let (bax, bay) = (p.p1[0] - p.p0[0], p.p1[1] - p.p0[1]);
-            let h = ((pax * bax + pay * bay) / (bax * bax + bay * bay).max(1e-12)).clamp(0.0, 1.0);
-            length(pax - bax * h, pay - bay * h) - p.half_width
-        }
-        KIND_TRIANGLE => {
-            let v = [p.p0, p.p1, p.p2];
-            let mut d = f32::MIN;
-            for i in 0..3 {
-                let (a, b) = (v[i], v[(i + 1) % 3]);
-                let (ex, ey) = (b[0] - a[0], b[1] - a[1]);
-                let e = length(ex, ey).max(1e-6);
-                d = d.max((ey * (x - a[0]) - ex * (y - a[1])) / e);
-            }
-            d
-        }
-        KIND_BOX => (p.p0[0] - x)
-            .max(x - p.p1[0])
-            .max((p.p0[1] - y).max(y - p.p1[1])),
-        _ => f32::MAX,
-    };
-    (0.5 - d).clamp(0.0, 1.0)
-}
-
-/// A pixel's colour before borders and primitives: the heat map of its grid cell, tinted by
-/// the cell's owner, or the flat blocked / unreached colour; with that label. Background (and no label) outside the grid.
-fn cell_colour(enc: &Encoded, density: &[f32], labels: &[u32], ci: u32, cj: u32) -> (Rgb, u32) {
-    let p = &enc.params;
-    if ci == NO_CELL || cj == NO_CELL {
-        return (rgb(p.background), NO_CELL);
-    }
-    let cell = (cj * p.grid_w + ci) as usize;
-    let label = labels[cell];
-    // Blocked and unreached cells are flat (as in the shader).
-    if label == BLOCKED_LABEL || label == NO_LABEL {
-        let k = p.lut_len + p.palette_len + u32::from(label == NO_LABEL);
-        return (rgb(enc.colours[k as usize]), label);
-    }
-    let t = ((density[cell] - p.cmin) * p.inv_range).clamp(0.0, 1.0);
-    let mut c = lut(enc, t);
-    if p.tint != 0 {
-        let tint = rgb(enc.colours[(p.lut_len + label % p.palette_len) as usize]);
-        c = mix(c, tint, p.tint_alpha);
-    }
-    (c, label)
-}
-
-/// RGBA8 of a colour: `as` truncates, which is the shader's floor for these non-negative
-/// values (and not a library call, as `f32::floor` is on baseline x86-64).
-fn quantise(c: Rgb) -> [u8; 4] {
-    let q = |v: f32| (v.clamp(0.0, 1.0) * 255.0 + 0.5) as u8;
-    [q(c[0]), q(c[1]), q(c[2]), 255]
-}
-
-/// A grid cell's colour ([`cell_colour`]), its label and the colour quantised.
-#[derive(Clone, Copy)]
-struct CellPaint {
-    colour: Rgb,
-    label: u32,
-    rgba: [u8; 4],
-}
-
-fn cell_paint(enc: &Encoded, density: &[f32], labels: &[u32], ci: u32, cj: u32) -> CellPaint {
-    let (colour, label) = cell_colour(enc, density, labels, ci, cj);
-    CellPaint {
-        colour,
-        label,
-        rgba: quantise(colour),
-    }
-}
-
-/// One pixel, as the shader's `main()`; `paint(ci, cj)` gives its cell's [`CellPaint`].
-/// The reference [`rasterise_into`] is tested against.
-#[cfg_attr(not(test), allow(dead_code))]
-fn shade(
-    enc: &Encoded,
-    labels: &[u32],
-    px: u32,
-    py: u32,
-    paint: impl Fn(u32, u32) -> CellPaint,
-) -> [u8; 4] {
-    let p = &enc.params;
-    let ci = enc.pixel_cells[px as usize];
-    let cj = enc.pixel_cells[(p.width + py) as usize];
-    let cell = paint(ci, cj);
-    let mut c = cell.colour;
-    // Whether anything was mixed in: if not, the pixel is the cached colour exactly.
-    let mut touched = false;
-    if ci != NO_CELL && cj != NO_CELL {
-        let label = cell.label;
-        let mut border = false;
-        if px + 1 < p.width {
-            let ci2 = enc.pixel_cells[(px + 1) as usize];
-            border |= ci2 != NO_CELL && labels[(cj * p.grid_w + ci2) as usize] != label;
-        }
-        if py + 1 < p.height {
-            let cj2 = enc.pixel_cells[(p.width + py + 1) as usize];
-            border |= cj2 != NO_CELL && labels[(cj2 * p.grid_w + ci) as usize] != label;
-        }
-        if border {
-            c = mix(c, [1.0; 3], p.border_alpha);
-            touched = true;
-        }
-    }
-    let (x, y) = (px as f32 + 0.5, py as f32 + 0.5);
-    let tile = ((py / TILE) * p.tiles_x + px / TILE) as usize;
-    for &k in &enc.tile_prims[enc.tile_offsets[tile] as usize..enc.tile_offsets[tile + 1] as usize]
-    {
-        let prim = &enc.prims[k as usize];
-        let b = prim.bbox;
-        if x < b[0] || x > b[2] || y < b[1] || y > b[3] {
-            continue;
-        }
-        let a = prim.colour[3] * coverage(prim, x, y);
-        // Mixing with a = 0 returns c bit for bit (c + 0 * (..)), so it can be skipped.
-        if a > 0.0 {
-            c = mix(c, rgb(prim.colour), a);
-            touched = true;
-        }
-    }
-    if touched {
-        quantise(c)
-    } else {
-        cell.rgba
-    }
-}
-
 /// Rasterises an encoded scene into RGBA8.
 pub(crate) fn rasterise(enc: &Encoded, density: &[f32], labels: &[u32]) -> image::RgbaImage {
     let mut out = Vec::new();
@@ -233,8 +79,8 @@ pub(crate) fn rasterise(enc: &Encoded, density: &[f32], labels: &[u32]) -> image
 /// Rows are drawn in bands of [`TILE`] rows in parallel. Within a band a row starts as a copy
 /// of its *base row*, the cell colours with their borders ([`base_row`]), which depends only
 /// on the grid row under it and the one under the next picture row, so it is drawn once per
-/// such pair and copied to the other rows; then the pixels a shape's bounds reach are drawn
-/// again with the full arithmetic ([`overlay_row`]).
+/// such pair and copied to the other rows; then the shapes are mixed in
+/// ([`Shapes::overlay_row`]).
 pub(crate) fn rasterise_into<const C: usize>(
     enc: &Encoded,
     density: &[f32],
@@ -243,46 +89,39 @@ pub(crate) fn rasterise_into<const C: usize>(
 ) {
     let (w, h) = (enc.params.width as usize, enc.params.height as usize);
     out.resize(w * h * C, 0);
-    // Each grid cell's paint once, when the grid has no more cells than the frame has
-    // pixels (several pixels then share a cell); else per pixel.
-    let (gw, gh) = (enc.params.grid_w, enc.params.grid_h);
-    let table: Option<Vec<CellPaint>> =
-        (gw as u64 * gh as u64 <= w as u64 * h as u64).then(|| {
-            // Row by row: a cell index split into column and row is two integer divisions,
-            // which cost more than the paint itself.
-            let mut t = Vec::with_capacity((gw * gh) as usize);
-            t.par_extend((0..gh).into_par_iter().flat_map_iter(|cj| {
-                (0..gw).map(move |ci| cell_paint(enc, density, labels, ci, cj))
-            }));
-            t
-        });
-    let background = cell_paint(enc, density, labels, NO_CELL, NO_CELL);
-    let paint = |ci: u32, cj: u32| match &table {
-        _ if ci == NO_CELL || cj == NO_CELL => background,
-        Some(t) => t[(cj * gw + ci) as usize],
-        None => cell_paint(enc, density, labels, ci, cj),
-    };
+    let cells = CellPaints::new(enc, density, labels);
+    let shapes = Shapes::new(enc);
     let runs = column_runs(&enc.pixel_cells[..w]);
     let band = TILE as usize * w * C;
-    out.par_chunks_mut(band).enumerate().for_each(|(b, rows)| {
-        // The base row without borders below, and the grid row it was drawn for.
-        let mut base = vec![0u8; w * C];
-        let mut base_cj = None;
-        let mut prims = Vec::new();
-        for (r, row) in rows.chunks_mut(w * C).enumerate() {
-            let py = (b * TILE as usize + r) as u32;
-            let (cj, below) = row_cells(enc, py);
-            if base_cj != Some(cj) {
-                base_row::<C>(enc, labels, &runs, cj, paint, &mut base);
-                base_cj = Some(cj);
+    // As many pieces as threads, not one per band: each piece a thread takes costs CPU
+    // time in rayon beyond the drawing (waking, stealing, waiting for the next piece).
+    let bands = h.div_ceil(TILE as usize);
+    let per_thread = bands.div_ceil(rayon::current_num_threads()).max(1);
+    // Each piece's base row and scratch space serve all its bands.
+    let init = || (vec![0u8; w * C], RowScratch::new(w as u32));
+    out.par_chunks_mut(band)
+        .enumerate()
+        .with_min_len(per_thread)
+        .for_each_init(init, |(base, scratch), (b, rows)| {
+            // The grid row the base row (without borders below) was drawn for.
+            let mut base_cj = None;
+            for (r, row) in rows.chunks_mut(w * C).enumerate() {
+                let py = (b * TILE as usize + r) as u32;
+                let (cj, below) = row_cells(enc, py);
+                if base_cj != Some(cj) {
+                    base_row::<C>(enc, labels, &runs, cj, &cells, base);
+                    base_cj = Some(cj);
+                }
+                row.copy_from_slice(base);
+                if let Some(cj2) = below {
+                    border_below::<C>(enc, labels, &runs, cj, cj2, &cells, row);
+                }
+                if shapes.any_in_band(py) {
+                    let start = |px| with_border(enc, labels, px, cj, below, &cells);
+                    shapes.overlay_row::<C>(py, row, scratch, start);
+                }
             }
-            row.copy_from_slice(&base);
-            if let Some(cj2) = below {
-                border_below::<C>(enc, labels, &runs, cj, cj2, paint, row);
-            }
-            overlay_row::<C>(enc, labels, py, row, &mut prims, paint);
-        }
-    });
+        });
 }
 
 /// The runs `(ci, x0, x1)` of picture columns `x0..x1` over one grid column `ci` (or
@@ -310,8 +149,19 @@ fn row_cells(enc: &Encoded, py: u32) -> (u32, Option<u32>) {
 }
 
 /// Fills `row[x0 * C..x1 * C]` with one colour.
+#[inline(always)]
 fn fill<const C: usize>(row: &mut [u8], x0: usize, x1: usize, rgba: [u8; 4]) {
-    for px in row[x0 * C..x1 * C].chunks_exact_mut(C) {
+    let span = &mut row[x0 * C..x1 * C];
+    // Four pixels at a time (12 bytes, two stores), then one by one.
+    let mut quad = [0u8; 16];
+    for px in quad.chunks_exact_mut(C) {
+        px.copy_from_slice(&rgba[..C]);
+    }
+    let mut quads = span.chunks_exact_mut(4 * C);
+    for q in &mut quads {
+        q.copy_from_slice(&quad[..4 * C]);
+    }
+    for px in quads.into_remainder().chunks_exact_mut(C) {
         px.copy_from_slice(&rgba[..C]);
     }
 }
@@ -321,7 +171,7 @@ fn bordered(enc: &Encoded, cell: &CellPaint) -> [u8; 4] {
     quantise(mix(cell.colour, [1.0; 3], enc.params.border_alpha))
 }
 
-/// A row's pixels over grid row `cj` as [`shade`] draws them where no shape reaches and
+/// A row's pixels over grid row `cj` as the shader draws them where no shape reaches and
 /// the next row lies in the same grid row: per run of columns over one cell, the cell's
 /// colour, mixed with white on the run's last pixel where the label to its right differs
 /// (within a run the right neighbour is the same cell). [`border_below`] adds the rest.
@@ -330,15 +180,16 @@ fn base_row<const C: usize>(
     labels: &[u32],
     runs: &[(u32, usize, usize)],
     cj: u32,
-    paint: impl Fn(u32, u32) -> CellPaint,
+    cells: &CellPaints,
     row: &mut [u8],
 ) {
     let p = &enc.params;
     for &(ci, x0, x1) in runs {
-        let cell = paint(ci, cj);
+        let cell = cells.get(ci, cj);
         let right = ci != NO_CELL && cj != NO_CELL && x1 < p.width as usize && {
             let ci2 = enc.pixel_cells[x1];
-            ci2 != NO_CELL && labels[(cj * p.grid_w + ci2) as usize] != cell.label
+            let row_start = (cj * p.grid_w) as usize;
+            ci2 != NO_CELL && labels[row_start + ci2 as usize] != labels[row_start + ci as usize]
         };
         if right {
             fill::<C>(row, x0, x1 - 1, cell.rgba);
@@ -357,7 +208,7 @@ fn border_below<const C: usize>(
     runs: &[(u32, usize, usize)],
     cj: u32,
     cj2: u32,
-    paint: impl Fn(u32, u32) -> CellPaint,
+    cells: &CellPaints,
     row: &mut [u8],
 ) {
     let gw = enc.params.grid_w;
@@ -366,125 +217,104 @@ fn border_below<const C: usize>(
     }
     for &(ci, x0, x1) in runs {
         if ci != NO_CELL && labels[(cj2 * gw + ci) as usize] != labels[(cj * gw + ci) as usize] {
-            fill::<C>(row, x0, x1, bordered(enc, &paint(ci, cj)));
-        }
-    }
-}
-
-/// Redraws the pixels of row `py` that a shape's bounds reach, every one as [`shade`]
-/// does. A shape whose bounds miss the row's centre line is dropped from each tile's list
-/// once per row; then each remaining shape, in drawing order, is mixed into the pixels
-/// within its horizontal bounds only, which is the same sequence of operations per pixel
-/// as [`shade`]'s loop over all the tile's shapes. A pixel no shape covers keeps its base
-/// colour, which is what [`shade`] gives it. `prims` is scratch space for one tile's shapes.
-fn overlay_row<const C: usize>(
-    enc: &Encoded,
-    labels: &[u32],
-    py: u32,
-    row: &mut [u8],
-    prims: &mut Vec<u32>,
-    paint: impl Fn(u32, u32) -> CellPaint,
-) {
-    let p = &enc.params;
-    let (cj, below) = row_cells(enc, py);
-    let y = py as f32 + 0.5;
-    for tx in 0..p.tiles_x {
-        let tile = ((py / TILE) * p.tiles_x + tx) as usize;
-        prims.clear();
-        prims.extend(
-            enc.tile_prims[enc.tile_offsets[tile] as usize..enc.tile_offsets[tile + 1] as usize]
-                .iter()
-                .filter(|&&k| {
-                    let b = enc.prims[k as usize].bbox;
-                    !(y < b[1] || y > b[3])
-                }),
-        );
-        if prims.is_empty() {
-            continue;
-        }
-        let x_start = tx * TILE;
-        let x_end = ((tx + 1) * TILE).min(p.width);
-        // Per pixel of the tile: the colour so far, whether anything was mixed in, and
-        // whether the colour was started (cell colour and border) yet.
-        let mut colour = [[0.0f32; 3]; TILE as usize];
-        let mut touched = [false; TILE as usize];
-        let mut started = [false; TILE as usize];
-        for &k in prims.iter() {
-            let prim = &enc.prims[k as usize];
-            let b = prim.bbox;
-            // A conservative integer range; the exact test is the float one below.
-            let lo = (b[0].max(0.0) as u32).saturating_sub(1).max(x_start);
-            let hi = ((b[2].min(p.width as f32) as u32).saturating_add(1)).min(x_end - 1);
-            for px in lo..=hi {
-                let x = px as f32 + 0.5;
-                if x < b[0] || x > b[2] {
-                    continue;
-                }
-                let i = (px - x_start) as usize;
-                if !started[i] {
-                    (colour[i], touched[i]) = with_border(enc, labels, px, cj, below, &paint);
-                    started[i] = true;
-                }
-                let a = prim.colour[3] * coverage(prim, x, y);
-                if a > 0.0 {
-                    colour[i] = mix(colour[i], rgb(prim.colour), a);
-                    touched[i] = true;
-                }
-            }
-        }
-        for px in x_start..x_end {
-            let i = (px - x_start) as usize;
-            if touched[i] {
-                let rgba = quantise(colour[i]);
-                row[px as usize * C..px as usize * C + C].copy_from_slice(&rgba[..C]);
-            }
+            fill::<C>(row, x0, x1, bordered(enc, &cells.get(ci, cj)));
         }
     }
 }
 
 /// Pixel `px` of a row over grid row `cj` (`below` as [`row_cells`] gives it) before any
-/// shape: its cell's colour, mixed with white on a border, and whether it was.
+/// shape: its cell's colour, mixed with white on a border.
 fn with_border(
     enc: &Encoded,
     labels: &[u32],
     px: u32,
     cj: u32,
     below: Option<u32>,
-    paint: impl Fn(u32, u32) -> CellPaint,
-) -> (Rgb, bool) {
+    cells: &CellPaints,
+) -> Rgb {
     let p = &enc.params;
     let ci = enc.pixel_cells[px as usize];
-    let cell = paint(ci, cj);
+    let cell = cells.get(ci, cj);
     if ci == NO_CELL || cj == NO_CELL {
-        return (cell.colour, false);
+        return cell.colour;
     }
+    let label = labels[(cj * p.grid_w + ci) as usize];
     let mut border = false;
     if px + 1 < p.width {
         let ci2 = enc.pixel_cells[(px + 1) as usize];
-        border |=
-            ci2 != ci && ci2 != NO_CELL && labels[(cj * p.grid_w + ci2) as usize] != cell.label;
+        border |= ci2 != ci && ci2 != NO_CELL && labels[(cj * p.grid_w + ci2) as usize] != label;
     }
     if let Some(cj2) = below {
-        border |= labels[(cj2 * p.grid_w + ci) as usize] != cell.label;
+        border |= labels[(cj2 * p.grid_w + ci) as usize] != label;
     }
     if border {
-        (mix(cell.colour, [1.0; 3], p.border_alpha), true)
+        mix(cell.colour, [1.0; 3], p.border_alpha)
     } else {
-        (cell.colour, false)
+        cell.colour
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::render::{AgentView, ColourScale, RenderOptions};
+    use crate::render::reference::shade;
+    use crate::render::{AgentView, ColourScale, RenderOptions, BLOCKED_LABEL, NO_LABEL};
     use crate::world::{Frame, Grid, World};
     use glam::DVec2;
+    use rand::{Rng, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
 
-    /// Every pixel of [`rasterise`] against [`shade`], per pixel, on a busy scene: agents
-    /// with long trails and targets, labels from nearest agents, the clock, and sizes where
-    /// pixels share cells (800 x 700 on a 60 x 50 grid), cells are smaller than pixels
-    /// (50 x 40) and the picture letterboxes the world.
+    /// A scene of host grids at t = 0 with the default options and the grids' colour range.
+    fn host_scene<'a>(
+        frame: Frame,
+        density: &'a [f32],
+        labels: &'a [u32],
+        agents: &'a [AgentView<'a>],
+    ) -> Scene<'a> {
+        Scene {
+            frame,
+            cells: Cells::Host { density, labels },
+            agents,
+            time: 0.0,
+            scale: ColourScale::of(density),
+            options: RenderOptions::default(),
+        }
+    }
+
+    /// Asserts that [`rasterise`] and the RGB [`rasterise_into`] (into a recycled buffer of
+    /// another size) draw every pixel of `scene` as the per-pixel reference does.
+    fn assert_matches_reference(scene: &Scene, what: &str) {
+        let Cells::Host { density, labels } = scene.cells else {
+            unreachable!("host scenes only")
+        };
+        scene.validate().expect("a valid scene");
+        let enc = encode::encode(scene);
+        let got = rasterise(&enc, density, labels);
+        let mut rgb = vec![7u8; 123];
+        rasterise_into::<3>(&enc, density, labels, &mut rgb);
+        let alpha_dropped: Vec<u8> = got.pixels().flat_map(|p| [p[0], p[1], p[2]]).collect();
+        assert!(rgb == alpha_dropped, "{what}: the RGB raster differs");
+        let (w, h) = got.dimensions();
+        let mut differ = Vec::new();
+        for py in 0..h {
+            for px in 0..w {
+                let want = shade(&enc, density, labels, px, py);
+                if got.get_pixel(px, py).0 != want {
+                    differ.push((px, py, got.get_pixel(px, py).0, want));
+                }
+            }
+        }
+        assert!(
+            differ.is_empty(),
+            "{what} ({w}x{h}): {} pixels differ from the reference, first {:?}",
+            differ.len(),
+            &differ[..differ.len().min(4)]
+        );
+    }
+
+    /// A busy scene: agents with long trails and targets, labels from nearest agents, the
+    /// clock, and sizes where pixels share cells (800 x 700 on a 60 x 50 grid), cells are
+    /// smaller than pixels (50 x 40) and the picture letterboxes the world.
     #[test]
     fn rows_equal_the_per_pixel_shader_bit_for_bit() {
         let frame = Frame::new(
@@ -526,36 +356,110 @@ mod tests {
             .collect();
         for (w, h, tint) in [(800, 700, false), (50, 40, true), (300, 120, true)] {
             let scene = Scene {
-                frame,
-                cells: Cells::Host {
-                    density: &density,
-                    labels: &labels,
-                },
-                agents: &agents,
                 time: 12.5,
-                scale: ColourScale::of(&density),
                 options: RenderOptions {
                     tint,
                     ..RenderOptions::sized(w, h)
                 },
+                ..host_scene(frame, &density, &labels, &agents)
             };
-            let enc = encode::encode(&scene);
-            let got = rasterise(&enc, &density, &labels);
-            // The RGB raster into a recycled buffer of another size is the same pixels.
-            let mut rgb = vec![7u8; 123];
-            rasterise_into::<3>(&enc, &density, &labels, &mut rgb);
-            let alpha_dropped: Vec<u8> = got.pixels().flat_map(|p| [p[0], p[1], p[2]]).collect();
-            assert!(rgb == alpha_dropped, "{w}x{h}: the RGB raster differs");
-            let mut differ = 0;
-            for py in 0..h {
-                for px in 0..w {
-                    let want = shade(&enc, &labels, px, py, |ci, cj| {
-                        cell_paint(&enc, &density, &labels, ci, cj)
+            assert_matches_reference(&scene, &format!("busy scene {w}x{h}"));
+        }
+    }
+
+    /// Random scenes against the reference: grids coarser and finer than the picture,
+    /// letterboxed worlds, densities with flat stretches, blocked and unreached cells,
+    /// agents duplicated, on a line, outside the world, without heading, with random-walk
+    /// trails (some off the picture), long lines to far targets, tint and clock on or off.
+    #[test]
+    fn random_scenes_equal_the_per_pixel_shader_bit_for_bit() {
+        let mut rng = ChaCha8Rng::seed_from_u64(13);
+        for case in 0..24 {
+            let (ww, wh) = (rng.random_range(1.0..20.0), rng.random_range(1.0..20.0));
+            let grid = Grid::new(rng.random_range(1..90), rng.random_range(1..90)).unwrap();
+            let frame =
+                Frame::new(World::new(-2.0, 1.0, ww - 2.0, wh + 1.0).unwrap(), grid).unwrap();
+            let n = rng.random_range(1..9usize);
+            let mut pos: Vec<DVec2> = (0..n)
+                .map(|_| {
+                    DVec2::new(
+                        rng.random_range(-3.0..ww - 1.0),
+                        rng.random_range(0.0..wh + 2.0),
+                    )
+                })
+                .collect();
+            if n > 2 {
+                pos[1] = pos[0];
+                let t = rng.random_range(0.0..1.0);
+                pos[2] = pos[0].lerp(pos[n - 1], t);
+            }
+            let flat = rng.random_range(0..3);
+            let (mut density, mut labels) = (Vec::new(), Vec::new());
+            for j in 0..grid.height {
+                for i in 0..grid.width {
+                    let c = frame.cell_centre(i, j);
+                    let d: f32 = rng.random_range(0.0..1.0);
+                    density.push(if flat == 0 || d < 0.3 { 0.25 } else { d * 2.0 });
+                    let k = (0..n)
+                        .min_by(|&a, &b| c.distance(pos[a]).total_cmp(&c.distance(pos[b])))
+                        .unwrap();
+                    labels.push(match rng.random_range(0..40) {
+                        0 => BLOCKED_LABEL,
+                        1 => NO_LABEL,
+                        _ => k as u32,
                     });
-                    differ += usize::from(got.get_pixel(px, py).0 != want);
                 }
             }
-            assert_eq!(differ, 0, "{w}x{h}: {differ} pixels differ");
+            let trails: Vec<Vec<DVec2>> = pos
+                .iter()
+                .map(|&p| {
+                    let mut q = p;
+                    (0..rng.random_range(0..60))
+                        .map(|_| {
+                            q += DVec2::new(
+                                rng.random_range(-0.3..0.3),
+                                rng.random_range(-0.3..0.3),
+                            );
+                            q
+                        })
+                        .collect()
+                })
+                .collect();
+            let agents: Vec<AgentView> = (0..n)
+                .map(|k| AgentView {
+                    x: pos[k].x,
+                    y: pos[k].y,
+                    phi: if k == 3 {
+                        f64::NAN
+                    } else {
+                        rng.random_range(-7.0..7.0)
+                    },
+                    target: (k % 4 != 1).then(|| {
+                        DVec2::new(
+                            rng.random_range(-5.0..ww + 3.0),
+                            rng.random_range(-3.0..wh + 5.0),
+                        )
+                    }),
+                    trail: &trails[k],
+                })
+                .collect();
+            let (w, h) = (rng.random_range(1..260), rng.random_range(1..260));
+            let scene = Scene {
+                time: rng.random_range(0.0..1000.0),
+                scale: if flat == 1 {
+                    ColourScale { min: 0.5, max: 0.5 }
+                } else {
+                    ColourScale::of(&density)
+                },
+                options: RenderOptions {
+                    width: w,
+                    height: h,
+                    tint: rng.random_range(0..2) == 0,
+                    show_time: rng.random_range(0..3) > 0,
+                },
+                ..host_scene(frame, &density, &labels, &agents)
+            };
+            assert_matches_reference(&scene, &format!("random scene {case}"));
         }
     }
 }

@@ -414,6 +414,26 @@ fn bounds(p: &Prim) -> [f32; 4] {
     [x0 - grow, y0 - grow, x1 + grow, y1 + grow]
 }
 
+/// The tiles `(tx0, ty0, tx1, ty1)` (inclusive) that shape `p`'s bounds meet in a picture
+/// of `width x height` pixels and `tiles_x x tiles_y` tiles, or `None` when they miss the
+/// picture: the tiles whose lists hold `p`, the only pixels either renderer draws it on.
+pub(crate) fn tile_range(
+    p: &Prim,
+    width: u32,
+    height: u32,
+    tiles_x: u32,
+    tiles_y: u32,
+) -> Option<(u32, u32, u32, u32)> {
+    let [x0, y0, x1, y1] = p.bbox;
+    if x1 < 0.0 || y1 < 0.0 || x0 >= width as f32 || y0 >= height as f32 {
+        return None;
+    }
+    let t = TILE as f32;
+    let tx = |v: f32| ((v.max(0.0) / t) as u32).min(tiles_x - 1);
+    let ty = |v: f32| ((v.max(0.0) / t) as u32).min(tiles_y - 1);
+    Some((tx(x0), ty(y0), tx(x1), ty(y1)))
+}
+
 /// Tile lists in drawing order (counting sort: count, prefix sum, fill).
 fn bin(
     prims: &[Prim],
@@ -423,18 +443,11 @@ fn bin(
     tiles_y: u32,
 ) -> (Vec<u32>, Vec<u32>) {
     let tiles = (tiles_x * tiles_y) as usize;
-    let range = |p: &Prim| -> Option<(u32, u32, u32, u32)> {
-        let [x0, y0, x1, y1] = p.bbox;
-        if x1 < 0.0 || y1 < 0.0 || x0 >= width as f32 || y0 >= height as f32 {
-            return None;
-        }
-        let t = TILE as f32;
-        let tx = |v: f32| ((v.max(0.0) / t) as u32).min(tiles_x - 1);
-        let ty = |v: f32| ((v.max(0.0) / t) as u32).min(tiles_y - 1);
-        Some((tx(x0), ty(y0), tx(x1), ty(y1)))
-    };
     let mut counts = vec![0u32; tiles + 1];
-    let ranges: Vec<_> = prims.iter().map(range).collect();
+    let ranges: Vec<_> = prims
+        .iter()
+        .map(|p| tile_range(p, width, height, tiles_x, tiles_y))
+        .collect();
     for r in ranges.iter().flatten() {
         for ty in r.1..=r.3 {
             for tx in r.0..=r.2 {

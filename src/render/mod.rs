@@ -53,7 +53,11 @@ pub mod cpu;
 pub mod encode;
 pub mod font;
 pub mod gpu;
+mod overlay;
+mod paint;
 pub mod recorder;
+#[cfg(test)]
+mod reference;
 pub mod writer;
 
 pub use cpu::CpuRenderer;

@@ -1,0 +1,175 @@
+//! The cells' paint: each grid cell's colour before borders and shapes, as the shader's
+//! cell colour (`shaders/render.wgsl`) computes it, once per frame.
+//!
+//! Input: an [`Encoded`] scene's parameters and colour table, the host density and labels.
+//! Output: per cell a [`CellPaint`], its colour in `[0, 1]` floats (what borders and shapes
+//! are mixed into) and that colour quantised to RGBA8 (what a pixel with nothing mixed in
+//! gets). A table ([`CellPaints`]) when the grid has no more cells than the picture has
+//! pixels (several pixels then share a cell), else on demand per pixel.
+//!
+//! Invariant: the arithmetic is the shader's operation for operation, so the colours are
+//! bit-identical to it; the colour map's differences `b - a` are taken once per frame
+//! instead of per cell, which is the same f32 subtraction. `cpu.rs` tests it against the
+//! per-pixel reference.
+
+use super::encode::{Encoded, Params, NO_CELL};
+use super::{BLOCKED_LABEL, NO_LABEL};
+use rayon::prelude::*;
+
+/// A colour in `[0, 1]` floats, sRGB-encoded.
+pub(super) type Rgb = [f32; 3];
+
+/// `a` mixed towards `b` by `t`, channel by channel: `a + (b - a) * t`.
+pub(super) fn mix(a: Rgb, b: Rgb, t: f32) -> Rgb {
+    [
+        a[0] + (b[0] - a[0]) * t,
+        a[1] + (b[1] - a[1]) * t,
+        a[2] + (b[2] - a[2]) * t,
+    ]
+}
+
+/// The colour channels of an RGBA colour.
+pub(super) fn rgb(c: [f32; 4]) -> Rgb {
+    [c[0], c[1], c[2]]
+}
+
+/// RGBA8 of a colour: `as` truncates, which is the shader's floor for these non-negative
+/// values (and not a library call, as `f32::floor` is on baseline x86-64).
+pub(super) fn quantise(c: Rgb) -> [u8; 4] {
+    let q = |v: f32| (v.clamp(0.0, 1.0) * 255.0 + 0.5) as u8;
+    [q(c[0]), q(c[1]), q(c[2]), 255]
+}
+
+/// A grid cell's colour and that colour quantised.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(super) struct CellPaint {
+    /// The colour borders and shapes are mixed into.
+    pub colour: Rgb,
+    /// `quantise(colour)`: the pixel where nothing is mixed in.
+    pub rgba: [u8; 4],
+}
+
+impl CellPaint {
+    fn of(colour: Rgb) -> CellPaint {
+        CellPaint {
+            colour,
+            rgba: quantise(colour),
+        }
+    }
+}
+
+/// What a cell's colour depends on besides its density and label, read once per frame.
+struct Palette {
+    /// Colour map entry `i` and its difference to entry `i + 1`.
+    lut: Vec<(Rgb, Rgb)>,
+    /// Agent tints, or none when cells are not tinted.
+    tints: Option<Vec<Rgb>>,
+    tint_alpha: f32,
+    cmin: f32,
+    inv_range: f32,
+    blocked: CellPaint,
+    unreached: CellPaint,
+}
+
+impl Palette {
+    fn of(enc: &Encoded) -> Palette {
+        let p: &Params = &enc.params;
+        let (lut_len, palette_len) = (p.lut_len as usize, p.palette_len as usize);
+        let entry = |i: usize| rgb(enc.colours[i]);
+        let lut = (0..lut_len - 1)
+            .map(|i| {
+                let (a, b) = (entry(i), entry(i + 1));
+                (a, [b[0] - a[0], b[1] - a[1], b[2] - a[2]])
+            })
+            .collect();
+        let flat = lut_len + palette_len;
+        Palette {
+            lut,
+            tints: (p.tint != 0).then(|| (lut_len..flat).map(entry).collect()),
+            tint_alpha: p.tint_alpha,
+            cmin: p.cmin,
+            inv_range: p.inv_range,
+            blocked: CellPaint::of(entry(flat)),
+            unreached: CellPaint::of(entry(flat + 1)),
+        }
+    }
+
+    /// The paint of a cell with this density and label: flat for blocked and unreached
+    /// cells, else the colour map at the scaled density (the shader's `lut()`: clamped,
+    /// NaN as 0, linear between two entries), mixed with the owner's tint.
+    #[inline(always)]
+    fn paint(&self, density: f32, label: u32) -> CellPaint {
+        if label == BLOCKED_LABEL {
+            return self.blocked;
+        }
+        if label == NO_LABEL {
+            return self.unreached;
+        }
+        let t = ((density - self.cmin) * self.inv_range).clamp(0.0, 1.0);
+        let t = if t.is_nan() { 0.0 } else { t };
+        let x = t * self.lut.len() as f32;
+        let i = (x as usize).min(self.lut.len() - 1);
+        let f = x - i as f32;
+        let (a, d) = self.lut[i];
+        let mut c = [a[0] + d[0] * f, a[1] + d[1] * f, a[2] + d[2] * f];
+        if let Some(tints) = &self.tints {
+            c = mix(c, tints[label as usize % tints.len()], self.tint_alpha);
+        }
+        CellPaint::of(c)
+    }
+}
+
+/// Every grid cell's paint, as a table or computed when asked; see the module docs.
+pub(super) struct CellPaints<'a> {
+    palette: Palette,
+    background: CellPaint,
+    grid_w: u32,
+    density: &'a [f32],
+    labels: &'a [u32],
+    table: Option<Vec<CellPaint>>,
+}
+
+impl<'a> CellPaints<'a> {
+    /// The paints of a frame's cells: a table when the picture has at least as many pixels
+    /// as the grid has cells, filled by bands of grid rows in parallel.
+    pub fn new(enc: &Encoded, density: &'a [f32], labels: &'a [u32]) -> CellPaints<'a> {
+        let p = &enc.params;
+        let palette = Palette::of(enc);
+        let (gw, gh) = (p.grid_w as usize, p.grid_h as usize);
+        let table = (gw * gh <= p.width as usize * p.height as usize).then(|| {
+            let blank = CellPaint::of([0.0; 3]);
+            let mut table = vec![blank; gw * gh];
+            let rows = 32 * gw;
+            table
+                .par_chunks_mut(rows)
+                .zip(density.par_chunks(rows).zip(labels.par_chunks(rows)))
+                .for_each(|(out, (density, labels))| {
+                    for ((o, &d), &l) in out.iter_mut().zip(density).zip(labels) {
+                        *o = palette.paint(d, l);
+                    }
+                });
+            table
+        });
+        CellPaints {
+            palette,
+            background: CellPaint::of(rgb(p.background)),
+            grid_w: p.grid_w,
+            density,
+            labels,
+            table,
+        }
+    }
+
+    /// The paint of cell `(ci, cj)`, or the background's when either is [`NO_CELL`].
+    #[inline(always)]
+    pub fn get(&self, ci: u32, cj: u32) -> CellPaint {
+        if ci == NO_CELL || cj == NO_CELL {
+            return self.background;
+        }
+        let cell = (cj * self.grid_w + ci) as usize;
+        match &self.table {
+            Some(t) => t[cell],
+            None => self.palette.paint(self.density[cell], self.labels[cell]),
+        }
+    }
+}
