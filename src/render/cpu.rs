@@ -149,20 +149,20 @@ fn row_cells(enc: &Encoded, py: u32) -> (u32, Option<u32>) {
 }
 
 /// Fills `row[x0 * C..x1 * C]` with one colour.
-#[inline(always)]
 fn fill<const C: usize>(row: &mut [u8], x0: usize, x1: usize, rgba: [u8; 4]) {
-    let span = &mut row[x0 * C..x1 * C];
-    // Four pixels at a time (12 bytes, two stores), then one by one.
-    let mut quad = [0u8; 16];
-    for px in quad.chunks_exact_mut(C) {
+    for px in row[x0 * C..x1 * C].chunks_exact_mut(C) {
         px.copy_from_slice(&rgba[..C]);
     }
-    let mut quads = span.chunks_exact_mut(4 * C);
-    for q in &mut quads {
-        q.copy_from_slice(&quad[..4 * C]);
-    }
-    for px in quads.into_remainder().chunks_exact_mut(C) {
-        px.copy_from_slice(&rgba[..C]);
+}
+
+/// Writes pixel `x` of `row` as one 4-byte store: for RGB the store also writes the next
+/// pixel's first byte, so the caller must write pixel `x + 1` after it (as [`base_row`],
+/// left to right, does); the row's last pixel is written alone.
+#[inline(always)]
+fn put<const C: usize>(row: &mut [u8], x: usize, rgba: [u8; 4]) {
+    match row.get_mut(x * C..x * C + 4) {
+        Some(word) => word.copy_from_slice(&rgba),
+        None => row[x * C..x * C + C].copy_from_slice(&rgba[..C]),
     }
 }
 
@@ -191,11 +191,11 @@ fn base_row<const C: usize>(
             let row_start = (cj * p.grid_w) as usize;
             ci2 != NO_CELL && labels[row_start + ci2 as usize] != labels[row_start + ci as usize]
         };
+        for x in x0..x1 {
+            put::<C>(row, x, cell.rgba);
+        }
         if right {
-            fill::<C>(row, x0, x1 - 1, cell.rgba);
-            fill::<C>(row, x1 - 1, x1, bordered(enc, &cell));
-        } else {
-            fill::<C>(row, x0, x1, cell.rgba);
+            put::<C>(row, x1 - 1, bordered(enc, &cell));
         }
     }
 }

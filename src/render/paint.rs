@@ -35,6 +35,7 @@ pub(super) fn rgb(c: [f32; 4]) -> Rgb {
 
 /// RGBA8 of a colour: `as` truncates, which is the shader's floor for these non-negative
 /// values (and not a library call, as `f32::floor` is on baseline x86-64).
+#[inline(always)]
 pub(super) fn quantise(c: Rgb) -> [u8; 4] {
     let q = |v: f32| (v.clamp(0.0, 1.0) * 255.0 + 0.5) as u8;
     [q(c[0]), q(c[1]), q(c[2]), 255]
