@@ -3,8 +3,13 @@
 //! `DIR/.swarmcover.lock` is opened (created if missing, never truncated before it is
 //! locked) and locked with [`std::fs::File::try_lock`] (an advisory `flock` on Unix); the
 //! holder then writes who it is (process id, start time, version) into it. A second run
-//! into `DIR`, in this process or another, fails at once with [`Error::OutputLocked`],
-//! which names the directory and what the lock file says about the holder. The lock is
+//! into `DIR`, in this process or another, fails within [`LOCK_GRACE`] with
+//! [`Error::OutputLocked`], which names the directory and what the lock file says about the
+//! holder. The grace is for locks just released: a child process that another thread of
+//! this process is spawning holds a copy of every open descriptor, the lock's included,
+//! from its fork until its exec closes them, so a lock released and taken again in that
+//! window (a test binary running runs beside tests that start commands) would read as
+//! held for those few milliseconds. The lock is
 //! released when the [`DirLock`] is dropped or the process ends, however it ends; the file
 //! itself stays (removing it would let two runs lock two different files of one name).
 
@@ -13,6 +18,10 @@ use crate::error::{Error, Result};
 use std::fs::{File, OpenOptions, TryLockError};
 use std::io::{Read, Seek, SeekFrom, Write};
 use std::path::{Path, PathBuf};
+
+/// How long a lock found held is retried before the run fails with [`Error::OutputLocked`]
+/// (see the module docs). A real holder is a run that lasts far longer.
+pub const LOCK_GRACE: std::time::Duration = std::time::Duration::from_millis(500);
 
 /// Name of the lock file inside an output directory.
 pub const LOCK_FILE: &str = ".swarmcover.lock";
@@ -25,7 +34,8 @@ pub struct DirLock {
 }
 
 impl DirLock {
-    /// Locks `dir` (which must exist), or errors at once if another run holds it.
+    /// Locks `dir` (which must exist), or errors if another run still holds it after
+    /// [`LOCK_GRACE`].
     pub fn acquire(dir: &Path) -> Result<DirLock> {
         let path = dir.join(LOCK_FILE);
         let mut file = OpenOptions::new()
@@ -35,22 +45,28 @@ impl DirLock {
             .truncate(false)
             .open(&path)
             .map_err(io_error(&path))?;
-        match file.try_lock() {
-            Ok(()) => {}
-            Err(TryLockError::WouldBlock) => {
-                let mut holder = String::new();
-                let _ = file.read_to_string(&mut holder);
-                let holder = holder.trim();
-                return Err(Error::OutputLocked {
-                    dir: dir.display().to_string(),
-                    holder: if holder.is_empty() {
-                        "a run that is just starting".into()
-                    } else {
-                        holder.lines().next().unwrap_or(holder).to_string()
-                    },
-                });
+        let start = std::time::Instant::now();
+        loop {
+            match file.try_lock() {
+                Ok(()) => break,
+                Err(TryLockError::WouldBlock) if start.elapsed() < LOCK_GRACE => {
+                    std::thread::sleep(std::time::Duration::from_millis(5));
+                }
+                Err(TryLockError::WouldBlock) => {
+                    let mut holder = String::new();
+                    let _ = file.read_to_string(&mut holder);
+                    let holder = holder.trim();
+                    return Err(Error::OutputLocked {
+                        dir: dir.display().to_string(),
+                        holder: if holder.is_empty() {
+                            "a run that is just starting".into()
+                        } else {
+                            holder.lines().next().unwrap_or(holder).to_string()
+                        },
+                    });
+                }
+                Err(TryLockError::Error(e)) => return Err(io_error(&path)(e)),
             }
-            Err(TryLockError::Error(e)) => return Err(io_error(&path)(e)),
         }
         let me = format!(
             "pid {}, started {} UTC, swarmcover {}\n",
@@ -113,7 +129,7 @@ mod tests {
     }
 
     #[test]
-    fn a_second_lock_fails_at_once_naming_the_holder() {
+    fn a_second_lock_fails_naming_the_holder() {
         let dir = std::env::temp_dir().join(format!("swarmcover-lock-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         let first = DirLock::acquire(&dir).unwrap();
@@ -124,6 +140,24 @@ mod tests {
         // Released with its holder: the directory can be locked again.
         let again = DirLock::acquire(&dir).unwrap();
         assert_eq!(again.path(), dir.join(LOCK_FILE));
+        drop(again);
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn a_lock_a_spawning_child_still_holds_for_a_moment_is_taken_when_it_lets_go() {
+        let dir = std::env::temp_dir().join(format!("swarmcover-lock-fork-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let first = DirLock::acquire(&dir).unwrap();
+        // What a fork leaves in the child until its exec: a copy of the locked descriptor.
+        let child_copy = first._file.try_clone().unwrap();
+        drop(first);
+        let exec = std::thread::spawn(move || {
+            std::thread::sleep(std::time::Duration::from_millis(60));
+            drop(child_copy);
+        });
+        let again = DirLock::acquire(&dir).expect("the lock, once the copy closes");
+        exec.join().unwrap();
         drop(again);
         std::fs::remove_dir_all(&dir).unwrap();
     }
