@@ -223,8 +223,9 @@ def measure_peers(run: Run) -> tuple[dict, str]:
 
 def measure_scale(run: Run) -> tuple[dict, str]:
     s = run.size
-    data = peers(run, "scale", s["scale_grids"], s["scale_agents"], "ckdtree", ["--no-cc", "--no-gpu"])
-    out = ["| grid | N | cKDTree ms | swarmcover cpu ms | ratio | target |", "|---|---|---:|---:|---:|---:|"]
+    data = peers(run, "scale", s["scale_grids"], s["scale_agents"], "ckdtree", ["--no-cc", "--no-gpu", "--masses-only"])
+    out = [f"swarmcover's step: {data['swarmcover_step']}.", "",
+           "| grid | N | cKDTree ms | swarmcover cpu ms | ratio | target |", "|---|---|---:|---:|---:|---:|"]
     for row in data["results"]:
         k, c = peer_ms(row, "ckdtree"), peer_ms(row, "swarmcover-cpu")
         target = SCALE_TARGETS.get((row["grid"], row["n"]))

@@ -8,7 +8,9 @@ Peers (each computes every agent's Voronoi mass and centroid on the grid):
   cc      KumarRobotics CoverageControl: CoverageSystem.ComputeVoronoiCells() (CGAL Voronoi
           polygons, then a walk over the map pixels inside each), its WorldIDF map built once
           beforehand (holding the same sampled mixture as the other peers; see class CC)
-and swarmcover through `swarmcover bench --json --positions` on the CPU and the GPU backend.
+and swarmcover through `swarmcover bench --json --positions` on the CPU and the GPU backend:
+by default its full simulation step (masses, centroids, costs and neighbour pairs), with
+`--masses-only` just what the peers compute (`bench --no-neighbours --no-costs`).
 
 Inputs follow CoverageControl's conventions: a side x side map at 1 m resolution (world
 [0, side]^2 m: CoverageControl's Voronoi assumes pResolution = 1; other resolutions abort in
@@ -202,11 +204,15 @@ def swarmcover_cells(exe, side, spec, csv, backend):
     return rows[:, 1], rows[:, 2:4]
 
 
-def swarmcover_bench(exe, side, spec, csv, backend, repeats):
+# `bench` flags that leave swarmcover's step with what the peers compute: masses and centroids.
+MASSES_ONLY = ["--no-neighbours", "--no-costs"]
+
+
+def swarmcover_bench(exe, side, spec, csv, backend, repeats, masses_only):
     out = subprocess.run(
         [exe, "bench", "--json", "--backend", backend, "--world", f"0,0,{side},{side}",
          "--grid", str(side), "--density", spec, "--positions", csv,
-         "--repeats", str(repeats), "--budget", "120"],
+         "--repeats", str(repeats), "--budget", "120"] + (MASSES_ONLY if masses_only else []),
         check=True, capture_output=True, text=True,
     ).stdout
     r = json.loads(out)["results"][0]
@@ -261,6 +267,9 @@ def main():
     ap.add_argument("--peers", default="numpy,ckdtree,cc",
                     help="which peers to time (the brute-force numpy peer is hopeless at 10^5 agents and up)")
     ap.add_argument("--no-gpu", action="store_true")
+    ap.add_argument("--masses-only", action="store_true",
+                    help="time swarmcover's step without neighbour pairs and costs (bench "
+                         + " ".join(MASSES_ONLY) + "), computing only what the peers do")
     ap.add_argument("--json", help="also write the results here")
     a = ap.parse_args()
     for var in ("OPENBLAS_CORETYPE", "OPENBLAS_L2_SIZE"):
@@ -354,7 +363,8 @@ def main():
                         row["peers"][name] = dict(mass_rel_err=dm, centroid_err_cells=dc)
                         print(f"{side}^2 N={n} {name}: vs cpu mass {dm:.2e}, centroid {dc:.2e} cells",
                               file=sys.stderr)
-                    s, where = swarmcover_bench(a.swarmcover, side, spec, csv, backend, a.repeats)
+                    s, where = swarmcover_bench(a.swarmcover, side, spec, csv, backend, a.repeats,
+                                                a.masses_only)
                     row["peers"].setdefault(name, {}).update(s_per_step=s, where=where)
                     print(f"{side}^2 N={n} {name} ({where}): {s * 1e3:.2f} ms/step", file=sys.stderr)
                 except (subprocess.CalledProcessError, RuntimeError) as e:
@@ -363,12 +373,20 @@ def main():
                     print(f"{side}^2 N={n} {name}: {msg.strip()}", file=sys.stderr)
             results.append(row)
 
-    print_table(results)
+    step = swarmcover_step(a.masses_only)
+    print_table(results, step)
     if cc_error:
         print(f"\nCoverageControl not timed: {cc_error}")
     if a.json:
         with open(a.json, "w") as f:
-            json.dump(dict(results=results, cc_error=cc_error), f, indent=1)
+            json.dump(dict(results=results, cc_error=cc_error, swarmcover_step=step), f, indent=1)
+
+
+def swarmcover_step(masses_only):
+    """What swarmcover's timed step computed, in words (for the table and the JSON)."""
+    if masses_only:
+        return "masses and centroids only, as the peers (bench " + " ".join(MASSES_ONLY) + ")"
+    return "masses, centroids, costs and neighbour pairs (the peers: masses and centroids only)"
 
 
 def ms(entry):
@@ -377,7 +395,8 @@ def ms(entry):
     return entry["s_per_step"] * 1e3
 
 
-def print_table(results):
+def print_table(results, step):
+    print(f"swarmcover's step: {step}.\n")
     peers = ["numpy", "ckdtree", "cc"]
     ours = ["swarmcover-cpu", "swarmcover-gpu"]
     head = ["grid", "N"] + [f"{p} ms" for p in peers + ours] + [
