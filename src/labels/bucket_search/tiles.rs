@@ -364,9 +364,11 @@ impl<'a> SpatialOrder<'a> {
             }
         }
         let cells = tile.qx.len();
-        tile.d.resize(cells, f64::INFINITY);
-        tile.key.resize(cells, f64::INFINITY);
-        tile.slot.resize(cells, 0.0);
+        tile.pad();
+        let padded = tile.qx.len();
+        tile.d.resize(padded, f64::INFINITY);
+        tile.key.resize(padded, f64::INFINITY);
+        tile.slot.resize(padded, 0.0);
         let Tile {
             qx,
             qy,
@@ -414,7 +416,7 @@ impl<'a> SpatialOrder<'a> {
                 },
             );
         }
-        for (&d, &s) in tile.d.iter().zip(&tile.slot) {
+        for (&d, &s) in tile.d[..cells].iter().zip(&tile.slot[..cells]) {
             tile.best.push((d, s as u32));
         }
     }
@@ -551,11 +553,19 @@ impl<'a> SpatialOrder<'a> {
     }
 }
 
+/// Cells the kernel handles at once: one AVX2 vector of f64.
+const LANES: usize = 4;
+
 /// Each cell's nearest candidate over the tile's cell centres `qx`, `qy`: its squared
 /// distance `d`, input index `key` and `slot(c)` (its sorted index), updated from candidates
 /// `cx`, `cy`, `ck`. Nearer, or as near with a lower index, replaces the best, so the result
-/// does not depend on the candidates' order. Branch-free (indices below 2^32 are exact in
-/// f64), so it compiles to vector compares and blends.
+/// does not depend on the candidates' order (indices below 2^32 are exact in f64).
+///
+/// The cells go in groups of [`LANES`] (the slices' length is a multiple of it, see
+/// [`Tile::pad`]), each group against every candidate with its bests held in registers
+/// ([`group_avx2`] where the CPU has AVX2, else [`group_portable`]): a tile of a few cells
+/// (four at a million agents on 1024^2) is one vector, where a loop over a run-time count of
+/// cells ran masked loads and stores of all three bests per candidate.
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
 fn nearest_kernel(
@@ -570,18 +580,100 @@ fn nearest_kernel(
     slot: &mut [f64],
 ) {
     let n = qx.len();
+    debug_assert!(n.is_multiple_of(LANES));
     let (qy, d, key, slot) = (&qy[..n], &mut d[..n], &mut key[..n], &mut slot[..n]);
-    for (c, ((&x, &y), &k)) in cx.iter().zip(cy).zip(ck).enumerate() {
-        let (k, id) = (k as f64, slot_of(c));
-        for t in 0..n {
-            let (ex, ey) = (qx[t] - x, qy[t] - y);
+    let lanes = |v: &[f64], g: usize| -> [f64; LANES] { v[g..g + LANES].try_into().unwrap() };
+    let candidates = Candidate { cx, cy, ck };
+    for g in (0..n).step_by(LANES) {
+        let mut group = Group {
+            x: lanes(qx, g),
+            y: lanes(qy, g),
+            d: lanes(d, g),
+            key: lanes(key, g),
+            slot: lanes(slot, g),
+        };
+        #[cfg(target_arch = "x86_64")]
+        let done = std::arch::is_x86_feature_detected!("avx2") && {
+            // SAFETY: the CPU supports AVX2, checked just above.
+            unsafe { group_avx2(&mut group, &candidates, &slot_of) };
+            true
+        };
+        #[cfg(not(target_arch = "x86_64"))]
+        let done = false;
+        if !done {
+            group_portable(&mut group, &candidates, &slot_of);
+        }
+        d[g..g + LANES].copy_from_slice(&group.d);
+        key[g..g + LANES].copy_from_slice(&group.key);
+        slot[g..g + LANES].copy_from_slice(&group.slot);
+    }
+}
+
+/// [`LANES`] cells' centres and running bests (see [`nearest_kernel`]).
+struct Group {
+    x: [f64; LANES],
+    y: [f64; LANES],
+    d: [f64; LANES],
+    key: [f64; LANES],
+    slot: [f64; LANES],
+}
+
+/// The candidates of [`nearest_kernel`]: positions and input indices.
+struct Candidate<'c> {
+    cx: &'c [f64],
+    cy: &'c [f64],
+    ck: &'c [u32],
+}
+
+/// [`nearest_kernel`]'s update of one group, lane by lane.
+#[inline(always)]
+fn group_portable(g: &mut Group, c: &Candidate<'_>, slot_of: &impl Fn(usize) -> f64) {
+    for (at, ((&x, &y), &k)) in c.cx.iter().zip(c.cy).zip(c.ck).enumerate() {
+        let (k, id) = (k as f64, slot_of(at));
+        for t in 0..LANES {
+            let (ex, ey) = (g.x[t] - x, g.y[t] - y);
             let e = ex * ex + ey * ey;
-            let better = e < d[t] || (e == d[t] && k < key[t]);
-            d[t] = if better { e } else { d[t] };
-            key[t] = if better { k } else { key[t] };
-            slot[t] = if better { id } else { slot[t] };
+            let better = e < g.d[t] || (e == g.d[t] && k < g.key[t]);
+            g.d[t] = if better { e } else { g.d[t] };
+            g.key[t] = if better { k } else { g.key[t] };
+            g.slot[t] = if better { id } else { g.slot[t] };
         }
     }
+}
+
+/// [`group_portable`] in AVX2 vectors: the same subtractions, products and sum (no fused
+/// multiply-add) and the same comparisons, so the same bits.
+///
+/// # Safety
+/// The CPU must support AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn group_avx2(g: &mut Group, c: &Candidate<'_>, slot_of: &impl Fn(usize) -> f64) {
+    use std::arch::x86_64::*;
+    // SAFETY (every intrinsic below): AVX2 is enabled, and the loads and stores go through
+    // arrays of exactly four f64.
+    let (gx, gy) = (_mm256_loadu_pd(g.x.as_ptr()), _mm256_loadu_pd(g.y.as_ptr()));
+    let mut d = _mm256_loadu_pd(g.d.as_ptr());
+    let mut key = _mm256_loadu_pd(g.key.as_ptr());
+    let mut slot = _mm256_loadu_pd(g.slot.as_ptr());
+    for (at, ((&x, &y), &k)) in c.cx.iter().zip(c.cy).zip(c.ck).enumerate() {
+        let k = _mm256_set1_pd(k as f64);
+        let ex = _mm256_sub_pd(gx, _mm256_set1_pd(x));
+        let ey = _mm256_sub_pd(gy, _mm256_set1_pd(y));
+        let e = _mm256_add_pd(_mm256_mul_pd(ex, ex), _mm256_mul_pd(ey, ey));
+        let nearer = _mm256_cmp_pd::<_CMP_LT_OQ>(e, d);
+        let tie = _mm256_and_pd(
+            _mm256_cmp_pd::<_CMP_EQ_OQ>(e, d),
+            _mm256_cmp_pd::<_CMP_LT_OQ>(k, key),
+        );
+        let better = _mm256_or_pd(nearer, tie);
+        d = _mm256_blendv_pd(d, e, better);
+        key = _mm256_blendv_pd(key, k, better);
+        slot = _mm256_blendv_pd(slot, _mm256_set1_pd(slot_of(at)), better);
+    }
+    _mm256_storeu_pd(g.d.as_mut_ptr(), d);
+    _mm256_storeu_pd(g.key.as_mut_ptr(), key);
+    _mm256_storeu_pd(g.slot.as_mut_ptr(), slot);
 }
 
 /// One tile's scratch: cell centres, the kernel's running bests, the answers.
@@ -597,6 +689,17 @@ struct Tile {
 }
 
 impl Tile {
+    /// Repeats the last cell centre up to a multiple of [`LANES`] cells (their answers are
+    /// computed and dropped), for [`nearest_kernel`].
+    fn pad(&mut self) {
+        let (Some(&x), Some(&y)) = (self.qx.last(), self.qy.last()) else {
+            return;
+        };
+        let padded = self.qx.len().next_multiple_of(LANES);
+        self.qx.resize(padded, x);
+        self.qy.resize(padded, y);
+    }
+
     fn clear(&mut self) {
         self.qx.clear();
         self.qy.clear();

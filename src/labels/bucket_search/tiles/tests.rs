@@ -157,3 +157,67 @@ fn clustered_swarms_are_left_to_the_adaptive_grid() {
         .collect();
     assert!(SpatialOrder::new(&frame, &packed).is_none());
 }
+
+/// The AVX2 group update gives the portable one's bits, on candidates that tie: cell
+/// centres and agents on a half-cell lattice (equal distances from several agents), repeated
+/// positions under other indices, in shuffled order, from cold and from warm bests.
+#[test]
+fn the_avx2_kernel_equals_the_portable_one() {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if !std::arch::is_x86_feature_detected!("avx2") {
+            return;
+        }
+        let mut r = lcg(77);
+        for round in 0..200 {
+            let lattice = round % 2 == 0;
+            let mut coord = || {
+                if lattice {
+                    (r() * 8.0).floor() * 0.5 + 1e5
+                } else {
+                    r() * 4.0 + 1e5
+                }
+            };
+            let n = 1 + round % 40;
+            let mut cx: Vec<f64> = (0..n).map(|_| coord()).collect();
+            let mut cy: Vec<f64> = (0..n).map(|_| coord()).collect();
+            // Copies of earlier candidates under other (higher and lower) indices.
+            for c in 0..n / 3 {
+                cx.push(cx[c]);
+                cy.push(cy[c]);
+            }
+            let m = cx.len();
+            let ck: Vec<u32> = (0..m as u32).map(|k| (k * 7919 + 13) % 1000).collect();
+            let candidates = Candidate {
+                cx: &cx,
+                cy: &cy,
+                ck: &ck,
+            };
+            let warm = round % 3 == 0;
+            let mut group = || Group {
+                x: std::array::from_fn(|_| coord()),
+                y: std::array::from_fn(|_| coord()),
+                d: [if warm { 1.0 } else { f64::INFINITY }; LANES],
+                key: [if warm { 500.0 } else { f64::INFINITY }; LANES],
+                slot: [0.0; LANES],
+            };
+            let mut want = group();
+            let mut got = Group {
+                x: want.x,
+                y: want.y,
+                d: want.d,
+                key: want.key,
+                slot: want.slot,
+            };
+            let slot_of = |c: usize| (3 * c + 1) as f64;
+            group_portable(&mut want, &candidates, &slot_of);
+            // SAFETY: AVX2 checked above.
+            unsafe { group_avx2(&mut got, &candidates, &slot_of) };
+            for t in 0..LANES {
+                assert_eq!(got.d[t].to_bits(), want.d[t].to_bits(), "round {round}");
+                assert_eq!(got.key[t], want.key[t], "round {round}, lane {t}: key");
+                assert_eq!(got.slot[t], want.slot[t], "round {round}, lane {t}: slot");
+            }
+        }
+    }
+}
