@@ -147,3 +147,65 @@ fn large_spread_swarms_reuse_buffers_exactly() {
         }
     }
 }
+
+/// Costs off on the CPU, on every path (row sweep, spread, clustered, and a batch of
+/// worlds): every cost and the total are 0, and everything else equals the costs-on step's
+/// bit for bit (the spread path then does not sum costs at all).
+#[test]
+fn costs_off_are_zero_and_change_nothing_else() {
+    let world = World::new(0.0, 0.0, 64.0, 64.0).unwrap();
+    let grid = Grid::new(128, 128).unwrap();
+    let frame = Frame::new(world, grid).unwrap();
+    let density = Density::parse(
+        "gauss:cx=20,cy=30,sigma2=200,w=50 + uniform:value=0.1",
+        &world,
+    )
+    .unwrap();
+    let spread = random_positions(&mut rng(21), &world, 9_000);
+    let mut cluster = random_positions(
+        &mut rng(22),
+        &World::new(5.0, 5.0, 9.0, 9.0).unwrap(),
+        2_000,
+    );
+    cluster.extend(random_positions(&mut rng(23), &world, 100));
+    let few = random_positions(&mut rng(24), &world, 40);
+    assert!(
+        SpatialOrder::new(&frame, &spread).is_some()
+            && SpatialOrder::new(&frame, &cluster).is_none()
+    );
+    let config = |costs: bool| {
+        swarmcover::EngineConfig::new(world, grid)
+            .backend(swarmcover::Backend::Cpu)
+            .costs(costs)
+    };
+    let off_of = |mut s: swarmcover::CellStats| {
+        assert!(s.total_cost > 0.0 && s.agents.iter().any(|a| a.cost > 0.0));
+        s.agents.iter_mut().for_each(|a| a.cost = 0.0);
+        s.total_cost = 0.0;
+        s
+    };
+    let mut on = swarmcover::Engine::new(config(true)).unwrap();
+    let mut off = swarmcover::Engine::new(config(false)).unwrap();
+    for (name, p) in [("spread", &spread), ("cluster", &cluster), ("few", &few)] {
+        let want = off_of(on.integrate(&density, 0.0, p).unwrap());
+        assert_eq!(off.integrate(&density, 0.0, p).unwrap(), want, "{name}");
+    }
+    let steps: Vec<swarmcover::WorldStep<'_>> = [&spread, &few]
+        .iter()
+        .enumerate()
+        .map(|(w, p)| swarmcover::WorldStep {
+            world: w,
+            density: &density,
+            t: 0.0,
+            positions: p,
+        })
+        .collect();
+    let batch = |costs| {
+        swarmcover::BatchEngine::new(config(costs), 2)
+            .unwrap()
+            .integrate(&steps)
+            .unwrap()
+    };
+    let want: Vec<_> = batch(true).into_iter().map(off_of).collect();
+    assert_eq!(batch(false), want, "batch");
+}

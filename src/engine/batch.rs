@@ -204,7 +204,6 @@ impl BatchEngine {
         }
         let plan = self.config.plan();
         let frame = self.frame;
-        let costs = self.config.costs;
         match &mut self.worlds {
             Worlds::Cpu(backends) => {
                 let mut slot: Vec<Option<usize>> = vec![None; len];
@@ -216,12 +215,10 @@ impl BatchEngine {
                     .enumerate()
                     .filter_map(|(w, b)| slot[w].map(|k| (k, b)))
                     .map(|(k, b)| {
-                        let mut stats =
-                            b.integrate(&frame, &plan, &resolved[k], steps[k].positions);
-                        if !costs {
-                            super::zero_costs(&mut stats);
-                        }
-                        (k, stats)
+                        (
+                            k,
+                            b.integrate(&frame, &plan, &resolved[k], steps[k].positions),
+                        )
                     })
                     .collect();
                 out.sort_by_key(|(k, _)| *k);

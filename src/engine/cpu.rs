@@ -97,6 +97,8 @@ impl CpuBackend {
         self.grid_samples
     }
 
+    /// One step's cells. With `plan.costs` off every cost (and their total) is 0: the
+    /// spread step does not accumulate them, the other paths' are cleared after.
     pub(super) fn integrate(
         &mut self,
         frame: &Frame,
@@ -104,6 +106,23 @@ impl CpuBackend {
         density: &ResolvedDensity<'_>,
         positions: &[DVec2],
     ) -> CellStats {
+        let (mut stats, costs_left) = self.cells(frame, plan, density, positions);
+        if costs_left && !plan.costs {
+            stats.agents.iter_mut().for_each(|a| a.cost = 0.0);
+            stats.total_cost = 0.0;
+        }
+        stats
+    }
+
+    /// [`CpuBackend::integrate`]'s cells, and whether their costs were computed regardless
+    /// of `plan.costs`.
+    fn cells(
+        &mut self,
+        frame: &Frame,
+        plan: &StepPlan,
+        density: &ResolvedDensity<'_>,
+        positions: &[DVec2],
+    ) -> (CellStats, bool) {
         let bound = density.bound();
         let width = frame.grid.width as usize;
         let sweep = self.geo.is_none() && positions.len() <= SWEEP_AGENTS_PER_COLUMN * width;
@@ -130,27 +149,19 @@ impl CpuBackend {
             } else {
                 Vec::new()
             };
-            return integrals::finish(
-                agents,
-                neighbours,
-                plan.read_labels.then(|| runs.to_labels()),
-            );
+            let labels = plan.read_labels.then(|| runs.to_labels());
+            return (integrals::finish(agents, neighbours, labels), true);
         }
         if let Some(geo) = &self.geo {
-            return geo.integrate(frame, plan, &self.psi, bound, positions);
+            return (
+                geo.integrate(frame, plan, &self.psi, bound, positions),
+                true,
+            );
         }
         if let Some(order) = SpatialOrder::new_in(frame, positions, &mut self.spread.order) {
-            let stats = spread_step(
-                frame,
-                plan,
-                &self.psi,
-                &order,
-                positions,
-                bound,
-                &mut self.spread.sums,
-            );
+            let stats = spread_step(frame, plan, &self.psi, &order, bound, &mut self.spread.sums);
             self.spread.order = order.into_buffers();
-            return stats;
+            return (stats, false);
         }
         let labels = labels::bucket_search::exact_labels(frame, positions);
         let agents = integrals::cpu::integrate(frame, &self.psi, &labels, positions, bound);
@@ -159,24 +170,26 @@ impl CpuBackend {
         } else {
             Vec::new()
         };
-        integrals::finish(agents, neighbours, plan.read_labels.then_some(labels))
+        let labels = plan.read_labels.then_some(labels);
+        (integrals::finish(agents, neighbours, labels), true)
     }
 }
 
 /// The per-cell step of a spread swarm: labels and integrals in one pass in the agents'
 /// spatial order ([`integrals::cpu::integrate_spatial`], in the kept buffers `sums`),
-/// neighbour pairs from the sorted label grid mapped back to input indices as they are found.
+/// neighbour pairs from the sorted label grid mapped back to input indices as they are found;
+/// costs only when the plan asks for them (else every cost is 0).
 fn spread_step(
     frame: &Frame,
     plan: &StepPlan,
     psi: &[f64],
     order: &SpatialOrder<'_>,
-    positions: &[DVec2],
     bound: f64,
     sums: &mut SpreadSums,
 ) -> CellStats {
     let want = plan.neighbours || plan.read_labels;
-    let agents = integrals::cpu::integrate_spatial(frame, psi, order, positions, bound, want, sums);
+    let agents =
+        integrals::cpu::integrate_spatial(frame, psi, order, bound, want, plan.costs, sums);
     let sorted = &sums.labels;
     let width = frame.grid.width as usize;
     let neighbours = if plan.neighbours {

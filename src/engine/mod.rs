@@ -481,12 +481,7 @@ impl Engine {
         let resolved = checked_step(&self.frame, density, t, positions)?;
         match &mut self.active {
             Active::Cpu(state) => {
-                let mut stats =
-                    state.integrate(&self.frame, &self.config.plan(), &resolved, positions);
-                if !self.config.costs {
-                    zero_costs(&mut stats);
-                }
-                Ok(stats)
+                Ok(state.integrate(&self.frame, &self.config.plan(), &resolved, positions))
             }
             Active::Gpu(p) => {
                 self.grids_current = false;
@@ -518,10 +513,4 @@ fn checked_step<'d>(
     let resolved = density.at(t);
     crate::integrals::check_magnitudes(frame, resolved.bound(), positions)?;
     Ok(resolved)
-}
-
-/// Costs off on the CPU: the same contract as the GPU's, which does not compute them.
-fn zero_costs(stats: &mut CellStats) {
-    stats.agents.iter_mut().for_each(|a| a.cost = 0.0);
-    stats.total_cost = 0.0;
 }

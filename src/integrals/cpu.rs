@@ -203,18 +203,22 @@ pub(crate) struct SpreadSums {
 /// Error budget: the same f64 terms as [`integrate`] (`Psi s`, its moments, `Psi s |c - p|^2`
 /// with the labelling's own distance), summed per agent in a different order: within a few
 /// ulps per cell of the agent's sums, i.e. relative 1e-13 for any cell of fewer than a
-/// million grid cells.
+/// million grid cells. With `costs` off every cost is 0 (not summed).
+///
+/// The integrals go back to input order in one scatter from sorted order (an empty cell's
+/// centroid is its agent's position, read from the order's sorted copy, so the scatter reads
+/// only in sorted order).
 pub(crate) fn integrate_spatial(
     frame: &Frame,
     psi: &[f64],
     order: &SpatialOrder<'_>,
-    positions: &[DVec2],
     bound: f64,
     want_labels: bool,
+    costs: bool,
     sums: &mut SpreadSums,
 ) -> Vec<AgentCell> {
     let w = frame.grid.width as usize;
-    let n = positions.len();
+    let n = order.input_indices().len();
     let scale = super::sum_scale(bound);
     let rows = order.bucket_rows();
     // A fixed band count (grid and agents only), several per core for balance.
@@ -253,7 +257,7 @@ pub(crate) fn integrate_spatial(
                 mass: m,
                 mi: m * i as f64,
                 mj: m * j as f64,
-                cost: m * d,
+                cost: if costs { m * d } else { 0.0 },
                 cells: 1,
             };
             match acc.get_mut((s as usize).wrapping_sub(from)) {
@@ -279,7 +283,7 @@ pub(crate) fn integrate_spatial(
     let mut out = vec![blank; n];
     permute(
         index,
-        |s| rule.cell(&acc[s], positions[index[s] as usize]),
+        |s| rule.cell(&acc[s], order.sorted_position(s)),
         &mut out,
     );
     out

@@ -256,6 +256,12 @@ impl<'a> SpatialOrder<'a> {
         self.index[s as usize]
     }
 
+    /// The position of the agent at sorted index `s` (the same bits as its input position).
+    #[inline(always)]
+    pub fn sorted_position(&self, s: usize) -> DVec2 {
+        DVec2::new(self.xs[s], self.ys[s])
+    }
+
     /// Input indices in sorted order.
     pub fn input_indices(&self) -> &[u32] {
         &self.index
