@@ -248,6 +248,39 @@ pub fn validate_agents(world: &World, positions: &[DVec2]) -> Result<()> {
     Ok(())
 }
 
+/// [`validate_agents`] and the largest `f(p)` over the agents, in one pass over the
+/// positions, on every core for many agents (at a million agents the checks were three
+/// sequential passes, 3% of a step). The error, if any, is [`validate_agents`]'s own (the
+/// first offending agent): a failed pass hands over to it.
+pub(crate) fn validate_agents_with_max(
+    world: &World,
+    positions: &[DVec2],
+    f: impl Fn(DVec2) -> f64 + Sync,
+) -> Result<f64> {
+    use rayon::prelude::*;
+    let reach = MAX_AGENT_REACH * world.size();
+    let inside = |v: f64, lo: f64, hi: f64| v.is_finite() & (v >= lo - reach) & (v <= hi + reach);
+    let chunk = |ps: &[DVec2]| {
+        ps.iter().fold((true, 0.0f64), |(ok, m), &p| {
+            let ok = ok & inside(p.x, world.x0, world.x1) & inside(p.y, world.y0, world.y1);
+            (ok, m.max(f(p)))
+        })
+    };
+    let both = |a: (bool, f64), b: (bool, f64)| (a.0 & b.0, a.1.max(b.1));
+    let (ok, largest) = if positions.len() < crate::parallel::SMALL_WORK {
+        chunk(positions)
+    } else {
+        positions
+            .par_chunks(1 << 14)
+            .map(chunk)
+            .reduce(|| (true, 0.0), both)
+    };
+    if !ok || positions.is_empty() {
+        validate_agents(world, positions)?;
+    }
+    Ok(largest)
+}
+
 /// Checks agent positions: at least one, all finite.
 pub fn validate_positions(positions: &[DVec2]) -> Result<()> {
     if positions.is_empty() {

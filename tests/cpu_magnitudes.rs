@@ -218,3 +218,46 @@ fn worlds_beyond_f64_resolution_are_refused() {
     assert!(frame(0.0, 0.0, MAX_WORLD_SIDE, MAX_WORLD_SIDE).is_ok());
     assert!(frame(0.0, 0.0, MIN_WORLD_SIDE, MIN_WORLD_SIDE).is_ok());
 }
+
+/// The checks of a large swarm (one parallel pass) name the same first offending agent as
+/// those of a small one: a non-finite position before a far one, the lower index of two,
+/// and the costs' bound from the farthest agent anywhere in the swarm.
+#[test]
+fn large_swarms_are_checked_agent_by_agent_too() {
+    let world = world10();
+    let mut engine = cpu_engine(world, Grid::new(64, 64).unwrap());
+    let density = Density::parse("uniform", &world).unwrap();
+    let base = random_positions(&mut rng(5), &world, 200_000);
+    let with = |bad: &[(usize, DVec2)]| {
+        let mut p = base.clone();
+        for &(k, v) in bad {
+            p[k] = v;
+        }
+        p
+    };
+    let too_far = DVec2::new(1e9, 1.0);
+    let nan = DVec2::new(f64::NAN, 1.0);
+    let cases = [
+        (vec![(150_001, too_far), (90_000, too_far)], "far 90000"),
+        (vec![(190_000, nan), (120_000, too_far)], "nan 190000"),
+        (
+            vec![(70_000, DVec2::new(1.0, f64::INFINITY)), (199_999, nan)],
+            "nan 70000",
+        ),
+    ];
+    for (bad, want) in cases {
+        let got = match engine.integrate(&density, 0.0, &with(&bad)).unwrap_err() {
+            Error::AgentTooFar { index, .. } => format!("far {index}"),
+            Error::NonFiniteAgent { index, .. } => format!("nan {index}"),
+            other => panic!("{want}: {other}"),
+        };
+        assert_eq!(got, want);
+    }
+    // 1e303 fits with every agent in the world, not with one of them 1e3 world sizes away.
+    let huge = Density::parse("uniform:value=1e303", &world).unwrap();
+    assert!(engine.integrate(&huge, 0.0, &base).is_ok());
+    let err = engine
+        .integrate(&huge, 0.0, &with(&[(123_456, DVec2::new(1e4, 6.0))]))
+        .unwrap_err();
+    assert!(err.to_string().contains("costs beyond"), "{err}");
+}

@@ -19,7 +19,7 @@ use crate::gpu::{AdapterSummary, GpuContext, GridBuffers};
 use crate::integrals::CellStats;
 use crate::labels::{self, LabelMethod};
 use crate::obstacles::Obstacles;
-use crate::world::{validate_agents, Frame, Grid, World};
+use crate::world::{Frame, Grid, World};
 use cpu::CpuBackend;
 use gpu::GpuBackend;
 use plan::StepPlan;
@@ -503,7 +503,10 @@ fn checked_step<'d>(
     if !t.is_finite() {
         return Err(Error::NonFiniteTime(t));
     }
-    validate_agents(&frame.world, positions)?;
+    // The agents' checks and their reach for the magnitudes' in one pass.
+    let far = crate::world::validate_agents_with_max(&frame.world, positions, |p| {
+        crate::integrals::far_squared(&frame.world, p)
+    })?;
     if positions.len() >= labels::NO_LABEL as usize {
         return Err(Error::Input(format!(
             "too many agents: {}",
@@ -511,6 +514,6 @@ fn checked_step<'d>(
         )));
     }
     let resolved = density.at(t);
-    crate::integrals::check_magnitudes(frame, resolved.bound(), positions)?;
+    crate::integrals::check_bounds(frame, resolved.bound(), far)?;
     Ok(resolved)
 }

@@ -123,6 +123,22 @@ pub(crate) fn sum_scale(bound: f64) -> f64 {
 /// agent to the world) could exceed the largest f64 (by a factor 2 margin against rounding).
 /// The agents must already have passed [`crate::world::validate_agents`].
 pub fn check_magnitudes(frame: &Frame, bound: f64, positions: &[DVec2]) -> Result<()> {
+    let far = positions
+        .iter()
+        .fold(0.0f64, |m, &p| m.max(far_squared(&frame.world, p)));
+    check_bounds(frame, bound, far)
+}
+
+/// The squared distance from `p` to the farthest corner of `w`.
+#[inline]
+pub(crate) fn far_squared(w: &crate::world::World, p: DVec2) -> f64 {
+    let dx = (p.x - w.x0).abs().max((p.x - w.x1).abs());
+    let dy = (p.y - w.y0).abs().max((p.y - w.y1).abs());
+    dx * dx + dy * dy
+}
+
+/// [`check_magnitudes`] given `far`, the largest [`far_squared`] of the agents.
+pub(crate) fn check_bounds(frame: &Frame, bound: f64, far: f64) -> Result<()> {
     if !bound.is_finite() {
         return Err(Error::InvalidDensity(format!(
             "its terms add up to more than the largest f64 (bound {bound}); scale it down"
@@ -130,11 +146,6 @@ pub fn check_magnitudes(frame: &Frame, bound: f64, positions: &[DVec2]) -> Resul
     }
     let w = frame.world;
     let area = w.width() * w.height();
-    let far = positions.iter().fold(0.0f64, |m, p| {
-        let dx = (p.x - w.x0).abs().max((p.x - w.x1).abs());
-        let dy = (p.y - w.y0).abs().max((p.y - w.y1).abs());
-        m.max(dx * dx + dy * dy)
-    });
     let limit = 0.5 * f64::MAX;
     if bound * area > limit {
         return Err(Error::InvalidDensity(format!(
