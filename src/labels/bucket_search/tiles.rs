@@ -562,16 +562,23 @@ impl<'a> SpatialOrder<'a> {
 /// Cells the kernel handles at once: one AVX2 vector of f64.
 const LANES: usize = 4;
 
+/// Tiles of more cells than this go to [`nearest_loop`]: measured (cpu-clock samples, one
+/// run) at 28 and 36 cells (1024^2 x 10^5, 4096^2 x 10^6) it took 8 and 12% fewer than the
+/// groups, whose one dependent compare-and-blend chain per group overlaps less; at 4 cells
+/// (1024^2 x 10^6) the groups took half the kernel's time.
+const GROUPED_CELLS: usize = 8;
+
 /// Each cell's nearest candidate over the tile's cell centres `qx`, `qy`: its squared
 /// distance `d`, input index `key` and `slot(c)` (its sorted index), updated from candidates
 /// `cx`, `cy`, `ck`. Nearer, or as near with a lower index, replaces the best, so the result
 /// does not depend on the candidates' order (indices below 2^32 are exact in f64).
 ///
-/// The cells go in groups of [`LANES`] (the slices' length is a multiple of it, see
-/// [`Tile::pad`]), each group against every candidate with its bests held in registers
-/// ([`group_avx2`] where the CPU has AVX2, else [`group_portable`]): a tile of a few cells
-/// (four at a million agents on 1024^2) is one vector, where a loop over a run-time count of
-/// cells ran masked loads and stores of all three bests per candidate.
+/// The slices' length is a multiple of [`LANES`] ([`Tile::pad`]). A tile of up to
+/// [`GROUPED_CELLS`] cells (four at a million agents on 1024^2) goes in groups of [`LANES`],
+/// each group against every candidate with its bests held in registers ([`group_avx2`] where
+/// the CPU has AVX2, else [`group_portable`]), where the loop over a run-time count of cells
+/// ([`nearest_loop`], kept for larger tiles) ran masked loads and stores of all three bests
+/// per candidate.
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
 fn nearest_kernel(
@@ -588,9 +595,64 @@ fn nearest_kernel(
     let n = qx.len();
     debug_assert!(n.is_multiple_of(LANES));
     let (qy, d, key, slot) = (&qy[..n], &mut d[..n], &mut key[..n], &mut slot[..n]);
-    let lanes = |v: &[f64], g: usize| -> [f64; LANES] { v[g..g + LANES].try_into().unwrap() };
+    if n > GROUPED_CELLS {
+        return nearest_loop(qx, qy, cx, cy, ck, slot_of, d, key, slot);
+    }
     let candidates = Candidate { cx, cy, ck };
-    for g in (0..n).step_by(LANES) {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU supports AVX2, checked just above.
+        unsafe { each_group_avx2(qx, qy, d, key, slot, &candidates, &slot_of) };
+        return;
+    }
+    each_group(qx, qy, d, key, slot, |g| {
+        group_portable(g, &candidates, &slot_of)
+    });
+}
+
+/// [`nearest_kernel`] for tiles of many cells: every candidate against the cells in one loop
+/// that the compiler vectorises (and unrolls, so that several vectors' compare-and-blend
+/// chains overlap), the bests in memory.
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn nearest_loop(
+    qx: &[f64],
+    qy: &[f64],
+    cx: &[f64],
+    cy: &[f64],
+    ck: &[u32],
+    slot_of: impl Fn(usize) -> f64,
+    d: &mut [f64],
+    key: &mut [f64],
+    slot: &mut [f64],
+) {
+    let n = qx.len();
+    let (qy, d, key, slot) = (&qy[..n], &mut d[..n], &mut key[..n], &mut slot[..n]);
+    for (c, ((&x, &y), &k)) in cx.iter().zip(cy).zip(ck).enumerate() {
+        let (k, id) = (k as f64, slot_of(c));
+        for t in 0..n {
+            let (ex, ey) = (qx[t] - x, qy[t] - y);
+            let e = ex * ex + ey * ey;
+            let better = e < d[t] || (e == d[t] && k < key[t]);
+            d[t] = if better { e } else { d[t] };
+            key[t] = if better { k } else { key[t] };
+            slot[t] = if better { id } else { slot[t] };
+        }
+    }
+}
+
+/// Runs `update` on each [`Group`] of the cells, storing its bests back.
+#[inline(always)]
+fn each_group(
+    qx: &[f64],
+    qy: &[f64],
+    d: &mut [f64],
+    key: &mut [f64],
+    slot: &mut [f64],
+    mut update: impl FnMut(&mut Group),
+) {
+    let lanes = |v: &[f64], g: usize| -> [f64; LANES] { v[g..g + LANES].try_into().unwrap() };
+    for g in (0..qx.len()).step_by(LANES) {
         let mut group = Group {
             x: lanes(qx, g),
             y: lanes(qy, g),
@@ -598,21 +660,33 @@ fn nearest_kernel(
             key: lanes(key, g),
             slot: lanes(slot, g),
         };
-        #[cfg(target_arch = "x86_64")]
-        let done = std::arch::is_x86_feature_detected!("avx2") && {
-            // SAFETY: the CPU supports AVX2, checked just above.
-            unsafe { group_avx2(&mut group, &candidates, &slot_of) };
-            true
-        };
-        #[cfg(not(target_arch = "x86_64"))]
-        let done = false;
-        if !done {
-            group_portable(&mut group, &candidates, &slot_of);
-        }
+        update(&mut group);
         d[g..g + LANES].copy_from_slice(&group.d);
         key[g..g + LANES].copy_from_slice(&group.key);
         slot[g..g + LANES].copy_from_slice(&group.slot);
     }
+}
+
+/// [`each_group`] with [`group_avx2`], the whole loop compiled for AVX2 (one feature check
+/// per tile, not per group).
+///
+/// # Safety
+/// The CPU must support AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn each_group_avx2(
+    qx: &[f64],
+    qy: &[f64],
+    d: &mut [f64],
+    key: &mut [f64],
+    slot: &mut [f64],
+    candidates: &Candidate<'_>,
+    slot_of: &impl Fn(usize) -> f64,
+) {
+    // SAFETY: this function's callers guarantee AVX2.
+    each_group(qx, qy, d, key, slot, |g| unsafe {
+        group_avx2(g, candidates, slot_of)
+    });
 }
 
 /// [`LANES`] cells' centres and running bests (see [`nearest_kernel`]).
@@ -654,6 +728,7 @@ fn group_portable(g: &mut Group, c: &Candidate<'_>, slot_of: &impl Fn(usize) -> 
 /// The CPU must support AVX2.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
+#[inline]
 unsafe fn group_avx2(g: &mut Group, c: &Candidate<'_>, slot_of: &impl Fn(usize) -> f64) {
     use std::arch::x86_64::*;
     // SAFETY (every intrinsic below): AVX2 is enabled, and the loads and stores go through
