@@ -370,7 +370,9 @@ impl<'a> SpatialOrder<'a> {
             }
         }
         let cells = tile.qx.len();
-        tile.pad();
+        if cells <= GROUPED_CELLS {
+            tile.pad();
+        }
         let padded = tile.qx.len();
         tile.d.resize(padded, f64::INFINITY);
         tile.key.resize(padded, f64::INFINITY);
@@ -573,8 +575,9 @@ const GROUPED_CELLS: usize = 8;
 /// `cx`, `cy`, `ck`. Nearer, or as near with a lower index, replaces the best, so the result
 /// does not depend on the candidates' order (indices below 2^32 are exact in f64).
 ///
-/// The slices' length is a multiple of [`LANES`] ([`Tile::pad`]). A tile of up to
-/// [`GROUPED_CELLS`] cells (four at a million agents on 1024^2) goes in groups of [`LANES`],
+/// A tile of up to
+/// [`GROUPED_CELLS`] cells (four at a million agents on 1024^2; padded to a multiple of
+/// [`LANES`], [`Tile::pad`]) goes in groups of [`LANES`],
 /// each group against every candidate with its bests held in registers ([`group_avx2`] where
 /// the CPU has AVX2, else [`group_portable`]), where the loop over a run-time count of cells
 /// ([`nearest_loop`], kept for larger tiles) ran masked loads and stores of all three bests
@@ -593,11 +596,11 @@ fn nearest_kernel(
     slot: &mut [f64],
 ) {
     let n = qx.len();
-    debug_assert!(n.is_multiple_of(LANES));
     let (qy, d, key, slot) = (&qy[..n], &mut d[..n], &mut key[..n], &mut slot[..n]);
     if n > GROUPED_CELLS {
         return nearest_loop(qx, qy, cx, cy, ck, slot_of, d, key, slot);
     }
+    debug_assert!(n.is_multiple_of(LANES));
     let candidates = Candidate { cx, cy, ck };
     #[cfg(target_arch = "x86_64")]
     if std::arch::is_x86_feature_detected!("avx2") {
