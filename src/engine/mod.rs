@@ -19,7 +19,7 @@ use crate::gpu::{AdapterSummary, GpuContext, GridBuffers};
 use crate::integrals::CellStats;
 use crate::labels::{self, LabelMethod};
 use crate::obstacles::Obstacles;
-use crate::world::{validate_agents, Frame, Grid, World};
+use crate::world::{Frame, Grid, World};
 use cpu::CpuBackend;
 use gpu::GpuBackend;
 use plan::StepPlan;
@@ -481,12 +481,7 @@ impl Engine {
         let resolved = checked_step(&self.frame, density, t, positions)?;
         match &mut self.active {
             Active::Cpu(state) => {
-                let mut stats =
-                    state.integrate(&self.frame, &self.config.plan(), &resolved, positions);
-                if !self.config.costs {
-                    zero_costs(&mut stats);
-                }
-                Ok(stats)
+                Ok(state.integrate(&self.frame, &self.config.plan(), &resolved, positions))
             }
             Active::Gpu(p) => {
                 self.grids_current = false;
@@ -508,7 +503,10 @@ fn checked_step<'d>(
     if !t.is_finite() {
         return Err(Error::NonFiniteTime(t));
     }
-    validate_agents(&frame.world, positions)?;
+    // The agents' checks and their reach for the magnitudes' in one pass.
+    let far = crate::world::validate_agents_with_max(&frame.world, positions, |p| {
+        crate::integrals::far_squared(&frame.world, p)
+    })?;
     if positions.len() >= labels::NO_LABEL as usize {
         return Err(Error::Input(format!(
             "too many agents: {}",
@@ -516,12 +514,6 @@ fn checked_step<'d>(
         )));
     }
     let resolved = density.at(t);
-    crate::integrals::check_magnitudes(frame, resolved.bound(), positions)?;
+    crate::integrals::check_bounds(frame, resolved.bound(), far)?;
     Ok(resolved)
-}
-
-/// Costs off on the CPU: the same contract as the GPU's, which does not compute them.
-fn zero_costs(stats: &mut CellStats) {
-    stats.agents.iter_mut().for_each(|a| a.cost = 0.0);
-    stats.total_cost = 0.0;
 }
