@@ -10,7 +10,9 @@
 //! contiguous part of the output. Every key is read twice per thread, but no two threads
 //! write the same memory, so the sort needs neither atomics nor unsafe code, and it runs at
 //! the speed of sequential reads (the sequential sort it replaces was a seventh of a step at
-//! a million agents).
+//! a million agents). [`permute`], the scatter back to input order, is the one unsafe part:
+//! its threads write through a shared pointer, after a check that the index is a
+//! permutation (so every element is written once, by one thread).
 
 use rayon::prelude::*;
 use std::ops::Range;
