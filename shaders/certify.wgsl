@@ -14,19 +14,14 @@
 // - `overflow_args`, `overflow`: the fallback, one workgroup of 256 per queued cell, each
 //   invocation scanning a strided share of all agents (at most 16384 iterations for the
 //   largest agent buffer a binding holds), then reducing.
-// With the reduction fused in (`certify_fused` or `brute_fused` for the first pass, then
-// `queued_args`, `queued_moments` after the fallback), the first pass also reads each cell's
-// Psi and adds the moments of the cells it labelled, tile row by tile row, to the agents'
-// accumulators (moments.wgsl); `queued_moments` adds those of the cells it queued, once the
-// later passes have labelled them. The separate reduction pass (integrals.wgsl) then does
-// not run, so the grid's labels and Psi are read once.
+// With the reduction fused in, certify_fused.wgsl's entry points replace the first pass and
+// run one more pass after the fallback.
 // CPU twin: `AgentTree::nearest` in src/labels/tree.rs, pass for pass.
 //
 // The budget exists because lavapipe ends every shader invocation's loops after 65535
 // iterations in total (Mesa's LP_MAX_TGSI_LOOP_ITERATIONS). A tree query iteration visits one
 // node, a leaf with all its agents (at most LEAF = 8, written out).
-// Needs common.wgsl (Params, NO_LABEL), wide.wgsl (64- and 128-bit integers) and
-// moments.wgsl (the fused reduction).
+// Needs common.wgsl (Params, NO_LABEL) and wide.wgsl (64- and 128-bit integers).
 
 struct TreeNode {
     lo: vec2<f32>,
@@ -84,12 +79,6 @@ struct QueryInfo {
 @group(0) @binding(10) var<storage, read_write> sizes: array<u32>;
 // Cells queued for the fallback: [0] the count, then the cells.
 @group(0) @binding(11) var<storage, read_write> queue_fallback: array<atomic<u32>>;
-// The fused reduction's inputs and output: Psi (prescaled, as the density stage wrote it),
-// the agents' accumulators, and the queue whose cells the first pass left unlabelled
-// (`queue_exact` after the tree query, `queue_fallback` after brute force).
-@group(0) @binding(12) var<storage, read> psi: array<f32>;
-@group(0) @binding(13) var<storage, read_write> acc: array<atomic<u32>>;
-@group(0) @binding(14) var<storage, read> queued: array<u32>;
 
 // f32 squared distance in the normalised metric from offsets in cells: the one formula for
 // agents and for boxes (src/labels/exact.rs: dist2_offsets).
@@ -436,62 +425,6 @@ fn brute(@builtin(global_invocation_id) id: vec3<u32>) {
     brute_cell(id);
 }
 
-// The fused reduction over one 16 x 16 tile: every invocation leaves its cell's label
-// (NO_LABEL when queued or outside the grid) and weight in workgroup memory; then the first
-// 16 invocations (adjacent lanes, so one SIMD group works and the rest idle) each walk one
-// tile row's 16 cells as the reduction pass walks a row segment (integrals.wgsl: tiles start
-// at multiples of RUN = 16, so the runs are the same). Rows are 17 words apart, so the
-// walkers' reads fall in different banks.
-const TILE_STRIDE: u32 = 17u;
-var<workgroup> tile_label: array<u32, 272>;
-var<workgroup> tile_weight: array<u32, 272>;
-
-fn tile_moments(id: vec3<u32>, lid: vec3<u32>, label: u32) {
-    let t = lid.y * TILE_STRIDE + lid.x;
-    var w = 0u;
-    if label < params.n_agents {
-        w = cell_weight(psi[cell_index(id.x, id.y)]);
-    }
-    tile_label[t] = label;
-    tile_weight[t] = w;
-    workgroupBarrier();
-    // Walker lid.x (of row 0 of the tile) takes tile row lid.x.
-    let i0 = id.x - lid.x;
-    let j = id.y + lid.x;
-    if lid.y == 0u && j < params.height {
-        let row = lid.x * TILE_STRIDE;
-        let cells = min(16u, params.width - i0);
-        var r = empty_run();
-        var current = tile_label[row];
-        for (var k = 0u; k < cells; k++) {
-            let l = tile_label[row + k];
-            if l != current {
-                flush(current, r);
-                r = empty_run();
-                current = l;
-            }
-            add_cell(&r, tile_weight[row + k], i0 + k, j);
-        }
-        flush(current, r);
-    }
-}
-
-@compute @workgroup_size(16, 16)
-fn certify_fused(
-    @builtin(global_invocation_id) id: vec3<u32>,
-    @builtin(local_invocation_id) lid: vec3<u32>,
-) {
-    tile_moments(id, lid, certify_cell(id));
-}
-
-@compute @workgroup_size(16, 16)
-fn brute_fused(
-    @builtin(global_invocation_id) id: vec3<u32>,
-    @builtin(local_invocation_id) lid: vec3<u32>,
-) {
-    tile_moments(id, lid, brute_cell(id));
-}
-
 // Workgroup counts covering `items` groups, folded into 2-D below the per-dimension limit.
 fn write_size(at: u32, groups: u32) {
     sizes[at] = min(groups, 65535u);
@@ -593,27 +526,4 @@ fn overflow(
     if live && t == 0u {
         labels[cell] = wg_k[0];
     }
-}
-
-@compute @workgroup_size(1)
-fn queued_args() {
-    write_size(0u, (queued[0] + 63u) / 64u);
-}
-
-// The fused reduction for the cells the first pass queued, now labelled by the exact pass
-// or the fallback: one cell per invocation.
-@compute @workgroup_size(64)
-fn queued_moments(
-    @builtin(workgroup_id) wg: vec3<u32>,
-    @builtin(num_workgroups) groups: vec3<u32>,
-    @builtin(local_invocation_index) t: u32,
-) {
-    let slot = (wg.y * groups.x + wg.x) * 64u + t;
-    if slot >= queued[0] {
-        return;
-    }
-    let cell = queued[1u + slot];
-    var r = empty_run();
-    add_cell(&r, cell_weight(psi[cell]), cell % params.width, cell / params.width);
-    flush(labels[cell], r);
 }

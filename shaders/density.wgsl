@@ -1,74 +1,18 @@
-// Stage 1: Psi at every cell centre, from resolved density terms (see src/density/gpu.rs).
-// Term kinds: 0 uniform (p0.x = value); 1 ring (p0 = centre.xy, radius, sigma2; p1 = peak,
-// floor); 2 Gaussian (p0 = mean.xy, inverse covariance a, b; p1 = c, peak); 3 image
-// (p0 = left, top, width, height in metres; p1.x = scale; img_* = offset and pixel size).
-// Positions are relative to the world's lower-left corner, for f32 precision.
-
-struct Term {
-    kind: u32,
-    img_offset: u32,
-    img_w: u32,
-    img_h: u32,
-    p0: vec4<f32>,
-    p1: vec4<f32>,
-}
+// Stage 1: Psi at every cell centre, from resolved density terms (see src/density/gpu.rs),
+// into the Psi grid the later stages read. The evaluation is density_terms.wgsl's, shared with
+// the exact labelling's first pass (certify_fused.wgsl), which evaluates the density itself
+// where the step fuses it in.
+// Needs common.wgsl (Params) and density_terms.wgsl.
 
 @group(0) @binding(0) var<uniform> params: Params;
 @group(0) @binding(1) var<storage, read> terms: array<Term>;
 @group(0) @binding(2) var<storage, read> images: array<f32>;
 @group(0) @binding(3) var<storage, read_write> psi: array<f32>;
 
-fn pixel(t: Term, u: u32, v: u32) -> f32 {
-    return images[t.img_offset + v * t.img_w + u];
-}
-
-fn image_value(t: Term, q: vec2<f32>) -> f32 {
-    let wf = f32(t.img_w);
-    let hf = f32(t.img_h);
-    let u = clamp((q.x - t.p0.x) / t.p0.z * wf - 0.5, 0.0, wf - 1.0);
-    let v = clamp((t.p0.y - q.y) / t.p0.w * hf - 0.5, 0.0, hf - 1.0);
-    let u0 = floor(u);
-    let v0 = floor(v);
-    let fu = u - u0;
-    let fv = v - v0;
-    let iu0 = u32(u0);
-    let iv0 = u32(v0);
-    let iu1 = min(iu0 + 1u, t.img_w - 1u);
-    let iv1 = min(iv0 + 1u, t.img_h - 1u);
-    let top = pixel(t, iu0, iv0) * (1.0 - fu) + pixel(t, iu1, iv0) * fu;
-    let bottom = pixel(t, iu0, iv1) * (1.0 - fu) + pixel(t, iu1, iv1) * fu;
-    return t.p1.x * (top * (1.0 - fv) + bottom * fv);
-}
-
-fn term_value(t: Term, q: vec2<f32>) -> f32 {
-    switch t.kind {
-        case 0u: {
-            return t.p0.x;
-        }
-        case 1u: {
-            let d = length(q - t.p0.xy) - t.p0.z;
-            return t.p1.y + t.p1.x * exp(-d * d / (2.0 * t.p0.w));
-        }
-        case 2u: {
-            let d = q - t.p0.xy;
-            let quad = t.p0.z * d.x * d.x + 2.0 * t.p0.w * d.x * d.y + t.p1.x * d.y * d.y;
-            return t.p1.y * exp(-0.5 * quad);
-        }
-        default: {
-            return image_value(t, q);
-        }
-    }
-}
-
 @compute @workgroup_size(16, 16)
 fn main(@builtin(global_invocation_id) id: vec3<u32>) {
     if id.x >= params.width || id.y >= params.height {
         return;
     }
-    let q = vec2<f32>((f32(id.x) + 0.5) * params.cell_w, (f32(id.y) + 0.5) * params.cell_h);
-    var v = 0.0;
-    for (var k = 0u; k < params.n_terms; k++) {
-        v += term_value(terms[k], q);
-    }
-    psi[id.y * params.width + id.x] = v;
+    psi[id.y * params.width + id.x] = density_at_cell(id.x, id.y);
 }

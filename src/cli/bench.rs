@@ -88,6 +88,17 @@ pub struct BenchArgs {
     /// (the same sums; to time the fusion).
     #[arg(long)]
     pub separate_reduction: bool,
+    /// Evaluate the density in its own pass on the GPU instead of in the exact labelling's
+    /// first pass (the same sums; to time the fusion, with a density that changes between
+    /// steps: see `--time-step`).
+    #[arg(long)]
+    pub separate_density: bool,
+    /// Time between steps (s): timed step k integrates the density at t = (k + 1) * DT
+    /// (the warm-up at 0), so a time-dependent density (e.g. a growing ring,
+    /// `ring:cx=5,cy=5,r0=0.2,r1=4,t0=0,T=100,sigma2=0.05,peak=1,floor=0.001`) changes every
+    /// step. 0 (the default) integrates every step at t = 0.
+    #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
+    pub time_step: f64,
     /// Skip per-agent costs (on by default, as the metrics need them): the GPU then reads
     /// back 20 bytes per agent instead of 24.
     #[arg(long)]
@@ -228,6 +239,12 @@ fn plan(args: &BenchArgs) -> Result<Plan> {
         return Err(Error::Input(format!(
             "--budget must be a positive number of seconds, got {}",
             args.budget
+        )));
+    }
+    if !(args.time_step.is_finite() && args.time_step >= 0.0) {
+        return Err(Error::Input(format!(
+            "--time-step must be a finite number of seconds >= 0, got {}",
+            args.time_step
         )));
     }
     let sets = match &args.positions {
@@ -378,8 +395,9 @@ pub fn measure(args: &BenchArgs, progress: &mut dyn Write) -> Result<Vec<BenchRo
                 let before = engine.transfers();
                 for k in 0..repeats {
                     let input = if k % 2 == 0 { &moved } else { set };
+                    let t = (k + 1) as f64 * args.time_step;
                     let start = Instant::now();
-                    let stats = engine.integrate(&p.density, 0.0, input)?;
+                    let stats = engine.integrate(&p.density, t, input)?;
                     row.samples_ms.push(start.elapsed().as_secs_f64() * 1e3);
                     std::hint::black_box(stats);
                 }
@@ -408,6 +426,7 @@ fn engine_config(args: &BenchArgs, p: &Plan, grid: Grid, backend: Backend) -> En
         .neighbours(!args.no_neighbours)
         .warm_start(!args.cold_flood)
         .fused_reduction(!args.separate_reduction)
+        .fused_density(!args.separate_density)
         .costs(!args.no_costs)
         .obstacles(p.obstacles.clone())
         .range(args.range)

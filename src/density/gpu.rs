@@ -3,7 +3,10 @@
 //!
 //! The terms are encoded in a small storage buffer; images are concatenated luminance planes.
 //! The grid is re-evaluated only when the encoded terms or the frame change, so a static
-//! density costs one pass for the whole run.
+//! density costs one pass for the whole run. Where the step fuses it in, the exact
+//! labelling's first pass evaluates the density itself with the same WGSL
+//! (`shaders/density_terms.wgsl`) and writes the grid, and this stage only uploads the terms
+//! ([`DensityStage::upload`]) instead of also recording its pass ([`DensityStage::record`]).
 
 use super::{Resolved, ResolvedDensity};
 use crate::error::Result;
@@ -146,13 +149,20 @@ impl DensityStage {
         Ok(grown)
     }
 
-    /// Uploads the terms, amplitudes multiplied by `prescale`, and records the evaluation
-    /// pass, unless the grid already holds exactly this density on this frame; returns
-    /// whether it recorded the pass. `params` is the shared uniform buffer.
-    pub fn encode(
+    /// The density's encoded terms and its image planes, for a pass that evaluates the
+    /// density itself (the exact labelling's first pass, `shaders/certify_fused.wgsl`).
+    pub fn terms_and_images(&self) -> (&wgpu::Buffer, &wgpu::Buffer) {
+        (self.terms.buffer(), self.images.buffer())
+    }
+
+    /// Uploads the terms, amplitudes multiplied by `prescale`, unless the grid already holds
+    /// exactly this density on this frame; returns whether it must be evaluated this step,
+    /// by [`DensityStage::record`] or by a pass that evaluates it itself and writes the grid.
+    /// Either way the grid holds this density once the step ran. `params` is the shared
+    /// uniform buffer.
+    pub fn upload(
         &mut self,
         ctx: &GpuContext,
-        pass: &mut wgpu::ComputePass<'_>,
         params: &wgpu::Buffer,
         density: &ResolvedDensity<'_>,
         frame: &Frame,
@@ -197,6 +207,12 @@ impl DensityStage {
                 at += plane.len() as u64 * 4;
             }
         }
+        self.last = Some(key);
+        Ok(true)
+    }
+
+    /// Records the evaluation pass of the density [`DensityStage::upload`] uploaded last.
+    pub fn record(&self, pass: &mut wgpu::ComputePass<'_>, frame: &Frame) {
         let groups = (
             frame.grid.width.div_ceil(shader::TILE_2D),
             frame.grid.height.div_ceil(shader::TILE_2D),
@@ -204,10 +220,26 @@ impl DensityStage {
         dispatch(
             pass,
             &self.pipeline,
-            self.group.as_ref().expect("bound above"),
+            self.group.as_ref().expect("bound by upload"),
             groups,
         );
-        self.last = Some(key);
-        Ok(true)
+    }
+
+    /// Uploads the density and records its evaluation pass, unless the grid already holds
+    /// it ([`DensityStage::upload`]); returns whether it recorded the pass.
+    pub fn encode(
+        &mut self,
+        ctx: &GpuContext,
+        pass: &mut wgpu::ComputePass<'_>,
+        params: &wgpu::Buffer,
+        density: &ResolvedDensity<'_>,
+        frame: &Frame,
+        prescale: f64,
+    ) -> Result<bool> {
+        let evaluate = self.upload(ctx, params, density, frame, prescale)?;
+        if evaluate {
+            self.record(pass, frame);
+        }
+        Ok(evaluate)
     }
 }

@@ -10,7 +10,9 @@
 //! With exact labels the reduction runs inside the labelling's first pass (see
 //! [`crate::labels::gpu_certify::Fusion`]): the grid's labels and Psi are read once, and the
 //! separate reduction pass is skipped, unless the plan turns that off (for tests and timings
-//! comparing the two; the sums are the same bits).
+//! comparing the two; the sums are the same bits). On a step whose density the Psi grid does
+//! not hold yet, that pass also evaluates the density and writes the grid, and the density
+//! pass is skipped ([`crate::EngineConfig::fused_density`]; same WGSL, same bits).
 
 use super::plan::{StepPlan, TransferCounts};
 use crate::density::gpu::DensityStage;
@@ -26,7 +28,7 @@ use crate::integrals::gpu::IntegralStage;
 use crate::integrals::{self, CellStats};
 use crate::labels::flood_walk;
 use crate::labels::gpu::LabelStage;
-use crate::labels::gpu_certify::Fusion;
+use crate::labels::gpu_certify::{FusedDensity, Fusion};
 use crate::labels::jfa_twin::seed_cells;
 use crate::neighbours::gpu::NeighbourStage;
 use crate::world::Frame;
@@ -326,12 +328,21 @@ impl GpuBackend {
         let mut traffic = GridTraffic::default();
         {
             let mut pass = encoder.begin_compute_pass(&Default::default());
-            if self.encode_density(&mut pass, density, &quant)? {
+            let evaluate = self.upload_density(density, &quant)?;
+            // A density the grid does not hold yet is evaluated by the first labelling pass
+            // where it can take it in, else by its own pass.
+            let inline =
+                evaluate && fused && plan.fused_density && self.labels.can_fuse_density(labelling);
+            if evaluate && !inline {
+                self.density.record(&mut pass, &frame);
                 traffic.pass(cells, buffers::DENSITY);
             }
+            let (terms, images) = self.density.terms_and_images();
             let fusion = fused.then_some(Fusion {
                 psi: self.density.psi(),
                 acc: self.integrals.accumulators(),
+                density: FusedDensity { terms, images },
+                evaluate: inline,
             });
             self.labels.encode(
                 &self.ctx,

@@ -78,6 +78,13 @@ pub struct EngineConfig {
     /// sums are the same bits either way; off, the separate reduction pass runs (for timing
     /// the fusion).
     pub fused_reduction: bool,
+    /// Whether, with the reduction fused in, the exact labelling's first pass also evaluates
+    /// the density on a step whose density the Psi grid does not hold yet (a moving one, or a
+    /// static one's first step), writing the grid itself instead of after a density pass of
+    /// its own: one pass over the grid fewer and Psi not read back in (see
+    /// [`crate::labels::gpu_certify::Fusion::evaluate`]). Same WGSL, so the same bits either
+    /// way; off, the density pass runs (for timing the fusion).
+    pub fused_density: bool,
     /// Whether per-agent costs `J_k` (and their total) are computed. Off, every cost is 0
     /// on both backends and the GPU reads back 20 bytes per agent instead of 24: for
     /// callers that use only masses and centroids.
@@ -105,6 +112,7 @@ impl EngineConfig {
             read_labels: false,
             warm_start: true,
             fused_reduction: true,
+            fused_density: true,
             costs: true,
             obstacles: None,
             range: None,
@@ -151,6 +159,12 @@ impl EngineConfig {
     /// Sets whether the GPU's exact labelling takes the reduction in.
     pub fn fused_reduction(mut self, on: bool) -> EngineConfig {
         self.fused_reduction = on;
+        self
+    }
+
+    /// Sets whether the GPU's exact labelling evaluates the density itself where it can.
+    pub fn fused_density(mut self, on: bool) -> EngineConfig {
+        self.fused_density = on;
         self
     }
 
@@ -204,6 +218,7 @@ impl EngineConfig {
             read_labels: self.read_labels,
             warm_start: self.warm_start,
             fused_reduction: self.fused_reduction,
+            fused_density: self.fused_density,
             costs: self.costs,
         }
     }

@@ -17,6 +17,8 @@ pub struct StepPlan {
     pub warm_start: bool,
     /// Whether the GPU's exact labelling takes the reduction in (where the device allows).
     pub fused_reduction: bool,
+    /// Whether the fused first pass also evaluates the density where it can.
+    pub fused_density: bool,
     /// Whether to compute per-agent costs (off, the GPU reads back 20 bytes per agent
     /// instead of 24, and every cost is 0).
     pub costs: bool,

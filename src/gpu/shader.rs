@@ -72,32 +72,45 @@ pub const QUEUED_MOMENTS_WORKGROUP: u32 = 64;
 /// Storage buffers the fused tree query (`certify_fused`) binds: where the device allows
 /// fewer, the tree query keeps the separate reduction pass.
 pub const CERTIFY_FUSED_STORAGE_BUFFERS: u32 = 9;
+/// Storage buffers the fused tree query that also evaluates the density
+/// (`certify_fused_density`) binds: more than wgpu's default limit of 8, so only devices that
+/// allow them (lavapipe and hardware GPUs do) skip the density pass for the tree query.
+pub const CERTIFY_FUSED_DENSITY_STORAGE_BUFFERS: u32 = 11;
+/// Storage buffers brute force with the reduction and the density fused in
+/// (`brute_fused_density`) binds: within the default limit, so every device can take it.
+pub const BRUTE_FUSED_DENSITY_STORAGE_BUFFERS: u32 = 7;
 
 /// Workgroup size of the geodesic seeding pass and of its relaxation over the cell list
 /// (`geodesic.wgsl`'s `seed` and `relax`).
 pub const GEODESIC_LIST_WORKGROUP: u32 = 64;
 
-/// Psi at every cell centre.
+/// Psi at every cell centre (with the evaluation of `density_terms.wgsl` before it).
 pub const DENSITY: ShaderModule = ShaderModule {
     label: "density",
     file: "density.wgsl",
-    body: include_str!("../../shaders/density.wgsl"),
+    body: concat!(
+        include_str!("../../shaders/density_terms.wgsl"),
+        include_str!("../../shaders/density.wgsl")
+    ),
     common: true,
     defines: &[],
     entries: &["main"],
 };
 
 /// Exact labels: the k-d tree query with error bounds, the exact fixed-point pass for the
-/// cells it cannot decide, and the brute-force fallback; and their variants with the
-/// reduction fused in (with the wide-integer helpers of `wide.wgsl` and the moments of
-/// `moments.wgsl` before them).
+/// cells it cannot decide, and the brute-force fallback (`certify.wgsl`); and the variants
+/// of its first pass with the reduction, and the density, fused in (`certify_fused.wgsl`).
+/// With the wide-integer helpers of `wide.wgsl`, the moments of `moments.wgsl` and the
+/// density's evaluation (`density_terms.wgsl`) before them.
 pub const CERTIFY: ShaderModule = ShaderModule {
     label: "certify",
     file: "certify.wgsl",
     body: concat!(
         include_str!("../../shaders/wide.wgsl"),
         include_str!("../../shaders/moments.wgsl"),
-        include_str!("../../shaders/certify.wgsl")
+        include_str!("../../shaders/density_terms.wgsl"),
+        include_str!("../../shaders/certify.wgsl"),
+        include_str!("../../shaders/certify_fused.wgsl")
     ),
     common: true,
     defines: &[],
@@ -110,6 +123,8 @@ pub const CERTIFY: ShaderModule = ShaderModule {
         "overflow",
         "certify_fused",
         "brute_fused",
+        "certify_fused_density",
+        "brute_fused_density",
         "queued_args",
         "queued_moments",
     ],

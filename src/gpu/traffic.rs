@@ -25,6 +25,10 @@ pub mod buffers {
     pub const BRUTE: u64 = 1;
     /// What fusing the reduction adds to the tree query or brute force: reads Psi.
     pub const FUSED_REDUCTION: u64 = 1;
+    /// What fusing the reduction and the density's evaluation adds to the tree query or
+    /// brute force: writes Psi (for the queued cells, frames and a static density's later
+    /// steps), which the density pass then does not write nor this pass read.
+    pub const FUSED_DENSITY: u64 = 1;
     /// The separate reduction pass: reads Psi and labels.
     pub const INTEGRALS: u64 = 2;
     /// The neighbour pass: reads labels.

@@ -287,6 +287,12 @@ impl LabelStage {
         plan.is_exact() && self.certify.can_fuse(plan.uses_tree())
     }
 
+    /// Whether `plan`'s labelling can take the density's evaluation in as well (see
+    /// [`Fusion::evaluate`]).
+    pub fn can_fuse_density(&self, plan: LabelPlan) -> bool {
+        self.can_fuse(plan) && self.certify.can_fuse_density(plan.uses_tree())
+    }
+
     /// Records the labelling passes of `plan`: brute force, the tree query from the previous
     /// labels, or the flood (warm started from the previous labels when `warm` allows and the
     /// agents, `grid_pos` in grid units as uploaded, moved little enough), certified by the
@@ -349,10 +355,10 @@ impl LabelStage {
             } else {
                 buffers::BRUTE
             };
-            let fused = if fusion.is_some() {
-                buffers::FUSED_REDUCTION
-            } else {
-                0
+            let fused = match fusion {
+                Some(f) if f.evaluate => buffers::FUSED_DENSITY,
+                Some(_) => buffers::FUSED_REDUCTION,
+                None => 0,
             };
             self.traffic.pass(frame.grid.cells() as u64, first + fused);
         }

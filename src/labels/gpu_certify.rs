@@ -24,6 +24,14 @@
 //! query's fused variant binds [`shader::CERTIFY_FUSED_STORAGE_BUFFERS`] storage buffers; a
 //! device that allows fewer keeps the separate pass for it.
 //!
+//! Fused density (when the engine asks for it, on a step whose density the Psi grid does not
+//! hold yet): the first pass evaluates each cell's Psi itself, by the density pass's own WGSL
+//! (`shaders/density_terms.wgsl`, so the same bits), and writes it to the Psi grid for the
+//! queued cells' pass, frames drawn on the device and later steps of a static density
+//! (`certify_fused_density`, `brute_fused_density`); the density pass is then skipped. The
+//! tree query's variant binds [`shader::CERTIFY_FUSED_DENSITY_STORAGE_BUFFERS`], more than
+//! wgpu's default 8: a device that allows fewer keeps the density pass for it.
+//!
 //! The tree is built on the host; while the set of agents that can own cells stays the same,
 //! later steps refit its boxes to the new positions instead (O(N)), and rebuild it every
 //! [`REBUILD_EVERY`] steps so that drift does not slow the queries down.
@@ -59,17 +67,35 @@ struct QueryInfo {
 /// The buffers the fused reduction reads and adds to.
 #[derive(Clone, Copy)]
 pub struct Fusion<'a> {
-    /// Psi per cell (prescaled), as the density stage wrote it.
+    /// Psi per cell (prescaled): the grid the density stage wrote, or with `density` the
+    /// grid the first pass writes.
     pub psi: &'a wgpu::Buffer,
     /// The agents' moment accumulators, cleared before the pass.
     pub acc: &'a wgpu::Buffer,
+    /// The density stage's terms and images.
+    pub density: FusedDensity<'a>,
+    /// Whether the first pass evaluates the density from them and writes Psi, instead of
+    /// reading it (only where [`CertifyStage::can_fuse_density`]).
+    pub evaluate: bool,
 }
 
-/// The pipelines of the fused reduction; the tree query's is absent where the device binds
+/// The density stage's encoded terms and image planes ([`crate::density::gpu`]), for a first
+/// pass that evaluates the density itself.
+#[derive(Clone, Copy)]
+pub struct FusedDensity<'a> {
+    /// The encoded terms.
+    pub terms: &'a wgpu::Buffer,
+    /// The concatenated image planes.
+    pub images: &'a wgpu::Buffer,
+}
+
+/// The pipelines of the fused reduction; the tree query's are absent where the device binds
 /// too few storage buffers.
 struct FusedPipelines {
     certify: Option<wgpu::ComputePipeline>,
     brute: wgpu::ComputePipeline,
+    certify_density: Option<wgpu::ComputePipeline>,
+    brute_density: wgpu::ComputePipeline,
     queued_args: wgpu::ComputePipeline,
     queued_moments: wgpu::ComputePipeline,
 }
@@ -81,12 +107,12 @@ struct FusedGroups {
     queued_moments: wgpu::BindGroup,
 }
 
-/// Fused bind groups for the Psi and accumulator buffers they were built with, indexed by
-/// `2 * tree + src` (`None` where the tree query has no fused pipeline).
+/// Fused bind groups for the buffers they were built with (Psi, the accumulators, the
+/// density's terms and images), indexed by `4 * density + 2 * tree + src` (`None` where the
+/// tree query has no such pipeline).
 struct FusedCache {
-    psi: wgpu::Buffer,
-    acc: wgpu::Buffer,
-    groups: [Option<FusedGroups>; 4],
+    buffers: [wgpu::Buffer; 4],
+    groups: [Option<FusedGroups>; 8],
 }
 
 /// Owns the exact-label pipelines, the tree and fixed-point buffers and the fallback queue.
@@ -127,6 +153,7 @@ impl CertifyStage {
     /// Compiles the shaders; buffers start small and grow.
     pub fn new(ctx: &GpuContext) -> Result<CertifyStage> {
         let m = &shader::CERTIFY;
+        let storage = ctx.limits.max_storage_buffers_per_shader_stage;
         Ok(CertifyStage {
             certify: ctx.stage_pipeline(m, "certify"),
             brute: ctx.stage_pipeline(m, "brute"),
@@ -135,10 +162,12 @@ impl CertifyStage {
             overflow_args: ctx.stage_pipeline(m, "overflow_args"),
             overflow: ctx.stage_pipeline(m, "overflow"),
             fused: FusedPipelines {
-                certify: (ctx.limits.max_storage_buffers_per_shader_stage
-                    >= shader::CERTIFY_FUSED_STORAGE_BUFFERS)
+                certify: (storage >= shader::CERTIFY_FUSED_STORAGE_BUFFERS)
                     .then(|| ctx.stage_pipeline(m, "certify_fused")),
                 brute: ctx.stage_pipeline(m, "brute_fused"),
+                certify_density: (storage >= shader::CERTIFY_FUSED_DENSITY_STORAGE_BUFFERS)
+                    .then(|| ctx.stage_pipeline(m, "certify_fused_density")),
+                brute_density: ctx.stage_pipeline(m, "brute_fused_density"),
                 queued_args: ctx.stage_pipeline(m, "queued_args"),
                 queued_moments: ctx.stage_pipeline(m, "queued_moments"),
             },
@@ -207,6 +236,11 @@ impl CertifyStage {
     /// Whether the reduction can be fused into the tree query (`tree`) or brute force.
     pub fn can_fuse(&self, tree: bool) -> bool {
         !tree || self.fused.certify.is_some()
+    }
+
+    /// Whether the density's evaluation can be fused in too (a [`FusedDensity`]).
+    pub fn can_fuse_density(&self, tree: bool) -> bool {
+        !tree || self.fused.certify_density.is_some()
     }
 
     /// Computes and uploads this step's fixed-point frame and, when `tree`, the agent tree
@@ -341,7 +375,10 @@ impl CertifyStage {
                     11 => self.queue_fallback.buffer(),
                     12 => fusion().psi,
                     13 => fusion().acc,
-                    // The cells the first pass queued.
+                    15 => fusion().density.terms,
+                    16 => fusion().density.images,
+                    17 => fusion().psi,
+                    // 14: the cells the first pass queued.
                     _ if at.tree => self.queue_exact.buffer(),
                     _ => self.queue_fallback.buffer(),
                 };
@@ -360,17 +397,25 @@ impl CertifyStage {
         labels: [&wgpu::Buffer; 2],
         fusion: Fusion<'_>,
     ) {
+        // The cache holds both kinds of first pass, reading Psi and evaluating it.
+        let buffers = [
+            fusion.psi,
+            fusion.acc,
+            fusion.density.terms,
+            fusion.density.images,
+        ];
         if let Some(cache) = &self.fused_groups {
-            if &cache.psi == fusion.psi && &cache.acc == fusion.acc {
+            if cache.buffers.iter().zip(buffers).all(|(a, b)| a == b) {
                 return;
             }
         }
         let make = |k: usize| {
-            let (tree, src) = (k >= 2, k % 2);
-            let first = if tree {
-                self.fused.certify.as_ref()?
-            } else {
-                &self.fused.brute
+            let (evaluate, tree, src) = (k >= 4, k % 4 >= 2, k % 2);
+            let first = match (evaluate, tree) {
+                (false, true) => self.fused.certify.as_ref()?,
+                (false, false) => &self.fused.brute,
+                (true, true) => self.fused.certify_density.as_ref()?,
+                (true, false) => &self.fused.brute_density,
             };
             let at = Bindings {
                 params,
@@ -380,10 +425,12 @@ impl CertifyStage {
                 fusion: Some(fusion),
                 tree,
             };
-            let first_bindings: &[u32] = if tree {
-                &[0, 2, 3, 4, 5, 6, 7, 8, 9, 12, 13]
-            } else {
-                &[0, 1, 6, 9, 11, 12, 13]
+            // Psi is read (12) or evaluated from the terms and images and written (15-17).
+            let first_bindings: &[u32] = match (evaluate, tree) {
+                (false, true) => &[0, 2, 3, 4, 5, 6, 7, 8, 9, 12, 13],
+                (false, false) => &[0, 1, 6, 9, 11, 12, 13],
+                (true, true) => &[0, 2, 3, 4, 5, 6, 7, 8, 9, 13, 15, 16, 17],
+                (true, false) => &[0, 1, 6, 9, 11, 13, 15, 16, 17],
             };
             Some(FusedGroups {
                 first: self.bind_group(ctx, first, first_bindings, &at),
@@ -397,16 +444,17 @@ impl CertifyStage {
             })
         };
         self.fused_groups = Some(FusedCache {
-            psi: fusion.psi.clone(),
-            acc: fusion.acc.clone(),
-            groups: [make(0), make(1), make(2), make(3)],
+            buffers: buffers.map(Clone::clone),
+            groups: std::array::from_fn(make),
         });
     }
 
     /// Records the labelling of every cell into `labels[1 - src]`: by the tree query from the
     /// hint `labels[src]`, or by brute force when `tree` is false; then the fallback. With
     /// `fusion` (where [`CertifyStage::can_fuse`]), also the reduction of the cells' Psi
-    /// into `fusion.acc`.
+    /// into `fusion.acc`; with `fusion.evaluate` (where [`CertifyStage::can_fuse_density`])
+    /// the first pass evaluates Psi from `fusion.density` and writes it to `fusion.psi`
+    /// instead of reading it.
     #[allow(clippy::too_many_arguments)]
     pub fn encode(
         &mut self,
@@ -424,17 +472,31 @@ impl CertifyStage {
         if let Some(f) = fusion {
             self.bind_fused(ctx, params, agents, labels, f);
         }
+        let evaluate = fusion.is_some_and(|f| f.evaluate);
+        let at = 4 * usize::from(evaluate) + 2 * usize::from(tree) + src;
         let fused = fusion.and_then(|_| {
             let cache = self.fused_groups.as_ref().expect("bound above");
-            cache.groups[2 * usize::from(tree) + src].as_ref()
+            cache.groups[at].as_ref()
         });
         let groups = &self.groups.as_ref().expect("bound above")[src];
         match (fused, tree) {
             (Some(f), true) => {
-                let pipeline = self.fused.certify.as_ref().expect("a fused group");
+                let pipeline = if evaluate {
+                    &self.fused.certify_density
+                } else {
+                    &self.fused.certify
+                };
+                let pipeline = pipeline.as_ref().expect("a fused group");
                 dispatch(pass, pipeline, &f.first, cell_groups);
             }
-            (Some(f), false) => dispatch(pass, &self.fused.brute, &f.first, cell_groups),
+            (Some(f), false) => {
+                let pipeline = if evaluate {
+                    &self.fused.brute_density
+                } else {
+                    &self.fused.brute
+                };
+                dispatch(pass, pipeline, &f.first, cell_groups);
+            }
             (None, true) => dispatch(pass, &self.certify, &groups.certify, cell_groups),
             (None, false) => dispatch(pass, &self.brute, &groups.brute, cell_groups),
         }

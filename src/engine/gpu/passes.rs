@@ -30,17 +30,27 @@ impl GpuBackend {
         density: &ResolvedDensity<'_>,
         quant: &Quantisation,
     ) -> Result<bool> {
+        let evaluate = self.upload_density(density, quant)?;
+        if evaluate {
+            self.density.record(pass, &self.frame);
+        }
+        Ok(evaluate)
+    }
+
+    /// Uploads the density's terms (prescaled by `quant`) unless the Psi grid holds them
+    /// already; whether the step must evaluate it (by the density pass or the first
+    /// labelling pass, see [`crate::density::gpu::DensityStage::upload`]).
+    pub(super) fn upload_density(
+        &mut self,
+        density: &ResolvedDensity<'_>,
+        quant: &Quantisation,
+    ) -> Result<bool> {
         let frame = self.frame;
-        let evaluated = self.density.encode(
-            &self.ctx,
-            pass,
-            &self.params,
-            density,
-            &frame,
-            quant.prescale(),
-        )?;
+        let evaluate =
+            self.density
+                .upload(&self.ctx, &self.params, density, &frame, quant.prescale())?;
         self.density_scale = quant.prescale();
-        Ok(evaluated)
+        Ok(evaluate)
     }
 
     /// Records the reduction of Psi over `mass_labels` (`None`: the labelling pass already
