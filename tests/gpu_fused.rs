@@ -257,6 +257,55 @@ fn fused_density_equals_the_density_pass_the_twin_and_the_cpu() {
     assert!(queued[0] > 0 && queued[1] > 0, "queued cells {queued:?}");
 }
 
+fn a_device_at_the_default_limits_keeps_the_passes_it_cannot_fuse() {
+    let world = world10();
+    let grid = Grid::new(56, 40).unwrap();
+    let cells = grid.cells() as u64;
+    let device = match swarmcover::gpu::GpuContext::with_default_limits() {
+        Ok(d) => d,
+        Err(swarmcover::Error::NoAdapter { .. }) => {
+            harness::skip_no_adapter("default limits");
+            return;
+        }
+        Err(e) => panic!("opening the device: {e}"),
+    };
+    // wgpu's default: too few for the tree query's fused passes (9, 11), enough for brute
+    // force's (7).
+    let storage = device.limits.max_storage_buffers_per_shader_stage;
+    assert!(storage < shader::CERTIFY_FUSED_STORAGE_BUFFERS, "{storage}");
+    assert!(
+        storage >= shader::BRUTE_FUSED_DENSITY_STORAGE_BUFFERS,
+        "{storage}"
+    );
+    let config = EngineConfig::new(world, grid)
+        .backend(Backend::Gpu)
+        .read_labels(true)
+        .neighbours(false);
+    let mut limited = Engine::new_on_device(config.clone(), device).unwrap();
+    let Some(mut full) = engine(world, grid, true, false) else {
+        return;
+    };
+    let (_, moving) = &moving_densities(world)[0];
+    for (c, n) in [5usize, 300].into_iter().enumerate() {
+        let positions = Shape::Clusters.positions(n, &world, grid.width, 90 + c as u64);
+        let t = 2.0 + c as f64;
+        let a = limited.integrate(moving, t, &positions).unwrap();
+        let b = full.integrate(moving, t, &positions).unwrap();
+        assert_eq!(a.labels, b.labels, "N={n}: labels");
+        assert_eq!(a.agents, b.agents, "N={n}: sums at the default limits");
+        // Brute force takes the density and the reduction in; the tree query runs the
+        // density pass, itself and the reduction pass.
+        let tree = n > 32;
+        let q = limited.label_queues().unwrap();
+        let step = limited.last_step_transfers().unwrap();
+        assert_eq!(
+            (step.grid_passes, step.grid_bytes),
+            expected(cells, tree, !tree, tree, q),
+            "N={n}, queues {q:?}"
+        );
+    }
+}
+
 /// Grid passes and bytes of one step on a grid of `cells`, as `shaders/*.wgsl` touch them
 /// (see `src/gpu/traffic.rs`): 4 bytes a cell per per-cell buffer.
 fn expected(cells: u64, tree: bool, fused: bool, density: bool, q: [u32; 2]) -> (u64, u64) {
@@ -349,5 +398,6 @@ fn grid_traffic_shows_the_fused_pass_reading_the_grid_once() {
 harness_main!(
     fused_reduction_equals_the_separate_pass_and_the_twin,
     fused_density_equals_the_density_pass_the_twin_and_the_cpu,
+    a_device_at_the_default_limits_keeps_the_passes_it_cannot_fuse,
     grid_traffic_shows_the_fused_pass_reading_the_grid_once,
 );

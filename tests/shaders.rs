@@ -199,3 +199,52 @@ fn the_params_block_has_one_layout_in_rust_and_wgsl() {
         "fields and offsets of Params"
     );
 }
+
+/// The storage buffers entry point `entry` of `m` uses (what its automatic layout binds).
+fn storage_buffers(m: &ShaderModule, entry: &str) -> u32 {
+    let module = parse(m);
+    let info = naga::valid::Validator::new(
+        naga::valid::ValidationFlags::all(),
+        naga::valid::Capabilities::empty(),
+    )
+    .validate(&module)
+    .unwrap();
+    let at = module
+        .entry_points
+        .iter()
+        .position(|ep| ep.name == entry)
+        .unwrap_or_else(|| panic!("{}: no entry point {entry}", m.label));
+    let uses = info.get_entry_point(at);
+    module
+        .global_variables
+        .iter()
+        .filter(|(h, g)| {
+            matches!(g.space, naga::AddressSpace::Storage { .. }) && !uses[*h].is_empty()
+        })
+        .count() as u32
+}
+
+#[test]
+fn the_fused_passes_bind_the_storage_buffers_the_device_checks_for() {
+    for (entry, count) in [
+        ("certify_fused", shader::CERTIFY_FUSED_STORAGE_BUFFERS),
+        (
+            "certify_fused_density",
+            shader::CERTIFY_FUSED_DENSITY_STORAGE_BUFFERS,
+        ),
+        (
+            "brute_fused_density",
+            shader::BRUTE_FUSED_DENSITY_STORAGE_BUFFERS,
+        ),
+    ] {
+        assert_eq!(storage_buffers(&shader::CERTIFY, entry), count, "{entry}");
+    }
+    // Every other certify entry point fits wgpu's default limit, which the stages assume.
+    let default = wgpu::Limits::default().max_storage_buffers_per_shader_stage;
+    for entry in shader::CERTIFY.entries {
+        if !entry.starts_with("certify_fused") {
+            let used = storage_buffers(&shader::CERTIFY, entry);
+            assert!(used <= default, "{entry}: {used} storage buffers");
+        }
+    }
+}

@@ -251,7 +251,25 @@ impl Engine {
     /// Opens the backend. `Backend::Auto` falls back to the CPU when no adapter exists;
     /// `Backend::Gpu` errors then, saying how to get one.
     pub fn new(config: EngineConfig) -> Result<Engine> {
+        Engine::open(config, None)
+    }
+
+    /// Opens a `Backend::Gpu` engine on an opened device (for tests of what a device with
+    /// other limits does, [`GpuContext::with_default_limits`]).
+    #[doc(hidden)]
+    pub fn new_on_device(config: EngineConfig, device: GpuContext) -> Result<Engine> {
+        if config.backend != Backend::Gpu {
+            return Err(Error::Input(
+                "an engine on a given device needs Backend::Gpu".into(),
+            ));
+        }
+        Engine::open(config, Some(device))
+    }
+
+    /// Opens the backend, on `device` when given.
+    fn open(config: EngineConfig, device: Option<GpuContext>) -> Result<Engine> {
         let frame = Frame::new(config.world, config.grid)?;
+        let gpu = || device.clone().map_or_else(GpuContext::new, Ok);
         // The CPU backend's grid buffers are the larger: checked for every backend, as Auto
         // may fall back to it.
         let cpu = config.backend != Backend::Gpu;
@@ -273,15 +291,11 @@ impl Engine {
         let active = match config.backend {
             Backend::Gpu if geo.is_some() => {
                 let step = geo.expect("a geodesic step");
-                Active::Gpu(Box::new(GpuBackend::with_geo(
-                    GpuContext::new()?,
-                    frame,
-                    step,
-                )?))
+                Active::Gpu(Box::new(GpuBackend::with_geo(gpu()?, frame, step)?))
             }
             _ if geo.is_some() => Active::Cpu(CpuBackend::with_geo(&frame, geo)?),
             Backend::Cpu => Active::Cpu(CpuBackend::new(&frame)?),
-            Backend::Gpu => Active::Gpu(Box::new(GpuBackend::new(GpuContext::new()?, frame)?)),
+            Backend::Gpu => Active::Gpu(Box::new(GpuBackend::new(gpu()?, frame)?)),
             Backend::Auto => {
                 // A software adapter only when the environment asks for one: on a CPU-only
                 // machine the CPU backend measured faster than lavapipe and llvmpipe.

@@ -9,7 +9,9 @@
 //! backends searched and `WGPU_ADAPTER_NAME` keeps only adapters whose name contains it
 //! (case-insensitive). Validation errors and device loss are recorded and surface as
 //! [`Error::Gpu`] on the next wait; every wait has a timeout, so a stuck driver is an error,
-//! never a hang.
+//! never a hang. The device is opened with the adapter's own limits, not wgpu's defaults, so
+//! that the fused passes may bind more storage buffers per stage than the default 8 where the
+//! adapter allows (lavapipe and hardware GPUs do).
 
 pub mod buffers;
 pub mod params;
@@ -177,7 +179,9 @@ pub struct GpuContext {
     pub queue: wgpu::Queue,
     /// The adapter it was opened on.
     pub adapter: AdapterSummary,
-    /// The limits the device was opened with (the adapter's own).
+    /// The limits the device was opened with: the adapter's own (wgpu's defaults only for
+    /// [`GpuContext::with_default_limits`]). Stages that bind more than the defaults allow
+    /// check them and keep their unfused passes where the device allows fewer.
     pub limits: wgpu::Limits,
     failure: Arc<Mutex<Option<String>>>,
     /// Pipelines built so far, by (label, entry): engines sharing a device (a batch of
@@ -264,7 +268,8 @@ impl GpuContext {
             if hardware_only && summary.software {
                 continue;
             }
-            match open(&adapter, summary) {
+            let limits = adapter.limits();
+            match open(&adapter, summary, limits) {
                 Ok(ctx) => return Ok(ctx),
                 Err(e) => last_error = Some(e),
             }
@@ -277,6 +282,21 @@ impl GpuContext {
             None => String::new(),
         };
         Err(Error::NoAdapter { detail })
+    }
+
+    /// Opens the best adapter with wgpu's default limits (e.g. 8 storage buffers per shader
+    /// stage) instead of the adapter's own: for tests that the stages keep working, by their
+    /// unfused passes, where a device allows only the defaults.
+    #[doc(hidden)]
+    pub fn with_default_limits() -> Result<GpuContext> {
+        let (adapter, summary) =
+            candidates()
+                .into_iter()
+                .next()
+                .ok_or_else(|| Error::NoAdapter {
+                    detail: String::new(),
+                })?;
+        open(&adapter, summary, wgpu::Limits::default())
     }
 
     /// Errors recorded by the device since the last check, or device loss.
@@ -378,8 +398,14 @@ impl GpuContext {
     }
 }
 
-fn open(adapter: &wgpu::Adapter, summary: AdapterSummary) -> Result<GpuContext> {
-    let limits = adapter.limits();
+/// Opens `adapter` with `limits` (the adapter's own, so that stages can use more than wgpu's
+/// defaults where it allows: e.g. the fused passes' storage buffers, see
+/// [`shader::CERTIFY_FUSED_DENSITY_STORAGE_BUFFERS`]).
+fn open(
+    adapter: &wgpu::Adapter,
+    summary: AdapterSummary,
+    limits: wgpu::Limits,
+) -> Result<GpuContext> {
     let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
         label: Some("swarmcover"),
         required_features: wgpu::Features::empty(),
