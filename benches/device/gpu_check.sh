@@ -20,6 +20,10 @@
 #   bench-separate.md      the GPU with the reduction as its own pass (`--separate-reduction`),
 #                          to compare with bench.md's GPU rows
 #   bench-cold.md          the GPU without the warm-started flood
+#   bench-density.json, bench-density-separate.json  the GPU with a moving density (a
+#                          growing ring, a new instant every step: `--time-step`) evaluated
+#                          in the exact labelling's first pass, and by its own pass
+#                          (`--separate-density`): ms per step, grid passes, bytes per cell
 #   batch-B.md, batch-B.json  B = 1, 64, 1024 worlds x 16 agents on 128^2 in one batched
 #                          call (the Python environments' step), both backends: world-steps/s
 #   paper.txt              the paper run on each backend
@@ -28,12 +32,13 @@ BIN=${BIN:-target/release/swarmcover}
 OUT=${OUT:-/tmp/swarmcover-device}
 if [ "${QUICK:-0}" = 1 ]; then
     GRIDS=64,96; AGENTS=5,100; COLD_GRIDS=64; COLD_AGENTS=100; BATCHES="1 8"
-    SEP_GRIDS=64,96; SEP_AGENTS=5,100
+    SEP_GRIDS=64,96; SEP_AGENTS=5,100; DENS_GRIDS=64,96; DENS_AGENTS=5,100; DENS_BUDGET=3
     BATCH_GRID=32; REPEATS=2; BUDGET=5; PAPER_GRID=32; PAPER_T=2
 else
     GRIDS=1024,2048,4096; AGENTS=5,32,1000,100000,1000000; COLD_GRIDS=1024,4096
     COLD_AGENTS=1000,100000,1000000; BATCHES="1 64 1024"; BATCH_GRID=128; REPEATS=5
     SEP_GRIDS=1024,4096; SEP_AGENTS=32,1000,1000000
+    DENS_GRIDS=1024,4096; DENS_AGENTS=32,100000; DENS_BUDGET=5
     BUDGET=20; PAPER_GRID=256; PAPER_T=""
 fi
 mkdir -p "$OUT"
@@ -59,6 +64,16 @@ cat "$OUT/bench-separate.md"
 "$BIN" bench --backend gpu --grid "$COLD_GRIDS" --agents "$COLD_AGENTS" --repeats "$REPEATS" \
     --budget "$BUDGET" --cold-flood > "$OUT/bench-cold.md" 2>> "$OUT/bench.err"
 cat "$OUT/bench-cold.md"
+MOVING="ring:cx=5,cy=5,r0=0.2,r1=4,t0=0,T=1000,sigma2=0.05,peak=1,floor=0.001"
+for mode in density density-separate; do
+    flag=""; [ "$mode" = density-separate ] && flag=--separate-density
+    "$BIN" bench --backend gpu --grid "$DENS_GRIDS" --agents "$DENS_AGENTS" --repeats "$REPEATS" \
+        --budget "$DENS_BUDGET" --density "$MOVING" --time-step 0.5 $flag --json \
+        > "$OUT/bench-$mode.json" 2>> "$OUT/bench.err"
+    echo "$mode:"
+    grep -E '"(width|n|ms_per_step|grid_passes_per_step|grid_bytes_per_cell)"' \
+        "$OUT/bench-$mode.json" | tr -d ' \n' | sed 's/"grid_bytes_per_cell"/\n&/g'; echo
+done
 for b in $BATCHES; do
     "$BIN" bench --backend all --grid "$BATCH_GRID" --agents 16 --batch "$b" \
         --density "gauss:cx=3,cy=6,sigma2=1,w=1 + uniform:value=0.01" \
