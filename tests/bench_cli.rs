@@ -116,6 +116,8 @@ fn bad_flags_are_one_line_errors() {
         &["--agents", "5,x"],
         &["--repeats", "0"],
         &["--budget", "-1"],
+        &["--time-step", "-1"],
+        &["--time-step", "nan"],
         &["--density", "gauss:cx=1"],
         &["--world", "0,0,1"],
         &["--backend", "tpu"],
@@ -223,6 +225,45 @@ fn gpu_rows_report_one_submit_and_readback_per_step() {
             assert!(
                 per_cell >= least && per_cell < least + 2.0,
                 "{per_cell} grid bytes per cell: {r}"
+            );
+        }
+    }
+}
+
+#[test]
+fn a_moving_density_is_evaluated_in_the_first_pass_unless_asked_apart() {
+    // A growing ring at a new instant every timed step: every step evaluates it, in the
+    // exact labelling's first pass (one pass over the grid), or by its own pass.
+    let density = "ring:cx=5,cy=5,r0=0.2,r1=4,t0=0,T=100,sigma2=0.05,peak=1,floor=0.001";
+    for (flag, passes) in [(None, 1.0), (Some("--separate-density"), 2.0)] {
+        let mut args = vec![
+            "--backend",
+            "all",
+            "--grid",
+            "40",
+            "--agents",
+            "5,100",
+            "--repeats",
+            "2",
+            "--no-neighbours",
+            "--density",
+            density,
+            "--time-step",
+            "0.5",
+            "--json",
+        ];
+        args.extend(flag);
+        let (code, out, err) = bench(&args);
+        assert_eq!(code, 0, "{err}");
+        let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+        for r in v["results"].as_array().unwrap() {
+            if r["backend"] == "cpu" || r["skipped"].is_string() {
+                continue; // no adapter here
+            }
+            assert_eq!(
+                r["grid_passes_per_step"].as_f64(),
+                Some(passes),
+                "{flag:?}: {r}"
             );
         }
     }
