@@ -39,11 +39,16 @@ pub fn run(_: &InfoArgs, out: &mut dyn Write) -> Result<()> {
     for (k, a) in adapters.iter().enumerate() {
         text.push_str(&format!(
             "[{k}] {a}\n    driver: {}\n    max_storage_buffer_binding_size: {} MiB, max_buffer_size: {} MiB, \
-             max_compute_workgroups_per_dimension: {}\n    largest square grid: {}^2 cells\n",
+             max_compute_workgroups_per_dimension: {}\n    max_storage_buffers_per_shader_stage: {} \
+             (the tree query fuses the reduction in with {}, the density too with {})\n    \
+             largest square grid: {}^2 cells\n",
             a.driver,
             a.max_storage_buffer_binding_size >> 20,
             a.max_buffer_size >> 20,
             a.max_compute_workgroups_per_dimension,
+            a.max_storage_buffers_per_shader_stage,
+            gpu::shader::CERTIFY_FUSED_STORAGE_BUFFERS,
+            gpu::shader::CERTIFY_FUSED_DENSITY_STORAGE_BUFFERS,
             (((a.max_storage_buffer_binding_size.min(a.max_buffer_size)) / 4) as f64).sqrt() as u64,
         ));
     }

@@ -44,6 +44,10 @@ pub struct AdapterSummary {
     pub max_buffer_size: u64,
     /// Largest workgroup count per dispatch dimension.
     pub max_compute_workgroups_per_dimension: u32,
+    /// Storage buffers one shader stage may bind: the tree query takes the reduction in with
+    /// [`shader::CERTIFY_FUSED_STORAGE_BUFFERS`], and the density too with
+    /// [`shader::CERTIFY_FUSED_DENSITY_STORAGE_BUFFERS`].
+    pub max_storage_buffers_per_shader_stage: u32,
 }
 
 impl std::fmt::Display for AdapterSummary {
@@ -69,6 +73,7 @@ fn summarise(adapter: &wgpu::Adapter) -> AdapterSummary {
         max_storage_buffer_binding_size: limits.max_storage_buffer_binding_size,
         max_buffer_size: limits.max_buffer_size,
         max_compute_workgroups_per_dimension: limits.max_compute_workgroups_per_dimension,
+        max_storage_buffers_per_shader_stage: limits.max_storage_buffers_per_shader_stage,
     }
 }
 
