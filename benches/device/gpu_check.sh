@@ -3,9 +3,11 @@
 # (H100/H200), where nothing can be built (no network): it runs a release binary built and
 # carried from here, and times every GPU row against the CPU backend in the same call.
 #
-#   here:   cargo build --release
-#   device: run(command="sh benches/device/gpu_check.sh", carry=["target/release/swarmcover"],
-#               timeout_s=540)
+#   here:   cargo build --release && cargo test --release --test gpu_fused --no-run &&
+#           cp "$(ls -t target/release/deps/gpu_fused-* | grep -v '\.d$' | head -1)" \
+#              target/release/gpu_fused
+#   device: run(command="sh benches/device/gpu_check.sh", timeout_s=540,
+#               carry=["target/release/swarmcover", "target/release/gpu_fused"])
 #   check here first, tiny sizes on lavapipe (a minute):
 #           QUICK=1 OUT=/tmp/gpu-check sh benches/device/gpu_check.sh
 #
@@ -13,6 +15,9 @@
 # the loader packages into .gl/ as the device tool's README says and carry .gl as well: this
 # script unpacks them. Results go to $OUT (the device tool brings them back):
 #   nvidia-smi.txt, info.txt
+#   gpu_fused.txt          the fused passes' exactness tests on the card (when the test binary
+#                          is carried): the density and reduction fused into the first pass
+#                          equal the separate passes bit for bit, and the CPU within tolerance
 #   bench.md, bench.json   CPU and GPU (the fused step: exact labels with the reduction in
 #                          their first pass), 1024^2 to 4096^2, N up to 1M; the JSON has every
 #                          GPU row's submits, read-backs and bytes per step and per agent, and
@@ -51,6 +56,11 @@ icd=/usr/local/nvidia/share/vulkan/icd.d/nvidia_icd.json
 (nvidia-smi || echo "no nvidia-smi") > "$OUT/nvidia-smi.txt" 2>&1
 "$BIN" info > "$OUT/info.txt" 2>&1 || { cat "$OUT/info.txt"; exit 1; }
 cat "$OUT/info.txt"
+if [ -x "${FUSED_TEST:-target/release/gpu_fused}" ]; then
+    SWARMCOVER_REQUIRE_GPU=1 timeout 120 "${FUSED_TEST:-target/release/gpu_fused}" \
+        > "$OUT/gpu_fused.txt" 2>&1
+    echo "gpu_fused tests: exit $?"; grep -E "^test |test result" "$OUT/gpu_fused.txt"
+fi
 "$BIN" bench --backend all --grid "$GRIDS" --agents "$AGENTS" --repeats "$REPEATS" \
     --budget "$BUDGET" --json > "$OUT/bench.json" 2> "$OUT/bench.err"
 "$BIN" bench --backend all --grid "$GRIDS" --agents "$AGENTS" --repeats "$REPEATS" \
