@@ -343,12 +343,13 @@ fn grid_traffic_shows_the_fused_pass_reading_the_grid_once() {
     )
     .unwrap();
     for (fused, fused_density) in [(true, true), (true, false), (false, true)] {
+        let Some(mut gpu) = engine_with(world, grid, fused, fused_density, false) else {
+            return;
+        };
+        let tree_ok = tree_takes_density(&gpu);
+        let takes_density = |tree: bool| fused && fused_density && (!tree || tree_ok);
+        // The static density first: the engine's first step evaluates it.
         for (density, is_moving) in [(&fixed, false), (&moving, true)] {
-            let Some(mut gpu) = engine_with(world, grid, fused, fused_density, false) else {
-                return;
-            };
-            let tree_ok = tree_takes_density(&gpu);
-            let takes_density = |tree: bool| fused && fused_density && (!tree || tree_ok);
             for (n, tree) in [(5usize, false), (400, true)] {
                 let positions = Shape::Lattice.positions(n, &world, grid.width, n as u64);
                 let mut first = None;
