@@ -459,54 +459,6 @@ impl GpuBackend {
         Ok(integrals::finish(agents, neighbours, labels))
     }
 
-    /// Psi at every cell centre as the GPU evaluates it (f32, row-major): evaluated from the
-    /// prescaled terms as in a step, then scaled back (so magnitudes beyond f32's range come
-    /// out infinite or zero here, though a step integrates them).
-    pub fn sample_density(&mut self, density: &ResolvedDensity<'_>) -> Result<Vec<f32>> {
-        self.ensure(1)?;
-        let quant = Quantisation::for_bound(density.bound());
-        let frame = self.frame;
-        let cell = frame.cell_size();
-        let params = Params {
-            width: frame.grid.width,
-            height: frame.grid.height,
-            n_agents: 1,
-            n_terms: density.terms.len() as u32,
-            cell_w: cell.x as f32,
-            cell_h: cell.y as f32,
-            weight_scale: 0.0,
-            seg_per_row: 0,
-            pair_capacity: 0,
-            fix_shift_x: 0,
-            fix_shift_y: 0,
-            record_words: 0,
-        };
-        self.ctx
-            .queue
-            .write_buffer(&self.params, 0, bytemuck::bytes_of(&params));
-        let mut encoder = self.ctx.device.create_command_encoder(&Default::default());
-        {
-            let mut pass = encoder.begin_compute_pass(&Default::default());
-            self.density.encode(
-                &self.ctx,
-                &mut pass,
-                &self.params,
-                density,
-                &frame,
-                quant.prescale(),
-            )?;
-        }
-        let bytes = frame.grid.cells() as u64 * 4;
-        self.staging.ensure(&self.ctx, bytes)?;
-        encoder.copy_buffer_to_buffer(self.density.psi(), 0, self.staging.buffer(), 0, bytes);
-        let data = self.submit_and_read(encoder, bytes)?;
-        let unscale = 1.0 / quant.prescale();
-        Ok(bytemuck::cast_slice::<u8, f32>(&data)
-            .iter()
-            .map(|&v| (v as f64 * unscale) as f32)
-            .collect())
-    }
-
     /// Records the copies of what `layout` names into `dst` from byte `base` on.
     pub(super) fn copy_results(
         &mut self,
