@@ -10,7 +10,9 @@
 //! With exact labels the reduction runs inside the labelling's first pass (see
 //! [`crate::labels::gpu_certify::Fusion`]): the grid's labels and Psi are read once, and the
 //! separate reduction pass is skipped, unless the plan turns that off (for tests and timings
-//! comparing the two; the sums are the same bits).
+//! comparing the two; the sums are the same bits). On a step whose density the Psi grid does
+//! not hold yet, that pass also evaluates the density and writes the grid, and the density
+//! pass is skipped ([`crate::EngineConfig::fused_density`]; same WGSL, same bits).
 
 use super::plan::{StepPlan, TransferCounts};
 use crate::density::gpu::DensityStage;
@@ -26,7 +28,7 @@ use crate::integrals::gpu::IntegralStage;
 use crate::integrals::{self, CellStats};
 use crate::labels::flood_walk;
 use crate::labels::gpu::LabelStage;
-use crate::labels::gpu_certify::Fusion;
+use crate::labels::gpu_certify::{FusedDensity, Fusion};
 use crate::labels::jfa_twin::seed_cells;
 use crate::neighbours::gpu::NeighbourStage;
 use crate::world::Frame;
@@ -326,12 +328,21 @@ impl GpuBackend {
         let mut traffic = GridTraffic::default();
         {
             let mut pass = encoder.begin_compute_pass(&Default::default());
-            if self.encode_density(&mut pass, density, &quant)? {
+            let evaluate = self.upload_density(density, &quant)?;
+            // A density the grid does not hold yet is evaluated by the first labelling pass
+            // where it can take it in, else by its own pass.
+            let inline =
+                evaluate && fused && plan.fused_density && self.labels.can_fuse_density(labelling);
+            if evaluate && !inline {
+                self.density.record(&mut pass, &frame);
                 traffic.pass(cells, buffers::DENSITY);
             }
+            let (terms, images) = self.density.terms_and_images();
             let fusion = fused.then_some(Fusion {
                 psi: self.density.psi(),
                 acc: self.integrals.accumulators(),
+                density: FusedDensity { terms, images },
+                evaluate: inline,
             });
             self.labels.encode(
                 &self.ctx,
@@ -446,54 +457,6 @@ impl GpuBackend {
             Vec::new()
         };
         Ok(integrals::finish(agents, neighbours, labels))
-    }
-
-    /// Psi at every cell centre as the GPU evaluates it (f32, row-major): evaluated from the
-    /// prescaled terms as in a step, then scaled back (so magnitudes beyond f32's range come
-    /// out infinite or zero here, though a step integrates them).
-    pub fn sample_density(&mut self, density: &ResolvedDensity<'_>) -> Result<Vec<f32>> {
-        self.ensure(1)?;
-        let quant = Quantisation::for_bound(density.bound());
-        let frame = self.frame;
-        let cell = frame.cell_size();
-        let params = Params {
-            width: frame.grid.width,
-            height: frame.grid.height,
-            n_agents: 1,
-            n_terms: density.terms.len() as u32,
-            cell_w: cell.x as f32,
-            cell_h: cell.y as f32,
-            weight_scale: 0.0,
-            seg_per_row: 0,
-            pair_capacity: 0,
-            fix_shift_x: 0,
-            fix_shift_y: 0,
-            record_words: 0,
-        };
-        self.ctx
-            .queue
-            .write_buffer(&self.params, 0, bytemuck::bytes_of(&params));
-        let mut encoder = self.ctx.device.create_command_encoder(&Default::default());
-        {
-            let mut pass = encoder.begin_compute_pass(&Default::default());
-            self.density.encode(
-                &self.ctx,
-                &mut pass,
-                &self.params,
-                density,
-                &frame,
-                quant.prescale(),
-            )?;
-        }
-        let bytes = frame.grid.cells() as u64 * 4;
-        self.staging.ensure(&self.ctx, bytes)?;
-        encoder.copy_buffer_to_buffer(self.density.psi(), 0, self.staging.buffer(), 0, bytes);
-        let data = self.submit_and_read(encoder, bytes)?;
-        let unscale = 1.0 / quant.prescale();
-        Ok(bytemuck::cast_slice::<u8, f32>(&data)
-            .iter()
-            .map(|&v| (v as f64 * unscale) as f32)
-            .collect())
     }
 
     /// Records the copies of what `layout` names into `dst` from byte `base` on.

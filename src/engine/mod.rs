@@ -78,6 +78,13 @@ pub struct EngineConfig {
     /// sums are the same bits either way; off, the separate reduction pass runs (for timing
     /// the fusion).
     pub fused_reduction: bool,
+    /// Whether, with the reduction fused in, the exact labelling's first pass also evaluates
+    /// the density on a step whose density the Psi grid does not hold yet (a moving one, or a
+    /// static one's first step), writing the grid itself instead of after a density pass of
+    /// its own: one pass over the grid fewer and Psi not read back in (see
+    /// [`crate::labels::gpu_certify::Fusion::evaluate`]). Same WGSL, so the same bits either
+    /// way; off, the density pass runs (for timing the fusion).
+    pub fused_density: bool,
     /// Whether per-agent costs `J_k` (and their total) are computed. Off, every cost is 0
     /// on both backends and the GPU reads back 20 bytes per agent instead of 24: for
     /// callers that use only masses and centroids.
@@ -105,6 +112,7 @@ impl EngineConfig {
             read_labels: false,
             warm_start: true,
             fused_reduction: true,
+            fused_density: true,
             costs: true,
             obstacles: None,
             range: None,
@@ -151,6 +159,12 @@ impl EngineConfig {
     /// Sets whether the GPU's exact labelling takes the reduction in.
     pub fn fused_reduction(mut self, on: bool) -> EngineConfig {
         self.fused_reduction = on;
+        self
+    }
+
+    /// Sets whether the GPU's exact labelling evaluates the density itself where it can.
+    pub fn fused_density(mut self, on: bool) -> EngineConfig {
+        self.fused_density = on;
         self
     }
 
@@ -204,6 +218,7 @@ impl EngineConfig {
             read_labels: self.read_labels,
             warm_start: self.warm_start,
             fused_reduction: self.fused_reduction,
+            fused_density: self.fused_density,
             costs: self.costs,
         }
     }
@@ -236,7 +251,25 @@ impl Engine {
     /// Opens the backend. `Backend::Auto` falls back to the CPU when no adapter exists;
     /// `Backend::Gpu` errors then, saying how to get one.
     pub fn new(config: EngineConfig) -> Result<Engine> {
+        Engine::open(config, None)
+    }
+
+    /// Opens a `Backend::Gpu` engine on an opened device (for tests of what a device with
+    /// other limits does, [`GpuContext::with_default_limits`]).
+    #[doc(hidden)]
+    pub fn new_on_device(config: EngineConfig, device: GpuContext) -> Result<Engine> {
+        if config.backend != Backend::Gpu {
+            return Err(Error::Input(
+                "an engine on a given device needs Backend::Gpu".into(),
+            ));
+        }
+        Engine::open(config, Some(device))
+    }
+
+    /// Opens the backend, on `device` when given.
+    fn open(config: EngineConfig, device: Option<GpuContext>) -> Result<Engine> {
         let frame = Frame::new(config.world, config.grid)?;
+        let gpu = || device.clone().map_or_else(GpuContext::new, Ok);
         // The CPU backend's grid buffers are the larger: checked for every backend, as Auto
         // may fall back to it.
         let cpu = config.backend != Backend::Gpu;
@@ -258,15 +291,11 @@ impl Engine {
         let active = match config.backend {
             Backend::Gpu if geo.is_some() => {
                 let step = geo.expect("a geodesic step");
-                Active::Gpu(Box::new(GpuBackend::with_geo(
-                    GpuContext::new()?,
-                    frame,
-                    step,
-                )?))
+                Active::Gpu(Box::new(GpuBackend::with_geo(gpu()?, frame, step)?))
             }
             _ if geo.is_some() => Active::Cpu(CpuBackend::with_geo(&frame, geo)?),
             Backend::Cpu => Active::Cpu(CpuBackend::new(&frame)?),
-            Backend::Gpu => Active::Gpu(Box::new(GpuBackend::new(GpuContext::new()?, frame)?)),
+            Backend::Gpu => Active::Gpu(Box::new(GpuBackend::new(gpu()?, frame)?)),
             Backend::Auto => {
                 // A software adapter only when the environment asks for one: on a CPU-only
                 // machine the CPU backend measured faster than lavapipe and llvmpipe.
