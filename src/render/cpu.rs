@@ -16,26 +16,32 @@
 
 use super::encode::{self, Encoded, NO_CELL, TILE};
 use super::overlay::{RowScratch, Shapes};
-use super::paint::{mix, quantise, CellPaint, CellPaints, Rgb};
+use super::paint::{mix, quantise, CellPaint, CellPaints, PaintCache, Rgb};
 use super::{Cells, Scene};
 use crate::error::{Error, Result};
 use rayon::prelude::*;
 
-/// Draws scenes on the CPU; holds no state beyond an output buffer.
+/// Draws scenes on the CPU; keeps the last frame's cell paints ([`PaintCache`]), so
+/// drawing the frames of one run through one renderer paints only the cells that changed.
 #[derive(Debug, Default)]
-pub struct CpuRenderer {}
+pub struct CpuRenderer {
+    paints: PaintCache,
+}
 
 impl CpuRenderer {
     /// A CPU renderer.
     pub fn new() -> CpuRenderer {
-        CpuRenderer {}
+        CpuRenderer::default()
     }
 
     /// Draws `scene` after validating it; its grids must be on the host.
     pub fn render(&mut self, scene: &Scene) -> Result<image::RgbaImage> {
         let (density, labels) = host_cells(scene)?;
         let enc = encode::encode(scene);
-        Ok(rasterise(&enc, density, labels))
+        let mut out = Vec::new();
+        rasterise_into::<4>(&enc, density, labels, &mut self.paints, &mut out);
+        let (w, h) = (enc.params.width, enc.params.height);
+        Ok(image::RgbaImage::from_raw(w, h, out).expect("buffer has width * height * 4 bytes"))
     }
 
     /// Draws `scene` as [`CpuRenderer::render`] does, without the alpha channel (always
@@ -45,7 +51,7 @@ impl CpuRenderer {
         let (density, labels) = host_cells(scene)?;
         let enc = encode::encode(scene);
         let mut out = buffer;
-        rasterise_into::<3>(&enc, density, labels, &mut out);
+        rasterise_into::<3>(&enc, density, labels, &mut self.paints, &mut out);
         let (w, h) = (enc.params.width, enc.params.height);
         Ok(image::RgbImage::from_raw(w, h, out).expect("buffer has width * height * 3 bytes"))
     }
@@ -64,32 +70,26 @@ fn host_cells<'a>(scene: &Scene<'a>) -> Result<(&'a [f32], &'a [u32])> {
     }
 }
 
-/// Rasterises an encoded scene into RGBA8.
-pub(crate) fn rasterise(enc: &Encoded, density: &[f32], labels: &[u32]) -> image::RgbaImage {
-    let mut out = Vec::new();
-    rasterise_into::<4>(enc, density, labels, &mut out);
-    let (w, h) = (enc.params.width, enc.params.height);
-    image::RgbaImage::from_raw(w, h, out).expect("buffer has width * height * 4 bytes")
-}
-
 /// Rasterises an encoded scene into `out` (resized to `width * height * C` bytes; its old
 /// contents are all overwritten, so a recycled buffer needs no clearing): `C = 4` writes
-/// RGBA8, `C = 3` the same pixels without their alpha (always 255).
+/// RGBA8, `C = 3` the same pixels without their alpha (always 255). The cells' paints come
+/// from `paints`, brought up to date with this frame's density and labels.
 ///
 /// Rows are drawn in bands of [`TILE`] rows in parallel. Within a band a row starts as a copy
 /// of its *base row*, the cell colours with their borders ([`base_row`]), which depends only
 /// on the grid row under it and the one under the next picture row, so it is drawn once per
 /// such pair and copied to the other rows; then the shapes are mixed in
 /// ([`Shapes::overlay_row`]).
-pub(crate) fn rasterise_into<const C: usize>(
+fn rasterise_into<const C: usize>(
     enc: &Encoded,
     density: &[f32],
     labels: &[u32],
+    paints: &mut PaintCache,
     out: &mut Vec<u8>,
 ) {
     let (w, h) = (enc.params.width as usize, enc.params.height as usize);
     out.resize(w * h * C, 0);
-    let cells = CellPaints::new(enc, density, labels);
+    let cells = CellPaints::new(enc, density, labels, paints);
     let shapes = Shapes::new(enc);
     let runs = column_runs(&enc.pixel_cells[..w]);
     let band = TILE as usize * w * C;
@@ -281,19 +281,21 @@ mod tests {
         }
     }
 
-    /// Asserts that [`rasterise`] and the RGB [`rasterise_into`] (into a recycled buffer of
-    /// another size) draw every pixel of `scene` as the per-pixel reference does.
-    fn assert_matches_reference(scene: &Scene, what: &str) {
+    /// Asserts that `renderer` (whatever frames it drew before) draws every pixel of
+    /// `scene` as the per-pixel reference does, in RGBA and in RGB (into a recycled buffer
+    /// of another size).
+    fn assert_matches_reference(renderer: &mut CpuRenderer, scene: &Scene, what: &str) {
         let Cells::Host { density, labels } = scene.cells else {
             unreachable!("host scenes only")
         };
-        scene.validate().expect("a valid scene");
-        let enc = encode::encode(scene);
-        let got = rasterise(&enc, density, labels);
-        let mut rgb = vec![7u8; 123];
-        rasterise_into::<3>(&enc, density, labels, &mut rgb);
+        let got = renderer.render(scene).expect("a valid scene");
+        let rgb = renderer.render_rgb(scene, vec![7u8; 123]).unwrap();
         let alpha_dropped: Vec<u8> = got.pixels().flat_map(|p| [p[0], p[1], p[2]]).collect();
-        assert!(rgb == alpha_dropped, "{what}: the RGB raster differs");
+        assert!(
+            rgb.as_raw() == &alpha_dropped,
+            "{what}: the RGB raster differs"
+        );
+        let enc = encode::encode(scene);
         let (w, h) = got.dimensions();
         let mut differ = Vec::new();
         for py in 0..h {
@@ -354,6 +356,7 @@ mod tests {
                 trail: &trails[k],
             })
             .collect();
+        let mut renderer = CpuRenderer::new();
         for (w, h, tint) in [(800, 700, false), (50, 40, true), (300, 120, true)] {
             let scene = Scene {
                 time: 12.5,
@@ -363,7 +366,7 @@ mod tests {
                 },
                 ..host_scene(frame, &density, &labels, &agents)
             };
-            assert_matches_reference(&scene, &format!("busy scene {w}x{h}"));
+            assert_matches_reference(&mut renderer, &scene, &format!("busy scene {w}x{h}"));
         }
     }
 
@@ -374,6 +377,7 @@ mod tests {
     #[test]
     fn random_scenes_equal_the_per_pixel_shader_bit_for_bit() {
         let mut rng = ChaCha8Rng::seed_from_u64(13);
+        let mut renderer = CpuRenderer::new();
         for case in 0..24 {
             let (ww, wh) = (rng.random_range(1.0..20.0), rng.random_range(1.0..20.0));
             let grid = Grid::new(rng.random_range(1..90), rng.random_range(1..90)).unwrap();
@@ -459,7 +463,74 @@ mod tests {
                 },
                 ..host_scene(frame, &density, &labels, &agents)
             };
-            assert_matches_reference(&scene, &format!("random scene {case}"));
+            assert_matches_reference(&mut renderer, &scene, &format!("random scene {case}"));
+        }
+    }
+
+    /// One renderer drawing a run of frames on one grid, as a recorder does: each frame
+    /// moves the agents (labels change along the borders), gives a quarter of the cells a
+    /// new density, blocks and unreaches random cells, and some frames change the colour
+    /// scale or the tint. Every frame must equal the reference: a cell painted from a
+    /// stale density, label or palette would show the previous frame's colour.
+    #[test]
+    fn frames_drawn_in_sequence_through_one_renderer_equal_the_reference() {
+        let frame = Frame::new(
+            World::new(0.0, 0.0, 10.0, 10.0).unwrap(),
+            Grid::new(40, 40).unwrap(),
+        )
+        .unwrap();
+        let mut rng = ChaCha8Rng::seed_from_u64(6);
+        let mut pos: Vec<DVec2> = (0..4)
+            .map(|_| DVec2::new(rng.random_range(1.0..9.0), rng.random_range(1.0..9.0)))
+            .collect();
+        let mut density = vec![0.5f32; frame.grid.cells()];
+        let mut renderer = CpuRenderer::new();
+        for f in 0..8 {
+            for p in &mut pos {
+                *p += DVec2::new(rng.random_range(-0.6..0.6), rng.random_range(-0.6..0.6));
+            }
+            for d in &mut density {
+                if rng.random_range(0..4) == 0 {
+                    *d = rng.random_range(0.0..2.0);
+                }
+            }
+            let mut labels = Vec::with_capacity(density.len());
+            for j in 0..frame.grid.height {
+                for i in 0..frame.grid.width {
+                    let c = frame.cell_centre(i, j);
+                    let k = (0..pos.len())
+                        .min_by(|&a, &b| c.distance(pos[a]).total_cmp(&c.distance(pos[b])))
+                        .unwrap();
+                    labels.push(match rng.random_range(0..30) {
+                        0 => BLOCKED_LABEL,
+                        1 => NO_LABEL,
+                        _ => k as u32,
+                    });
+                }
+            }
+            let agents: Vec<AgentView> = pos
+                .iter()
+                .map(|p| AgentView {
+                    x: p.x,
+                    y: p.y,
+                    phi: 0.3,
+                    target: None,
+                    trail: &[],
+                })
+                .collect();
+            let scene = Scene {
+                scale: if f % 3 == 2 {
+                    ColourScale { min: 0.2, max: 1.5 }
+                } else {
+                    ColourScale { min: 0.0, max: 2.0 }
+                },
+                options: RenderOptions {
+                    tint: f % 4 == 3,
+                    ..RenderOptions::sized(160, 160)
+                },
+                ..host_scene(frame, &density, &labels, &agents)
+            };
+            assert_matches_reference(&mut renderer, &scene, &format!("frame {f} of a run"));
         }
     }
 }

@@ -5,12 +5,15 @@
 //! Output: per cell a [`CellPaint`], its colour in `[0, 1]` floats (what borders and shapes
 //! are mixed into) and that colour quantised to RGBA8 (what a pixel with nothing mixed in
 //! gets). A table ([`CellPaints`]) when the grid has no more cells than the picture has
-//! pixels (several pixels then share a cell), else on demand per pixel.
+//! pixels (several pixels then share a cell), else on demand per pixel. The table is kept
+//! from frame to frame ([`PaintCache`]) and only the cells whose density or label changed
+//! are painted again.
 //!
 //! Invariant: the arithmetic is the shader's operation for operation, so the colours are
 //! bit-identical to it; the colour map's differences `b - a` are taken once per frame
-//! instead of per cell, which is the same f32 subtraction. `cpu.rs` tests it against the
-//! per-pixel reference.
+//! instead of per cell, which is the same f32 subtraction. A cached paint is used only for
+//! the same parameters, colours, density bits and label it was painted from. `cpu.rs`
+//! tests it against the per-pixel reference, frame after frame through one cache.
 
 use super::encode::{Encoded, Params, NO_CELL};
 use super::{BLOCKED_LABEL, NO_LABEL};
@@ -120,6 +123,69 @@ impl Palette {
     }
 }
 
+/// The cell paint table of the last frame a [`super::CpuRenderer`] drew, with the inputs
+/// it was computed from: the scene's parameters and colour table, and each cell's density
+/// (as bits) and label. A paint is a pure function of those, so the next frame recomputes
+/// only the cells whose density or label changed (in a run most frames change a few
+/// hundred cells of tens of thousands: labels along moving borders, and a density only
+/// while it moves), and all of them when the parameters or colours changed.
+#[derive(Debug, Default)]
+pub(super) struct PaintCache {
+    params: Option<Params>,
+    colours: Vec<[f32; 4]>,
+    density: Vec<u32>,
+    labels: Vec<u32>,
+    table: Vec<CellPaint>,
+}
+
+impl PaintCache {
+    /// Brings the table up to date with `density` and `labels` (grid-sized) under
+    /// `palette`, by bands of grid rows in parallel; returns it.
+    fn update(
+        &mut self,
+        enc: &Encoded,
+        palette: &Palette,
+        density: &[f32],
+        labels: &[u32],
+    ) -> &[CellPaint] {
+        let cells = density.len();
+        let valid = self.params == Some(enc.params)
+            && self.colours == enc.colours
+            && self.table.len() == cells;
+        if !valid {
+            self.params = Some(enc.params);
+            self.colours.clone_from(&enc.colours);
+            self.table.clear();
+            self.table.resize(cells, CellPaint::of([0.0; 3]));
+            self.density.clear();
+            self.labels.clear();
+        }
+        // An empty cache (first frame, or invalidated) paints every cell.
+        let fresh = self.density.is_empty();
+        if fresh {
+            self.density.extend(density.iter().map(|d| d.to_bits()));
+            self.labels.extend_from_slice(labels);
+        }
+        let rows = 32 * enc.params.grid_w.max(1) as usize;
+        self.table
+            .par_chunks_mut(rows)
+            .zip(self.density.par_chunks_mut(rows))
+            .zip(self.labels.par_chunks_mut(rows))
+            .zip(density.par_chunks(rows).zip(labels.par_chunks(rows)))
+            .for_each(|(((out, seen_d), seen_l), (density, labels))| {
+                let cells = out.iter_mut().zip(seen_d).zip(seen_l);
+                for (((o, seen_d), seen_l), (&d, &l)) in cells.zip(density.iter().zip(labels)) {
+                    if fresh || *seen_d != d.to_bits() || *seen_l != l {
+                        *o = palette.paint(d, l);
+                        *seen_d = d.to_bits();
+                        *seen_l = l;
+                    }
+                }
+            });
+        &self.table
+    }
+}
+
 /// Every grid cell's paint, as a table or computed when asked; see the module docs.
 pub(super) struct CellPaints<'a> {
     palette: Palette,
@@ -127,30 +193,23 @@ pub(super) struct CellPaints<'a> {
     grid_w: u32,
     density: &'a [f32],
     labels: &'a [u32],
-    table: Option<Vec<CellPaint>>,
+    table: Option<&'a [CellPaint]>,
 }
 
 impl<'a> CellPaints<'a> {
     /// The paints of a frame's cells: a table when the picture has at least as many pixels
-    /// as the grid has cells, filled by bands of grid rows in parallel.
-    pub fn new(enc: &Encoded, density: &'a [f32], labels: &'a [u32]) -> CellPaints<'a> {
+    /// as the grid has cells, kept in `cache` from frame to frame ([`PaintCache`]).
+    pub fn new(
+        enc: &Encoded,
+        density: &'a [f32],
+        labels: &'a [u32],
+        cache: &'a mut PaintCache,
+    ) -> CellPaints<'a> {
         let p = &enc.params;
         let palette = Palette::of(enc);
         let (gw, gh) = (p.grid_w as usize, p.grid_h as usize);
-        let table = (gw * gh <= p.width as usize * p.height as usize).then(|| {
-            let blank = CellPaint::of([0.0; 3]);
-            let mut table = vec![blank; gw * gh];
-            let rows = 32 * gw;
-            table
-                .par_chunks_mut(rows)
-                .zip(density.par_chunks(rows).zip(labels.par_chunks(rows)))
-                .for_each(|(out, (density, labels))| {
-                    for ((o, &d), &l) in out.iter_mut().zip(density).zip(labels) {
-                        *o = palette.paint(d, l);
-                    }
-                });
-            table
-        });
+        let table = (gw * gh <= p.width as usize * p.height as usize)
+            .then(|| cache.update(enc, &palette, density, labels));
         CellPaints {
             palette,
             background: CellPaint::of(rgb(p.background)),
