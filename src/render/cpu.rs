@@ -10,22 +10,34 @@
 //! cell's colour, mixed with white on a border, and a border needs a neighbour in another
 //! cell, so a row is filled run by run of columns over one cell (`base_row`: the right-hand
 //! test only at a run's end, the test below only on rows whose next row lies in another
-//! cell row), and rows over the same cells are copies of one another. The shapes are then
+//! cell row), and rows over the same cells are copies of one another. A renderer keeps the
+//! paints and the base rows between frames and redraws only what the cells that changed
+//! reach (`paint.rs`, `base_rows.rs`), so a run's frames cost little more than their
+//! shapes and the copies. The shapes are then
 //! mixed into the pixels they can cover (`overlay.rs`). Every pixel is bit-identical to the
 //! per-pixel reference (`reference.rs`, tested here on a busy scene and on random ones).
 
+use super::base_rows::{base_row, bordered, column_runs, BaseRows, Runs};
 use super::encode::{self, Encoded, NO_CELL, TILE};
 use super::overlay::{RowScratch, Shapes};
-use super::paint::{mix, quantise, CellPaint, CellPaints, PaintCache, Rgb};
+use super::paint::{mix, CellPaints, PaintCache, Rgb};
 use super::{Cells, Scene};
 use crate::error::{Error, Result};
 use rayon::prelude::*;
 
-/// Draws scenes on the CPU; keeps the last frame's cell paints ([`PaintCache`]), so
-/// drawing the frames of one run through one renderer paints only the cells that changed.
+/// Draws scenes on the CPU; keeps the last frame's cell paints ([`PaintCache`]) and base
+/// rows ([`BaseRows`]), so drawing the frames of one run through one renderer repaints
+/// only what the cells that changed reach.
 #[derive(Debug, Default)]
 pub struct CpuRenderer {
+    kept: Box<Kept>,
+}
+
+/// What a [`CpuRenderer`] keeps between frames (boxed: a renderer is passed around by value).
+#[derive(Debug, Default)]
+struct Kept {
     paints: PaintCache,
+    base_rows: BaseRows,
 }
 
 impl CpuRenderer {
@@ -39,7 +51,7 @@ impl CpuRenderer {
         let (density, labels) = host_cells(scene)?;
         let enc = encode::encode(scene);
         let mut out = Vec::new();
-        rasterise_into::<4>(&enc, density, labels, &mut self.paints, &mut out);
+        rasterise_into::<4>(&enc, density, labels, &mut self.kept, &mut out);
         let (w, h) = (enc.params.width, enc.params.height);
         Ok(image::RgbaImage::from_raw(w, h, out).expect("buffer has width * height * 4 bytes"))
     }
@@ -51,7 +63,7 @@ impl CpuRenderer {
         let (density, labels) = host_cells(scene)?;
         let enc = encode::encode(scene);
         let mut out = buffer;
-        rasterise_into::<3>(&enc, density, labels, &mut self.paints, &mut out);
+        rasterise_into::<3>(&enc, density, labels, &mut self.kept, &mut out);
         let (w, h) = (enc.params.width, enc.params.height);
         Ok(image::RgbImage::from_raw(w, h, out).expect("buffer has width * height * 3 bytes"))
     }
@@ -72,26 +84,30 @@ fn host_cells<'a>(scene: &Scene<'a>) -> Result<(&'a [f32], &'a [u32])> {
 
 /// Rasterises an encoded scene into `out` (resized to `width * height * C` bytes; its old
 /// contents are all overwritten, so a recycled buffer needs no clearing): `C = 4` writes
-/// RGBA8, `C = 3` the same pixels without their alpha (always 255). The cells' paints come
-/// from `paints`, brought up to date with this frame's density and labels.
+/// RGBA8, `C = 3` the same pixels without their alpha (always 255). The cells' paints and
+/// base rows come from `kept`'s caches, brought up to date with this frame.
 ///
-/// Rows are drawn in bands of [`TILE`] rows in parallel. Within a band a row starts as a copy
-/// of its *base row*, the cell colours with their borders ([`base_row`]), which depends only
-/// on the grid row under it and the one under the next picture row, so it is drawn once per
-/// such pair and copied to the other rows; then the shapes are mixed in
-/// ([`Shapes::overlay_row`]).
+/// Rows are drawn in bands of [`TILE`] rows in parallel. A row starts as a copy of its
+/// *base row*, the cell colours with their borders ([`base_row`]), which depends only on
+/// the grid row under it and the one under the next picture row: the kept one
+/// ([`BaseRows`]), or where none is kept one drawn per band for each such pair. Then the
+/// border below and the shapes are mixed in ([`Shapes::overlay_row`]).
 fn rasterise_into<const C: usize>(
     enc: &Encoded,
     density: &[f32],
     labels: &[u32],
-    paints: &mut PaintCache,
+    kept: &mut Kept,
     out: &mut Vec<u8>,
 ) {
     let (w, h) = (enc.params.width as usize, enc.params.height as usize);
     out.resize(w * h * C, 0);
-    let cells = CellPaints::new(enc, density, labels, paints);
+    let cells = CellPaints::new(enc, density, labels, &mut kept.paints);
     let shapes = Shapes::new(enc);
     let runs = column_runs(&enc.pixel_cells[..w]);
+    let base_rows = kept
+        .base_rows
+        .update::<C>(enc, labels, &runs, &cells)
+        .then_some(&kept.base_rows);
     let band = TILE as usize * w * C;
     // As many pieces as threads, not one per band: each piece a thread takes costs CPU
     // time in rayon beyond the drawing (waking, stealing, waiting for the next piece).
@@ -108,11 +124,16 @@ fn rasterise_into<const C: usize>(
             for (r, row) in rows.chunks_mut(w * C).enumerate() {
                 let py = (b * TILE as usize + r) as u32;
                 let (cj, below) = row_cells(enc, py);
-                if base_cj != Some(cj) {
-                    base_row::<C>(enc, labels, &runs, cj, &cells, base);
-                    base_cj = Some(cj);
+                match base_rows {
+                    Some(kept) => row.copy_from_slice(kept.row(cj, w * C)),
+                    None => {
+                        if base_cj != Some(cj) {
+                            base_row::<C>(enc, labels, &runs, cj, &cells, base);
+                            base_cj = Some(cj);
+                        }
+                        row.copy_from_slice(base);
+                    }
                 }
-                row.copy_from_slice(base);
                 if let Some(cj2) = below {
                     border_below::<C>(enc, labels, &runs, cj, cj2, &cells, row);
                 }
@@ -122,19 +143,6 @@ fn rasterise_into<const C: usize>(
                 }
             }
         });
-}
-
-/// The runs `(ci, x0, x1)` of picture columns `x0..x1` over one grid column `ci` (or
-/// [`NO_CELL`]), left to right.
-fn column_runs(columns: &[u32]) -> Vec<(u32, usize, usize)> {
-    let mut runs: Vec<(u32, usize, usize)> = Vec::new();
-    for (x, &ci) in columns.iter().enumerate() {
-        match runs.last_mut() {
-            Some(run) if run.0 == ci => run.2 = x + 1,
-            _ => runs.push((ci, x, x + 1)),
-        }
-    }
-    runs
 }
 
 /// The grid row under picture row `py`, and the grid row under the next picture row when
@@ -155,57 +163,12 @@ fn fill<const C: usize>(row: &mut [u8], x0: usize, x1: usize, rgba: [u8; 4]) {
     }
 }
 
-/// Writes pixel `x` of `row` as one 4-byte store: for RGB the store also writes the next
-/// pixel's first byte, so the caller must write pixel `x + 1` after it (as [`base_row`],
-/// left to right, does); the row's last pixel is written alone.
-#[inline(always)]
-fn put<const C: usize>(row: &mut [u8], x: usize, rgba: [u8; 4]) {
-    match row.get_mut(x * C..x * C + 4) {
-        Some(word) => word.copy_from_slice(&rgba),
-        None => row[x * C..x * C + C].copy_from_slice(&rgba[..C]),
-    }
-}
-
-/// A cell's colour mixed with a border's white, quantised.
-fn bordered(enc: &Encoded, cell: &CellPaint) -> [u8; 4] {
-    quantise(mix(cell.colour, [1.0; 3], enc.params.border_alpha))
-}
-
-/// A row's pixels over grid row `cj` as the shader draws them where no shape reaches and
-/// the next row lies in the same grid row: per run of columns over one cell, the cell's
-/// colour, mixed with white on the run's last pixel where the label to its right differs
-/// (within a run the right neighbour is the same cell). [`border_below`] adds the rest.
-fn base_row<const C: usize>(
-    enc: &Encoded,
-    labels: &[u32],
-    runs: &[(u32, usize, usize)],
-    cj: u32,
-    cells: &CellPaints,
-    row: &mut [u8],
-) {
-    let p = &enc.params;
-    for &(ci, x0, x1) in runs {
-        let cell = cells.get(ci, cj);
-        let right = ci != NO_CELL && cj != NO_CELL && x1 < p.width as usize && {
-            let ci2 = enc.pixel_cells[x1];
-            let row_start = (cj * p.grid_w) as usize;
-            ci2 != NO_CELL && labels[row_start + ci2 as usize] != labels[row_start + ci as usize]
-        };
-        for x in x0..x1 {
-            put::<C>(row, x, cell.rgba);
-        }
-        if right {
-            put::<C>(row, x1 - 1, bordered(enc, &cell));
-        }
-    }
-}
-
 /// Turns a [`base_row`] over grid row `cj` into the row above grid row `cj2`: every run
 /// whose cell's label differs from the one below is border throughout.
 fn border_below<const C: usize>(
     enc: &Encoded,
     labels: &[u32],
-    runs: &[(u32, usize, usize)],
+    runs: &Runs,
     cj: u32,
     cj2: u32,
     cells: &CellPaints,
@@ -281,15 +244,22 @@ mod tests {
         }
     }
 
-    /// Asserts that `renderer` (whatever frames it drew before) draws every pixel of
+    /// One renderer drawing RGBA, one RGB, each keeping its caches from frame to frame.
+    #[derive(Default)]
+    struct Renderers {
+        rgba: CpuRenderer,
+        rgb: CpuRenderer,
+    }
+
+    /// Asserts that `renderers` (whatever frames they drew before) draw every pixel of
     /// `scene` as the per-pixel reference does, in RGBA and in RGB (into a recycled buffer
     /// of another size).
-    fn assert_matches_reference(renderer: &mut CpuRenderer, scene: &Scene, what: &str) {
+    fn assert_matches_reference(renderers: &mut Renderers, scene: &Scene, what: &str) {
         let Cells::Host { density, labels } = scene.cells else {
             unreachable!("host scenes only")
         };
-        let got = renderer.render(scene).expect("a valid scene");
-        let rgb = renderer.render_rgb(scene, vec![7u8; 123]).unwrap();
+        let got = renderers.rgba.render(scene).expect("a valid scene");
+        let rgb = renderers.rgb.render_rgb(scene, vec![7u8; 123]).unwrap();
         let alpha_dropped: Vec<u8> = got.pixels().flat_map(|p| [p[0], p[1], p[2]]).collect();
         assert!(
             rgb.as_raw() == &alpha_dropped,
@@ -356,7 +326,7 @@ mod tests {
                 trail: &trails[k],
             })
             .collect();
-        let mut renderer = CpuRenderer::new();
+        let mut renderers = Renderers::default();
         for (w, h, tint) in [(800, 700, false), (50, 40, true), (300, 120, true)] {
             let scene = Scene {
                 time: 12.5,
@@ -366,7 +336,7 @@ mod tests {
                 },
                 ..host_scene(frame, &density, &labels, &agents)
             };
-            assert_matches_reference(&mut renderer, &scene, &format!("busy scene {w}x{h}"));
+            assert_matches_reference(&mut renderers, &scene, &format!("busy scene {w}x{h}"));
         }
     }
 
@@ -377,7 +347,7 @@ mod tests {
     #[test]
     fn random_scenes_equal_the_per_pixel_shader_bit_for_bit() {
         let mut rng = ChaCha8Rng::seed_from_u64(13);
-        let mut renderer = CpuRenderer::new();
+        let mut renderers = Renderers::default();
         for case in 0..24 {
             let (ww, wh) = (rng.random_range(1.0..20.0), rng.random_range(1.0..20.0));
             let grid = Grid::new(rng.random_range(1..90), rng.random_range(1..90)).unwrap();
@@ -463,20 +433,21 @@ mod tests {
                 },
                 ..host_scene(frame, &density, &labels, &agents)
             };
-            assert_matches_reference(&mut renderer, &scene, &format!("random scene {case}"));
+            assert_matches_reference(&mut renderers, &scene, &format!("random scene {case}"));
         }
     }
 
-    /// One renderer drawing a run of frames on one grid, as a recorder does: each frame
-    /// moves the agents (labels change along the borders), gives a quarter of the cells a
-    /// new density, blocks and unreaches random cells, and some frames change the colour
-    /// scale or the tint. Every frame must equal the reference: a cell painted from a
+    /// Renderers drawing a run of frames on one grid, as a recorder does: each frame moves
+    /// the agents (labels change along the borders), every other frame gives a quarter of
+    /// the cells a new density, random cells are blocked and unreached, and some frames
+    /// change the colour scale or the tint; the world is letterboxed (background rows).
+    /// Every frame must equal the reference: a cell painted, or a base row kept, from a
     /// stale density, label or palette would show the previous frame's colour.
     #[test]
     fn frames_drawn_in_sequence_through_one_renderer_equal_the_reference() {
         let frame = Frame::new(
-            World::new(0.0, 0.0, 10.0, 10.0).unwrap(),
-            Grid::new(40, 40).unwrap(),
+            World::new(0.0, 0.0, 10.0, 8.0).unwrap(),
+            Grid::new(40, 32).unwrap(),
         )
         .unwrap();
         let mut rng = ChaCha8Rng::seed_from_u64(6);
@@ -484,12 +455,12 @@ mod tests {
             .map(|_| DVec2::new(rng.random_range(1.0..9.0), rng.random_range(1.0..9.0)))
             .collect();
         let mut density = vec![0.5f32; frame.grid.cells()];
-        let mut renderer = CpuRenderer::new();
-        for f in 0..8 {
+        let mut renderers = Renderers::default();
+        for f in 0..10 {
             for p in &mut pos {
                 *p += DVec2::new(rng.random_range(-0.6..0.6), rng.random_range(-0.6..0.6));
             }
-            for d in &mut density {
+            for d in density.iter_mut().filter(|_| f % 2 == 0) {
                 if rng.random_range(0..4) == 0 {
                     *d = rng.random_range(0.0..2.0);
                 }
@@ -501,7 +472,7 @@ mod tests {
                     let k = (0..pos.len())
                         .min_by(|&a, &b| c.distance(pos[a]).total_cmp(&c.distance(pos[b])))
                         .unwrap();
-                    labels.push(match rng.random_range(0..30) {
+                    labels.push(match rng.random_range(0..300) {
                         0 => BLOCKED_LABEL,
                         1 => NO_LABEL,
                         _ => k as u32,
@@ -530,7 +501,7 @@ mod tests {
                 },
                 ..host_scene(frame, &density, &labels, &agents)
             };
-            assert_matches_reference(&mut renderer, &scene, &format!("frame {f} of a run"));
+            assert_matches_reference(&mut renderers, &scene, &format!("frame {f} of a run"));
         }
     }
 }

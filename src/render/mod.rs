@@ -48,6 +48,7 @@
 //! on the engine's own device (it binds the engine's Psi and label buffers: no read-back),
 //! else the CPU twin (on the CPU backend it takes the Psi grid the step sampled).
 
+mod base_rows;
 pub mod colour;
 pub mod cpu;
 pub mod encode;

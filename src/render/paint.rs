@@ -136,18 +136,32 @@ pub(super) struct PaintCache {
     density: Vec<u32>,
     labels: Vec<u32>,
     table: Vec<CellPaint>,
+    /// Per cell: whether the last update saw its density or label change.
+    changed: Vec<bool>,
+    /// Updates so far: lets a user of [`Changes`] tell whether it saw the one before.
+    updates: u64,
+}
+
+/// What the last [`PaintCache`] update changed, for caches built on the paints
+/// ([`super::base_rows::BaseRows`]).
+#[derive(Clone, Copy, Debug)]
+pub(super) struct Changes<'a> {
+    /// The update's number: the changes are since update `update - 1`.
+    pub update: u64,
+    /// Per cell whether its density or label changed; `None`: every cell was repainted.
+    pub cells: Option<&'a [bool]>,
 }
 
 impl PaintCache {
     /// Brings the table up to date with `density` and `labels` (grid-sized) under
-    /// `palette`, by bands of grid rows in parallel; returns it.
+    /// `palette`, by bands of grid rows in parallel; returns it and what changed.
     fn update(
         &mut self,
         enc: &Encoded,
         palette: &Palette,
         density: &[f32],
         labels: &[u32],
-    ) -> &[CellPaint] {
+    ) -> (&[CellPaint], Changes<'_>) {
         let cells = density.len();
         let valid = self.params == Some(enc.params)
             && self.colours == enc.colours
@@ -159,30 +173,40 @@ impl PaintCache {
             self.table.resize(cells, CellPaint::of([0.0; 3]));
             self.density.clear();
             self.labels.clear();
+            self.changed.clear();
         }
         // An empty cache (first frame, or invalidated) paints every cell.
         let fresh = self.density.is_empty();
         if fresh {
             self.density.extend(density.iter().map(|d| d.to_bits()));
             self.labels.extend_from_slice(labels);
+            self.changed.resize(cells, true);
         }
         let rows = 32 * enc.params.grid_w.max(1) as usize;
         self.table
             .par_chunks_mut(rows)
             .zip(self.density.par_chunks_mut(rows))
             .zip(self.labels.par_chunks_mut(rows))
+            .zip(self.changed.par_chunks_mut(rows))
             .zip(density.par_chunks(rows).zip(labels.par_chunks(rows)))
-            .for_each(|(((out, seen_d), seen_l), (density, labels))| {
-                let cells = out.iter_mut().zip(seen_d).zip(seen_l);
-                for (((o, seen_d), seen_l), (&d, &l)) in cells.zip(density.iter().zip(labels)) {
-                    if fresh || *seen_d != d.to_bits() || *seen_l != l {
+            .for_each(|((((out, seen_d), seen_l), changed), (density, labels))| {
+                let seen = seen_d.iter_mut().zip(seen_l).zip(changed);
+                let cells = out.iter_mut().zip(seen).zip(density.iter().zip(labels));
+                for ((o, ((seen_d, seen_l), changed)), (&d, &l)) in cells {
+                    *changed = fresh || *seen_d != d.to_bits() || *seen_l != l;
+                    if *changed {
                         *o = palette.paint(d, l);
                         *seen_d = d.to_bits();
                         *seen_l = l;
                     }
                 }
             });
-        &self.table
+        self.updates += 1;
+        let changes = Changes {
+            update: self.updates,
+            cells: (!fresh).then_some(&self.changed[..]),
+        };
+        (&self.table, changes)
     }
 }
 
@@ -194,6 +218,7 @@ pub(super) struct CellPaints<'a> {
     density: &'a [f32],
     labels: &'a [u32],
     table: Option<&'a [CellPaint]>,
+    changes: Option<Changes<'a>>,
 }
 
 impl<'a> CellPaints<'a> {
@@ -208,8 +233,13 @@ impl<'a> CellPaints<'a> {
         let p = &enc.params;
         let palette = Palette::of(enc);
         let (gw, gh) = (p.grid_w as usize, p.grid_h as usize);
-        let table = (gw * gh <= p.width as usize * p.height as usize)
-            .then(|| cache.update(enc, &palette, density, labels));
+        let (table, changes) = match gw * gh <= p.width as usize * p.height as usize {
+            true => {
+                let (table, changes) = cache.update(enc, &palette, density, labels);
+                (Some(table), Some(changes))
+            }
+            false => (None, None),
+        };
         CellPaints {
             palette,
             background: CellPaint::of(rgb(p.background)),
@@ -217,7 +247,13 @@ impl<'a> CellPaints<'a> {
             density,
             labels,
             table,
+            changes,
         }
+    }
+
+    /// What changed since the cache's previous update, when the paints are a table.
+    pub fn changes(&self) -> Option<Changes<'a>> {
+        self.changes
     }
 
     /// The paint of cell `(ci, cj)`, or the background's when either is [`NO_CELL`].
