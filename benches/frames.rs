@@ -13,7 +13,10 @@
 //! The scene: the `paper` preset (CPU backend) run to t = 40 s (after the second trigger),
 //! its density sampled on the 200 x 200 grid, every cell labelled with its nearest agent,
 //! each agent's target the density-weighted centroid of its cells, and a 100-frame trail
-//! (one position per 4 steps, the recorder's default stride at dt = 0.01 s).
+//! (one position per 4 steps, the recorder's default stride at dt = 0.01 s); and the same
+//! one frame stride later (t = 40.04 s). The drawing benches alternate between the two, as
+//! a run's consecutive frames do, so the renderer's kept paints and base rows redraw what
+//! changed between them (drawing one scene again would find nothing changed).
 //!
 //! `cargo bench --bench frames`.
 
@@ -39,7 +42,11 @@ struct PaperFrame {
     time: f64,
 }
 
-fn paper_frame() -> PaperFrame {
+/// Two consecutive frames of the paper run as the recorder draws them: at 4000 steps
+/// (t = 40 s) and one frame stride (4 steps) later. The benches alternate between them, so
+/// the renderer's kept paints and base rows do a real frame's work (the cells that changed
+/// in 4 steps), not the nothing a repeated frame needs.
+fn paper_frames() -> [PaperFrame; 2] {
     let scenario = presets::preset("paper").expect("the paper preset");
     let frame = Frame::new(
         scenario.world().expect("a valid world"),
@@ -49,15 +56,30 @@ fn paper_frame() -> PaperFrame {
     let mut sim = Simulation::new(scenario.clone(), Backend::Cpu).expect("a CPU simulation");
     let (steps, stride, trail) = (4000u64, 4u64, 100usize);
     let mut trails: Vec<Vec<DVec2>> = vec![Vec::new(); sim.agents().len()];
-    for step in 0..steps {
+    let mut first = None;
+    for step in 0..steps + stride {
         sim.step(&mut []).expect("a step");
         if step % stride == 0 && step + stride * trail as u64 >= steps {
             for (t, a) in trails.iter_mut().zip(sim.agents()) {
                 t.push(a.pose.position());
+                if t.len() > trail {
+                    t.remove(0);
+                }
             }
         }
+        if step + 1 == steps {
+            first = Some(snapshot(&sim, frame, &trails, steps as f64 * scenario.dt));
+        }
     }
-    let time = steps as f64 * scenario.dt;
+    let time = (steps + stride) as f64 * scenario.dt;
+    [
+        first.expect("the first frame"),
+        snapshot(&sim, frame, &trails, time),
+    ]
+}
+
+/// The frame of `sim`'s current state at `time`.
+fn snapshot(sim: &Simulation, frame: Frame, trails: &[Vec<DVec2>], time: f64) -> PaperFrame {
     let poses: Vec<[f64; 3]> = sim
         .agents()
         .iter()
@@ -94,8 +116,8 @@ fn paper_frame() -> PaperFrame {
         labels,
         poses,
         targets,
-        trails,
-        scale: ColourScale::for_density(sim.density(), scenario.duration),
+        trails: trails.to_vec(),
+        scale: ColourScale::for_density(sim.density(), sim.scenario().duration),
         time,
     }
 }
@@ -134,10 +156,9 @@ fn measure<R>(b: &mut Bencher, cpu: bool, mut f: impl FnMut() -> R) {
     }
 }
 
-fn frames(c: &mut Criterion) {
-    let data = paper_frame();
-    let agents: Vec<AgentView> = data
-        .poses
+/// The agents of `data` as drawn.
+fn agent_views(data: &PaperFrame) -> Vec<AgentView<'_>> {
+    data.poses
         .iter()
         .zip(&data.targets)
         .zip(&data.trails)
@@ -148,47 +169,79 @@ fn frames(c: &mut Criterion) {
             target: Some(*t),
             trail,
         })
-        .collect();
-    let scene = Scene {
+        .collect()
+}
+
+/// The 800 x 800 scene of `data` with `agents`.
+fn scene<'a>(data: &'a PaperFrame, agents: &'a [AgentView<'a>]) -> Scene<'a> {
+    Scene {
         frame: data.frame,
         cells: Cells::Host {
             density: &data.density,
             labels: &data.labels,
         },
-        agents: &agents,
+        agents,
         time: data.time,
         scale: data.scale,
         options: RenderOptions::sized(800, 800),
-    };
-    let mut renderer = CpuRenderer::new();
-    let picture = Picture::Rgb(renderer.render_rgb(&scene, Vec::new()).expect("a frame"));
+    }
+}
+
+fn frames(c: &mut Criterion) {
+    let data = paper_frames();
+    let agents = [agent_views(&data[0]), agent_views(&data[1])];
+    let scenes = [scene(&data[0], &agents[0]), scene(&data[1], &agents[1])];
+    let changed = data[0]
+        .density
+        .iter()
+        .zip(&data[1].density)
+        .zip(data[0].labels.iter().zip(&data[1].labels))
+        .filter(|((a, b), (k, l))| a.to_bits() != b.to_bits() || k != l)
+        .count();
+    // One renderer per pixel format, as a run has one: each keeps its own rows.
+    let (mut renderer, mut rgba_renderer) = (CpuRenderer::new(), CpuRenderer::new());
+    let picture = Picture::Rgb(
+        renderer
+            .render_rgb(&scenes[0], Vec::new())
+            .expect("a frame"),
+    );
     eprintln!(
-        "frames: 800x800 paper frame at t = {} s, {} bytes as PNG",
-        data.time,
+        "frames: 800x800 paper frames at t = {} s and {} s ({changed} of {} cells differ), \
+         {} bytes as PNG",
+        data[0].time,
+        data[1].time,
+        data[0].density.len(),
         png_bytes(&picture).len()
     );
     let mut buffer = Some(Vec::new());
+    // Which of the two scenes the next frame draws.
+    let mut next = 0;
     for (group, cpu) in [("frame_800", false), ("frame_800_cpu", true)] {
         let mut g = c.benchmark_group(group);
         g.bench_function("draw", |b| {
             measure(b, cpu, || {
+                next ^= 1;
                 let rgb = renderer
-                    .render_rgb(&scene, buffer.take().unwrap_or_default())
+                    .render_rgb(&scenes[next], buffer.take().unwrap_or_default())
                     .expect("a frame");
                 buffer = Some(rgb.into_raw());
             })
         });
         g.bench_function("draw_rgba", |b| {
-            measure(b, cpu, || renderer.render(&scene).expect("a frame"))
+            measure(b, cpu, || {
+                next ^= 1;
+                rgba_renderer.render(&scenes[next]).expect("a frame")
+            })
         });
         g.bench_function("encode_scene", |b| {
-            measure(b, cpu, || swarmcover::render::encode::encode(&scene))
+            measure(b, cpu, || swarmcover::render::encode::encode(&scenes[0]))
         });
         g.bench_function("encode_png", |b| measure(b, cpu, || png_bytes(&picture)));
         g.bench_function("draw_and_encode", |b| {
             measure(b, cpu, || {
+                next ^= 1;
                 let rgb = renderer
-                    .render_rgb(&scene, buffer.take().unwrap_or_default())
+                    .render_rgb(&scenes[next], buffer.take().unwrap_or_default())
                     .expect("a frame");
                 let picture = Picture::Rgb(rgb);
                 let len = png_bytes(&picture).len();
