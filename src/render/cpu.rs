@@ -444,7 +444,7 @@ mod tests {
     /// Every frame must equal the reference: a cell painted, or a base row kept, from a
     /// stale density, label or palette would show the previous frame's colour.
     #[test]
-    fn frames_drawn_in_sequence_through_one_renderer_equal_the_reference() {
+    fn frames_drawn_in_sequence_equal_the_reference() {
         let frame = Frame::new(
             World::new(0.0, 0.0, 10.0, 8.0).unwrap(),
             Grid::new(40, 32).unwrap(),
