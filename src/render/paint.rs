@@ -5,12 +5,15 @@
 //! Output: per cell a [`CellPaint`], its colour in `[0, 1]` floats (what borders and shapes
 //! are mixed into) and that colour quantised to RGBA8 (what a pixel with nothing mixed in
 //! gets). A table ([`CellPaints`]) when the grid has no more cells than the picture has
-//! pixels (several pixels then share a cell), else on demand per pixel.
+//! pixels (several pixels then share a cell), else on demand per pixel. The table is kept
+//! from frame to frame ([`PaintCache`]) and only the cells whose density or label changed
+//! are painted again.
 //!
 //! Invariant: the arithmetic is the shader's operation for operation, so the colours are
 //! bit-identical to it; the colour map's differences `b - a` are taken once per frame
-//! instead of per cell, which is the same f32 subtraction. `cpu.rs` tests it against the
-//! per-pixel reference.
+//! instead of per cell, which is the same f32 subtraction. A cached paint is used only for
+//! the same parameters, colours, density bits and label it was painted from. `cpu.rs`
+//! tests it against the per-pixel reference, frame after frame through one cache.
 
 use super::encode::{Encoded, Params, NO_CELL};
 use super::{BLOCKED_LABEL, NO_LABEL};
@@ -120,6 +123,93 @@ impl Palette {
     }
 }
 
+/// The cell paint table of the last frame a [`super::CpuRenderer`] drew, with the inputs
+/// it was computed from: the scene's parameters and colour table, and each cell's density
+/// (as bits) and label. A paint is a pure function of those, so the next frame recomputes
+/// only the cells whose density or label changed (in a run most frames change a few
+/// hundred cells of tens of thousands: labels along moving borders, and a density only
+/// while it moves), and all of them when the parameters or colours changed.
+#[derive(Debug, Default)]
+pub(super) struct PaintCache {
+    params: Option<Params>,
+    colours: Vec<[f32; 4]>,
+    density: Vec<u32>,
+    labels: Vec<u32>,
+    table: Vec<CellPaint>,
+    /// Per cell: whether the last update saw its density or label change.
+    changed: Vec<bool>,
+    /// Updates so far: lets a user of [`Changes`] tell whether it saw the one before.
+    updates: u64,
+}
+
+/// What the last [`PaintCache`] update changed, for caches built on the paints
+/// ([`super::base_rows::BaseRows`]).
+#[derive(Clone, Copy, Debug)]
+pub(super) struct Changes<'a> {
+    /// The update's number: the changes are since update `update - 1`.
+    pub update: u64,
+    /// Per cell whether its density or label changed; `None`: every cell was repainted.
+    pub cells: Option<&'a [bool]>,
+}
+
+impl PaintCache {
+    /// Brings the table up to date with `density` and `labels` (grid-sized) under
+    /// `palette`, by bands of grid rows in parallel; returns it and what changed.
+    fn update(
+        &mut self,
+        enc: &Encoded,
+        palette: &Palette,
+        density: &[f32],
+        labels: &[u32],
+    ) -> (&[CellPaint], Changes<'_>) {
+        let cells = density.len();
+        let valid = self.params == Some(enc.params)
+            && self.colours == enc.colours
+            && self.table.len() == cells;
+        if !valid {
+            self.params = Some(enc.params);
+            self.colours.clone_from(&enc.colours);
+            self.table.clear();
+            self.table.resize(cells, CellPaint::of([0.0; 3]));
+            self.density.clear();
+            self.labels.clear();
+            self.changed.clear();
+        }
+        // An empty cache (first frame, or invalidated) paints every cell.
+        let fresh = self.density.is_empty();
+        if fresh {
+            self.density.extend(density.iter().map(|d| d.to_bits()));
+            self.labels.extend_from_slice(labels);
+            self.changed.resize(cells, true);
+        }
+        let rows = 32 * enc.params.grid_w.max(1) as usize;
+        self.table
+            .par_chunks_mut(rows)
+            .zip(self.density.par_chunks_mut(rows))
+            .zip(self.labels.par_chunks_mut(rows))
+            .zip(self.changed.par_chunks_mut(rows))
+            .zip(density.par_chunks(rows).zip(labels.par_chunks(rows)))
+            .for_each(|((((out, seen_d), seen_l), changed), (density, labels))| {
+                let seen = seen_d.iter_mut().zip(seen_l).zip(changed);
+                let cells = out.iter_mut().zip(seen).zip(density.iter().zip(labels));
+                for ((o, ((seen_d, seen_l), changed)), (&d, &l)) in cells {
+                    *changed = fresh || *seen_d != d.to_bits() || *seen_l != l;
+                    if *changed {
+                        *o = palette.paint(d, l);
+                        *seen_d = d.to_bits();
+                        *seen_l = l;
+                    }
+                }
+            });
+        self.updates += 1;
+        let changes = Changes {
+            update: self.updates,
+            cells: (!fresh).then_some(&self.changed[..]),
+        };
+        (&self.table, changes)
+    }
+}
+
 /// Every grid cell's paint, as a table or computed when asked; see the module docs.
 pub(super) struct CellPaints<'a> {
     palette: Palette,
@@ -127,30 +217,29 @@ pub(super) struct CellPaints<'a> {
     grid_w: u32,
     density: &'a [f32],
     labels: &'a [u32],
-    table: Option<Vec<CellPaint>>,
+    table: Option<&'a [CellPaint]>,
+    changes: Option<Changes<'a>>,
 }
 
 impl<'a> CellPaints<'a> {
     /// The paints of a frame's cells: a table when the picture has at least as many pixels
-    /// as the grid has cells, filled by bands of grid rows in parallel.
-    pub fn new(enc: &Encoded, density: &'a [f32], labels: &'a [u32]) -> CellPaints<'a> {
+    /// as the grid has cells, kept in `cache` from frame to frame ([`PaintCache`]).
+    pub fn new(
+        enc: &Encoded,
+        density: &'a [f32],
+        labels: &'a [u32],
+        cache: &'a mut PaintCache,
+    ) -> CellPaints<'a> {
         let p = &enc.params;
         let palette = Palette::of(enc);
         let (gw, gh) = (p.grid_w as usize, p.grid_h as usize);
-        let table = (gw * gh <= p.width as usize * p.height as usize).then(|| {
-            let blank = CellPaint::of([0.0; 3]);
-            let mut table = vec![blank; gw * gh];
-            let rows = 32 * gw;
-            table
-                .par_chunks_mut(rows)
-                .zip(density.par_chunks(rows).zip(labels.par_chunks(rows)))
-                .for_each(|(out, (density, labels))| {
-                    for ((o, &d), &l) in out.iter_mut().zip(density).zip(labels) {
-                        *o = palette.paint(d, l);
-                    }
-                });
-            table
-        });
+        let (table, changes) = match gw * gh <= p.width as usize * p.height as usize {
+            true => {
+                let (table, changes) = cache.update(enc, &palette, density, labels);
+                (Some(table), Some(changes))
+            }
+            false => (None, None),
+        };
         CellPaints {
             palette,
             background: CellPaint::of(rgb(p.background)),
@@ -158,7 +247,13 @@ impl<'a> CellPaints<'a> {
             density,
             labels,
             table,
+            changes,
         }
+    }
+
+    /// What changed since the cache's previous update, when the paints are a table.
+    pub fn changes(&self) -> Option<Changes<'a>> {
+        self.changes
     }
 
     /// The paint of cell `(ci, cj)`, or the background's when either is [`NO_CELL`].
