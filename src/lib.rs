@@ -62,6 +62,7 @@ pub mod density;
 pub mod engine;
 pub mod error;
 pub mod gpu;
+mod huge_pages;
 pub mod integrals;
 pub mod labels;
 pub mod memory;

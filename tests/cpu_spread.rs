@@ -91,28 +91,56 @@ fn plain_pairs(labels: &[u32], w: usize) -> Vec<(u32, u32)> {
     set.into_iter().collect()
 }
 
+/// A 256 m world of 256^2 cells with a peaked density, a small spread swarm and a cluster
+/// with a few agents spread around it (seeded from `seed`).
+struct Mixed {
+    world: World,
+    grid: Grid,
+    frame: Frame,
+    density: Density,
+    small: Vec<DVec2>,
+    cluster: Vec<DVec2>,
+}
+
+fn mixed(seed: u64) -> Mixed {
+    let world = World::new(0.0, 0.0, 256.0, 256.0).unwrap();
+    let grid = Grid::new(256, 256).unwrap();
+    let density = Density::parse(
+        "gauss:cx=100,cy=140,sxx=900,sxy=0,syy=600,w=1e4 + uniform:value=0.01",
+        &world,
+    )
+    .unwrap();
+    let mut cluster = random_positions(
+        &mut rng(seed + 2),
+        &World::new(10.0, 10.0, 20.0, 20.0).unwrap(),
+        5_000,
+    );
+    cluster.extend(random_positions(&mut rng(seed + 3), &world, 600));
+    Mixed {
+        world,
+        grid,
+        frame: Frame::new(world, grid).unwrap(),
+        density,
+        small: random_positions(&mut rng(seed + 1), &world, 3_000),
+        cluster,
+    }
+}
+
 /// Sizes where the step's sorts and scatters run in parallel (tens of thousands of agents,
 /// a hundred thousand neighbour pairs), and one engine reusing its per-agent buffers across
 /// swarms of other sizes and shapes: each step equals a fresh engine's bit for bit, and the
 /// large swarm's labels and pairs equal the exact row-by-row search's.
 #[test]
 fn large_spread_swarms_reuse_buffers_exactly() {
-    let world = World::new(0.0, 0.0, 256.0, 256.0).unwrap();
-    let grid = Grid::new(256, 256).unwrap();
-    let frame = Frame::new(world, grid).unwrap();
-    let density = Density::parse(
-        "gauss:cx=100,cy=140,sxx=900,sxy=0,syy=600,w=1e4 + uniform:value=0.01",
-        &world,
-    )
-    .unwrap();
+    let Mixed {
+        world,
+        grid,
+        frame,
+        density,
+        small,
+        cluster,
+    } = mixed(7);
     let large = random_positions(&mut rng(7), &world, 60_000);
-    let small = random_positions(&mut rng(8), &world, 3_000);
-    let mut cluster = random_positions(
-        &mut rng(9),
-        &World::new(10.0, 10.0, 20.0, 20.0).unwrap(),
-        5_000,
-    );
-    cluster.extend(random_positions(&mut rng(10), &world, 600));
     let mut reused = cpu_engine(world, grid);
     for (name, p) in [
         ("large", &large),
@@ -208,4 +236,74 @@ fn costs_off_are_zero_and_change_nothing_else() {
     };
     let want: Vec<_> = batch(true).into_iter().map(off_of).collect();
     assert_eq!(batch(false), want, "batch");
+}
+
+/// `Engine::integrate_into` chained through one `CellStats` across swarms of other sizes and
+/// paths equals a fresh engine's `integrate` bit for bit, writes over the last spread step's
+/// results in place (the same memory), and leaves `stats` as it was when it refuses. The
+/// 120 000 agents put the step's per-agent buffers above the huge-page threshold (4 MB).
+#[test]
+fn integrate_into_reuses_results_exactly() {
+    let Mixed {
+        world,
+        grid,
+        frame,
+        density,
+        small,
+        cluster,
+    } = mixed(31);
+    let large = random_positions(&mut rng(31), &world, 120_000);
+    let moved: Vec<DVec2> = large.iter().map(|&p| p + DVec2::new(0.25, 0.0)).collect();
+    assert!(
+        SpatialOrder::new(&frame, &large).is_some()
+            && SpatialOrder::new(&frame, &cluster).is_none()
+    );
+    let mut engine = cpu_engine(world, grid);
+    let mut stats = swarmcover::CellStats::default();
+    let mut last_spread: Option<*const swarmcover::AgentCell> = None;
+    for (name, p) in [
+        ("large", &large),
+        ("moved", &moved),
+        ("small", &small),
+        ("cluster", &cluster),
+        ("large again", &large),
+    ] {
+        engine.integrate_into(&density, 0.0, p, &mut stats).unwrap();
+        let fresh = cpu_engine(world, grid).integrate(&density, 0.0, p).unwrap();
+        assert_eq!(
+            stats, fresh,
+            "{name}: integrate_into differs from integrate"
+        );
+        if name == "moved" {
+            assert_eq!(
+                Some(stats.agents.as_ptr()),
+                last_spread,
+                "{name}: the spread step wrote into a new vector"
+            );
+            let labels = swarmcover::labels::bucket_search::row_labels(&frame, p);
+            assert_eq!(stats.labels.as_ref(), Some(&labels), "{name}: labels");
+            // The sums against the cell-by-cell reference, in input order (the results'
+            // parallel write-back from the spatial order).
+            let resolved = density.at(0.0);
+            let psi = resolved.sample_grid(&frame);
+            let want = cpu::integrate(&frame, &psi, &labels, p, resolved.bound());
+            for (k, (a, b)) in stats.agents.iter().zip(&want).enumerate() {
+                assert_eq!((a.cells, a.empty), (b.cells, b.empty), "agent {k}");
+                assert!((a.mass - b.mass).abs() <= 1e-12 * b.mass, "agent {k}: mass");
+                assert!(
+                    (a.centroid - b.centroid).abs().max_element() <= 1e-9,
+                    "agent {k}"
+                );
+            }
+        }
+        last_spread = Some(stats.agents.as_ptr());
+    }
+    let before = stats.clone();
+    let mut bad = small.clone();
+    bad[17] = DVec2::new(f64::NAN, 1.0);
+    assert!(matches!(
+        engine.integrate_into(&density, 0.0, &bad, &mut stats),
+        Err(swarmcover::Error::NonFiniteAgent { index: 17, .. })
+    ));
+    assert_eq!(stats, before, "a refused step changed the results");
 }

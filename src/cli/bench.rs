@@ -2,7 +2,8 @@
 //! for every backend x grid x agent count asked for, and prints a markdown table (or JSON).
 //!
 //! Each configuration gets one untimed warm-up call (it allocates the buffers), then the
-//! median of `--repeats` timed steps. Between steps every agent moves by a quarter of a cell
+//! median of `--repeats` timed steps, each stepping into the last step's results
+//! ([`Engine::integrate_into`], as a simulation loop that keeps its [`crate::CellStats`] does). Between steps every agent moves by a quarter of a cell
 //! and back, as in a simulation step, so no step's input repeats the previous one's. A
 //! configuration whose warm-up alone exceeds the per-configuration `--budget` is reported as
 //! skipped, and so is every larger one (same backend, grid and N both at least as big);
@@ -346,7 +347,8 @@ pub fn measure(args: &BenchArgs, progress: &mut dyn Write) -> Result<Vec<BenchRo
                 }
                 let moved: Vec<DVec2> = set.iter().map(|&q| q + shift).collect();
                 let start = Instant::now();
-                let first = engine.integrate(&p.density, 0.0, set);
+                let mut stats = crate::CellStats::default();
+                let first = engine.integrate_into(&p.density, 0.0, set, &mut stats);
                 let warm = start.elapsed().as_secs_f64();
                 if let Err(e) = first {
                     match e {
@@ -379,9 +381,9 @@ pub fn measure(args: &BenchArgs, progress: &mut dyn Write) -> Result<Vec<BenchRo
                 for k in 0..repeats {
                     let input = if k % 2 == 0 { &moved } else { set };
                     let start = Instant::now();
-                    let stats = engine.integrate(&p.density, 0.0, input)?;
+                    engine.integrate_into(&p.density, 0.0, input, &mut stats)?;
                     row.samples_ms.push(start.elapsed().as_secs_f64() * 1e3);
-                    std::hint::black_box(stats);
+                    std::hint::black_box(&stats);
                 }
                 if let (Some(a), Some(b)) = (before, engine.transfers()) {
                     set_transfers(&mut row, b.since(&a), repeats, n, grid.cells() as u64);

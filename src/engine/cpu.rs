@@ -15,7 +15,7 @@ use super::plan::StepPlan;
 use crate::density::ResolvedDensity;
 use crate::integrals::cpu::SpreadSums;
 use crate::integrals::rows::RowSums;
-use crate::integrals::{self, CellStats};
+use crate::integrals::{self, AgentCell, CellStats};
 use crate::labels;
 use crate::labels::bucket_search::{OrderBuffers, SpatialOrder};
 use crate::world::Frame;
@@ -106,7 +106,20 @@ impl CpuBackend {
         density: &ResolvedDensity<'_>,
         positions: &[DVec2],
     ) -> CellStats {
-        let (mut stats, costs_left) = self.cells(frame, plan, density, positions);
+        self.integrate_reusing(frame, plan, density, positions, Vec::new())
+    }
+
+    /// [`CpuBackend::integrate`] with `spare` as memory for the per-agent results (the last
+    /// step's, or empty): the spread step writes into it, the other paths drop it.
+    pub(super) fn integrate_reusing(
+        &mut self,
+        frame: &Frame,
+        plan: &StepPlan,
+        density: &ResolvedDensity<'_>,
+        positions: &[DVec2],
+        spare: Vec<AgentCell>,
+    ) -> CellStats {
+        let (mut stats, costs_left) = self.cells(frame, plan, density, positions, spare);
         if costs_left && !plan.costs {
             stats.agents.iter_mut().for_each(|a| a.cost = 0.0);
             stats.total_cost = 0.0;
@@ -122,6 +135,7 @@ impl CpuBackend {
         plan: &StepPlan,
         density: &ResolvedDensity<'_>,
         positions: &[DVec2],
+        spare: Vec<AgentCell>,
     ) -> (CellStats, bool) {
         let bound = density.bound();
         let width = frame.grid.width as usize;
@@ -159,7 +173,8 @@ impl CpuBackend {
             );
         }
         if let Some(order) = SpatialOrder::new_in(frame, positions, &mut self.spread.order) {
-            let stats = spread_step(frame, plan, &self.psi, &order, bound, &mut self.spread.sums);
+            let sums = &mut self.spread.sums;
+            let stats = spread_step(frame, plan, &self.psi, &order, bound, sums, spare);
             self.spread.order = order.into_buffers();
             return (stats, false);
         }
@@ -178,7 +193,8 @@ impl CpuBackend {
 /// The per-cell step of a spread swarm: labels and integrals in one pass in the agents'
 /// spatial order ([`integrals::cpu::integrate_spatial`], in the kept buffers `sums`),
 /// neighbour pairs from the sorted label grid mapped back to input indices as they are found;
-/// costs only when the plan asks for them (else every cost is 0).
+/// costs only when the plan asks for them (else every cost is 0). The per-agent results go
+/// into `spare`'s memory.
 fn spread_step(
     frame: &Frame,
     plan: &StepPlan,
@@ -186,10 +202,11 @@ fn spread_step(
     order: &SpatialOrder<'_>,
     bound: f64,
     sums: &mut SpreadSums,
+    spare: Vec<AgentCell>,
 ) -> CellStats {
     let want = plan.neighbours || plan.read_labels;
     let agents =
-        integrals::cpu::integrate_spatial(frame, psi, order, bound, want, plan.costs, sums);
+        integrals::cpu::integrate_spatial(frame, psi, order, bound, want, plan.costs, sums, spare);
     let sorted = &sums.labels;
     let width = frame.grid.width as usize;
     let neighbours = if plan.neighbours {

@@ -16,7 +16,7 @@
 use crate::density::Density;
 use crate::error::{Error, Result};
 use crate::gpu::{AdapterSummary, GpuContext, GridBuffers};
-use crate::integrals::CellStats;
+use crate::integrals::{AgentCell, CellStats};
 use crate::labels::{self, LabelMethod};
 use crate::obstacles::Obstacles;
 use crate::world::{Frame, Grid, World};
@@ -479,13 +479,50 @@ impl Engine {
         positions: &[DVec2],
     ) -> Result<CellStats> {
         let resolved = checked_step(&self.frame, density, t, positions)?;
+        self.step(&resolved, positions, &mut Vec::new())
+    }
+
+    /// [`Engine::integrate`] into `stats`, reusing the memory of its per-agent results: a
+    /// caller stepping the same swarm again hands back the last step's [`CellStats`] (or
+    /// starts from [`CellStats::default`]), and the CPU backend's spread step writes the new
+    /// results over the old ones instead of page-faulting a fresh vector (40 MB at a million
+    /// agents). Memory kept this way is backed by huge pages where the system offers them
+    /// (as the engine's own per-agent buffers are, `src/huge_pages.rs`). `stats` is replaced
+    /// whole on success and left as it was on an error (the same refusals as
+    /// [`Engine::integrate`]); the results are those [`Engine::integrate`] returns, bit for
+    /// bit.
+    pub fn integrate_into(
+        &mut self,
+        density: &Density,
+        t: f64,
+        positions: &[DVec2],
+        stats: &mut CellStats,
+    ) -> Result<()> {
+        let resolved = checked_step(&self.frame, density, t, positions)?;
+        crate::huge_pages::reserve(&mut stats.agents, positions.len());
+        *stats = self.step(&resolved, positions, &mut stats.agents)?;
+        Ok(())
+    }
+
+    /// One step of checked input; the CPU backend takes `spare`'s memory for the per-agent
+    /// results (the GPU backend, which can fail, leaves it).
+    fn step(
+        &mut self,
+        resolved: &crate::density::ResolvedDensity<'_>,
+        positions: &[DVec2],
+        spare: &mut Vec<AgentCell>,
+    ) -> Result<CellStats> {
         match &mut self.active {
-            Active::Cpu(state) => {
-                Ok(state.integrate(&self.frame, &self.config.plan(), &resolved, positions))
-            }
+            Active::Cpu(state) => Ok(state.integrate_reusing(
+                &self.frame,
+                &self.config.plan(),
+                resolved,
+                positions,
+                std::mem::take(spare),
+            )),
             Active::Gpu(p) => {
                 self.grids_current = false;
-                let stats = p.integrate(&self.config.plan(), &resolved, positions)?;
+                let stats = p.integrate(&self.config.plan(), resolved, positions)?;
                 self.grids_current = true;
                 Ok(stats)
             }

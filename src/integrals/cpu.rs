@@ -183,31 +183,38 @@ pub fn integrate(
 }
 
 /// The sums of a spread step ([`integrate_spatial`]), kept between steps: one accumulator per
-/// agent in sorted order and the label grid in sorted indices.
+/// agent in sorted order, the label grid in sorted indices and each agent's sorted index.
 #[derive(Debug, Default)]
 pub(crate) struct SpreadSums {
     acc: Vec<Acc>,
     /// Sorted index of every cell's nearest agent, row-major, when the step asked for labels.
     pub labels: Vec<u32>,
+    /// The sorted index of each input index (the inverse of the order's input indices).
+    rank: Vec<u32>,
 }
 
 /// Labels and integrates a spread swarm in one pass over the grid, in the spatial order of
-/// [`SpatialOrder`]: each band of bucket rows sums into the accumulators of its own agents (a
-/// contiguous range of sorted indices, so the sums touch memory in order and the bands write
-/// disjoint memory), with the rare cell owned from another band kept aside and added after
-/// all bands, in band order, so the result does not depend on the thread count. Returns the
-/// integrals in input order and, when `want_labels`, leaves the label grid in sorted indices
-/// in `sums.labels` ([`SpatialOrder::input_index`] maps them back). `sums` is reused: a step
-/// allocates only its output.
+/// [`SpatialOrder`]: each band of bucket rows zeroes and sums into the accumulators of its
+/// own agents (a contiguous range of sorted indices, so the sums touch memory in order and
+/// the bands write disjoint memory), with the rare cell owned from another band kept aside
+/// and added after all bands, in band order, so the result does not depend on the thread
+/// count. Returns the integrals in input order, in `out`'s memory (its old contents are
+/// dropped; a caller that hands back the last step's vector spares a step the page faults
+/// of a fresh one, 40 MB at a million agents), and, when `want_labels`, leaves the label
+/// grid in sorted indices in `sums.labels` ([`SpatialOrder::input_index`] maps them back).
+/// `sums` is reused: with `out` handed back a step allocates nothing per agent.
 ///
 /// Error budget: the same f64 terms as [`integrate`] (`Psi s`, its moments, `Psi s |c - p|^2`
 /// with the labelling's own distance), summed per agent in a different order: within a few
 /// ulps per cell of the agent's sums, i.e. relative 1e-13 for any cell of fewer than a
 /// million grid cells. With `costs` off every cost is 0 (not summed).
 ///
-/// The integrals go back to input order in one scatter from sorted order (an empty cell's
-/// centroid is its agent's position, read from the order's sorted copy, so the scatter reads
-/// only in sorted order).
+/// The integrals go back to input order by a gather: each agent's sorted index (`rank`, one
+/// scatter of 4 bytes per agent) is looked up in input order, so the 40-byte results are
+/// written in order and only the reads of the accumulators jump (a scatter of the results
+/// themselves, measured in session 5, took 7% of a step at a million agents, its stores
+/// each waiting on a read of the line they land in).
+#[allow(clippy::too_many_arguments)]
 pub(crate) fn integrate_spatial(
     frame: &Frame,
     psi: &[f64],
@@ -216,6 +223,7 @@ pub(crate) fn integrate_spatial(
     want_labels: bool,
     costs: bool,
     sums: &mut SpreadSums,
+    mut out: Vec<AgentCell>,
 ) -> Vec<AgentCell> {
     let w = frame.grid.width as usize;
     let n = order.input_indices().len();
@@ -226,15 +234,18 @@ pub(crate) fn integrate_spatial(
     let bands: Vec<Range<usize>> = (0..rows.div_ceil(per_band))
         .map(|b| b * per_band..((b + 1) * per_band).min(rows))
         .collect();
-    let SpreadSums { acc, labels } = sums;
-    acc.clear();
+    let SpreadSums { acc, labels, rank } = sums;
+    // Only the length is set here (kept from the last step at the same N); every band zeroes
+    // its own accumulators, in parallel and just before it sums into them.
+    crate::huge_pages::reserve(acc, n);
     acc.resize(n, Acc::default());
-    labels.clear();
     labels.resize(if want_labels { frame.grid.cells() } else { 0 }, 0);
     let owned: Vec<Range<usize>> = bands
         .iter()
         .map(|b| order.sorted_range(b.clone()))
         .collect();
+    debug_assert!(owned.first().is_none_or(|r| r.start == 0));
+    debug_assert!(owned.last().is_none_or(|r| r.end == n));
     let cells: Vec<Range<usize>> = bands
         .iter()
         .map(|b| {
@@ -249,6 +260,7 @@ pub(crate) fn integrate_spatial(
     let accs = split_by(acc, &owned);
     let grids = split_by(labels, &cells);
     let band = |((mine, acc), labels): ((&Range<usize>, &mut [Acc]), &mut [u32])| {
+        acc.fill(Acc::default());
         let from = order.sorted_range(mine.clone()).start;
         let mut aside: Vec<(u32, Acc)> = Vec::new();
         order.label_rows(mine.clone(), labels, |i, j, s, d| {
@@ -271,20 +283,17 @@ pub(crate) fn integrate_spatial(
     for (s, a) in parts.iter().flatten() {
         acc[*s as usize].merge(a);
     }
+    crate::huge_pages::reserve(rank, n);
+    rank.resize(n, 0);
+    permute(order.input_indices(), |s| s as u32, rank);
     let rule = Finish::new(frame, bound, scale);
-    let index = order.input_indices();
-    let blank = AgentCell {
-        mass: 0.0,
-        centroid: DVec2::ZERO,
-        cost: 0.0,
-        cells: 0,
-        empty: true,
-    };
-    let mut out = vec![blank; n];
-    permute(
-        index,
-        |s| rule.cell(&acc[s], order.sorted_position(s)),
-        &mut out,
-    );
+    let (acc, rank, positions) = (&acc[..], &rank[..], order.positions());
+    let cell = |k: usize| rule.cell(&acc[rank[k] as usize], positions[k]);
+    out.clear();
+    if n < crate::parallel::SMALL_WORK {
+        out.extend((0..n).map(cell));
+    } else {
+        out.par_extend((0..n).into_par_iter().map(cell));
+    }
     out
 }

@@ -45,8 +45,9 @@ pub struct AgentCell {
     pub empty: bool,
 }
 
-/// Everything [`crate::Engine::integrate`] reports for one step.
-#[derive(Clone, Debug, PartialEq)]
+/// Everything [`crate::Engine::integrate`] reports for one step. The default is empty (no
+/// agents): the starting point of [`crate::Engine::integrate_into`].
+#[derive(Clone, Debug, Default, PartialEq)]
 pub struct CellStats {
     /// One entry per agent, in input order.
     pub agents: Vec<AgentCell>,
@@ -175,8 +176,10 @@ pub(crate) fn finish(
     neighbours: Vec<(u32, u32)>,
     labels: Option<Vec<u32>>,
 ) -> CellStats {
-    let total_mass = agents.iter().map(|a| a.mass).sum();
-    let total_cost = agents.iter().map(|a| a.cost).sum();
+    // Both totals in one pass, each summed in agent order as before (the same bits).
+    let (total_mass, total_cost) = agents
+        .iter()
+        .fold((0.0, 0.0), |(m, c), a| (m + a.mass, c + a.cost));
     CellStats {
         agents,
         neighbours,

@@ -140,6 +140,9 @@ impl<'a> SpatialOrder<'a> {
         let n = positions.len();
         let mut buffers = std::mem::take(spare);
         // Bucket keys and the largest coordinate in one parallel pass.
+        for v in [&mut buffers.keys, &mut buffers.index] {
+            crate::huge_pages::reserve(v, n);
+        }
         buffers.keys.resize(n, 0);
         let chunk = |(keys, points): (&mut [u32], &[DVec2])| {
             let mut largest = 0.0f64;
@@ -188,6 +191,8 @@ impl<'a> SpatialOrder<'a> {
             }
         }
         // Positions in sorted order (structure of arrays for the tile kernel).
+        crate::huge_pages::reserve(xs, n);
+        crate::huge_pages::reserve(ys, n);
         xs.resize(n, 0.0);
         ys.resize(n, 0.0);
         let gather = |((x, y), &k): ((&mut f64, &mut f64), &u32)| {
@@ -260,6 +265,11 @@ impl<'a> SpatialOrder<'a> {
     #[inline(always)]
     pub fn sorted_position(&self, s: usize) -> DVec2 {
         DVec2::new(self.xs[s], self.ys[s])
+    }
+
+    /// The positions in input order (those the order was made from).
+    pub fn positions(&self) -> &'a [DVec2] {
+        self.positions
     }
 
     /// Input indices in sorted order.
