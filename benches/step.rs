@@ -1,5 +1,6 @@
-//! Issue 5's step benchmark: one `Engine::integrate` call (density + labels + integrals +
-//! neighbours) over grids {256, 512, 1024, 2048, 4096} x N {5, 32, 1000, 100000, 1000000}
+//! Issue 5's step benchmark: one `Engine::integrate_into` call into the last call's results
+//! (density + labels + integrals + neighbours, as a simulation loop keeping its `CellStats`
+//! steps) over grids {256, 512, 1024, 2048, 4096} x N {5, 32, 1000, 100000, 1000000}
 //! on every backend available here, the adapter named in the id; and a whole `paper` preset
 //! run (120 s simulated, dt 0.01, 256^2 grid, no frames) per backend.
 //!
@@ -114,6 +115,7 @@ fn step(c: &mut Criterion) {
                 }
                 let moved: Vec<DVec2> = set.iter().map(|&q| q + shift).collect();
                 let mut flip = false;
+                let mut stats = swarmcover::CellStats::default();
                 group.throughput(Throughput::Elements(grid.cells() as u64));
                 group.bench_function(
                     BenchmarkId::new(&name, format!("{side}x{side}/N={n}")),
@@ -121,7 +123,8 @@ fn step(c: &mut Criterion) {
                         b.iter(|| {
                             flip = !flip;
                             let p = if flip { &moved } else { set };
-                            engine.integrate(&density, 0.0, p).unwrap()
+                            engine.integrate_into(&density, 0.0, p, &mut stats).unwrap();
+                            stats.total_mass
                         })
                     },
                 );

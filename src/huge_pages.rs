@@ -9,6 +9,13 @@
 //! fewer faults and TLB entries. The advice changes no byte of the buffer and is only a hint:
 //! where it is refused or unsupported (another OS, THP off) nothing changes but the speed.
 //!
+//! The cost is paid once, where a buffer is first touched: with the usual `defrag = madvise`
+//! the kernel may compact memory to find free 2 MiB pages. Measured at 1024^2 x 10^6 on the
+//! 2-core VM (one engine's first step, `bench` warm-up): 0.5 to 1.7 s more with 3 GB of 24
+//! free (the rest page cache), none with 10 GB free. Only buffers an engine keeps between
+//! steps are advised (its own, and the results handed back to
+//! [`crate::Engine::integrate_into`]), never a step's fresh output.
+//!
 //! Input: a vector and the length it is about to be given. Output: the vector with at least
 //! that capacity; when the capacity had to grow and spans at least [`MIN_BYTES`], its
 //! whole 2 MiB-aligned pages are advised before anything is written to them.
