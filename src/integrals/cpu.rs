@@ -182,11 +182,36 @@ pub fn integrate(
     finish(frame, sums, positions, bound, scale)
 }
 
+/// One agent's sums in a spread step ([`Acc`] without the cell count, which
+/// [`SpreadSums::cells`] keeps apart): 32 bytes aligned to 32, so that the write-back's read of
+/// an agent's sums, which jumps through the array, fetches one cache line (a 40-byte [`Acc`]
+/// straddles two in 5 of every 8 places).
+#[derive(Clone, Copy, Debug, Default)]
+#[repr(C, align(32))]
+pub(crate) struct Moments {
+    mass: f64,
+    mi: f64,
+    mj: f64,
+    cost: f64,
+}
+
+impl Moments {
+    #[inline(always)]
+    fn add(&mut self, o: &Moments) {
+        self.mass += o.mass;
+        self.mi += o.mi;
+        self.mj += o.mj;
+        self.cost += o.cost;
+    }
+}
+
 /// The sums of a spread step ([`integrate_spatial`]), kept between steps: one accumulator per
-/// agent in sorted order, the label grid in sorted indices and each agent's sorted index.
+/// agent in sorted order and its cell count, the label grid in sorted indices and each
+/// agent's sorted index.
 #[derive(Debug, Default)]
 pub(crate) struct SpreadSums {
-    acc: Vec<Acc>,
+    acc: Vec<Moments>,
+    cells: Vec<u32>,
     /// Sorted index of every cell's nearest agent, row-major, when the step asked for labels.
     pub labels: Vec<u32>,
     /// The sorted index of each input index (the inverse of the order's input indices).
@@ -234,11 +259,18 @@ pub(crate) fn integrate_spatial(
     let bands: Vec<Range<usize>> = (0..rows.div_ceil(per_band))
         .map(|b| b * per_band..((b + 1) * per_band).min(rows))
         .collect();
-    let SpreadSums { acc, labels, rank } = sums;
-    // Only the length is set here (kept from the last step at the same N); every band zeroes
-    // its own accumulators, in parallel and just before it sums into them.
+    let SpreadSums {
+        acc,
+        cells: counts,
+        labels,
+        rank,
+    } = sums;
+    // Only the lengths are set here (kept from the last step at the same N); every band
+    // zeroes its own accumulators, in parallel and just before it sums into them.
     crate::huge_pages::reserve(acc, n);
-    acc.resize(n, Acc::default());
+    crate::huge_pages::reserve(counts, n);
+    acc.resize(n, Moments::default());
+    counts.resize(n, 0);
     labels.resize(if want_labels { frame.grid.cells() } else { 0 }, 0);
     let owned: Vec<Range<usize>> = bands
         .iter()
@@ -258,37 +290,57 @@ pub(crate) fn integrate_spatial(
         })
         .collect();
     let accs = split_by(acc, &owned);
+    let band_counts = split_by(counts, &owned);
     let grids = split_by(labels, &cells);
-    let band = |((mine, acc), labels): ((&Range<usize>, &mut [Acc]), &mut [u32])| {
-        acc.fill(Acc::default());
+    type Band<'b> = (&'b mut [Moments], &'b mut [u32]);
+    let band = |((mine, (acc, counts)), labels): ((&Range<usize>, Band<'_>), &mut [u32])| {
+        acc.fill(Moments::default());
+        counts.fill(0);
         let from = order.sorted_range(mine.clone()).start;
-        let mut aside: Vec<(u32, Acc)> = Vec::new();
+        let mut aside: Vec<(u32, Moments)> = Vec::new();
         order.label_rows(mine.clone(), labels, |i, j, s, d| {
             let m = psi[j * w + i] * scale;
-            let add = Acc {
+            let add = Moments {
                 mass: m,
                 mi: m * i as f64,
                 mj: m * j as f64,
                 cost: if costs { m * d } else { 0.0 },
-                cells: 1,
             };
-            match acc.get_mut((s as usize).wrapping_sub(from)) {
-                Some(a) => a.merge(&add),
+            let at = (s as usize).wrapping_sub(from);
+            match acc.get_mut(at) {
+                Some(a) => {
+                    a.add(&add);
+                    counts[at] += 1;
+                }
                 None => aside.push((s, add)),
             }
         });
         aside
     };
-    let parts: Vec<Vec<(u32, Acc)>> = bands.par_iter().zip(accs).zip(grids).map(band).collect();
+    let pieces: Vec<Band<'_>> = accs.into_iter().zip(band_counts).collect();
+    let parts: Vec<Vec<(u32, Moments)>> =
+        bands.par_iter().zip(pieces).zip(grids).map(band).collect();
     for (s, a) in parts.iter().flatten() {
-        acc[*s as usize].merge(a);
+        acc[*s as usize].add(a);
+        counts[*s as usize] += 1;
     }
     crate::huge_pages::reserve(rank, n);
     rank.resize(n, 0);
     permute(order.input_indices(), |s| s as u32, rank);
     let rule = Finish::new(frame, bound, scale);
-    let (acc, rank, positions) = (&acc[..], &rank[..], order.positions());
-    let cell = |k: usize| rule.cell(&acc[rank[k] as usize], positions[k]);
+    let (acc, counts, rank, positions) = (&acc[..], &counts[..], &rank[..], order.positions());
+    let cell = |k: usize| {
+        let s = rank[k] as usize;
+        let a = &acc[s];
+        let sums = Acc {
+            mass: a.mass,
+            mi: a.mi,
+            mj: a.mj,
+            cost: a.cost,
+            cells: counts[s],
+        };
+        rule.cell(&sums, positions[k])
+    };
     out.clear();
     if n < crate::parallel::SMALL_WORK {
         out.extend((0..n).map(cell));
