@@ -182,32 +182,64 @@ pub fn integrate(
     finish(frame, sums, positions, bound, scale)
 }
 
+/// One agent's sums in a spread step ([`Acc`] without the cell count, which
+/// [`SpreadSums::cells`] keeps apart): 32 bytes aligned to 32, so that the write-back's read of
+/// an agent's sums, which jumps through the array, fetches one cache line (a 40-byte [`Acc`]
+/// straddles two in 5 of every 8 places).
+#[derive(Clone, Copy, Debug, Default)]
+#[repr(C, align(32))]
+pub(crate) struct Moments {
+    mass: f64,
+    mi: f64,
+    mj: f64,
+    cost: f64,
+}
+
+impl Moments {
+    #[inline(always)]
+    fn add(&mut self, o: &Moments) {
+        self.mass += o.mass;
+        self.mi += o.mi;
+        self.mj += o.mj;
+        self.cost += o.cost;
+    }
+}
+
 /// The sums of a spread step ([`integrate_spatial`]), kept between steps: one accumulator per
-/// agent in sorted order and the label grid in sorted indices.
+/// agent in sorted order and its cell count, the label grid in sorted indices and each
+/// agent's sorted index.
 #[derive(Debug, Default)]
 pub(crate) struct SpreadSums {
-    acc: Vec<Acc>,
+    acc: Vec<Moments>,
+    cells: Vec<u32>,
     /// Sorted index of every cell's nearest agent, row-major, when the step asked for labels.
     pub labels: Vec<u32>,
+    /// The sorted index of each input index (the inverse of the order's input indices).
+    rank: Vec<u32>,
 }
 
 /// Labels and integrates a spread swarm in one pass over the grid, in the spatial order of
-/// [`SpatialOrder`]: each band of bucket rows sums into the accumulators of its own agents (a
-/// contiguous range of sorted indices, so the sums touch memory in order and the bands write
-/// disjoint memory), with the rare cell owned from another band kept aside and added after
-/// all bands, in band order, so the result does not depend on the thread count. Returns the
-/// integrals in input order and, when `want_labels`, leaves the label grid in sorted indices
-/// in `sums.labels` ([`SpatialOrder::input_index`] maps them back). `sums` is reused: a step
-/// allocates only its output.
+/// [`SpatialOrder`]: each band of bucket rows zeroes and sums into the accumulators of its
+/// own agents (a contiguous range of sorted indices, so the sums touch memory in order and
+/// the bands write disjoint memory), with the rare cell owned from another band kept aside
+/// and added after all bands, in band order, so the result does not depend on the thread
+/// count. Returns the integrals in input order, in `out`'s memory (its old contents are
+/// dropped; a caller that hands back the last step's vector spares a step the page faults
+/// of a fresh one, 40 MB at a million agents), and, when `want_labels`, leaves the label
+/// grid in sorted indices in `sums.labels` ([`SpatialOrder::input_index`] maps them back).
+/// `sums` is reused: with `out` handed back a step allocates nothing per agent.
 ///
 /// Error budget: the same f64 terms as [`integrate`] (`Psi s`, its moments, `Psi s |c - p|^2`
 /// with the labelling's own distance), summed per agent in a different order: within a few
 /// ulps per cell of the agent's sums, i.e. relative 1e-13 for any cell of fewer than a
 /// million grid cells. With `costs` off every cost is 0 (not summed).
 ///
-/// The integrals go back to input order in one scatter from sorted order (an empty cell's
-/// centroid is its agent's position, read from the order's sorted copy, so the scatter reads
-/// only in sorted order).
+/// The integrals go back to input order by a gather: each agent's sorted index (`rank`, one
+/// scatter of 4 bytes per agent) is looked up in input order, so the 40-byte results are
+/// written in order and only the reads of the accumulators jump (a scatter of the results
+/// themselves, measured in session 5, took 7% of a step at a million agents, its stores
+/// each waiting on a read of the line they land in).
+#[allow(clippy::too_many_arguments)]
 pub(crate) fn integrate_spatial(
     frame: &Frame,
     psi: &[f64],
@@ -216,6 +248,7 @@ pub(crate) fn integrate_spatial(
     want_labels: bool,
     costs: bool,
     sums: &mut SpreadSums,
+    mut out: Vec<AgentCell>,
 ) -> Vec<AgentCell> {
     let w = frame.grid.width as usize;
     let n = order.input_indices().len();
@@ -226,15 +259,25 @@ pub(crate) fn integrate_spatial(
     let bands: Vec<Range<usize>> = (0..rows.div_ceil(per_band))
         .map(|b| b * per_band..((b + 1) * per_band).min(rows))
         .collect();
-    let SpreadSums { acc, labels } = sums;
-    acc.clear();
-    acc.resize(n, Acc::default());
-    labels.clear();
+    let SpreadSums {
+        acc,
+        cells: counts,
+        labels,
+        rank,
+    } = sums;
+    // Only the lengths are set here (kept from the last step at the same N); every band
+    // zeroes its own accumulators, in parallel and just before it sums into them.
+    crate::huge_pages::reserve(acc, n);
+    crate::huge_pages::reserve(counts, n);
+    acc.resize(n, Moments::default());
+    counts.resize(n, 0);
     labels.resize(if want_labels { frame.grid.cells() } else { 0 }, 0);
     let owned: Vec<Range<usize>> = bands
         .iter()
         .map(|b| order.sorted_range(b.clone()))
         .collect();
+    debug_assert!(owned.first().is_none_or(|r| r.start == 0));
+    debug_assert!(owned.last().is_none_or(|r| r.end == n));
     let cells: Vec<Range<usize>> = bands
         .iter()
         .map(|b| {
@@ -247,44 +290,62 @@ pub(crate) fn integrate_spatial(
         })
         .collect();
     let accs = split_by(acc, &owned);
+    let band_counts = split_by(counts, &owned);
     let grids = split_by(labels, &cells);
-    let band = |((mine, acc), labels): ((&Range<usize>, &mut [Acc]), &mut [u32])| {
+    type Band<'b> = (&'b mut [Moments], &'b mut [u32]);
+    let band = |((mine, (acc, counts)), labels): ((&Range<usize>, Band<'_>), &mut [u32])| {
+        acc.fill(Moments::default());
+        counts.fill(0);
         let from = order.sorted_range(mine.clone()).start;
-        let mut aside: Vec<(u32, Acc)> = Vec::new();
+        let mut aside: Vec<(u32, Moments)> = Vec::new();
         order.label_rows(mine.clone(), labels, |i, j, s, d| {
             let m = psi[j * w + i] * scale;
-            let add = Acc {
+            let add = Moments {
                 mass: m,
                 mi: m * i as f64,
                 mj: m * j as f64,
                 cost: if costs { m * d } else { 0.0 },
-                cells: 1,
             };
-            match acc.get_mut((s as usize).wrapping_sub(from)) {
-                Some(a) => a.merge(&add),
+            let at = (s as usize).wrapping_sub(from);
+            match acc.get_mut(at) {
+                Some(a) => {
+                    a.add(&add);
+                    counts[at] += 1;
+                }
                 None => aside.push((s, add)),
             }
         });
         aside
     };
-    let parts: Vec<Vec<(u32, Acc)>> = bands.par_iter().zip(accs).zip(grids).map(band).collect();
+    let pieces: Vec<Band<'_>> = accs.into_iter().zip(band_counts).collect();
+    let parts: Vec<Vec<(u32, Moments)>> =
+        bands.par_iter().zip(pieces).zip(grids).map(band).collect();
     for (s, a) in parts.iter().flatten() {
-        acc[*s as usize].merge(a);
+        acc[*s as usize].add(a);
+        counts[*s as usize] += 1;
     }
+    crate::huge_pages::reserve(rank, n);
+    rank.resize(n, 0);
+    permute(order.input_indices(), |s| s as u32, rank);
     let rule = Finish::new(frame, bound, scale);
-    let index = order.input_indices();
-    let blank = AgentCell {
-        mass: 0.0,
-        centroid: DVec2::ZERO,
-        cost: 0.0,
-        cells: 0,
-        empty: true,
+    let (acc, counts, rank, positions) = (&acc[..], &counts[..], &rank[..], order.positions());
+    let cell = |k: usize| {
+        let s = rank[k] as usize;
+        let a = &acc[s];
+        let sums = Acc {
+            mass: a.mass,
+            mi: a.mi,
+            mj: a.mj,
+            cost: a.cost,
+            cells: counts[s],
+        };
+        rule.cell(&sums, positions[k])
     };
-    let mut out = vec![blank; n];
-    permute(
-        index,
-        |s| rule.cell(&acc[s], order.sorted_position(s)),
-        &mut out,
-    );
+    out.clear();
+    if n < crate::parallel::SMALL_WORK {
+        out.extend((0..n).map(cell));
+    } else {
+        out.par_extend((0..n).into_par_iter().map(cell));
+    }
     out
 }
