@@ -102,6 +102,9 @@ pub struct Simulation {
     guard: Option<MotionGuard>,
     /// Commands the filter changed so far.
     interventions: u64,
+    /// The last step's statistics, kept so the next step writes into their memory
+    /// ([`Engine::integrate_into`]: no fresh per-agent vector each step).
+    last: CellStats,
 }
 
 impl Simulation {
@@ -161,6 +164,7 @@ impl Simulation {
             step: 0,
             guard,
             interventions: 0,
+            last: CellStats::default(),
         })
     }
 
@@ -220,7 +224,9 @@ impl Simulation {
         }
         let poses: Vec<Pose> = self.agents.iter().map(|a| a.pose).collect();
         let positions: Vec<DVec2> = poses.iter().map(Pose::position).collect();
-        let stats = self.engine.integrate(&self.density, t, &positions)?;
+        let mut stats = std::mem::take(&mut self.last);
+        self.engine
+            .integrate_into(&self.density, t, &positions, &mut stats)?;
         let targets = stats.steering_targets();
         let adjacency = stats.adjacency();
         let estimates: Vec<DVec2> = self.controllers.iter().map(|c| c.estimate()).collect();
@@ -288,6 +294,7 @@ impl Simulation {
             self.applied[k] = Some(agent.step(commands[k], dt));
         }
         self.step += 1;
+        self.last = stats;
         Ok(())
     }
 
