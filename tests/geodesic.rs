@@ -421,7 +421,7 @@ fn the_shortcut_matches_the_full_propagation() {
                 }
                 err_fast += fast.distance[c] - exact[lf as usize][c];
                 err_full += full.distance[c] - exact[lp as usize][c];
-                if fast.first[c].is_nan() {
+                if fast.first.get(c).is_none() {
                     let q = f.cell_centre(c as u32 % w, c as u32 / w);
                     let straight = (q - p[lf as usize]).length();
                     assert!(

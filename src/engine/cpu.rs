@@ -154,7 +154,7 @@ impl CpuBackend {
         }
         if let Some(geo) = &self.geo {
             return (
-                geo.integrate(frame, plan, &self.psi, bound, positions),
+                geo.integrate(frame, plan, (&self.psi, &self.sums), bound, positions),
                 true,
             );
         }

@@ -12,7 +12,9 @@
 //! no density.
 
 use super::plan::StepPlan;
-use crate::integrals::{self, AgentCell, CellStats};
+use crate::integrals::rows::RowSums;
+use crate::integrals::{self, label_runs, AgentCell, CellStats};
+use crate::labels::geodesic::{Bends, FirstBend};
 use crate::labels::{self, geodesic, NO_LABEL};
 use crate::obstacles::{Mask, AGENT_RADIUS};
 use crate::world::Frame;
@@ -47,8 +49,8 @@ impl GeoStep {
     }
 
     /// The owner of every cell, [`NO_LABEL`] for blocked, unreached and out-of-range cells,
-    /// and with obstacles each cell's first path bend ([`geodesic::Geodesic::first`]).
-    fn labels(&self, frame: &Frame, positions: &[DVec2]) -> (Vec<u32>, Option<Vec<DVec2>>) {
+    /// and with obstacles the first path bends ([`geodesic::Geodesic::first`]).
+    fn labels(&self, frame: &Frame, positions: &[DVec2]) -> (Vec<u32>, Option<Bends>) {
         match &self.mask {
             Some(mask) => {
                 let g = geodesic::labels(frame, mask, positions, self.range);
@@ -64,43 +66,47 @@ impl GeoStep {
         }
     }
 
-    /// One step's statistics from the sampled `psi` (row-major, f64).
+    /// One step's statistics from the sampled `psi` (row-major, f64) and its row sums
+    /// `sums`: the label grid is integrated, searched for neighbours and for steering goals
+    /// by its row runs ([`label_runs`]).
     pub fn integrate(
         &self,
         frame: &Frame,
         plan: &StepPlan,
-        psi: &[f64],
+        (psi, sums): (&[f64], &RowSums),
         bound: f64,
         positions: &[DVec2],
     ) -> CellStats {
         let (labels, first) = self.labels(frame, positions);
-        let agents = integrals::cpu::integrate(frame, psi, &labels, positions, bound);
+        let runs = label_runs::runs_of(&labels, frame.grid.width as usize);
+        let blocked = self.mask.as_ref().map(Mask::blocked_cells);
+        let (agents, uncovered) =
+            label_runs::integrate(frame, sums, psi, blocked, &runs, positions, bound);
         let neighbours = if plan.neighbours {
-            let mut pairs = crate::neighbours::pairs(&labels, frame.grid.width as usize);
+            let mut pairs = crate::neighbours::pairs_from_runs(&runs);
             pairs.retain(|&(_, l)| l != NO_LABEL);
             pairs
         } else {
             Vec::new()
         };
-        let blocked = self.mask.as_ref().map(Mask::blocked_cells);
-        let uncovered: f64 = labels
-            .iter()
-            .zip(psi)
-            .enumerate()
-            .filter(|&(c, (&l, _))| l == NO_LABEL && !blocked.is_some_and(|b| b[c]))
-            .map(|(_, (_, &v))| v)
-            .sum::<f64>()
-            * frame.cell_area();
         let targets = match (&self.mask, &first) {
-            (Some(mask), Some(first)) => Some(steering_targets(
-                frame,
-                mask,
-                self.motion.as_ref(),
-                &labels,
-                first,
-                &agents,
-                positions,
-            )),
+            (Some(mask), Some(first)) => {
+                let w = runs.width as usize;
+                let spans = (0..runs.height()).flat_map(|j| {
+                    runs.row(j)
+                        .map(move |(a, e, k)| (j * w + a as usize..j * w + e as usize, k))
+                });
+                let goals = goal_cells(frame, self.motion.as_ref(), &labels, spans, &agents);
+                Some(steer(
+                    frame,
+                    mask,
+                    self.motion.as_ref(),
+                    &goals,
+                    first,
+                    &agents,
+                    positions,
+                ))
+            }
             _ => None,
         };
         let mut stats = integrals::finish(agents, neighbours, plan.read_labels.then_some(labels));
@@ -126,17 +132,33 @@ pub(super) fn steering_targets(
     mask: &Mask,
     motion: Option<&Mask>,
     labels: &[u32],
-    first: &[DVec2],
+    first: &(impl FirstBend + ?Sized),
     agents: &[AgentCell],
     positions: &[DVec2],
 ) -> Vec<DVec2> {
+    let cells = labels.iter().enumerate().map(|(c, &l)| (c..c + 1, l));
+    let goals = goal_cells(frame, motion, labels, cells, agents);
+    steer(frame, mask, motion, &goals, first, agents, positions)
+}
+
+/// The goal cell of each agent (see [`steering_targets`]), keyed (in the margin, squared
+/// distance to the centroid): the centroid's own cell (distance -1) when the agent owns it
+/// outside the margin, else the nearest owned cell, ties to the lower index. `owned` lists
+/// the label grid `labels` as ascending, disjoint spans of cells of one owner (single
+/// cells or row runs): the spans of agents whose goal is their centroid's cell are skipped
+/// whole.
+fn goal_cells(
+    frame: &Frame,
+    motion: Option<&Mask>,
+    labels: &[u32],
+    owned: impl Iterator<Item = (std::ops::Range<usize>, u32)>,
+    agents: &[AgentCell],
+) -> Vec<Option<(bool, f64, usize)>> {
     let w = frame.grid.width;
     let n = agents.len();
     // Cells within the body's margin of an obstacle are goals only when the agent owns no
     // other cell.
     let margin = |c: usize| motion.is_some_and(|m| m.blocked_cells()[c]);
-    // The goal cell of each agent, keyed (in the margin, squared distance to the centroid):
-    // the centroid's own cell (distance -1) when the agent owns it, else the nearest owned.
     let mut goal: Vec<Option<(bool, f64, usize)>> = agents
         .iter()
         .enumerate()
@@ -146,18 +168,36 @@ pub(super) fn steering_targets(
             (labels[c] == k as u32 && !margin(c)).then_some((false, -1.0, c))
         })
         .collect();
-    for (c, &l) in labels.iter().enumerate() {
+    for (cells, l) in owned {
         let k = l as usize;
         if k >= n || goal[k].is_some_and(|g| g.1 < 0.0) {
             continue;
         }
-        let d =
-            (frame.cell_centre(c as u32 % w, c as u32 / w) - agents[k].centroid).length_squared();
-        let key = (margin(c), d);
-        if goal[k].is_none_or(|g| key < (g.0, g.1)) {
-            goal[k] = Some((key.0, d, c));
+        for c in cells {
+            let d = (frame.cell_centre(c as u32 % w, c as u32 / w) - agents[k].centroid)
+                .length_squared();
+            let key = (margin(c), d);
+            if goal[k].is_none_or(|g| key < (g.0, g.1)) {
+                goal[k] = Some((key.0, d, c));
+            }
         }
     }
+    goal
+}
+
+/// Each agent's steering target from its goal cell ([`goal_cells`]) and the first bends of
+/// the step's paths (see [`steering_targets`]).
+fn steer(
+    frame: &Frame,
+    mask: &Mask,
+    motion: Option<&Mask>,
+    goal: &[Option<(bool, f64, usize)>],
+    first: &(impl FirstBend + ?Sized),
+    agents: &[AgentCell],
+    positions: &[DVec2],
+) -> Vec<DVec2> {
+    let w = frame.grid.width;
+    let n = agents.len();
     let cell = frame.cell_size();
     let to_world = |q: DVec2| DVec2::new(frame.world.x0, frame.world.y0) + (q + 0.5) * cell;
     (0..n)
@@ -170,10 +210,9 @@ pub(super) fn steering_targets(
             } else {
                 frame.cell_centre(c as u32 % w, c as u32 / w)
             };
-            let bend = first[c];
-            if bend.is_nan() {
+            let Some(bend) = first.first_bend(c) else {
                 return point;
-            }
+            };
             // The path bends: route it through the grown obstacles' free space when both
             // ends lie in it (one single-source propagation for this agent).
             // The look-ahead is the first bend more than half a cell from the agent (an

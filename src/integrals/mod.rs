@@ -24,6 +24,7 @@ pub mod compact;
 pub mod cpu;
 pub mod fixed_twin;
 pub mod gpu;
+pub mod label_runs;
 pub mod rows;
 
 use crate::error::{Error, Result};

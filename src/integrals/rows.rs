@@ -22,7 +22,7 @@ use rayon::prelude::*;
 #[derive(Clone, Debug)]
 pub struct RowSums {
     width: usize,
-    scale: f64,
+    pub(crate) scale: f64,
     sums: Vec<[f64; 3]>,
 }
 
@@ -100,7 +100,7 @@ impl RowSums {
     }
 
     /// `(sum Psi, sum Psi i, sum Psi i^2)` over columns `a..b` of row `j`.
-    fn span(&self, j: usize, a: u32, b: u32) -> (f64, f64, f64) {
+    pub(crate) fn span(&self, j: usize, a: u32, b: u32) -> (f64, f64, f64) {
         let row = j * (self.width + 1);
         let (a, b) = (row + a as usize, row + b as usize);
         (
@@ -183,7 +183,7 @@ pub fn integrate_sampled(
 }
 
 /// Agent positions in cell-index units, where cell (i, j) has its centre at (i, j).
-fn grid_positions(frame: &Frame, positions: &[DVec2]) -> Vec<DVec2> {
+pub(crate) fn grid_positions(frame: &Frame, positions: &[DVec2]) -> Vec<DVec2> {
     positions.iter().map(|&p| frame.to_grid(p)).collect()
 }
 
@@ -222,7 +222,7 @@ fn run_moments(psi: &[f64], a: u32, scale: f64) -> (f64, f64, f64) {
 /// Adds run `[a, e)` of row `j`, owned by agent `k`, with moments `(s0, s1, s2)` to `acc`.
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
-fn add_run(
+pub(crate) fn add_run(
     acc: &mut [super::cpu::Acc],
     j: usize,
     a: u32,

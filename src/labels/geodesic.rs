@@ -72,9 +72,57 @@ pub struct Geodesic {
     pub distance: Vec<f64>,
     /// The first bend of each cell's path after its owner (grid coordinates: an obstacle
     /// corner, or a cell centre where rule 3 applied): the look-ahead waypoint an agent
-    /// steers to. NaN where the path is straight (the centre is visible from the owner) or
+    /// steers to. None where the path is straight (the centre is visible from the owner) or
     /// the cell unlabelled.
-    pub first: Vec<DVec2>,
+    pub first: Bends,
+}
+
+/// The first path bends of the cells whose paths bend, sparse (a few percent of the cells
+/// in rooms): a grid of 16-byte points, NaN for the rest, cost more to fill than the
+/// propagation that found them.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Bends {
+    /// The cells whose path bends, ascending.
+    cells: Vec<usize>,
+    /// Their first bends (grid coordinates).
+    points: Vec<DVec2>,
+}
+
+impl Bends {
+    /// Cell `c`'s first bend, `None` for a straight path or an unlabelled cell.
+    pub fn get(&self, c: usize) -> Option<DVec2> {
+        self.cells.binary_search(&c).ok().map(|k| self.points[k])
+    }
+
+    /// The cells whose path bends, ascending, with their first bends.
+    pub fn iter(&self) -> impl Iterator<Item = (usize, DVec2)> + '_ {
+        self.cells.iter().copied().zip(self.points.iter().copied())
+    }
+}
+
+/// Where a consumer of first bends (the steering targets) reads them: the CPU's sparse
+/// [`Bends`], or a dense grid with NaN for straight paths (the GPU stage's read-back).
+pub trait FirstBend {
+    /// Cell `c`'s first bend, `None` for a straight path or an unlabelled cell.
+    fn first_bend(&self, c: usize) -> Option<DVec2>;
+}
+
+impl FirstBend for Bends {
+    fn first_bend(&self, c: usize) -> Option<DVec2> {
+        self.get(c)
+    }
+}
+
+impl FirstBend for [DVec2] {
+    fn first_bend(&self, c: usize) -> Option<DVec2> {
+        Some(self[c]).filter(|b| !b.is_nan())
+    }
+}
+
+impl FirstBend for Vec<DVec2> {
+    fn first_bend(&self, c: usize) -> Option<DVec2> {
+        self.as_slice().first_bend(c)
+    }
 }
 
 /// One cell's state: who reached it, through which anchor.
@@ -292,10 +340,11 @@ fn finish(reach: Reach, range: Option<f64>) -> Geodesic {
             });
     }
     // Only changeable cells bend; an unlabelled one has no bend.
-    let mut first = vec![DVec2::NAN; labels.len()];
+    let mut first = Bends::default();
     for (&c, p) in open.iter().zip(&paths) {
-        if labels[c] != NO_LABEL {
-            first[c] = p.first;
+        if labels[c] != NO_LABEL && !p.first.is_nan() {
+            first.cells.push(c);
+            first.points.push(p.first);
         }
     }
     Geodesic {
