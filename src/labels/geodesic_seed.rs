@@ -87,19 +87,24 @@ pub(super) fn settle_visible(frame: &Frame, mask: &Mask, positions: &[DVec2]) ->
             (g.clamp(lo, hi) == g).then_some(g)
         })
         .collect();
-    labels
+    // Each row settles its runs, then lists its free cells left unsettled.
+    let unsettled: Vec<Vec<usize>> = labels
         .par_chunks_mut(w)
         .zip(dist.par_chunks_mut(w))
         .enumerate()
-        .for_each(|(j, (owners, lengths))| {
+        .map(|(j, (owners, lengths))| {
+            let free = &blocked[j * w..(j + 1) * w];
             let mut settle = |i0: usize, i1: usize, k: usize| {
                 let Some(a) = inside[k] else { return };
-                mask.visible_along_row(a, j as i64, i0 as i64..i1 as i64, |i, seen| {
-                    let i = i as usize;
-                    if seen && !blocked[j * w + i] {
-                        let centre = DVec2::new(i as f64, j as f64);
+                let y = j as f64 - a.y;
+                mask.visible_along_row(a, j as i64, i0 as i64..i1 as i64, |span, seen| {
+                    if !seen {
+                        return;
+                    }
+                    let span = span.start as usize..span.end as usize;
+                    for i in span.filter(|&i| !free[i]) {
                         owners[i] = ids[k];
-                        lengths[i] = metric.len(centre - a);
+                        lengths[i] = metric.len(DVec2::new(i as f64 - a.x, y));
                     }
                 });
             };
@@ -118,10 +123,13 @@ pub(super) fn settle_visible(frame: &Frame, mask: &Mask, positions: &[DVec2]) ->
                     }
                 }
             }
-        });
-    let unsettled: Vec<usize> = (0..cells)
-        .filter(|&c| labels[c] == NO_LABEL && !blocked[c])
+            (0..w)
+                .filter(|&i| owners[i] == NO_LABEL && !free[i])
+                .map(|i| j * w + i)
+                .collect()
+        })
         .collect();
+    let unsettled = unsettled.concat();
     let frontier = frontier(mask, &labels, &unsettled, w);
     Seeds {
         labels,

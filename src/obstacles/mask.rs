@@ -146,13 +146,16 @@ impl Mask {
     }
 
     /// [`Mask::visible`] from `a` to the centres of cells `(i, j)`, `i` in `cols`, as
-    /// `see(i, visible)`: the rectangles near the run are picked once for all its cells.
+    /// `see(span, visible)` for consecutive spans of columns covering `cols` in order (a
+    /// span's cells all alike; neighbouring spans may be alike too): the rectangles near
+    /// the run are picked once for all its cells, and where the boxes' shadows decide, whole
+    /// spans are decided at once (the seeds then fill them without a per-cell test).
     pub fn visible_along_row(
         &self,
         a: DVec2,
         j: i64,
         cols: std::ops::Range<i64>,
-        mut see: impl FnMut(i64, bool),
+        mut see: impl FnMut(std::ops::Range<i64>, bool),
     ) {
         if cols.is_empty() {
             return;
@@ -166,19 +169,12 @@ impl Mask {
             })
             .flatten();
         if let Some(shadows) = shadows {
-            for i in cols {
-                let centre = DVec2::new(i as f64, j as f64);
-                let x = i as f64;
-                let mut hidden = false;
-                let mut unsure = false;
-                for &(l, r) in &shadows {
-                    if x > l + SHADOW_BAND && x < r - SHADOW_BAND {
-                        hidden = true;
-                        break;
-                    }
-                    unsure |= (x - l).abs() <= SHADOW_BAND || (x - r).abs() <= SHADOW_BAND;
+            let centre = |i: i64| DVec2::new(i as f64, j as f64);
+            for (span, decided) in shadow_spans(&shadows, cols) {
+                match decided {
+                    Some(v) => see(span, v),
+                    None => span.for_each(|i| see(i..i + 1, self.visible(a, centre(i)))),
                 }
-                see(i, !hidden && (!unsure || self.visible(a, centre)));
             }
             return;
         }
@@ -195,7 +191,7 @@ impl Mask {
             for i in start..stop {
                 let centre = DVec2::new(i as f64, j as f64);
                 let v = near.as_ref().and_then(|r| r.visible(a, centre));
-                see(i, v.unwrap_or_else(|| self.visible(a, centre)));
+                see(i..i + 1, v.unwrap_or_else(|| self.visible(a, centre)));
             }
             start = stop;
         }
@@ -255,6 +251,83 @@ impl Mask {
             t_prev = t;
         }
     }
+}
+
+/// The columns of `cols` by the per-cell rule of [`Mask::visible_along_row`] against the
+/// shadow intervals `(l, r)` on a row: column `x` is hidden when some shadow has `l + band
+/// < x < r - band`, else unsure (`None`: the exact test decides) when some shadow end is
+/// within `band` of it, else seen; returned as ascending spans covering `cols`. The same
+/// float comparisons as the per-cell rule decide each span's ends: `x > v` for integer `x`
+/// is `x >= floor(v) + 1`, and the unsure columns (one or two per end) are found among
+/// the integers next to each end and kept only when the rule's own test holds.
+fn shadow_spans(
+    shadows: &[(f64, f64)],
+    cols: std::ops::Range<i64>,
+) -> Vec<(std::ops::Range<i64>, Option<bool>)> {
+    let band = SHADOW_BAND;
+    let (lo, hi) = (cols.start as f64, cols.end as f64);
+    // Hidden column ranges, clamped to `cols` (ends may be infinite).
+    let mut hidden: Vec<(i64, i64)> = shadows
+        .iter()
+        .map(|&(l, r)| {
+            let first = ((l + band).floor() + 1.0).clamp(lo, hi) as i64;
+            let last = ((r - band).ceil() - 1.0).clamp(lo - 1.0, hi - 1.0) as i64;
+            (first, last + 1)
+        })
+        .filter(|(a, b)| a < b)
+        .collect();
+    hidden.sort_unstable();
+    let mut merged: Vec<(i64, i64)> = Vec::with_capacity(hidden.len());
+    for (a, b) in hidden {
+        match merged.last_mut() {
+            Some(m) if a <= m.1 => m.1 = m.1.max(b),
+            _ => merged.push((a, b)),
+        }
+    }
+    let is_hidden = |x: i64| merged.iter().any(|&(a, b)| a <= x && x < b);
+    let mut unsure: Vec<i64> = shadows
+        .iter()
+        .flat_map(|&(l, r)| [l, r])
+        .filter(|e| e.is_finite())
+        .flat_map(|e| {
+            let x = e.round() as i64;
+            x - 1..=x + 1
+        })
+        .filter(|&x| cols.contains(&x) && !is_hidden(x))
+        .filter(|&x| {
+            let x = x as f64;
+            shadows
+                .iter()
+                .any(|&(l, r)| (x - l).abs() <= band || (x - r).abs() <= band)
+        })
+        .collect();
+    unsure.sort_unstable();
+    unsure.dedup();
+    // Walk the columns: seen up to the next hidden range or unsure column.
+    let mut out = Vec::with_capacity(2 * (merged.len() + unsure.len()) + 1);
+    let (mut h, mut u) = (merged.iter().peekable(), unsure.iter().peekable());
+    let mut i = cols.start;
+    while i < cols.end {
+        let next_hidden = h.peek().map_or(cols.end, |r| r.0);
+        let next_unsure = u.peek().map_or(cols.end, |&&x| x);
+        if i == next_hidden {
+            let (_, b) = h.next().expect("a hidden range");
+            out.push((i..*b, Some(false)));
+            i = *b;
+            // Unsure columns inside the hidden range were dropped; none lie before `i`.
+            continue;
+        }
+        if i == next_unsure {
+            u.next();
+            out.push((i..i + 1, None));
+            i += 1;
+            continue;
+        }
+        let stop = next_hidden.min(next_unsure);
+        out.push((i..stop, Some(true)));
+        i = stop;
+    }
+    out
 }
 
 /// Rectangle tests that cost about as much as walking one cell (a box test is a few
@@ -436,13 +509,16 @@ mod tests {
     /// A row run decided by the boxes' shadows (`BlockedRects::row_shadows`) sees exactly
     /// what the per-cell test sees, on random masks (with and without pinches), from
     /// agents at random points, cell centres, corners, and just off grid lines (inside and
-    /// outside the guard); most runs take the shadows, and they hide cells.
+    /// outside the guard); most runs take the shadows, they hide cells, and most cells are
+    /// decided in spans of several cells at once.
     #[test]
     fn row_shadows_see_what_each_cell_sees() {
         use rand::{Rng, SeedableRng};
         let mut r = rand_chacha::ChaCha8Rng::seed_from_u64(8);
         let (w, h) = (23i64, 19i64);
         let (mut runs, mut by_shadow, mut hidden) = (0usize, 0usize, 0usize);
+        // Cells decided in spans of more than one cell (the whole-span answers).
+        let mut in_spans = 0usize;
         for map in 0..60 {
             let m = random_mask(&mut r, w, h, [0, 0, 3][map % 3]);
             for k in 0..200 {
@@ -456,7 +532,14 @@ mod tests {
                 let i0 = r.random_range(0..w);
                 let i1 = r.random_range(i0 + 1..=w);
                 let mut seen = Vec::new();
-                m.visible_along_row(a, j, i0..i1, |i, v| seen.push((i, v)));
+                m.visible_along_row(a, j, i0..i1, |span, v| {
+                    in_spans += if span.end - span.start > 1 {
+                        span.end - span.start
+                    } else {
+                        0
+                    } as usize;
+                    seen.extend(span.map(|i| (i, v)));
+                });
                 let each: Vec<_> = (i0..i1)
                     .map(|i| (i, m.visible(a, p(i as f64, j as f64))))
                     .collect();
@@ -470,8 +553,8 @@ mod tests {
             }
         }
         assert!(
-            by_shadow * 2 > runs && hidden > 5000,
-            "{runs} {by_shadow} {hidden}"
+            by_shadow * 2 > runs && hidden > 5000 && in_spans > 20000,
+            "{runs} {by_shadow} {hidden} {in_spans}"
         );
     }
 
