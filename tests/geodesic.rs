@@ -459,3 +459,28 @@ fn the_shortcut_matches_the_full_propagation() {
     }
     println!("{differing} of {cells} cells change owner");
 }
+
+/// Labelling into a previous call's buffers gives what a fresh labelling gives: one set of
+/// buffers over every map (grids of different sizes), agent sets of different sizes, with
+/// and without a range, the grids handed back after each call (so stale owners, distances
+/// and slots from a different map are overwritten or reset).
+#[test]
+fn reused_buffers_label_like_fresh_ones() {
+    let mut buffers = geodesic::Buffers::default();
+    for round in 0..2 {
+        for (m, &(name, spec, w, h)) in MAPS.iter().enumerate() {
+            let f = frame(w, h);
+            let mask = Obstacles::parse(spec, &f.world)
+                .unwrap()
+                .rasterise(&f)
+                .unwrap();
+            for (seed, n, range) in [(5u64, 3usize, None), (6, 17, Some(2.0)), (7, 1, None)] {
+                let p = free_agents(&f, spec, n, seed + 10 * (m + 7 * round) as u64);
+                let fresh = geodesic::labels(&f, &mask, &p, range);
+                let reused = geodesic::labels_reusing(&f, &mask, &p, range, &mut buffers);
+                assert_eq!(reused, fresh, "{name}, {n} agents, range {range:?}");
+                buffers.recycle(reused.labels, reused.distance);
+            }
+        }
+    }
+}

@@ -35,8 +35,9 @@ pub(super) struct CpuBackend {
     step_used_psi: bool,
     /// Full-grid samplings of the density so far (for tests of the cache).
     grid_samples: u64,
-    /// Obstacles or a limited range: the step goes to [`GeoStep`] instead.
-    pub(super) geo: Option<GeoStep>,
+    /// Obstacles or a limited range: the step goes to [`GeoStep`] instead (boxed: it
+    /// holds two masks and the labelling's buffers).
+    pub(super) geo: Option<Box<GeoStep>>,
     /// The spread step's per-agent buffers, kept between steps (at a million agents a step
     /// otherwise allocates and page-faults about 70 MB afresh); boxed, as the GPU backend is.
     spread: Box<SpreadBuffers>,
@@ -87,7 +88,7 @@ impl CpuBackend {
         geo: Option<GeoStep>,
     ) -> crate::error::Result<CpuBackend> {
         Ok(CpuBackend {
-            geo,
+            geo: geo.map(Box::new),
             ..CpuBackend::new(frame)?
         })
     }

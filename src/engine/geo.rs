@@ -30,6 +30,26 @@ pub(crate) struct GeoStep {
     /// The mask grown for motion ([`GeoStep::new`]), when there are obstacles and
     /// something stays free.
     pub motion: Option<Mask>,
+    /// The geodesic labelling's buffers, kept between steps.
+    buffers: Scratch,
+}
+
+/// [`geodesic::Buffers`] behind a lock (a step is `&self`); a clone starts with none.
+#[derive(Debug, Default)]
+struct Scratch(std::sync::Mutex<geodesic::Buffers>);
+
+impl Clone for Scratch {
+    fn clone(&self) -> Scratch {
+        Scratch::default()
+    }
+}
+
+impl Scratch {
+    fn lock(&self) -> std::sync::MutexGuard<'_, geodesic::Buffers> {
+        // The buffers hold no invariant a panic mid-step could break beyond what the next
+        // labelling restores (it overwrites every cell, and resizes wrong-sized slots).
+        self.0.lock().unwrap_or_else(|e| e.into_inner())
+    }
 }
 
 impl GeoStep {
@@ -45,16 +65,19 @@ impl GeoStep {
             mask,
             range,
             motion,
+            buffers: Scratch::default(),
         }
     }
 
     /// The owner of every cell, [`NO_LABEL`] for blocked, unreached and out-of-range cells,
-    /// and with obstacles the first path bends ([`geodesic::Geodesic::first`]).
-    fn labels(&self, frame: &Frame, positions: &[DVec2]) -> (Vec<u32>, Option<Bends>) {
+    /// and with obstacles the first path bends ([`geodesic::Geodesic::first`]) and the
+    /// distances (to hand back to the buffers with the labels).
+    fn labels(&self, frame: &Frame, positions: &[DVec2]) -> (Vec<u32>, Option<(Bends, Vec<f64>)>) {
         match &self.mask {
             Some(mask) => {
-                let g = geodesic::labels(frame, mask, positions, self.range);
-                (g.labels, Some(g.first))
+                let buffers = &mut *self.buffers.lock();
+                let g = geodesic::labels_reusing(frame, mask, positions, self.range, buffers);
+                (g.labels, Some((g.first, g.distance)))
             }
             None => {
                 let mut l = labels::bucket_search::exact_labels(frame, positions);
@@ -77,7 +100,7 @@ impl GeoStep {
         bound: f64,
         positions: &[DVec2],
     ) -> CellStats {
-        let (labels, first) = self.labels(frame, positions);
+        let (labels, geodesic) = self.labels(frame, positions);
         let runs = label_runs::runs_of(&labels, frame.grid.width as usize);
         let blocked = self.mask.as_ref().map(Mask::blocked_cells);
         let (agents, uncovered) =
@@ -89,8 +112,8 @@ impl GeoStep {
         } else {
             Vec::new()
         };
-        let targets = match (&self.mask, &first) {
-            (Some(mask), Some(first)) => {
+        let targets = match (&self.mask, &geodesic) {
+            (Some(mask), Some((first, _))) => {
                 let w = runs.width as usize;
                 let spans = (0..runs.height()).flat_map(|j| {
                     runs.row(j)
@@ -109,7 +132,14 @@ impl GeoStep {
             }
             _ => None,
         };
-        let mut stats = integrals::finish(agents, neighbours, plan.read_labels.then_some(labels));
+        let labels = match geodesic {
+            Some((_, distance)) if !plan.read_labels => {
+                self.buffers.lock().recycle(labels, distance);
+                None
+            }
+            _ => plan.read_labels.then_some(labels),
+        };
+        let mut stats = integrals::finish(agents, neighbours, labels);
         stats.uncovered_mass = uncovered;
         stats.targets = targets;
         stats

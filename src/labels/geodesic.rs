@@ -138,7 +138,7 @@ pub(super) struct State {
 
 /// The part of a state beyond `(dist, owner)`, kept only for the cells the propagation may
 /// change.
-#[derive(Clone, Copy)]
+#[derive(Clone, Copy, Debug)]
 struct Path {
     anchor: DVec2,
     g: f64,
@@ -171,16 +171,48 @@ struct Reach {
     origin: Vec<DVec2>,
 }
 
+/// The grid-sized buffers a labelling reuses from one call to the next
+/// ([`labels_reusing`]): at 1024^2 a step otherwise allocates, faults in and frees about
+/// 20 MB (owners, distances, slots), which cost about as much as the seeds' work.
+#[derive(Debug, Default)]
+pub struct Buffers {
+    labels: Vec<u32>,
+    dist: Vec<f64>,
+    /// [`FIXED`] everywhere between calls (a call resets the slots it set).
+    slot: Vec<u32>,
+    paths: Vec<Path>,
+}
+
+impl Buffers {
+    /// Hands a labelling's owner and distance grids back, for the next call to fill.
+    pub fn recycle(&mut self, labels: Vec<u32>, distance: Vec<f64>) {
+        self.labels = labels;
+        self.dist = distance;
+    }
+}
+
 impl Reach {
     /// `labels` and `dist` as given, the cells of `open` (ascending) changeable and
-    /// unreached beyond their `(dist, owner)`.
-    fn new(labels: Vec<u32>, dist: Vec<f64>, open: Vec<usize>, origin: Vec<DVec2>) -> Reach {
-        let mut slot = vec![FIXED; labels.len()];
+    /// unreached beyond their `(dist, owner)`; the slots and paths in `buffers`' memory.
+    fn new(
+        labels: Vec<u32>,
+        dist: Vec<f64>,
+        open: Vec<usize>,
+        origin: Vec<DVec2>,
+        buffers: &mut Buffers,
+    ) -> Reach {
+        let mut slot = std::mem::take(&mut buffers.slot);
+        if slot.len() != labels.len() {
+            slot = vec![FIXED; labels.len()];
+        }
         for (k, &c) in open.iter().enumerate() {
             slot[c] = k as u32;
         }
+        let mut paths = std::mem::take(&mut buffers.paths);
+        paths.clear();
+        paths.resize(open.len(), UNREACHED_PATH);
         Reach {
-            paths: vec![UNREACHED_PATH; open.len()],
+            paths,
             labels,
             dist,
             slot,
@@ -253,8 +285,20 @@ impl Metric {
 /// Labels every cell by the geodesic rule (see the module docs). `range` (m), when given,
 /// unlabels cells farther than it from their owner.
 pub fn labels(frame: &Frame, mask: &Mask, positions: &[DVec2], range: Option<f64>) -> Geodesic {
-    let (reach, _) = propagate(frame, mask, positions, Start::Shortcut, None);
-    finish(reach, range)
+    labels_reusing(frame, mask, positions, range, &mut Buffers::default())
+}
+
+/// [`labels`] in the memory of `buffers` (a previous call's, its grids handed back with
+/// [`Buffers::recycle`]); the same result.
+pub fn labels_reusing(
+    frame: &Frame,
+    mask: &Mask,
+    positions: &[DVec2],
+    range: Option<f64>,
+    buffers: &mut Buffers,
+) -> Geodesic {
+    let (reach, _) = propagate(frame, mask, positions, Start::Shortcut, None, buffers);
+    finish(reach, range, buffers)
 }
 
 /// [`labels`] by the propagation from the agents alone, without the visible-nearest
@@ -266,8 +310,9 @@ pub fn labels_by_full_propagation(
     positions: &[DVec2],
     range: Option<f64>,
 ) -> Geodesic {
-    let (reach, _) = propagate(frame, mask, positions, Start::Agents, None);
-    finish(reach, range)
+    let buffers = &mut Buffers::default();
+    let (reach, _) = propagate(frame, mask, positions, Start::Agents, None, buffers);
+    finish(reach, range, buffers)
 }
 
 /// Where a propagation starts.
@@ -293,7 +338,8 @@ pub fn path_bends(frame: &Frame, mask: &Mask, source: DVec2, c: usize) -> Option
     if mask.blocked(i as i64, j as i64) || mask.blocked((c % w) as i64, (c / w) as i64) {
         return None;
     }
-    let (reach, parents) = propagate(frame, mask, &[source], Start::Shortcut, Some(c));
+    let buffers = &mut Buffers::default();
+    let (reach, parents) = propagate(frame, mask, &[source], Start::Shortcut, Some(c), buffers);
     let s = reach.state(c);
     if s.owner != 0 {
         return None;
@@ -321,12 +367,15 @@ fn point_key(p: DVec2) -> (u64, u64) {
 /// Parents of anchors made during a propagation: anchor -> (g, the anchor it was seen from).
 type Parents = std::collections::HashMap<(u64, u64), (f64, DVec2)>;
 
-fn finish(reach: Reach, range: Option<f64>) -> Geodesic {
+/// The labelling from the propagation's state; its slots (reset to [`FIXED`]) and paths go
+/// back to `buffers`.
+fn finish(reach: Reach, range: Option<f64>, buffers: &mut Buffers) -> Geodesic {
     let Reach {
         mut labels,
         mut dist,
         open,
         paths,
+        mut slot,
         ..
     } = reach;
     if let Some(limit) = range {
@@ -347,6 +396,11 @@ fn finish(reach: Reach, range: Option<f64>) -> Geodesic {
             first.points.push(p.first);
         }
     }
+    for &c in &open {
+        slot[c] = FIXED;
+    }
+    buffers.slot = slot;
+    buffers.paths = paths;
     Geodesic {
         labels,
         distance: dist,
@@ -363,6 +417,7 @@ fn propagate(
     positions: &[DVec2],
     start: Start,
     goal: Option<usize>,
+    buffers: &mut Buffers,
 ) -> (Reach, Parents) {
     let record = goal.is_some();
     let mut parents = Parents::new();
@@ -380,14 +435,19 @@ fn propagate(
                 vec![f64::INFINITY; cells],
                 free,
                 origin,
+                buffers,
             )
         }
         Start::Shortcut => {
-            let seeds = geodesic_seed::settle_visible(frame, mask, positions);
+            let grids = (
+                std::mem::take(&mut buffers.labels),
+                std::mem::take(&mut buffers.dist),
+            );
+            let seeds = geodesic_seed::settle_visible(frame, mask, positions, grids);
             for &c in &seeds.frontier {
                 heap.push(Reverse((seeds.dist[c].to_bits(), seeds.labels[c], c)));
             }
-            Reach::new(seeds.labels, seeds.dist, seeds.unsettled, origin)
+            Reach::new(seeds.labels, seeds.dist, seeds.unsettled, origin, buffers)
         }
     };
     let key = |s: &State| (s.dist, s.owner);

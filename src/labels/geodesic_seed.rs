@@ -47,7 +47,14 @@ pub(super) struct Seeds {
 }
 
 /// Settles every free cell whose Euclidean-nearest eligible agent sees its centre.
-pub(super) fn settle_visible(frame: &Frame, mask: &Mask, positions: &[DVec2]) -> Seeds {
+/// `labels` and `dist` are buffers to fill (a previous call's, so that a step writes into
+/// memory already faulted in): every cell of them is overwritten.
+pub(super) fn settle_visible(
+    frame: &Frame,
+    mask: &Mask,
+    positions: &[DVec2],
+    (mut labels, mut dist): (Vec<u32>, Vec<f64>),
+) -> Seeds {
     let cells = frame.grid.cells();
     let w = frame.grid.width as usize;
     // Agents that can own cells, in input order (so ties still go to the lower index).
@@ -57,10 +64,12 @@ pub(super) fn settle_visible(frame: &Frame, mask: &Mask, positions: &[DVec2]) ->
             !mask.blocked(i as i64, j as i64)
         })
         .collect();
-    let mut labels = vec![NO_LABEL; cells];
-    let mut dist = vec![f64::INFINITY; cells];
+    labels.resize(cells, NO_LABEL);
+    dist.resize(cells, f64::INFINITY);
     let blocked = mask.blocked_cells();
     if ids.is_empty() {
+        labels.fill(NO_LABEL);
+        dist.fill(f64::INFINITY);
         return Seeds {
             labels,
             dist,
@@ -94,6 +103,8 @@ pub(super) fn settle_visible(frame: &Frame, mask: &Mask, positions: &[DVec2]) ->
         .enumerate()
         .map(|(j, (owners, lengths))| {
             let free = &blocked[j * w..(j + 1) * w];
+            owners.fill(NO_LABEL);
+            lengths.fill(f64::INFINITY);
             let mut settle = |i0: usize, i1: usize, k: usize| {
                 let Some(a) = inside[k] else { return };
                 let y = j as f64 - a.y;
