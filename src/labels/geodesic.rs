@@ -221,14 +221,17 @@ impl Reach {
         }
     }
 
+    #[inline]
     fn fixed(&self, c: usize) -> bool {
         self.slot[c] == FIXED
     }
 
+    #[inline]
     fn key(&self, c: usize) -> (f64, u32) {
         (self.dist[c], self.labels[c])
     }
 
+    #[inline]
     fn state(&self, c: usize) -> State {
         let (dist, owner) = self.key(c);
         let p = match self.slot[c] {
@@ -249,6 +252,7 @@ impl Reach {
     }
 
     /// Sets a changeable cell's state.
+    #[inline]
     fn set(&mut self, c: usize, s: State) {
         self.labels[c] = s.owner;
         self.dist[c] = s.dist;
@@ -408,6 +412,21 @@ fn finish(reach: Reach, range: Option<f64>, buffers: &mut Buffers) -> Geodesic {
     }
 }
 
+/// A heap entry: `(distance bits, owner, cell)` packed into one integer whose order is
+/// the lexicographic order of the triple (a distance is non-negative, so its bits order as
+/// it does; a cell index is below 2^28, `MAX_GRID_SIDE` squared), so that a comparison is
+/// one 128-bit compare where the tuple took three.
+#[inline]
+fn entry(dist: f64, owner: u32, c: usize) -> Reverse<u128> {
+    Reverse((dist.to_bits() as u128) << 64 | (owner as u128) << 32 | c as u128)
+}
+
+/// The triple of an [`entry`].
+#[inline]
+fn unpack(e: u128) -> (u64, u32, usize) {
+    ((e >> 64) as u64, (e >> 32) as u32, e as u32 as usize)
+}
+
 /// The propagation of the module docs; with `goal`, also every new anchor's parent (the
 /// one of least `g`), stopping when the goal cell leaves the heap. Settled cells (the
 /// shortcut's) keep their state.
@@ -445,7 +464,7 @@ fn propagate(
             );
             let seeds = geodesic_seed::settle_visible(frame, mask, positions, grids);
             for &c in &seeds.frontier {
-                heap.push(Reverse((seeds.dist[c].to_bits(), seeds.labels[c], c)));
+                heap.push(entry(seeds.dist[c], seeds.labels[c], c));
             }
             Reach::new(seeds.labels, seeds.dist, seeds.unsettled, origin, buffers)
         }
@@ -474,10 +493,11 @@ fn propagate(
         let c = (j * w + i) as usize;
         if !reach.fixed(c) && better(key(&s), reach.key(c)) {
             reach.set(c, s);
-            heap.push(Reverse((s.dist.to_bits(), s.owner, c)));
+            heap.push(entry(s.dist, s.owner, c));
         }
     }
-    while let Some(Reverse((bits, owner, c))) = heap.pop() {
+    while let Some(Reverse(e)) = heap.pop() {
+        let (bits, owner, c) = unpack(e);
         let (dist, held_owner) = reach.key(c);
         if dist.to_bits() != bits || held_owner != owner {
             continue;
@@ -526,7 +546,7 @@ fn propagate(
                     }
                 }
                 reach.set(n, cand);
-                heap.push(Reverse((cand.dist.to_bits(), owner, n)));
+                heap.push(entry(cand.dist, owner, n));
             }
         }
     }

@@ -98,6 +98,7 @@ impl Mask {
 
     /// The blocked flags of the four cells around corner `(u, v)`: below-left, below-right,
     /// above-left, above-right.
+    #[inline]
     fn around(&self, u: i64, v: i64) -> [bool; 4] {
         [
             self.blocked(u - 1, v - 1),
@@ -108,6 +109,7 @@ impl Mask {
     }
 
     /// Whether corner `(u, v)` is a blocked point (all four cells blocked, or a pinch).
+    #[inline]
     pub fn corner_blocked(&self, u: i64, v: i64) -> bool {
         match self.around(u, v) {
             [true, true, true, true] => true,
@@ -117,12 +119,14 @@ impl Mask {
 
     /// Whether the corner shared by the diagonal neighbours `(i, j)` and `(ni, nj)` is
     /// blocked (a step between them would pass through it).
+    #[inline]
     pub fn corner_blocked_between(&self, i: i64, j: i64, ni: i64, nj: i64) -> bool {
         self.corner_blocked(i.max(ni), j.max(nj))
     }
 
     /// Whether corner `(u, v)` is a convex corner of the obstacles: exactly one of its four
     /// cells blocked. Shortest paths bend only at such corners.
+    #[inline]
     pub fn convex_corner(&self, u: i64, v: i64) -> bool {
         self.around(u, v).iter().filter(|&&b| b).count() == 1
     }
