@@ -21,7 +21,8 @@
 //! 3. else `c`'s centre as the anchor, `g = dist(c)`.
 //!
 //! An unsettled `n` takes the candidate when `(distance, owner)` is lexicographically smaller than what
-//! it holds (ties to the lower index), and is pushed again. The heap orders by
+//! it holds (ties to the lower index), and is pushed again. The queue
+//! (`labels/geodesic_queue.rs`, exactly a binary heap's order) orders by
 //! `(distance bits, owner, cell index)`, a total order, so the result does not depend on
 //! anything but the input. Every candidate is the length of a real visible polyline, so a
 //! cell's distance is never below its owner's true geodesic distance; measured errors above
@@ -36,13 +37,12 @@
 //! from this Dijkstra order's at near-ties (when two candidates' distances differ by rounding,
 //! the order decides which anchor a cell keeps), measured in `tests/geodesic_gpu.rs`.
 
+use super::geodesic_queue::BucketQueue;
 use super::{geodesic_seed, NO_LABEL};
 use crate::obstacles::Mask;
 use crate::world::Frame;
 use glam::DVec2;
 use rayon::prelude::*;
-use std::cmp::Reverse;
-use std::collections::BinaryHeap;
 
 /// The 8 neighbour offsets `(di, dj)` of a cell, in the order its candidates are taken (row
 /// below first; the first strictly better candidate wins, so the order is part of the rule).
@@ -412,21 +412,6 @@ fn finish(reach: Reach, range: Option<f64>, buffers: &mut Buffers) -> Geodesic {
     }
 }
 
-/// A heap entry: `(distance bits, owner, cell)` packed into one integer whose order is
-/// the lexicographic order of the triple (a distance is non-negative, so its bits order as
-/// it does; a cell index is below 2^28, `MAX_GRID_SIDE` squared), so that a comparison is
-/// one 128-bit compare where the tuple took three.
-#[inline]
-fn entry(dist: f64, owner: u32, c: usize) -> Reverse<u128> {
-    Reverse((dist.to_bits() as u128) << 64 | (owner as u128) << 32 | c as u128)
-}
-
-/// The triple of an [`entry`].
-#[inline]
-fn unpack(e: u128) -> (u64, u32, usize) {
-    ((e >> 64) as u64, (e >> 32) as u32, e as u32 as usize)
-}
-
 /// The propagation of the module docs; with `goal`, also every new anchor's parent (the
 /// one of least `g`), stopping when the goal cell leaves the heap. Settled cells (the
 /// shortcut's) keep their state.
@@ -442,7 +427,8 @@ fn propagate(
     let mut parents = Parents::new();
     let (w, h) = (frame.grid.width as i64, frame.grid.height as i64);
     let metric = Metric(frame.cell_size());
-    let mut heap = BinaryHeap::new();
+    // Buckets of half a cell, up to four times the grid's half-perimeter (farther share one).
+    let mut heap = BucketQueue::new(0.5 * frame.cell_size().max_element(), 4 * (w + h) as usize);
     let origin = positions.iter().map(|&p| frame.to_grid(p)).collect();
     let mut reach = match start {
         Start::Agents => {
@@ -464,7 +450,7 @@ fn propagate(
             );
             let seeds = geodesic_seed::settle_visible(frame, mask, positions, grids);
             for &c in &seeds.frontier {
-                heap.push(entry(seeds.dist[c], seeds.labels[c], c));
+                heap.push(seeds.dist[c], seeds.labels[c], c);
             }
             Reach::new(seeds.labels, seeds.dist, seeds.unsettled, origin, buffers)
         }
@@ -493,11 +479,10 @@ fn propagate(
         let c = (j * w + i) as usize;
         if !reach.fixed(c) && better(key(&s), reach.key(c)) {
             reach.set(c, s);
-            heap.push(entry(s.dist, s.owner, c));
+            heap.push(s.dist, s.owner, c);
         }
     }
-    while let Some(Reverse(e)) = heap.pop() {
-        let (bits, owner, c) = unpack(e);
+    while let Some((bits, owner, c)) = heap.pop() {
         let (dist, held_owner) = reach.key(c);
         if dist.to_bits() != bits || held_owner != owner {
             continue;
@@ -546,7 +531,7 @@ fn propagate(
                     }
                 }
                 reach.set(n, cand);
-                heap.push(entry(cand.dist, owner, n));
+                heap.push(cand.dist, owner, n);
             }
         }
     }
