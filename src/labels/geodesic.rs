@@ -21,7 +21,8 @@
 //! 3. else `c`'s centre as the anchor, `g = dist(c)`.
 //!
 //! An unsettled `n` takes the candidate when `(distance, owner)` is lexicographically smaller than what
-//! it holds (ties to the lower index), and is pushed again. The heap orders by
+//! it holds (ties to the lower index), and is pushed again. The queue
+//! (`labels/geodesic_queue.rs`, exactly a binary heap's order) orders by
 //! `(distance bits, owner, cell index)`, a total order, so the result does not depend on
 //! anything but the input. Every candidate is the length of a real visible polyline, so a
 //! cell's distance is never below its owner's true geodesic distance; measured errors above
@@ -36,13 +37,12 @@
 //! from this Dijkstra order's at near-ties (when two candidates' distances differ by rounding,
 //! the order decides which anchor a cell keeps), measured in `tests/geodesic_gpu.rs`.
 
+use super::geodesic_queue::BucketQueue;
 use super::{geodesic_seed, NO_LABEL};
 use crate::obstacles::Mask;
 use crate::world::Frame;
 use glam::DVec2;
 use rayon::prelude::*;
-use std::cmp::Reverse;
-use std::collections::BinaryHeap;
 
 /// The 8 neighbour offsets `(di, dj)` of a cell, in the order its candidates are taken (row
 /// below first; the first strictly better candidate wins, so the order is part of the rule).
@@ -72,9 +72,57 @@ pub struct Geodesic {
     pub distance: Vec<f64>,
     /// The first bend of each cell's path after its owner (grid coordinates: an obstacle
     /// corner, or a cell centre where rule 3 applied): the look-ahead waypoint an agent
-    /// steers to. NaN where the path is straight (the centre is visible from the owner) or
+    /// steers to. None where the path is straight (the centre is visible from the owner) or
     /// the cell unlabelled.
-    pub first: Vec<DVec2>,
+    pub first: Bends,
+}
+
+/// The first path bends of the cells whose paths bend, sparse (a few percent of the cells
+/// in rooms): a grid of 16-byte points, NaN for the rest, cost more to fill than the
+/// propagation that found them.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Bends {
+    /// The cells whose path bends, ascending.
+    cells: Vec<usize>,
+    /// Their first bends (grid coordinates).
+    points: Vec<DVec2>,
+}
+
+impl Bends {
+    /// Cell `c`'s first bend, `None` for a straight path or an unlabelled cell.
+    pub fn get(&self, c: usize) -> Option<DVec2> {
+        self.cells.binary_search(&c).ok().map(|k| self.points[k])
+    }
+
+    /// The cells whose path bends, ascending, with their first bends.
+    pub fn iter(&self) -> impl Iterator<Item = (usize, DVec2)> + '_ {
+        self.cells.iter().copied().zip(self.points.iter().copied())
+    }
+}
+
+/// Where a consumer of first bends (the steering targets) reads them: the CPU's sparse
+/// [`Bends`], or a dense grid with NaN for straight paths (the GPU stage's read-back).
+pub trait FirstBend {
+    /// Cell `c`'s first bend, `None` for a straight path or an unlabelled cell.
+    fn first_bend(&self, c: usize) -> Option<DVec2>;
+}
+
+impl FirstBend for Bends {
+    fn first_bend(&self, c: usize) -> Option<DVec2> {
+        self.get(c)
+    }
+}
+
+impl FirstBend for [DVec2] {
+    fn first_bend(&self, c: usize) -> Option<DVec2> {
+        Some(self[c]).filter(|b| !b.is_nan())
+    }
+}
+
+impl FirstBend for Vec<DVec2> {
+    fn first_bend(&self, c: usize) -> Option<DVec2> {
+        self.as_slice().first_bend(c)
+    }
 }
 
 /// One cell's state: who reached it, through which anchor.
@@ -90,7 +138,7 @@ pub(super) struct State {
 
 /// The part of a state beyond `(dist, owner)`, kept only for the cells the propagation may
 /// change.
-#[derive(Clone, Copy)]
+#[derive(Clone, Copy, Debug)]
 struct Path {
     anchor: DVec2,
     g: f64,
@@ -123,16 +171,48 @@ struct Reach {
     origin: Vec<DVec2>,
 }
 
+/// The grid-sized buffers a labelling reuses from one call to the next
+/// ([`labels_reusing`]): at 1024^2 a step otherwise allocates, faults in and frees about
+/// 20 MB (owners, distances, slots), which cost about as much as the seeds' work.
+#[derive(Debug, Default)]
+pub struct Buffers {
+    labels: Vec<u32>,
+    dist: Vec<f64>,
+    /// [`FIXED`] everywhere between calls (a call resets the slots it set).
+    slot: Vec<u32>,
+    paths: Vec<Path>,
+}
+
+impl Buffers {
+    /// Hands a labelling's owner and distance grids back, for the next call to fill.
+    pub fn recycle(&mut self, labels: Vec<u32>, distance: Vec<f64>) {
+        self.labels = labels;
+        self.dist = distance;
+    }
+}
+
 impl Reach {
     /// `labels` and `dist` as given, the cells of `open` (ascending) changeable and
-    /// unreached beyond their `(dist, owner)`.
-    fn new(labels: Vec<u32>, dist: Vec<f64>, open: Vec<usize>, origin: Vec<DVec2>) -> Reach {
-        let mut slot = vec![FIXED; labels.len()];
+    /// unreached beyond their `(dist, owner)`; the slots and paths in `buffers`' memory.
+    fn new(
+        labels: Vec<u32>,
+        dist: Vec<f64>,
+        open: Vec<usize>,
+        origin: Vec<DVec2>,
+        buffers: &mut Buffers,
+    ) -> Reach {
+        let mut slot = std::mem::take(&mut buffers.slot);
+        if slot.len() != labels.len() {
+            slot = vec![FIXED; labels.len()];
+        }
         for (k, &c) in open.iter().enumerate() {
             slot[c] = k as u32;
         }
+        let mut paths = std::mem::take(&mut buffers.paths);
+        paths.clear();
+        paths.resize(open.len(), UNREACHED_PATH);
         Reach {
-            paths: vec![UNREACHED_PATH; open.len()],
+            paths,
             labels,
             dist,
             slot,
@@ -141,14 +221,17 @@ impl Reach {
         }
     }
 
+    #[inline]
     fn fixed(&self, c: usize) -> bool {
         self.slot[c] == FIXED
     }
 
+    #[inline]
     fn key(&self, c: usize) -> (f64, u32) {
         (self.dist[c], self.labels[c])
     }
 
+    #[inline]
     fn state(&self, c: usize) -> State {
         let (dist, owner) = self.key(c);
         let p = match self.slot[c] {
@@ -169,6 +252,7 @@ impl Reach {
     }
 
     /// Sets a changeable cell's state.
+    #[inline]
     fn set(&mut self, c: usize, s: State) {
         self.labels[c] = s.owner;
         self.dist[c] = s.dist;
@@ -205,8 +289,20 @@ impl Metric {
 /// Labels every cell by the geodesic rule (see the module docs). `range` (m), when given,
 /// unlabels cells farther than it from their owner.
 pub fn labels(frame: &Frame, mask: &Mask, positions: &[DVec2], range: Option<f64>) -> Geodesic {
-    let (reach, _) = propagate(frame, mask, positions, Start::Shortcut, None);
-    finish(reach, range)
+    labels_reusing(frame, mask, positions, range, &mut Buffers::default())
+}
+
+/// [`labels`] in the memory of `buffers` (a previous call's, its grids handed back with
+/// [`Buffers::recycle`]); the same result.
+pub fn labels_reusing(
+    frame: &Frame,
+    mask: &Mask,
+    positions: &[DVec2],
+    range: Option<f64>,
+    buffers: &mut Buffers,
+) -> Geodesic {
+    let (reach, _) = propagate(frame, mask, positions, Start::Shortcut, None, buffers);
+    finish(reach, range, buffers)
 }
 
 /// [`labels`] by the propagation from the agents alone, without the visible-nearest
@@ -218,8 +314,9 @@ pub fn labels_by_full_propagation(
     positions: &[DVec2],
     range: Option<f64>,
 ) -> Geodesic {
-    let (reach, _) = propagate(frame, mask, positions, Start::Agents, None);
-    finish(reach, range)
+    let buffers = &mut Buffers::default();
+    let (reach, _) = propagate(frame, mask, positions, Start::Agents, None, buffers);
+    finish(reach, range, buffers)
 }
 
 /// Where a propagation starts.
@@ -245,7 +342,8 @@ pub fn path_bends(frame: &Frame, mask: &Mask, source: DVec2, c: usize) -> Option
     if mask.blocked(i as i64, j as i64) || mask.blocked((c % w) as i64, (c / w) as i64) {
         return None;
     }
-    let (reach, parents) = propagate(frame, mask, &[source], Start::Shortcut, Some(c));
+    let buffers = &mut Buffers::default();
+    let (reach, parents) = propagate(frame, mask, &[source], Start::Shortcut, Some(c), buffers);
     let s = reach.state(c);
     if s.owner != 0 {
         return None;
@@ -273,12 +371,15 @@ fn point_key(p: DVec2) -> (u64, u64) {
 /// Parents of anchors made during a propagation: anchor -> (g, the anchor it was seen from).
 type Parents = std::collections::HashMap<(u64, u64), (f64, DVec2)>;
 
-fn finish(reach: Reach, range: Option<f64>) -> Geodesic {
+/// The labelling from the propagation's state; its slots (reset to [`FIXED`]) and paths go
+/// back to `buffers`.
+fn finish(reach: Reach, range: Option<f64>, buffers: &mut Buffers) -> Geodesic {
     let Reach {
         mut labels,
         mut dist,
         open,
         paths,
+        mut slot,
         ..
     } = reach;
     if let Some(limit) = range {
@@ -292,12 +393,18 @@ fn finish(reach: Reach, range: Option<f64>) -> Geodesic {
             });
     }
     // Only changeable cells bend; an unlabelled one has no bend.
-    let mut first = vec![DVec2::NAN; labels.len()];
+    let mut first = Bends::default();
     for (&c, p) in open.iter().zip(&paths) {
-        if labels[c] != NO_LABEL {
-            first[c] = p.first;
+        if labels[c] != NO_LABEL && !p.first.is_nan() {
+            first.cells.push(c);
+            first.points.push(p.first);
         }
     }
+    for &c in &open {
+        slot[c] = FIXED;
+    }
+    buffers.slot = slot;
+    buffers.paths = paths;
     Geodesic {
         labels,
         distance: dist,
@@ -314,12 +421,14 @@ fn propagate(
     positions: &[DVec2],
     start: Start,
     goal: Option<usize>,
+    buffers: &mut Buffers,
 ) -> (Reach, Parents) {
     let record = goal.is_some();
     let mut parents = Parents::new();
     let (w, h) = (frame.grid.width as i64, frame.grid.height as i64);
     let metric = Metric(frame.cell_size());
-    let mut heap = BinaryHeap::new();
+    // Buckets of half a cell, up to four times the grid's half-perimeter (farther share one).
+    let mut heap = BucketQueue::new(0.5 * frame.cell_size().max_element(), 4 * (w + h) as usize);
     let origin = positions.iter().map(|&p| frame.to_grid(p)).collect();
     let mut reach = match start {
         Start::Agents => {
@@ -331,14 +440,19 @@ fn propagate(
                 vec![f64::INFINITY; cells],
                 free,
                 origin,
+                buffers,
             )
         }
         Start::Shortcut => {
-            let seeds = geodesic_seed::settle_visible(frame, mask, positions);
+            let grids = (
+                std::mem::take(&mut buffers.labels),
+                std::mem::take(&mut buffers.dist),
+            );
+            let seeds = geodesic_seed::settle_visible(frame, mask, positions, grids);
             for &c in &seeds.frontier {
-                heap.push(Reverse((seeds.dist[c].to_bits(), seeds.labels[c], c)));
+                heap.push(seeds.dist[c], seeds.labels[c], c);
             }
-            Reach::new(seeds.labels, seeds.dist, seeds.unsettled, origin)
+            Reach::new(seeds.labels, seeds.dist, seeds.unsettled, origin, buffers)
         }
     };
     let key = |s: &State| (s.dist, s.owner);
@@ -365,10 +479,10 @@ fn propagate(
         let c = (j * w + i) as usize;
         if !reach.fixed(c) && better(key(&s), reach.key(c)) {
             reach.set(c, s);
-            heap.push(Reverse((s.dist.to_bits(), s.owner, c)));
+            heap.push(s.dist, s.owner, c);
         }
     }
-    while let Some(Reverse((bits, owner, c))) = heap.pop() {
+    while let Some((bits, owner, c)) = heap.pop() {
         let (dist, held_owner) = reach.key(c);
         if dist.to_bits() != bits || held_owner != owner {
             continue;
@@ -417,7 +531,7 @@ fn propagate(
                     }
                 }
                 reach.set(n, cand);
-                heap.push(Reverse((cand.dist.to_bits(), owner, n)));
+                heap.push(cand.dist, owner, n);
             }
         }
     }

@@ -47,7 +47,14 @@ pub(super) struct Seeds {
 }
 
 /// Settles every free cell whose Euclidean-nearest eligible agent sees its centre.
-pub(super) fn settle_visible(frame: &Frame, mask: &Mask, positions: &[DVec2]) -> Seeds {
+/// `labels` and `dist` are buffers to fill (a previous call's, so that a step writes into
+/// memory already faulted in): every cell of them is overwritten.
+pub(super) fn settle_visible(
+    frame: &Frame,
+    mask: &Mask,
+    positions: &[DVec2],
+    (mut labels, mut dist): (Vec<u32>, Vec<f64>),
+) -> Seeds {
     let cells = frame.grid.cells();
     let w = frame.grid.width as usize;
     // Agents that can own cells, in input order (so ties still go to the lower index).
@@ -57,10 +64,12 @@ pub(super) fn settle_visible(frame: &Frame, mask: &Mask, positions: &[DVec2]) ->
             !mask.blocked(i as i64, j as i64)
         })
         .collect();
-    let mut labels = vec![NO_LABEL; cells];
-    let mut dist = vec![f64::INFINITY; cells];
+    labels.resize(cells, NO_LABEL);
+    dist.resize(cells, f64::INFINITY);
     let blocked = mask.blocked_cells();
     if ids.is_empty() {
+        labels.fill(NO_LABEL);
+        dist.fill(f64::INFINITY);
         return Seeds {
             labels,
             dist,
@@ -87,19 +96,26 @@ pub(super) fn settle_visible(frame: &Frame, mask: &Mask, positions: &[DVec2]) ->
             (g.clamp(lo, hi) == g).then_some(g)
         })
         .collect();
-    labels
+    // Each row settles its runs, then lists its free cells left unsettled.
+    let unsettled: Vec<Vec<usize>> = labels
         .par_chunks_mut(w)
         .zip(dist.par_chunks_mut(w))
         .enumerate()
-        .for_each(|(j, (owners, lengths))| {
+        .map(|(j, (owners, lengths))| {
+            let free = &blocked[j * w..(j + 1) * w];
+            owners.fill(NO_LABEL);
+            lengths.fill(f64::INFINITY);
             let mut settle = |i0: usize, i1: usize, k: usize| {
                 let Some(a) = inside[k] else { return };
-                mask.visible_along_row(a, j as i64, i0 as i64..i1 as i64, |i, seen| {
-                    let i = i as usize;
-                    if seen && !blocked[j * w + i] {
-                        let centre = DVec2::new(i as f64, j as f64);
+                let y = j as f64 - a.y;
+                mask.visible_along_row(a, j as i64, i0 as i64..i1 as i64, |span, seen| {
+                    if !seen {
+                        return;
+                    }
+                    let span = span.start as usize..span.end as usize;
+                    for i in span.filter(|&i| !free[i]) {
                         owners[i] = ids[k];
-                        lengths[i] = metric.len(centre - a);
+                        lengths[i] = metric.len(DVec2::new(i as f64 - a.x, y));
                     }
                 });
             };
@@ -118,10 +134,13 @@ pub(super) fn settle_visible(frame: &Frame, mask: &Mask, positions: &[DVec2]) ->
                     }
                 }
             }
-        });
-    let unsettled: Vec<usize> = (0..cells)
-        .filter(|&c| labels[c] == NO_LABEL && !blocked[c])
+            (0..w)
+                .filter(|&i| owners[i] == NO_LABEL && !free[i])
+                .map(|i| j * w + i)
+                .collect()
+        })
         .collect();
+    let unsettled = unsettled.concat();
     let frontier = frontier(mask, &labels, &unsettled, w);
     Seeds {
         labels,
