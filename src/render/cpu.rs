@@ -25,8 +25,8 @@ use super::{Cells, Scene};
 use crate::error::{Error, Result};
 use rayon::prelude::*;
 
-/// Draws scenes on the CPU; keeps the last frame's cell paints ([`PaintCache`]) and base
-/// rows ([`BaseRows`]), so drawing the frames of one run through one renderer repaints
+/// Draws scenes on the CPU; keeps the last frame's cell paints (`PaintCache`) and base
+/// rows (`BaseRows`), so drawing the frames of one run through one renderer repaints
 /// only what the cells that changed reach.
 #[derive(Debug, Default)]
 pub struct CpuRenderer {
