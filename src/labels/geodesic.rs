@@ -37,6 +37,7 @@
 //! from this Dijkstra order's at near-ties (when two candidates' distances differ by rounding,
 //! the order decides which anchor a cell keeps), measured in `tests/geodesic_gpu.rs`.
 
+use super::geodesic_parts::{self, Part};
 use super::geodesic_queue::BucketQueue;
 use super::{geodesic_seed, NO_LABEL};
 use crate::obstacles::Mask;
@@ -136,16 +137,21 @@ pub(super) struct State {
     pub first: DVec2,
 }
 
-/// The part of a state beyond `(dist, owner)`, kept only for the cells the propagation may
-/// change.
+/// A changeable cell's state. Its `(dist, owner)` live here during the propagation (so
+/// that parts of it can run in parallel on disjoint slices, `labels/geodesic_parts.rs`) and
+/// are written to the dense grids after it.
 #[derive(Clone, Copy, Debug)]
 struct Path {
+    dist: f64,
+    owner: u32,
     anchor: DVec2,
     g: f64,
     first: DVec2,
 }
 
 const UNREACHED_PATH: Path = Path {
+    dist: f64::INFINITY,
+    owner: NO_LABEL,
     anchor: DVec2::ZERO,
     g: f64::INFINITY,
     first: DVec2::NAN,
@@ -154,15 +160,15 @@ const UNREACHED_PATH: Path = Path {
 /// Marks a cell the propagation never changes (settled by the shortcut, or blocked).
 const FIXED: u32 = u32::MAX;
 
-/// Every cell's state, compactly: the owner and distance of every cell, dense (they are the
-/// output), and the rest ([`Path`]) only for the free cells the shortcut did not settle (a
-/// few percent in rooms): a settled cell's anchor is its owner's position, its `g` zero and
-/// its path straight. A 56-byte state for every cell cost more in memory traffic and page
-/// faults than the propagation itself.
+/// Every cell's state, compactly: the owner and distance of every settled cell, dense (they
+/// are the output), and the state ([`Path`]) only of the free cells the shortcut did not
+/// settle (a few percent in rooms): a settled cell's anchor is its owner's position, its `g`
+/// zero and its path straight. A 56-byte state for every cell cost more in memory traffic
+/// and page faults than the propagation itself.
 struct Reach {
     labels: Vec<u32>,
     dist: Vec<f64>,
-    /// Index into `paths` (and `open`) of each changeable cell, [`FIXED`] for the others.
+    /// Index into `paths` of each changeable cell, [`FIXED`] for the others.
     slot: Vec<u32>,
     /// The changeable cells, ascending.
     open: Vec<usize>,
@@ -193,34 +199,69 @@ impl Buffers {
 
 impl Reach {
     /// `labels` and `dist` as given, the cells of `open` (ascending) changeable and
-    /// unreached beyond their `(dist, owner)`; the slots and paths in `buffers`' memory.
+    /// unreached; the slots and paths in `buffers`' memory; the changeable cells split into
+    /// at most `wanted` parts.
     fn new(
         labels: Vec<u32>,
         dist: Vec<f64>,
         open: Vec<usize>,
         origin: Vec<DVec2>,
         buffers: &mut Buffers,
-    ) -> Reach {
+        (width, wanted): (usize, usize),
+    ) -> (Reach, Vec<Part>) {
         let mut slot = std::mem::take(&mut buffers.slot);
         if slot.len() != labels.len() {
             slot = vec![FIXED; labels.len()];
         }
-        for (k, &c) in open.iter().enumerate() {
-            slot[c] = k as u32;
-        }
+        let parts = geodesic_parts::split(&labels, &open, width, wanted, &mut slot, FIXED);
         let mut paths = std::mem::take(&mut buffers.paths);
         paths.clear();
         paths.resize(open.len(), UNREACHED_PATH);
-        Reach {
+        let reach = Reach {
             paths,
             labels,
             dist,
             slot,
             open,
             origin,
+        };
+        (reach, parts)
+    }
+
+    /// The whole propagation state, for one part holding every slot.
+    fn view(&mut self) -> View<'_> {
+        View {
+            labels: &self.labels,
+            dist: &self.dist,
+            slot: &self.slot,
+            origin: &self.origin,
+            base: 0,
+            paths: &mut self.paths,
         }
     }
 
+    /// Writes the changeable cells' `(dist, owner)` to the dense grids.
+    fn write_back(&mut self) {
+        for &c in &self.open {
+            let p = &self.paths[self.slot[c] as usize];
+            self.labels[c] = p.owner;
+            self.dist[c] = p.dist;
+        }
+    }
+}
+
+/// What one part of the propagation reads and writes: the dense grids (read only: only
+/// settled cells are read there), and the paths of its slots `base..base + paths.len()`.
+struct View<'a> {
+    labels: &'a [u32],
+    dist: &'a [f64],
+    slot: &'a [u32],
+    origin: &'a [DVec2],
+    base: usize,
+    paths: &'a mut [Path],
+}
+
+impl View<'_> {
     #[inline]
     fn fixed(&self, c: usize) -> bool {
         self.slot[c] == FIXED
@@ -228,23 +269,33 @@ impl Reach {
 
     #[inline]
     fn key(&self, c: usize) -> (f64, u32) {
-        (self.dist[c], self.labels[c])
+        match self.slot[c] {
+            FIXED => (self.dist[c], self.labels[c]),
+            k => {
+                let p = &self.paths[k as usize - self.base];
+                (p.dist, p.owner)
+            }
+        }
     }
 
     #[inline]
     fn state(&self, c: usize) -> State {
-        let (dist, owner) = self.key(c);
         let p = match self.slot[c] {
-            FIXED => Path {
-                anchor: self.origin[owner as usize],
-                g: 0.0,
-                first: DVec2::NAN,
-            },
-            k => self.paths[k as usize],
+            FIXED => {
+                let owner = self.labels[c];
+                Path {
+                    dist: self.dist[c],
+                    owner,
+                    anchor: self.origin[owner as usize],
+                    g: 0.0,
+                    first: DVec2::NAN,
+                }
+            }
+            k => self.paths[k as usize - self.base],
         };
         State {
-            dist,
-            owner,
+            dist: p.dist,
+            owner: p.owner,
             anchor: p.anchor,
             g: p.g,
             first: p.first,
@@ -254,9 +305,9 @@ impl Reach {
     /// Sets a changeable cell's state.
     #[inline]
     fn set(&mut self, c: usize, s: State) {
-        self.labels[c] = s.owner;
-        self.dist[c] = s.dist;
-        self.paths[self.slot[c] as usize] = Path {
+        self.paths[self.slot[c] as usize - self.base] = Path {
+            dist: s.dist,
+            owner: s.owner,
             anchor: s.anchor,
             g: s.g,
             first: s.first,
@@ -301,7 +352,7 @@ pub fn labels_reusing(
     range: Option<f64>,
     buffers: &mut Buffers,
 ) -> Geodesic {
-    let (reach, _) = propagate(frame, mask, positions, Start::Shortcut, None, buffers);
+    let (reach, _, _) = propagate(frame, mask, positions, Start::Shortcut, None, None, buffers);
     finish(reach, range, buffers)
 }
 
@@ -315,7 +366,7 @@ pub fn labels_by_full_propagation(
     range: Option<f64>,
 ) -> Geodesic {
     let buffers = &mut Buffers::default();
-    let (reach, _) = propagate(frame, mask, positions, Start::Agents, None, buffers);
+    let (reach, _, _) = propagate(frame, mask, positions, Start::Agents, None, None, buffers);
     finish(reach, range, buffers)
 }
 
@@ -343,8 +394,16 @@ pub fn path_bends(frame: &Frame, mask: &Mask, source: DVec2, c: usize) -> Option
         return None;
     }
     let buffers = &mut Buffers::default();
-    let (reach, parents) = propagate(frame, mask, &[source], Start::Shortcut, Some(c), buffers);
-    let s = reach.state(c);
+    let (mut reach, parents, _) = propagate(
+        frame,
+        mask,
+        &[source],
+        Start::Shortcut,
+        Some(c),
+        Some(1),
+        buffers,
+    );
+    let s = reach.view().state(c);
     if s.owner != 0 {
         return None;
     }
@@ -394,7 +453,8 @@ fn finish(reach: Reach, range: Option<f64>, buffers: &mut Buffers) -> Geodesic {
     }
     // Only changeable cells bend; an unlabelled one has no bend.
     let mut first = Bends::default();
-    for (&c, p) in open.iter().zip(&paths) {
+    for &c in &open {
+        let p = &paths[slot[c] as usize];
         if labels[c] != NO_LABEL && !p.first.is_nan() {
             first.cells.push(c);
             first.points.push(p.first);
@@ -412,36 +472,50 @@ fn finish(reach: Reach, range: Option<f64>, buffers: &mut Buffers) -> Geodesic {
     }
 }
 
-/// The propagation of the module docs; with `goal`, also every new anchor's parent (the
-/// one of least `g`), stopping when the goal cell leaves the heap. Settled cells (the
-/// shortcut's) keep their state.
+/// Changeable cells per part of the propagation, at least: below it a part's queue and
+/// task cost more than its pops.
+const PART_CELLS: usize = 2048;
+
+/// [`labels`] with the propagation split into at most `parts` parts, and the number of
+/// parts it ran in: every split gives the same result (`labels/geodesic_parts.rs`).
+#[cfg(test)]
+pub(super) fn labels_in_parts(
+    frame: &Frame,
+    mask: &Mask,
+    positions: &[DVec2],
+    range: Option<f64>,
+    parts: usize,
+) -> (Geodesic, usize) {
+    let buffers = &mut Buffers::default();
+    let start = Start::Shortcut;
+    let (reach, _, ran) = propagate(frame, mask, positions, start, None, Some(parts), buffers);
+    (finish(reach, range, buffers), ran)
+}
+
+/// The propagation of the module docs; with `goal` (and one part), also every new anchor's
+/// parent (the one of least `g`), stopping when the goal cell leaves the heap. Settled
+/// cells (the shortcut's) keep their state. The components of changeable cells propagate
+/// in parallel, in at most `parts` parts (by their count when `None`): the same result
+/// (`labels/geodesic_parts.rs`).
 fn propagate(
     frame: &Frame,
     mask: &Mask,
     positions: &[DVec2],
     start: Start,
     goal: Option<usize>,
+    parts: Option<usize>,
     buffers: &mut Buffers,
-) -> (Reach, Parents) {
-    let record = goal.is_some();
+) -> (Reach, Parents, usize) {
     let mut parents = Parents::new();
     let (w, h) = (frame.grid.width as i64, frame.grid.height as i64);
     let metric = Metric(frame.cell_size());
-    // Buckets of half a cell, up to four times the grid's half-perimeter (farther share one).
-    let mut heap = BucketQueue::new(0.5 * frame.cell_size().max_element(), 4 * (w + h) as usize);
     let origin = positions.iter().map(|&p| frame.to_grid(p)).collect();
-    let mut reach = match start {
+    let (labels, dist, open) = match start {
         Start::Agents => {
             let cells = frame.grid.cells();
             let blocked = mask.blocked_cells();
             let free = (0..cells).filter(|&c| !blocked[c]).collect();
-            Reach::new(
-                vec![NO_LABEL; cells],
-                vec![f64::INFINITY; cells],
-                free,
-                origin,
-                buffers,
-            )
+            (vec![NO_LABEL; cells], vec![f64::INFINITY; cells], free)
         }
         Start::Shortcut => {
             let grids = (
@@ -449,16 +523,20 @@ fn propagate(
                 std::mem::take(&mut buffers.dist),
             );
             let seeds = geodesic_seed::settle_visible(frame, mask, positions, grids);
-            for &c in &seeds.frontier {
-                heap.push(seeds.dist[c], seeds.labels[c], c);
-            }
-            Reach::new(seeds.labels, seeds.dist, seeds.unsettled, origin, buffers)
+            (seeds.labels, seeds.dist, seeds.unsettled)
         }
     };
-    let key = |s: &State| (s.dist, s.owner);
-    let better = |a: (f64, u32), b: (f64, u32)| a.0 < b.0 || a.0 == b.0 && a.1 < b.1;
+    let wanted = match (goal, parts) {
+        (Some(_), _) => 1,
+        (None, Some(n)) => n,
+        (None, None) => (open.len() / PART_CELLS).clamp(1, 4 * rayon::current_num_threads()),
+    };
+    let (mut reach, parts) = Reach::new(labels, dist, open, origin, buffers, (w as usize, wanted));
+    // The agents' own cells among the changeable ones start their paths.
+    let mut starts = Vec::new();
     let lo = DVec2::splat(-0.5);
     let hi = DVec2::new(w as f64 - 0.5, h as f64 - 0.5);
+    let mut view = reach.view();
     for (k, &p) in positions.iter().enumerate() {
         let (i, j) = frame.clamped_cell(p);
         let (i, j) = (i as i64, j as i64);
@@ -477,65 +555,153 @@ fn propagate(
             first: DVec2::NAN,
         };
         let c = (j * w + i) as usize;
-        if !reach.fixed(c) && better(key(&s), reach.key(c)) {
-            reach.set(c, s);
-            heap.push(s.dist, s.owner, c);
+        if !view.fixed(c) && better(key(&s), view.key(c)) {
+            view.set(c, s);
+            starts.push((view.slot[c] as usize, c));
         }
     }
-    while let Some((bits, owner, c)) = heap.pop() {
-        let (dist, held_owner) = reach.key(c);
-        if dist.to_bits() != bits || held_owner != owner {
-            continue;
+    // Each part's queue: its frontier and its cells' starts (each cell once, at its final
+    // start: a start another agent's replaced would be a stale entry, skipped when popped).
+    starts.sort_unstable();
+    starts.dedup();
+    let buckets = 4 * (w + h) as usize;
+    let width = 0.5 * frame.cell_size().max_element();
+    let queue = |part: &Part, view: &View| {
+        let mut heap = BucketQueue::new(width, buckets);
+        for &c in &part.frontier {
+            let (d, owner) = view.key(c);
+            heap.push(d, owner, c);
         }
-        let s = reach.state(c);
-        if goal == Some(c) {
-            break;
+        for &(k, c) in &starts {
+            if part.slots.contains(&k) {
+                let (d, owner) = view.key(c);
+                heap.push(d, owner, c);
+            }
         }
-        let (ci, cj) = ((c as i64) % w, (c as i64) / w);
-        let centre = DVec2::new(ci as f64, cj as f64);
-        for (di, dj) in NEIGHBOURS {
-            let (ni, nj) = (ci + di, cj + dj);
-            if mask.blocked(ni, nj)
-                || di != 0 && dj != 0 && mask.corner_blocked_between(ci, cj, ni, nj)
-            {
-                continue;
-            }
-            let n = (nj * w + ni) as usize;
-            if reach.fixed(n) {
-                continue;
-            }
-            let target = DVec2::new(ni as f64, nj as f64);
-            let held = reach.key(n);
-            let direct = s.g + metric.len(target - s.anchor);
-            if !better((direct, owner), held) {
-                continue;
-            }
-            let cand = if mask.visible(s.anchor, target) {
-                State { dist: direct, ..s }
-            } else {
-                corner_candidate(mask, metric, &s, ci, cj, target).unwrap_or(State {
-                    dist: s.dist + metric.len(target - centre),
-                    owner,
-                    anchor: centre,
-                    g: s.dist,
-                    first: s.first_with(centre),
-                })
+        heap
+    };
+    let relax = Relax { mask, metric, w };
+    if let [part] = &parts[..] {
+        let mut heap = queue(part, &view);
+        let record = goal.is_some().then_some(&mut parents);
+        relax.run(&mut view, &mut heap, goal, record);
+    } else {
+        let View {
+            labels,
+            dist,
+            slot,
+            origin,
+            mut paths,
+            ..
+        } = view;
+        let mut views = Vec::with_capacity(parts.len());
+        for part in &parts {
+            let (mine, rest) = std::mem::take(&mut paths).split_at_mut(part.slots.len());
+            paths = rest;
+            let view = View {
+                labels,
+                dist,
+                slot,
+                origin,
+                base: part.slots.start,
+                paths: mine,
             };
-            if better(key(&cand), held) {
-                if record && cand.anchor != s.anchor {
-                    let e = parents
-                        .entry(point_key(cand.anchor))
-                        .or_insert((f64::INFINITY, s.anchor));
-                    if cand.g < e.0 {
-                        *e = (cand.g, s.anchor);
-                    }
+            views.push((part, view));
+        }
+        views.into_par_iter().for_each(|(part, mut view)| {
+            let mut heap = queue(part, &view);
+            relax.run(&mut view, &mut heap, None, None);
+        });
+    }
+    reach.write_back();
+    (reach, parents, parts.len())
+}
+
+/// `(distance, owner)`, the order cells take candidates in.
+fn key(s: &State) -> (f64, u32) {
+    (s.dist, s.owner)
+}
+
+/// Whether `a` is lexicographically below `b` (ties in distance to the lower owner).
+fn better(a: (f64, u32), b: (f64, u32)) -> bool {
+    a.0 < b.0 || a.0 == b.0 && a.1 < b.1
+}
+
+/// The propagation's loop: what it needs beyond the state.
+#[derive(Clone, Copy)]
+struct Relax<'a> {
+    mask: &'a Mask,
+    metric: Metric,
+    w: i64,
+}
+
+impl Relax<'_> {
+    /// Pops `heap` until empty (or `goal` leaves it), relaxing the popped cells' changeable
+    /// neighbours in `view`; with `parents`, records every new anchor's parent.
+    fn run(
+        self,
+        view: &mut View,
+        heap: &mut BucketQueue,
+        goal: Option<usize>,
+        mut parents: Option<&mut Parents>,
+    ) {
+        let Relax { mask, metric, w } = self;
+        while let Some((bits, owner, c)) = heap.pop() {
+            let (dist, held_owner) = view.key(c);
+            if dist.to_bits() != bits || held_owner != owner {
+                continue;
+            }
+            let s = view.state(c);
+            if goal == Some(c) {
+                break;
+            }
+            let (ci, cj) = ((c as i64) % w, (c as i64) / w);
+            let centre = DVec2::new(ci as f64, cj as f64);
+            for (di, dj) in NEIGHBOURS {
+                let (ni, nj) = (ci + di, cj + dj);
+                if mask.blocked(ni, nj)
+                    || di != 0 && dj != 0 && mask.corner_blocked_between(ci, cj, ni, nj)
+                {
+                    continue;
                 }
-                reach.set(n, cand);
-                heap.push(cand.dist, owner, n);
+                let n = (nj * w + ni) as usize;
+                if view.fixed(n) {
+                    continue;
+                }
+                let target = DVec2::new(ni as f64, nj as f64);
+                let held = view.key(n);
+                let direct = s.g + metric.len(target - s.anchor);
+                if !better((direct, owner), held) {
+                    continue;
+                }
+                let cand = if mask.visible(s.anchor, target) {
+                    State { dist: direct, ..s }
+                } else {
+                    corner_candidate(mask, metric, &s, ci, cj, target).unwrap_or(State {
+                        dist: s.dist + metric.len(target - centre),
+                        owner,
+                        anchor: centre,
+                        g: s.dist,
+                        first: s.first_with(centre),
+                    })
+                };
+                if better(key(&cand), held) {
+                    if let Some(parents) = parents.as_deref_mut() {
+                        if cand.anchor != s.anchor {
+                            let e = parents
+                                .entry(point_key(cand.anchor))
+                                .or_insert((f64::INFINITY, s.anchor));
+                            if cand.g < e.0 {
+                                *e = (cand.g, s.anchor);
+                            }
+                        }
+                    }
+                    view.set(n, cand);
+                    heap.push(cand.dist, owner, n);
+                }
             }
         }
     }
-    (reach, parents)
 }
 
 /// The best anchor among cell `(ci, cj)`'s convex corners visible from `s`'s anchor and from

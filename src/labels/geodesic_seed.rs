@@ -3,9 +3,9 @@
 //!
 //! Inputs: the frame, the mask, agent positions (m). Output: [`Seeds`]: for every cell the
 //! settled owner and distance ([`NO_LABEL`] and infinity elsewhere: a settled cell's path
-//! is straight, so the rest of its state is its owner's position), the free unsettled
-//! cells, and the frontier (settled cells with a free unsettled 8-neighbour, ascending),
-//! from which `labels/geodesic.rs` propagates into the rest.
+//! is straight, so the rest of its state is its owner's position) and the free unsettled
+//! cells, into which `labels/geodesic.rs` propagates from the settled cells next to them
+//! (found with the components of unsettled cells, `labels/geodesic_parts.rs`).
 //!
 //! Why it is exact: every obstacle-avoiding path is at least as long as the straight line,
 //! so every agent's geodesic distance to a cell centre is at least its Euclidean one (an
@@ -42,8 +42,6 @@ pub(super) struct Seeds {
     pub dist: Vec<f64>,
     /// The free cells not settled, ascending.
     pub unsettled: Vec<usize>,
-    /// Settled cells next to a free unsettled one, ascending.
-    pub frontier: Vec<usize>,
 }
 
 /// Settles every free cell whose Euclidean-nearest eligible agent sees its centre.
@@ -74,7 +72,6 @@ pub(super) fn settle_visible(
             labels,
             dist,
             unsettled: (0..cells).filter(|&c| !blocked[c]).collect(),
-            frontier: Vec::new(),
         };
     }
     let eligible: Vec<DVec2> = ids.iter().map(|&k| positions[k as usize]).collect();
@@ -140,31 +137,9 @@ pub(super) fn settle_visible(
                 .collect()
         })
         .collect();
-    let unsettled = unsettled.concat();
-    let frontier = frontier(mask, &labels, &unsettled, w);
     Seeds {
         labels,
         dist,
-        unsettled,
-        frontier,
+        unsettled: unsettled.concat(),
     }
-}
-
-/// Settled cells (an owner in `labels`) with a free, unsettled 8-neighbour, found from the
-/// unsettled free cells (few, in rooms) rather than from every settled one.
-fn frontier(mask: &Mask, labels: &[u32], unsettled: &[usize], w: usize) -> Vec<usize> {
-    let mut marked = Vec::with_capacity(4 * unsettled.len());
-    for &c in unsettled {
-        let (i, j) = ((c % w) as i64, (c / w) as i64);
-        for (di, dj) in super::geodesic::NEIGHBOURS {
-            let (ni, nj) = (i + di, j + dj);
-            let n = nj * w as i64 + ni;
-            if !mask.blocked(ni, nj) && labels[n as usize] != NO_LABEL {
-                marked.push(n as usize);
-            }
-        }
-    }
-    marked.sort_unstable();
-    marked.dedup();
-    marked
 }

@@ -24,6 +24,7 @@ pub mod exact;
 pub mod flood_walk;
 pub mod geodesic;
 pub mod geodesic_gpu;
+mod geodesic_parts;
 mod geodesic_queue;
 mod geodesic_seed;
 pub mod geodesic_sweep;
