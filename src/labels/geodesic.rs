@@ -32,6 +32,9 @@
 //! distance to that point added); an agent whose cell (the one its position rounds to,
 //! [`Frame::clamped_cell`]) is blocked reaches nothing and owns no cells.
 //!
+//! The loop is `labels/geodesic_relax.rs`; the connected components of unsettled cells run
+//! it in parallel, each with its own queue, to the same bits (`labels/geodesic_parts.rs`).
+//!
 //! The GPU stage relaxes the same rule synchronously (Jacobi, in integer arithmetic:
 //! `shaders/geodesic.wgsl`, its twin [`super::geodesic_sweep`]); its fixed point may differ
 //! from this Dijkstra order's at near-ties (when two candidates' distances differ by rounding,
@@ -39,6 +42,7 @@
 
 use super::geodesic_parts::{self, Part};
 use super::geodesic_queue::BucketQueue;
+use super::geodesic_relax::{better, key, Relax, View};
 use super::{geodesic_seed, NO_LABEL};
 use crate::obstacles::Mask;
 use crate::world::Frame;
@@ -141,12 +145,12 @@ pub(super) struct State {
 /// that parts of it can run in parallel on disjoint slices, `labels/geodesic_parts.rs`) and
 /// are written to the dense grids after it.
 #[derive(Clone, Copy, Debug)]
-struct Path {
-    dist: f64,
-    owner: u32,
-    anchor: DVec2,
-    g: f64,
-    first: DVec2,
+pub(super) struct Path {
+    pub dist: f64,
+    pub owner: u32,
+    pub anchor: DVec2,
+    pub g: f64,
+    pub first: DVec2,
 }
 
 const UNREACHED_PATH: Path = Path {
@@ -158,7 +162,7 @@ const UNREACHED_PATH: Path = Path {
 };
 
 /// Marks a cell the propagation never changes (settled by the shortcut, or blocked).
-const FIXED: u32 = u32::MAX;
+pub(super) const FIXED: u32 = u32::MAX;
 
 /// Every cell's state, compactly: the owner and distance of every settled cell, dense (they
 /// are the output), and the state ([`Path`]) only of the free cells the shortcut did not
@@ -250,74 +254,9 @@ impl Reach {
     }
 }
 
-/// What one part of the propagation reads and writes: the dense grids (read only: only
-/// settled cells are read there), and the paths of its slots `base..base + paths.len()`.
-struct View<'a> {
-    labels: &'a [u32],
-    dist: &'a [f64],
-    slot: &'a [u32],
-    origin: &'a [DVec2],
-    base: usize,
-    paths: &'a mut [Path],
-}
-
-impl View<'_> {
-    #[inline]
-    fn fixed(&self, c: usize) -> bool {
-        self.slot[c] == FIXED
-    }
-
-    #[inline]
-    fn key(&self, c: usize) -> (f64, u32) {
-        match self.slot[c] {
-            FIXED => (self.dist[c], self.labels[c]),
-            k => {
-                let p = &self.paths[k as usize - self.base];
-                (p.dist, p.owner)
-            }
-        }
-    }
-
-    #[inline]
-    fn state(&self, c: usize) -> State {
-        let p = match self.slot[c] {
-            FIXED => {
-                let owner = self.labels[c];
-                Path {
-                    dist: self.dist[c],
-                    owner,
-                    anchor: self.origin[owner as usize],
-                    g: 0.0,
-                    first: DVec2::NAN,
-                }
-            }
-            k => self.paths[k as usize - self.base],
-        };
-        State {
-            dist: p.dist,
-            owner: p.owner,
-            anchor: p.anchor,
-            g: p.g,
-            first: p.first,
-        }
-    }
-
-    /// Sets a changeable cell's state.
-    #[inline]
-    fn set(&mut self, c: usize, s: State) {
-        self.paths[self.slot[c] as usize - self.base] = Path {
-            dist: s.dist,
-            owner: s.owner,
-            anchor: s.anchor,
-            g: s.g,
-            first: s.first,
-        };
-    }
-}
-
 impl State {
     /// The first bend of a path that leaves this state's anchor for a new one, `next`.
-    fn first_with(&self, next: DVec2) -> DVec2 {
+    pub(super) fn first_with(&self, next: DVec2) -> DVec2 {
         if self.first.is_nan() {
             next
         } else {
@@ -423,12 +362,12 @@ pub fn path_bends(frame: &Frame, mask: &Mask, source: DVec2, c: usize) -> Option
     Some(bends)
 }
 
-fn point_key(p: DVec2) -> (u64, u64) {
+pub(super) fn point_key(p: DVec2) -> (u64, u64) {
     (p.x.to_bits(), p.y.to_bits())
 }
 
 /// Parents of anchors made during a propagation: anchor -> (g, the anchor it was seen from).
-type Parents = std::collections::HashMap<(u64, u64), (f64, DVec2)>;
+pub(super) type Parents = std::collections::HashMap<(u64, u64), (f64, DVec2)>;
 
 /// The labelling from the propagation's state; its slots (reset to [`FIXED`]) and paths go
 /// back to `buffers`.
@@ -615,127 +554,6 @@ fn propagate(
     }
     reach.write_back();
     (reach, parents, parts.len())
-}
-
-/// `(distance, owner)`, the order cells take candidates in.
-fn key(s: &State) -> (f64, u32) {
-    (s.dist, s.owner)
-}
-
-/// Whether `a` is lexicographically below `b` (ties in distance to the lower owner).
-fn better(a: (f64, u32), b: (f64, u32)) -> bool {
-    a.0 < b.0 || a.0 == b.0 && a.1 < b.1
-}
-
-/// The propagation's loop: what it needs beyond the state.
-#[derive(Clone, Copy)]
-struct Relax<'a> {
-    mask: &'a Mask,
-    metric: Metric,
-    w: i64,
-}
-
-impl Relax<'_> {
-    /// Pops `heap` until empty (or `goal` leaves it), relaxing the popped cells' changeable
-    /// neighbours in `view`; with `parents`, records every new anchor's parent.
-    fn run(
-        self,
-        view: &mut View,
-        heap: &mut BucketQueue,
-        goal: Option<usize>,
-        mut parents: Option<&mut Parents>,
-    ) {
-        let Relax { mask, metric, w } = self;
-        while let Some((bits, owner, c)) = heap.pop() {
-            let (dist, held_owner) = view.key(c);
-            if dist.to_bits() != bits || held_owner != owner {
-                continue;
-            }
-            let s = view.state(c);
-            if goal == Some(c) {
-                break;
-            }
-            let (ci, cj) = ((c as i64) % w, (c as i64) / w);
-            let centre = DVec2::new(ci as f64, cj as f64);
-            for (di, dj) in NEIGHBOURS {
-                let (ni, nj) = (ci + di, cj + dj);
-                if mask.blocked(ni, nj)
-                    || di != 0 && dj != 0 && mask.corner_blocked_between(ci, cj, ni, nj)
-                {
-                    continue;
-                }
-                let n = (nj * w + ni) as usize;
-                if view.fixed(n) {
-                    continue;
-                }
-                let target = DVec2::new(ni as f64, nj as f64);
-                let held = view.key(n);
-                let direct = s.g + metric.len(target - s.anchor);
-                if !better((direct, owner), held) {
-                    continue;
-                }
-                let cand = if mask.visible(s.anchor, target) {
-                    State { dist: direct, ..s }
-                } else {
-                    corner_candidate(mask, metric, &s, ci, cj, target).unwrap_or(State {
-                        dist: s.dist + metric.len(target - centre),
-                        owner,
-                        anchor: centre,
-                        g: s.dist,
-                        first: s.first_with(centre),
-                    })
-                };
-                if better(key(&cand), held) {
-                    if let Some(parents) = parents.as_deref_mut() {
-                        if cand.anchor != s.anchor {
-                            let e = parents
-                                .entry(point_key(cand.anchor))
-                                .or_insert((f64::INFINITY, s.anchor));
-                            if cand.g < e.0 {
-                                *e = (cand.g, s.anchor);
-                            }
-                        }
-                    }
-                    view.set(n, cand);
-                    heap.push(cand.dist, owner, n);
-                }
-            }
-        }
-    }
-}
-
-/// The best anchor among cell `(ci, cj)`'s convex corners visible from `s`'s anchor and from
-/// `target` (rule 2 of the module docs).
-fn corner_candidate(
-    mask: &Mask,
-    metric: Metric,
-    s: &State,
-    ci: i64,
-    cj: i64,
-    target: DVec2,
-) -> Option<State> {
-    let mut best: Option<State> = None;
-    for (u, v) in [(ci, cj), (ci + 1, cj), (ci, cj + 1), (ci + 1, cj + 1)] {
-        if !mask.convex_corner(u, v) {
-            continue;
-        }
-        let q = DVec2::new(u as f64 - 0.5, v as f64 - 0.5);
-        let g = s.g + metric.len(q - s.anchor);
-        let dist = g + metric.len(target - q);
-        if best.is_some_and(|b| b.dist <= dist) {
-            continue;
-        }
-        if mask.visible(q, target) && mask.visible(s.anchor, q) {
-            best = Some(State {
-                dist,
-                owner: s.owner,
-                anchor: q,
-                g,
-                first: s.first_with(q),
-            });
-        }
-    }
-    best
 }
 
 /// Cells farther than `range` (m, Euclidean) from their owner become [`NO_LABEL`]: the

@@ -1,0 +1,200 @@
+//! The geodesic propagation's loop (`labels/geodesic.rs`, rules 1-3 of its module docs):
+//! one part's queue popped until empty, each popped cell relaxing its changeable
+//! 8-neighbours.
+//!
+//! Inputs: a [`View`] of the state (the dense grids of the settled cells, read only, and the
+//! paths of one part's slots), the part's queue, the mask. Output: the part's paths, final.
+//! Invariant: it writes only the paths of changeable cells next to popped cells, and reads
+//! other cells' state only at the popped cell and its neighbours (what lets parts run in
+//! parallel, `labels/geodesic_parts.rs`).
+
+use super::geodesic::{Metric, Parents, Path, State, FIXED, NEIGHBOURS};
+use super::geodesic_queue::BucketQueue;
+use crate::obstacles::Mask;
+use glam::DVec2;
+
+/// What one part of the propagation reads and writes: the dense grids (read only: only
+/// settled cells are read there), and the paths of its slots `base..base + paths.len()`.
+pub(super) struct View<'a> {
+    pub labels: &'a [u32],
+    pub dist: &'a [f64],
+    pub slot: &'a [u32],
+    pub origin: &'a [DVec2],
+    pub base: usize,
+    pub paths: &'a mut [Path],
+}
+
+impl View<'_> {
+    #[inline]
+    pub fn fixed(&self, c: usize) -> bool {
+        self.slot[c] == FIXED
+    }
+
+    #[inline]
+    pub fn key(&self, c: usize) -> (f64, u32) {
+        match self.slot[c] {
+            FIXED => (self.dist[c], self.labels[c]),
+            k => {
+                let p = &self.paths[k as usize - self.base];
+                (p.dist, p.owner)
+            }
+        }
+    }
+
+    #[inline]
+    pub fn state(&self, c: usize) -> State {
+        let p = match self.slot[c] {
+            FIXED => {
+                let owner = self.labels[c];
+                Path {
+                    dist: self.dist[c],
+                    owner,
+                    anchor: self.origin[owner as usize],
+                    g: 0.0,
+                    first: DVec2::NAN,
+                }
+            }
+            k => self.paths[k as usize - self.base],
+        };
+        State {
+            dist: p.dist,
+            owner: p.owner,
+            anchor: p.anchor,
+            g: p.g,
+            first: p.first,
+        }
+    }
+
+    /// Sets a changeable cell's state.
+    #[inline]
+    pub fn set(&mut self, c: usize, s: State) {
+        self.paths[self.slot[c] as usize - self.base] = Path {
+            dist: s.dist,
+            owner: s.owner,
+            anchor: s.anchor,
+            g: s.g,
+            first: s.first,
+        };
+    }
+}
+
+/// `(distance, owner)`, the order cells take candidates in.
+pub(super) fn key(s: &State) -> (f64, u32) {
+    (s.dist, s.owner)
+}
+
+/// Whether `a` is lexicographically below `b` (ties in distance to the lower owner).
+pub(super) fn better(a: (f64, u32), b: (f64, u32)) -> bool {
+    a.0 < b.0 || a.0 == b.0 && a.1 < b.1
+}
+
+/// The propagation's loop: what it needs beyond the state.
+#[derive(Clone, Copy)]
+pub(super) struct Relax<'a> {
+    pub mask: &'a Mask,
+    pub metric: Metric,
+    pub w: i64,
+}
+
+impl Relax<'_> {
+    /// Pops `heap` until empty (or `goal` leaves it), relaxing the popped cells' changeable
+    /// neighbours in `view`; with `parents`, records every new anchor's parent.
+    pub fn run(
+        self,
+        view: &mut View,
+        heap: &mut BucketQueue,
+        goal: Option<usize>,
+        mut parents: Option<&mut Parents>,
+    ) {
+        let Relax { mask, metric, w } = self;
+        while let Some((bits, owner, c)) = heap.pop() {
+            let (dist, held_owner) = view.key(c);
+            if dist.to_bits() != bits || held_owner != owner {
+                continue;
+            }
+            let s = view.state(c);
+            if goal == Some(c) {
+                break;
+            }
+            let (ci, cj) = ((c as i64) % w, (c as i64) / w);
+            let centre = DVec2::new(ci as f64, cj as f64);
+            for (di, dj) in NEIGHBOURS {
+                let (ni, nj) = (ci + di, cj + dj);
+                if mask.blocked(ni, nj)
+                    || di != 0 && dj != 0 && mask.corner_blocked_between(ci, cj, ni, nj)
+                {
+                    continue;
+                }
+                let n = (nj * w + ni) as usize;
+                if view.fixed(n) {
+                    continue;
+                }
+                let target = DVec2::new(ni as f64, nj as f64);
+                let held = view.key(n);
+                let direct = s.g + metric.len(target - s.anchor);
+                if !better((direct, owner), held) {
+                    continue;
+                }
+                let cand = if mask.visible(s.anchor, target) {
+                    State { dist: direct, ..s }
+                } else {
+                    corner_candidate(mask, metric, &s, ci, cj, target).unwrap_or(State {
+                        dist: s.dist + metric.len(target - centre),
+                        owner,
+                        anchor: centre,
+                        g: s.dist,
+                        first: s.first_with(centre),
+                    })
+                };
+                if better(key(&cand), held) {
+                    if let Some(parents) = parents.as_deref_mut() {
+                        if cand.anchor != s.anchor {
+                            let e = parents
+                                .entry(super::geodesic::point_key(cand.anchor))
+                                .or_insert((f64::INFINITY, s.anchor));
+                            if cand.g < e.0 {
+                                *e = (cand.g, s.anchor);
+                            }
+                        }
+                    }
+                    view.set(n, cand);
+                    heap.push(cand.dist, owner, n);
+                }
+            }
+        }
+    }
+}
+
+/// The best anchor among cell `(ci, cj)`'s convex corners visible from `s`'s anchor and from
+/// `target` (rule 2 of the module docs).
+fn corner_candidate(
+    mask: &Mask,
+    metric: Metric,
+    s: &State,
+    ci: i64,
+    cj: i64,
+    target: DVec2,
+) -> Option<State> {
+    let mut best: Option<State> = None;
+    for (u, v) in [(ci, cj), (ci + 1, cj), (ci, cj + 1), (ci + 1, cj + 1)] {
+        if !mask.convex_corner(u, v) {
+            continue;
+        }
+        let q = DVec2::new(u as f64 - 0.5, v as f64 - 0.5);
+        let g = s.g + metric.len(q - s.anchor);
+        let dist = g + metric.len(target - q);
+        if best.is_some_and(|b| b.dist <= dist) {
+            continue;
+        }
+        if mask.visible(q, target) && mask.visible(s.anchor, q) {
+            best = Some(State {
+                dist,
+                owner: s.owner,
+                anchor: q,
+                g,
+                first: s.first_with(q),
+            });
+        }
+    }
+    best
+}
