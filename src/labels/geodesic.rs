@@ -468,7 +468,7 @@ fn propagate(
     let wanted = match (goal, parts) {
         (Some(_), _) => 1,
         (None, Some(n)) => n,
-        (None, None) => (open.len() / PART_CELLS).clamp(1, 4 * rayon::current_num_threads()),
+        (None, None) => (open.len() / PART_CELLS).clamp(1, rayon::current_num_threads()),
     };
     let (mut reach, parts) = Reach::new(labels, dist, open, origin, buffers, (w as usize, wanted));
     // The agents' own cells among the changeable ones start their paths.

@@ -3,10 +3,10 @@
 //!
 //! Inputs: the owners of the settled cells (the shortcut's, [`NO_LABEL`] elsewhere), the free
 //! changeable cells (ascending), the grid's width and the number of parts wanted.
-//! Outputs: a slot for every changeable cell, numbered so that each connected
-//! component (8-neighbours) of changeable cells takes consecutive slots; parts, each a
-//! range of slots covering whole components, with its frontier (the settled cells next to
-//! its cells, ascending).
+//! Outputs: parts, each whole connected components (8-neighbours) of changeable cells,
+//! balanced in cells (largest component first, into the least loaded part), with its
+//! frontier (the settled cells next to its cells, ascending); a slot for every changeable
+//! cell, each part's slots consecutive.
 //!
 //! Why the split is exact. The propagation pops a cell and relaxes only its 8-neighbours that
 //! are changeable; what it reads is the popped cell's state, the neighbour's `(distance,
@@ -85,21 +85,36 @@ pub(super) fn split(
         ends.push(order.len());
         borders.push(border);
     }
-    // Whole components, in slot order, until a part holds its share of the cells.
-    let share = open.len().div_ceil(wanted.max(1)).max(1);
+    // Whole components into `wanted` parts, largest first into the least loaded (so that
+    // the parts, run in parallel, end at about the same time), then renumbered so that each
+    // part's slots are consecutive.
+    let bins = wanted.clamp(1, ends.len().max(1));
+    let span = |k: usize| (if k == 0 { 0 } else { ends[k - 1] })..ends[k];
+    let mut by_size: Vec<usize> = (0..ends.len()).collect();
+    by_size.sort_by_key(|&k| (std::cmp::Reverse(span(k).len()), k));
+    let (mut load, mut members) = (vec![0usize; bins], vec![Vec::new(); bins]);
+    for k in by_size {
+        let b = (0..bins).min_by_key(|&b| (load[b], b)).unwrap_or(0);
+        load[b] += span(k).len();
+        members[b].push(k);
+    }
     let mut parts = Vec::new();
-    let (mut begin, mut frontier) = (0, Vec::new());
-    for (k, (&end, border)) in ends.iter().zip(borders).enumerate() {
-        frontier.extend(border);
-        if end - begin >= share || k + 1 == ends.len() {
-            frontier.sort_unstable();
-            frontier.dedup();
-            parts.push(Part {
-                slots: begin..end,
-                frontier: std::mem::take(&mut frontier),
-            });
-            begin = end;
+    let mut next = 0;
+    for components in members.into_iter().filter(|m| !m.is_empty()) {
+        let (begin, mut frontier) = (next, Vec::new());
+        for k in components {
+            for &c in &order[span(k)] {
+                slot[c] = next as u32;
+                next += 1;
+            }
+            frontier.extend(&borders[k]);
         }
+        frontier.sort_unstable();
+        frontier.dedup();
+        parts.push(Part {
+            slots: begin..next,
+            frontier,
+        });
     }
     if parts.is_empty() {
         parts.push(Part {
