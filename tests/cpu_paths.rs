@@ -47,29 +47,8 @@ fn sweep_integrals_and_pairs_match_the_per_cell_path() {
                 let paths = fast.iter().zip(&slow).chain(fresh.iter().zip(&slow));
                 for (k, (a, b)) in paths.enumerate() {
                     let k = k % n;
-                    assert_eq!(
-                        (a.cells, a.empty),
-                        (b.cells, b.empty),
-                        "{spec} N={n} agent {k}"
-                    );
-                    assert!(
-                        (a.mass - b.mass).abs() <= 1e-12 * b.mass + 1e-13 * total,
-                        "{spec} N={n} agent {k}: {} vs {}",
-                        a.mass,
-                        b.mass
-                    );
-                    assert!(
-                        (a.centroid - b.centroid).abs().max_element() < 1e-7 * dx,
-                        "{spec} N={n} agent {k}: {} vs {}",
-                        a.centroid,
-                        b.centroid
-                    );
-                    assert!(
-                        (a.cost - b.cost).abs() <= 1e-9 * b.cost + 1e-12 * total_cost,
-                        "{spec} N={n} agent {k}: {} vs {}",
-                        a.cost,
-                        b.cost
-                    );
+                    let at = format!("{spec} N={n} agent {k}");
+                    assert_run_sums_match(a, b, (total, total_cost), dx, &at);
                 }
                 assert_eq!(
                     swarmcover::neighbours::pairs_from_runs(&runs),

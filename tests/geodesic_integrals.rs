@@ -55,25 +55,7 @@ fn label_runs_integrate_like_the_per_cell_reference() {
             let dx = frame.cell_size().x;
             for (k, (a, b)) in fast.iter().zip(&slow).enumerate() {
                 let at = format!("{name} N={n} range {range:?} agent {k}");
-                assert_eq!((a.cells, a.empty), (b.cells, b.empty), "{at}");
-                assert!(
-                    (a.mass - b.mass).abs() <= 1e-12 * b.mass + 1e-13 * total,
-                    "{at}: {} vs {}",
-                    a.mass,
-                    b.mass
-                );
-                assert!(
-                    (a.centroid - b.centroid).abs().max_element() < 1e-7 * dx,
-                    "{at}: {} vs {}",
-                    a.centroid,
-                    b.centroid
-                );
-                assert!(
-                    (a.cost - b.cost).abs() <= 1e-9 * b.cost + 1e-12 * total_cost,
-                    "{at}: {} vs {}",
-                    a.cost,
-                    b.cost
-                );
+                common::assert_run_sums_match(a, b, (total, total_cost), dx, &at);
             }
             let unowned = |c: &usize| labels[*c] == NO_LABEL;
             let expected: f64 = (0..labels.len())

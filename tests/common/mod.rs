@@ -68,6 +68,39 @@ pub fn world10() -> World {
     World::new(0.0, 0.0, 10.0, 10.0).unwrap()
 }
 
+/// Asserts that `a`, from row runs and prefix sums, matches `b`, the per-cell f64 reference
+/// (`swarmcover::integrals::cpu::integrate`), within the run integration's tolerances: cell
+/// counts exact, mass within 1e-12 of itself plus 1e-13 of the `total` mass, centroid within
+/// 1e-7 of a cell (`dx`), cost within 1e-9 of itself plus 1e-12 of the `total_cost`. `at`
+/// names the case in a failure.
+pub fn assert_run_sums_match(
+    a: &swarmcover::AgentCell,
+    b: &swarmcover::AgentCell,
+    (total, total_cost): (f64, f64),
+    dx: f64,
+    at: &str,
+) {
+    assert_eq!((a.cells, a.empty), (b.cells, b.empty), "{at}");
+    assert!(
+        (a.mass - b.mass).abs() <= 1e-12 * b.mass + 1e-13 * total,
+        "{at}: mass {} vs {}",
+        a.mass,
+        b.mass
+    );
+    assert!(
+        (a.centroid - b.centroid).abs().max_element() < 1e-7 * dx,
+        "{at}: centroid {} vs {}",
+        a.centroid,
+        b.centroid
+    );
+    assert!(
+        (a.cost - b.cost).abs() <= 1e-9 * b.cost + 1e-12 * total_cost,
+        "{at}: cost {} vs {}",
+        a.cost,
+        b.cost
+    );
+}
+
 pub fn rel(a: f64, b: f64) -> f64 {
     (a - b).abs() / a.abs().max(b.abs()).max(1e-300)
 }
