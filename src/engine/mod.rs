@@ -528,7 +528,10 @@ impl Engine {
         stats: &mut CellStats,
     ) -> Result<()> {
         let resolved = checked_step(&self.frame, density, t, positions)?;
-        crate::huge_pages::reserve(&mut stats.agents, positions.len());
+        if matches!(self.active, Active::Cpu(_)) {
+            // Only the CPU backend writes into the kept memory; the GPU's results replace it.
+            crate::huge_pages::reserve(&mut stats.agents, positions.len());
+        }
         *stats = self.step(&resolved, positions, &mut stats.agents)?;
         Ok(())
     }
