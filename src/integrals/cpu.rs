@@ -297,32 +297,52 @@ pub(crate) fn integrate_spatial(
         acc.fill(Moments::default());
         counts.fill(0);
         let from = order.sorted_range(mine.clone()).start;
-        let mut aside: Vec<(u32, Moments)> = Vec::new();
-        order.label_rows(mine.clone(), labels, |i, j, s, d| {
-            let m = psi[j * w + i] * scale;
-            let add = Moments {
-                mass: m,
-                mi: m * i as f64,
-                mj: m * j as f64,
-                cost: if costs { m * d } else { 0.0 },
-            };
+        let mut aside: Vec<(u32, Moments, u32)> = Vec::new();
+        let mut flush = |s: u32, sum: Moments, cells: u32| {
             let at = (s as usize).wrapping_sub(from);
             match acc.get_mut(at) {
                 Some(a) => {
-                    a.add(&add);
-                    counts[at] += 1;
+                    a.add(&sum);
+                    counts[at] += cells;
                 }
-                None => aside.push((s, add)),
+                None => aside.push((s, sum, cells)),
             }
+        };
+        // The cells of a run of the same agent along a tile row are summed in registers and
+        // added to the agent's accumulator once per run: adding every cell to memory chained
+        // each cell's sum on the last one's store. (`move`: the constants are the closure's
+        // own, not loaded through references every cell.)
+        order.label_rows(mine.clone(), labels, move |i0, j, row| {
+            let start = j * w + i0;
+            let (jf, psi) = (j as f64, &psi[start..start + row.len()]);
+            // The column as f64, counted (exact: below 2^53).
+            let mut fi = i0 as f64;
+            let (mut s, mut sum, mut cells) = (row[0].1, Moments::default(), 0);
+            for (&(d, k), &p) in row.iter().zip(psi) {
+                if k != s {
+                    flush(s, sum, cells);
+                    (s, sum, cells) = (k, Moments::default(), 0);
+                }
+                let m = p * scale;
+                sum.mass += m;
+                sum.mi += m * fi;
+                sum.mj += m * jf;
+                if costs {
+                    sum.cost += m * d;
+                }
+                fi += 1.0;
+                cells += 1;
+            }
+            flush(s, sum, cells);
         });
         aside
     };
     let pieces: Vec<Band<'_>> = accs.into_iter().zip(band_counts).collect();
-    let parts: Vec<Vec<(u32, Moments)>> =
+    let parts: Vec<Vec<(u32, Moments, u32)>> =
         bands.par_iter().zip(pieces).zip(grids).map(band).collect();
-    for (s, a) in parts.iter().flatten() {
+    for (s, a, cells) in parts.iter().flatten() {
         acc[*s as usize].add(a);
-        counts[*s as usize] += 1;
+        counts[*s as usize] += cells;
     }
     crate::huge_pages::reserve(rank, n);
     rank.resize(n, 0);

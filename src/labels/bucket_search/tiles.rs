@@ -9,17 +9,15 @@
 //! with the grid (`B` chosen for about 1.5 agents per bucket), so that a bucket's agents are
 //! one contiguous slice and a row of buckets one contiguous range of sorted indices. Agents
 //! outside the world fall into the edge buckets, each of which reaches to infinity outward.
-//! A tile (one bucket's cells) takes as candidates the agents of the 3x3 buckets around it,
-//! drops those farther from the tile's every cell than some candidate is from all of them,
-//! and picks each cell's nearest among the rest. That answer is certain when it is nearer than
+//! A tile (one bucket's cells) takes as candidates the agents of the 3x3 buckets around it
+//! and picks each cell's nearest among them (in blocks of cells, [`blocks`]). That answer is certain when it is nearer than
 //! the border of the 3x3 block (every agent outside the block lies beyond it); otherwise rings
 //! of buckets farther out are searched, and past a small budget (and for every cell of a block
 //! crowded with agents) the exact k-d tree decides.
 //!
 //! Invariants: distances are `(c - p).length_squared()` in f64 metres with `c` exactly
 //! [`Frame::cell_centre`], ties go to the lower input index, so the labels equal a brute-force
-//! scan's bit for bit. The pruning bounds are computed with the same monotone operations as the
-//! distances themselves, and the border test keeps a slack far above the rounding of the
+//! scan's bit for bit. The border test keeps a slack far above the rounding of the
 //! bucket assignment.
 
 use super::counting_sort::counting_sort;
@@ -29,6 +27,8 @@ use glam::DVec2;
 use rayon::prelude::*;
 use std::ops::Range;
 use std::sync::OnceLock;
+
+mod blocks;
 
 /// Average agents per bucket the bucket side aims at: fewer leave more cells uncertain after
 /// their block, more give each cell more candidates (1.5 to 3 measured alike at 1024^2 x
@@ -42,9 +42,6 @@ const CROWDED: usize = 64;
 /// hands a cell to the tree.
 const RING_SEARCH_RINGS: usize = 4;
 const RING_SEARCH_AGENTS: usize = 256;
-
-/// Tiles of at least this many cells prune their candidates before the scan.
-const PRUNE_CELLS: usize = 16;
 
 /// Agents per parallel piece of the bucket-key pass.
 const KEY_CHUNK: usize = 1 << 14;
@@ -110,6 +107,10 @@ impl<'a> SpatialOrder<'a> {
         let (w, h) = (frame.grid.width as usize, frame.grid.height as usize);
         let per_cell = positions.len() as f64 / (w * h) as f64;
         let side = ((AGENTS_PER_BUCKET / per_cell).sqrt().round() as usize).clamp(1, MAX_SIDE);
+        // A tile's blocks are four columns wide ([`blocks`]): a fifth column costs a padded
+        // block of its own, so five-cell sides become four (about 1.6 agents per bucket
+        // instead of 2.5; measured at 1024^2 x 10^5, session 7: a fifth less CPU time a step).
+        let side = if side == 5 { 4 } else { side };
         // Many agents per cell: even one-cell buckets would make crowded blocks (every cell
         // to the tree), where the adaptive grid's finer buckets serve better.
         if 9.0 * per_cell * (side * side) as f64 > 0.75 * CROWDED as f64 {
@@ -277,35 +278,36 @@ impl<'a> SpatialOrder<'a> {
         &self.index
     }
 
-    /// Labels the cells of bucket rows `rows`: `visit(i, j, s, d2)` for every cell (tile by
-    /// tile, each tile row by row) with its nearest agent's sorted index `s` and squared
-    /// distance `d2`; `labels` (the rows' cells, row-major, or empty) receives `s`.
+    /// Labels the cells of bucket rows `rows`: `visit(i0, j, row)` for every row of every
+    /// tile (tile by tile, each tile row by row), `row[t]` being cell `(i0 + t, j)`'s squared
+    /// distance and nearest agent's sorted index; `labels` (the rows' cells, row-major, or
+    /// empty) receives the sorted indices. A tile row at a time, so that the visitor can sum
+    /// a run of cells of the same agent in registers.
     pub fn label_rows(
         &self,
         rows: Range<usize>,
         labels: &mut [u32],
-        mut visit: impl FnMut(usize, usize, u32, f64),
+        mut visit: impl FnMut(usize, usize, &[(f64, u32)]),
     ) {
         let w = self.cx.len();
         let first_row = self.cell_rows(rows.clone()).start;
-        let mut cand = Candidates::default();
         let mut tile = Tile::default();
         for by in rows {
             for bx in 0..self.nbx {
                 let (ci, cj) = self.tile_cells(bx, by);
                 tile.clear();
                 let (spans, total) = self.block(bx, by);
-                cand.crowded = total > CROWDED;
-                let from_block = total > 0 && !cand.crowded;
+                let crowded = total > CROWDED;
+                let from_block = total > 0 && !crowded;
                 if from_block {
-                    self.tile_nearest(&ci, &cj, &spans, &mut cand, &mut tile);
+                    self.tile_nearest(&ci, &cj, &spans, &mut tile);
                 } else {
                     // Crowded or empty block: cell by cell, each from the previous answer.
                     let mut hint = None;
                     for j in cj.clone() {
                         for i in ci.clone() {
                             let q = DVec2::new(self.cx[i], self.cy[j]);
-                            let b = self.slow_nearest(q, bx, by, hint, cand.crowded);
+                            let b = self.slow_nearest(q, bx, by, hint, crowded);
                             hint = Some(b);
                             tile.best.push((b.0, b.2));
                         }
@@ -319,21 +321,24 @@ impl<'a> SpatialOrder<'a> {
                     let other = DVec2::new(self.cx[ci.end - 1], self.cy[cj.end - 1]);
                     self.certain_box(corner, other, bx, by, 1, far)
                 };
-                let mut at = 0;
-                for j in cj.clone() {
-                    for i in ci.clone() {
-                        let (mut d, mut s) = tile.best[at];
-                        at += 1;
-                        let q = DVec2::new(self.cx[i], self.cy[j]);
-                        if !sure && !self.certain(q, bx, by, 1, d) {
-                            let hint = (d, self.index[s as usize], s);
-                            (d, _, s) = self.slow_nearest(q, bx, by, Some(hint), false);
+                for (j, row) in cj.clone().zip(tile.best.chunks_exact_mut(ci.len())) {
+                    if !sure {
+                        for (i, b) in ci.clone().zip(row.iter_mut()) {
+                            let q = DVec2::new(self.cx[i], self.cy[j]);
+                            if !self.certain(q, bx, by, 1, b.0) {
+                                let hint = (b.0, self.index[b.1 as usize], b.1);
+                                let (d, _, s) = self.slow_nearest(q, bx, by, Some(hint), false);
+                                *b = (d, s);
+                            }
                         }
-                        if !labels.is_empty() {
-                            labels[(j - first_row) * w + i] = s;
-                        }
-                        visit(i, j, s, d);
                     }
+                    if !labels.is_empty() {
+                        let at = (j - first_row) * w + ci.start;
+                        for (l, b) in labels[at..at + ci.len()].iter_mut().zip(row.iter()) {
+                            *l = b.1;
+                        }
+                    }
+                    visit(ci.start, j, row);
                 }
             }
         }
@@ -362,25 +367,56 @@ impl<'a> SpatialOrder<'a> {
     }
 
     /// Each cell's nearest agent of the block `spans`, row-major over the tile, into
-    /// `tile.best` as `(d2, sorted index)`. A tile of [`PRUNE_CELLS`] cells or more first drops
-    /// the candidates that cannot win any of its cells; a smaller one scans the block's spans
-    /// in place (the pruning would cost more than it saves).
+    /// `tile.best` as `(d2, sorted index)`: by the keyless kernels of [`blocks`] (a tile of
+    /// more than [`GROUPED_CELLS`] cells in blocks of rows, a smaller one in groups of cells),
+    /// redone by the keyed [`nearest_kernel`] only where they met a tie. Every candidate of
+    /// the block is scanned: a pruning pass (tried until session 7) cost more per candidate
+    /// than the block kernel's scan of it.
     fn tile_nearest(
         &self,
         ci: &Range<usize>,
         cj: &Range<usize>,
         spans: &[Range<usize>; 3],
-        cand: &mut Candidates,
         tile: &mut Tile,
     ) {
-        for j in cj.clone() {
-            for i in ci.clone() {
-                tile.qx.push(self.cx[i]);
-                tile.qy.push(self.cy[j]);
-            }
+        let cells = ci.len() * cj.len();
+        let blocks = spans.clone().map(|r| blocks::Span {
+            x: &self.xs[r.clone()],
+            y: &self.ys[r.clone()],
+            first: r.start,
+        });
+        let tie = if cells > GROUPED_CELLS {
+            tile.d.resize(cells, 0.0);
+            tile.slot.resize(cells, 0.0);
+            let (cols, rows) = (&self.cx[ci.clone()], &self.cy[cj.clone()]);
+            blocks::nearest_blocks(cols, rows, &blocks, &mut tile.d, &mut tile.slot)
+        } else {
+            tile.set_cells(&self.cx[ci.clone()], &self.cy[cj.clone()]);
+            tile.pad();
+            tile.d.resize(tile.qx.len(), 0.0);
+            tile.slot.resize(tile.qx.len(), 0.0);
+            blocks::nearest_groups(&tile.qx, &tile.qy, &blocks, &mut tile.d, &mut tile.slot)
+        };
+        if tie {
+            self.keyed_nearest(ci, cj, spans, tile);
         }
-        let cells = tile.qx.len();
-        if cells <= GROUPED_CELLS {
+        for (&d, &s) in tile.d[..cells].iter().zip(&tile.slot[..cells]) {
+            tile.best.push((d, s as u32));
+        }
+    }
+
+    /// [`SpatialOrder::tile_nearest`]'s answers with the keyed kernel (ties to the lower
+    /// input index), into `tile.d` and `tile.slot`.
+    fn keyed_nearest(
+        &self,
+        ci: &Range<usize>,
+        cj: &Range<usize>,
+        spans: &[Range<usize>; 3],
+        tile: &mut Tile,
+    ) {
+        tile.clear();
+        tile.set_cells(&self.cx[ci.clone()], &self.cy[cj.clone()]);
+        if tile.qx.len() <= GROUPED_CELLS {
             tile.pad();
         }
         let padded = tile.qx.len();
@@ -395,77 +431,18 @@ impl<'a> SpatialOrder<'a> {
             slot,
             ..
         } = tile;
-        if cells < PRUNE_CELLS {
-            for r in spans.iter().filter(|r| !r.is_empty()) {
-                let (x, y, k) = (
-                    &self.xs[r.clone()],
-                    &self.ys[r.clone()],
-                    &self.index[r.clone()],
-                );
-                let first = r.start;
-                crate::simd::vectorised(
-                    #[inline(always)]
-                    || nearest_kernel(qx, qy, x, y, k, |c| (first + c) as f64, d, key, slot),
-                );
-            }
-        } else {
-            cand.clear();
-            for r in spans {
-                for s in r.clone() {
-                    cand.push(self.xs[s], self.ys[s], self.index[s], s as u32);
-                }
-            }
-            self.prune(ci, cj, cand);
-            let sorted = &cand.sorted;
+        for r in spans.iter().filter(|r| !r.is_empty()) {
+            let (x, y, k) = (
+                &self.xs[r.clone()],
+                &self.ys[r.clone()],
+                &self.index[r.clone()],
+            );
+            let first = r.start;
             crate::simd::vectorised(
                 #[inline(always)]
-                || {
-                    nearest_kernel(
-                        qx,
-                        qy,
-                        &cand.x,
-                        &cand.y,
-                        &cand.index,
-                        |c| sorted[c] as f64,
-                        d,
-                        key,
-                        slot,
-                    )
-                },
+                || nearest_kernel(qx, qy, x, y, k, |c| (first + c) as f64, d, key, slot),
             );
         }
-        for (&d, &s) in tile.d[..cells].iter().zip(&tile.slot[..cells]) {
-            tile.best.push((d, s as u32));
-        }
-    }
-
-    /// Drops the candidates that cannot be nearest to any cell of the tile: those whose
-    /// distance from the tile exceeds some candidate's distance to its farthest cell.
-    fn prune(&self, ci: &Range<usize>, cj: &Range<usize>, cand: &mut Candidates) {
-        let (xa, xb) = (self.cx[ci.start], self.cx[ci.end - 1]);
-        let (ya, yb) = (self.cy[cj.start], self.cy[cj.end - 1]);
-        // Bounds on every cell's computed distance to each candidate, from the tile's extreme
-        // centres: the subtraction and squaring are monotone under rounding.
-        let near = |v: f64, a: f64, b: f64| {
-            if v < a {
-                a - v
-            } else if v > b {
-                v - b
-            } else {
-                0.0
-            }
-        };
-        let far = |v: f64, a: f64, b: f64| (a - v).abs().max((b - v).abs());
-        let upper = (0..cand.x.len())
-            .map(|c| {
-                let (ex, ey) = (far(cand.x[c], xa, xb), far(cand.y[c], ya, yb));
-                ex * ex + ey * ey
-            })
-            .fold(f64::INFINITY, f64::min);
-        cand.retain(|x, y| {
-            let (ex, ey) = (near(x, xa, xb), near(y, ya, yb));
-            ex * ex + ey * ey <= upper
-        });
     }
 
     /// [`SpatialOrder::certain`] for every point of the box with corners `lo <= hi`.
@@ -794,6 +771,16 @@ impl Tile {
         self.qy.resize(padded, y);
     }
 
+    /// The centres of the cells of columns `cols` by rows `rows`, row-major.
+    fn set_cells(&mut self, cols: &[f64], rows: &[f64]) {
+        for &y in rows {
+            for &x in cols {
+                self.qx.push(x);
+                self.qy.push(y);
+            }
+        }
+    }
+
     fn clear(&mut self) {
         self.qx.clear();
         self.qy.clear();
@@ -801,51 +788,6 @@ impl Tile {
         self.key.clear();
         self.slot.clear();
         self.best.clear();
-    }
-}
-
-/// A tile's candidate agents, structure of arrays.
-#[derive(Default)]
-struct Candidates {
-    x: Vec<f64>,
-    y: Vec<f64>,
-    index: Vec<u32>,
-    sorted: Vec<u32>,
-    crowded: bool,
-}
-
-impl Candidates {
-    fn clear(&mut self) {
-        self.x.clear();
-        self.y.clear();
-        self.index.clear();
-        self.sorted.clear();
-        self.crowded = false;
-    }
-
-    fn push(&mut self, x: f64, y: f64, index: u32, sorted: u32) {
-        self.x.push(x);
-        self.y.push(y);
-        self.index.push(index);
-        self.sorted.push(sorted);
-    }
-
-    /// Keeps the candidates whose position passes `keep`, in order.
-    fn retain(&mut self, keep: impl Fn(f64, f64) -> bool) {
-        let mut n = 0;
-        for c in 0..self.x.len() {
-            if keep(self.x[c], self.y[c]) {
-                self.x[n] = self.x[c];
-                self.y[n] = self.y[c];
-                self.index[n] = self.index[c];
-                self.sorted[n] = self.sorted[c];
-                n += 1;
-            }
-        }
-        self.x.truncate(n);
-        self.y.truncate(n);
-        self.index.truncate(n);
-        self.sorted.truncate(n);
     }
 }
 

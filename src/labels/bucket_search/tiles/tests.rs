@@ -43,12 +43,14 @@ fn tiled(frame: &Frame, order: &SpatialOrder<'_>) -> Vec<(f64, u32)> {
     for band in [0..rows / 2, rows / 2..rows] {
         let cells = order.cell_rows(band.clone());
         let lab = &mut labels[cells.start * w..cells.end * w];
-        order.label_rows(band, lab, |i, j, s, d| {
-            assert!(
-                out[j * w + i].1 == u32::MAX,
-                "cell ({i}, {j}) visited twice"
-            );
-            out[j * w + i] = (d, order.input_index(s));
+        order.label_rows(band, lab, |i0, j, row| {
+            for (i, &(d, s)) in (i0..).zip(row) {
+                assert!(
+                    out[j * w + i].1 == u32::MAX,
+                    "cell ({i}, {j}) visited twice"
+                );
+                out[j * w + i] = (d, order.input_index(s));
+            }
         });
     }
     for (l, o) in labels.iter().zip(&out) {
@@ -124,7 +126,7 @@ fn tiles_match_brute_force_on_adversarial_swarms() {
         }
         for (name, p) in &swarms {
             let want = brute(&frame, p);
-            for side in [1, 2, 3, 5, 16] {
+            for side in [1, 2, 3, 4, 5, 8, 16] {
                 let order =
                     SpatialOrder::with_side(&frame, p, side, false, &mut Default::default())
                         .unwrap();
