@@ -29,6 +29,9 @@ use std::ops::Range;
 use std::sync::OnceLock;
 
 mod blocks;
+mod keyed;
+
+use keyed::nearest_kernel;
 
 /// Average agents per bucket the bucket side aims at: fewer leave more cells uncertain after
 /// their block, more give each cell more candidates (1.5 to 3 measured alike at 1024^2 x
@@ -551,201 +554,13 @@ impl<'a> SpatialOrder<'a> {
 /// Cells the kernel handles at once: one AVX2 vector of f64.
 const LANES: usize = 4;
 
-/// Tiles of more cells than this go to [`nearest_loop`]: measured (cpu-clock samples, one
-/// run) at 28 and 36 cells (1024^2 x 10^5, 4096^2 x 10^6) it took 8 and 12% fewer than the
-/// groups, whose one dependent compare-and-blend chain per group overlaps less; at 4 cells
-/// (1024^2 x 10^6) the groups took half the kernel's time.
+/// Tiles of more cells than this go to the blocks of rows ([`blocks::nearest_blocks`]; with
+/// keys, to [`keyed::nearest_loop`]), smaller ones to groups of [`LANES`] cells. For the keyed
+/// kernels, measured (cpu-clock samples, one run) at 28 and 36 cells (1024^2 x 10^5, 4096^2 x
+/// 10^6) the loop took 8 and 12% fewer than the groups, whose one dependent
+/// compare-and-blend chain per group overlaps less; at 4 cells (1024^2 x 10^6) the groups
+/// took half the kernel's time.
 const GROUPED_CELLS: usize = 8;
-
-/// Each cell's nearest candidate over the tile's cell centres `qx`, `qy`: its squared
-/// distance `d`, input index `key` and `slot(c)` (its sorted index), updated from candidates
-/// `cx`, `cy`, `ck`. Nearer, or as near with a lower index, replaces the best, so the result
-/// does not depend on the candidates' order (indices below 2^32 are exact in f64).
-///
-/// A tile of up to
-/// [`GROUPED_CELLS`] cells (four at a million agents on 1024^2; padded to a multiple of
-/// [`LANES`], [`Tile::pad`]) goes in groups of [`LANES`],
-/// each group against every candidate with its bests held in registers ([`group_avx2`] where
-/// the CPU has AVX2, else [`group_portable`]), where the loop over a run-time count of cells
-/// ([`nearest_loop`], kept for larger tiles) ran masked loads and stores of all three bests
-/// per candidate.
-#[allow(clippy::too_many_arguments)]
-#[inline(always)]
-fn nearest_kernel(
-    qx: &[f64],
-    qy: &[f64],
-    cx: &[f64],
-    cy: &[f64],
-    ck: &[u32],
-    slot_of: impl Fn(usize) -> f64,
-    d: &mut [f64],
-    key: &mut [f64],
-    slot: &mut [f64],
-) {
-    let n = qx.len();
-    let (qy, d, key, slot) = (&qy[..n], &mut d[..n], &mut key[..n], &mut slot[..n]);
-    if n > GROUPED_CELLS {
-        return nearest_loop(qx, qy, cx, cy, ck, slot_of, d, key, slot);
-    }
-    debug_assert!(n.is_multiple_of(LANES));
-    let candidates = Candidate { cx, cy, ck };
-    #[cfg(target_arch = "x86_64")]
-    if std::arch::is_x86_feature_detected!("avx2") {
-        // SAFETY: the CPU supports AVX2, checked just above.
-        unsafe { each_group_avx2(qx, qy, d, key, slot, &candidates, &slot_of) };
-        return;
-    }
-    each_group(qx, qy, d, key, slot, |g| {
-        group_portable(g, &candidates, &slot_of)
-    });
-}
-
-/// [`nearest_kernel`] for tiles of many cells: every candidate against the cells in one loop
-/// that the compiler vectorises (and unrolls, so that several vectors' compare-and-blend
-/// chains overlap), the bests in memory.
-#[allow(clippy::too_many_arguments)]
-#[inline(always)]
-fn nearest_loop(
-    qx: &[f64],
-    qy: &[f64],
-    cx: &[f64],
-    cy: &[f64],
-    ck: &[u32],
-    slot_of: impl Fn(usize) -> f64,
-    d: &mut [f64],
-    key: &mut [f64],
-    slot: &mut [f64],
-) {
-    let n = qx.len();
-    let (qy, d, key, slot) = (&qy[..n], &mut d[..n], &mut key[..n], &mut slot[..n]);
-    for (c, ((&x, &y), &k)) in cx.iter().zip(cy).zip(ck).enumerate() {
-        let (k, id) = (k as f64, slot_of(c));
-        for t in 0..n {
-            let (ex, ey) = (qx[t] - x, qy[t] - y);
-            let e = ex * ex + ey * ey;
-            let better = e < d[t] || (e == d[t] && k < key[t]);
-            d[t] = if better { e } else { d[t] };
-            key[t] = if better { k } else { key[t] };
-            slot[t] = if better { id } else { slot[t] };
-        }
-    }
-}
-
-/// Runs `update` on each [`Group`] of the cells, storing its bests back.
-#[inline(always)]
-fn each_group(
-    qx: &[f64],
-    qy: &[f64],
-    d: &mut [f64],
-    key: &mut [f64],
-    slot: &mut [f64],
-    mut update: impl FnMut(&mut Group),
-) {
-    let lanes = |v: &[f64], g: usize| -> [f64; LANES] { v[g..g + LANES].try_into().unwrap() };
-    for g in (0..qx.len()).step_by(LANES) {
-        let mut group = Group {
-            x: lanes(qx, g),
-            y: lanes(qy, g),
-            d: lanes(d, g),
-            key: lanes(key, g),
-            slot: lanes(slot, g),
-        };
-        update(&mut group);
-        d[g..g + LANES].copy_from_slice(&group.d);
-        key[g..g + LANES].copy_from_slice(&group.key);
-        slot[g..g + LANES].copy_from_slice(&group.slot);
-    }
-}
-
-/// [`each_group`] with [`group_avx2`], the whole loop compiled for AVX2 (one feature check
-/// per tile, not per group).
-///
-/// # Safety
-/// The CPU must support AVX2.
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-unsafe fn each_group_avx2(
-    qx: &[f64],
-    qy: &[f64],
-    d: &mut [f64],
-    key: &mut [f64],
-    slot: &mut [f64],
-    candidates: &Candidate<'_>,
-    slot_of: &impl Fn(usize) -> f64,
-) {
-    // SAFETY: this function's callers guarantee AVX2.
-    each_group(qx, qy, d, key, slot, |g| unsafe {
-        group_avx2(g, candidates, slot_of)
-    });
-}
-
-/// [`LANES`] cells' centres and running bests (see [`nearest_kernel`]).
-struct Group {
-    x: [f64; LANES],
-    y: [f64; LANES],
-    d: [f64; LANES],
-    key: [f64; LANES],
-    slot: [f64; LANES],
-}
-
-/// The candidates of [`nearest_kernel`]: positions and input indices.
-struct Candidate<'c> {
-    cx: &'c [f64],
-    cy: &'c [f64],
-    ck: &'c [u32],
-}
-
-/// [`nearest_kernel`]'s update of one group, lane by lane.
-#[inline(always)]
-fn group_portable(g: &mut Group, c: &Candidate<'_>, slot_of: &impl Fn(usize) -> f64) {
-    for (at, ((&x, &y), &k)) in c.cx.iter().zip(c.cy).zip(c.ck).enumerate() {
-        let (k, id) = (k as f64, slot_of(at));
-        for t in 0..LANES {
-            let (ex, ey) = (g.x[t] - x, g.y[t] - y);
-            let e = ex * ex + ey * ey;
-            let better = e < g.d[t] || (e == g.d[t] && k < g.key[t]);
-            g.d[t] = if better { e } else { g.d[t] };
-            g.key[t] = if better { k } else { g.key[t] };
-            g.slot[t] = if better { id } else { g.slot[t] };
-        }
-    }
-}
-
-/// [`group_portable`] in AVX2 vectors: the same subtractions, products and sum (no fused
-/// multiply-add) and the same comparisons, so the same bits.
-///
-/// # Safety
-/// The CPU must support AVX2.
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-#[inline]
-unsafe fn group_avx2(g: &mut Group, c: &Candidate<'_>, slot_of: &impl Fn(usize) -> f64) {
-    use std::arch::x86_64::*;
-    // SAFETY (every intrinsic below): AVX2 is enabled, and the loads and stores go through
-    // arrays of exactly four f64.
-    let (gx, gy) = (_mm256_loadu_pd(g.x.as_ptr()), _mm256_loadu_pd(g.y.as_ptr()));
-    let mut d = _mm256_loadu_pd(g.d.as_ptr());
-    let mut key = _mm256_loadu_pd(g.key.as_ptr());
-    let mut slot = _mm256_loadu_pd(g.slot.as_ptr());
-    for (at, ((&x, &y), &k)) in c.cx.iter().zip(c.cy).zip(c.ck).enumerate() {
-        let k = _mm256_set1_pd(k as f64);
-        let ex = _mm256_sub_pd(gx, _mm256_set1_pd(x));
-        let ey = _mm256_sub_pd(gy, _mm256_set1_pd(y));
-        let e = _mm256_add_pd(_mm256_mul_pd(ex, ex), _mm256_mul_pd(ey, ey));
-        let nearer = _mm256_cmp_pd::<_CMP_LT_OQ>(e, d);
-        let tie = _mm256_and_pd(
-            _mm256_cmp_pd::<_CMP_EQ_OQ>(e, d),
-            _mm256_cmp_pd::<_CMP_LT_OQ>(k, key),
-        );
-        let better = _mm256_or_pd(nearer, tie);
-        d = _mm256_blendv_pd(d, e, better);
-        key = _mm256_blendv_pd(key, k, better);
-        slot = _mm256_blendv_pd(slot, _mm256_set1_pd(slot_of(at)), better);
-    }
-    _mm256_storeu_pd(g.d.as_mut_ptr(), d);
-    _mm256_storeu_pd(g.key.as_mut_ptr(), key);
-    _mm256_storeu_pd(g.slot.as_mut_ptr(), slot);
-}
 
 /// One tile's scratch: cell centres, the kernel's running bests, the answers.
 #[derive(Default)]

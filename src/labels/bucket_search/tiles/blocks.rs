@@ -12,7 +12,7 @@
 //! candidates, which is the tie rule's answer only by chance. So it reports every equality it
 //! meets; where none was met, each cell's minimum is unique and the answer exact, and where
 //! one was (lattice-aligned swarms, duplicates: rare in a spread swarm), the caller redoes the
-//! tile with the keyed kernel ([`super::nearest_kernel`]).
+//! tile with the keyed kernel ([`super::keyed::nearest_kernel`]).
 //!
 //! Why separable: a cell's distance to a candidate splits into a column term and a row term,
 //! so one vector of column terms (one subtraction and product per candidate) serves every row

@@ -1,5 +1,6 @@
 //! Tests of the spatial-order labels against brute force.
 
+use super::keyed::{group_avx2, group_portable, Candidate, Group};
 use super::*;
 use crate::world::{Grid, World};
 
