@@ -9,17 +9,15 @@
 //! with the grid (`B` chosen for about 1.5 agents per bucket), so that a bucket's agents are
 //! one contiguous slice and a row of buckets one contiguous range of sorted indices. Agents
 //! outside the world fall into the edge buckets, each of which reaches to infinity outward.
-//! A tile (one bucket's cells) takes as candidates the agents of the 3x3 buckets around it,
-//! drops those farther from the tile's every cell than some candidate is from all of them,
-//! and picks each cell's nearest among the rest. That answer is certain when it is nearer than
+//! A tile (one bucket's cells) takes as candidates the agents of the 3x3 buckets around it
+//! and picks each cell's nearest among them (in blocks of cells, [`blocks`]). That answer is certain when it is nearer than
 //! the border of the 3x3 block (every agent outside the block lies beyond it); otherwise rings
 //! of buckets farther out are searched, and past a small budget (and for every cell of a block
 //! crowded with agents) the exact k-d tree decides.
 //!
 //! Invariants: distances are `(c - p).length_squared()` in f64 metres with `c` exactly
 //! [`Frame::cell_centre`], ties go to the lower input index, so the labels equal a brute-force
-//! scan's bit for bit. The pruning bounds are computed with the same monotone operations as the
-//! distances themselves, and the border test keeps a slack far above the rounding of the
+//! scan's bit for bit. The border test keeps a slack far above the rounding of the
 //! bucket assignment.
 
 use super::counting_sort::counting_sort;
@@ -29,6 +27,11 @@ use glam::DVec2;
 use rayon::prelude::*;
 use std::ops::Range;
 use std::sync::OnceLock;
+
+mod blocks;
+mod keyed;
+
+use keyed::nearest_kernel;
 
 /// Average agents per bucket the bucket side aims at: fewer leave more cells uncertain after
 /// their block, more give each cell more candidates (1.5 to 3 measured alike at 1024^2 x
@@ -42,9 +45,6 @@ const CROWDED: usize = 64;
 /// hands a cell to the tree.
 const RING_SEARCH_RINGS: usize = 4;
 const RING_SEARCH_AGENTS: usize = 256;
-
-/// Tiles of at least this many cells prune their candidates before the scan.
-const PRUNE_CELLS: usize = 16;
 
 /// Agents per parallel piece of the bucket-key pass.
 const KEY_CHUNK: usize = 1 << 14;
@@ -110,6 +110,10 @@ impl<'a> SpatialOrder<'a> {
         let (w, h) = (frame.grid.width as usize, frame.grid.height as usize);
         let per_cell = positions.len() as f64 / (w * h) as f64;
         let side = ((AGENTS_PER_BUCKET / per_cell).sqrt().round() as usize).clamp(1, MAX_SIDE);
+        // A tile's blocks are four columns wide ([`blocks`]): a fifth column costs a padded
+        // block of its own, so five-cell sides become four (about 1.6 agents per bucket
+        // instead of 2.5; measured at 1024^2 x 10^5, session 7: a fifth less CPU time a step).
+        let side = if side == 5 { 4 } else { side };
         // Many agents per cell: even one-cell buckets would make crowded blocks (every cell
         // to the tree), where the adaptive grid's finer buckets serve better.
         if 9.0 * per_cell * (side * side) as f64 > 0.75 * CROWDED as f64 {
@@ -277,35 +281,36 @@ impl<'a> SpatialOrder<'a> {
         &self.index
     }
 
-    /// Labels the cells of bucket rows `rows`: `visit(i, j, s, d2)` for every cell (tile by
-    /// tile, each tile row by row) with its nearest agent's sorted index `s` and squared
-    /// distance `d2`; `labels` (the rows' cells, row-major, or empty) receives `s`.
+    /// Labels the cells of bucket rows `rows`: `visit(i0, j, row)` for every row of every
+    /// tile (tile by tile, each tile row by row), `row[t]` being cell `(i0 + t, j)`'s squared
+    /// distance and nearest agent's sorted index; `labels` (the rows' cells, row-major, or
+    /// empty) receives the sorted indices. A tile row at a time, so that the visitor can sum
+    /// a run of cells of the same agent in registers.
     pub fn label_rows(
         &self,
         rows: Range<usize>,
         labels: &mut [u32],
-        mut visit: impl FnMut(usize, usize, u32, f64),
+        mut visit: impl FnMut(usize, usize, &[(f64, u32)]),
     ) {
         let w = self.cx.len();
         let first_row = self.cell_rows(rows.clone()).start;
-        let mut cand = Candidates::default();
         let mut tile = Tile::default();
         for by in rows {
             for bx in 0..self.nbx {
                 let (ci, cj) = self.tile_cells(bx, by);
                 tile.clear();
                 let (spans, total) = self.block(bx, by);
-                cand.crowded = total > CROWDED;
-                let from_block = total > 0 && !cand.crowded;
+                let crowded = total > CROWDED;
+                let from_block = total > 0 && !crowded;
                 if from_block {
-                    self.tile_nearest(&ci, &cj, &spans, &mut cand, &mut tile);
+                    self.tile_nearest(&ci, &cj, &spans, &mut tile);
                 } else {
                     // Crowded or empty block: cell by cell, each from the previous answer.
                     let mut hint = None;
                     for j in cj.clone() {
                         for i in ci.clone() {
                             let q = DVec2::new(self.cx[i], self.cy[j]);
-                            let b = self.slow_nearest(q, bx, by, hint, cand.crowded);
+                            let b = self.slow_nearest(q, bx, by, hint, crowded);
                             hint = Some(b);
                             tile.best.push((b.0, b.2));
                         }
@@ -319,21 +324,24 @@ impl<'a> SpatialOrder<'a> {
                     let other = DVec2::new(self.cx[ci.end - 1], self.cy[cj.end - 1]);
                     self.certain_box(corner, other, bx, by, 1, far)
                 };
-                let mut at = 0;
-                for j in cj.clone() {
-                    for i in ci.clone() {
-                        let (mut d, mut s) = tile.best[at];
-                        at += 1;
-                        let q = DVec2::new(self.cx[i], self.cy[j]);
-                        if !sure && !self.certain(q, bx, by, 1, d) {
-                            let hint = (d, self.index[s as usize], s);
-                            (d, _, s) = self.slow_nearest(q, bx, by, Some(hint), false);
+                for (j, row) in cj.clone().zip(tile.best.chunks_exact_mut(ci.len())) {
+                    if !sure {
+                        for (i, b) in ci.clone().zip(row.iter_mut()) {
+                            let q = DVec2::new(self.cx[i], self.cy[j]);
+                            if !self.certain(q, bx, by, 1, b.0) {
+                                let hint = (b.0, self.index[b.1 as usize], b.1);
+                                let (d, _, s) = self.slow_nearest(q, bx, by, Some(hint), false);
+                                *b = (d, s);
+                            }
                         }
-                        if !labels.is_empty() {
-                            labels[(j - first_row) * w + i] = s;
-                        }
-                        visit(i, j, s, d);
                     }
+                    if !labels.is_empty() {
+                        let at = (j - first_row) * w + ci.start;
+                        for (l, b) in labels[at..at + ci.len()].iter_mut().zip(row.iter()) {
+                            *l = b.1;
+                        }
+                    }
+                    visit(ci.start, j, row);
                 }
             }
         }
@@ -362,25 +370,56 @@ impl<'a> SpatialOrder<'a> {
     }
 
     /// Each cell's nearest agent of the block `spans`, row-major over the tile, into
-    /// `tile.best` as `(d2, sorted index)`. A tile of [`PRUNE_CELLS`] cells or more first drops
-    /// the candidates that cannot win any of its cells; a smaller one scans the block's spans
-    /// in place (the pruning would cost more than it saves).
+    /// `tile.best` as `(d2, sorted index)`: by the keyless kernels of [`blocks`] (a tile of
+    /// more than [`GROUPED_CELLS`] cells in blocks of rows, a smaller one in groups of cells),
+    /// redone by the keyed [`nearest_kernel`] only where they met a tie. Every candidate of
+    /// the block is scanned: a pruning pass (tried until session 7) cost more per candidate
+    /// than the block kernel's scan of it.
     fn tile_nearest(
         &self,
         ci: &Range<usize>,
         cj: &Range<usize>,
         spans: &[Range<usize>; 3],
-        cand: &mut Candidates,
         tile: &mut Tile,
     ) {
-        for j in cj.clone() {
-            for i in ci.clone() {
-                tile.qx.push(self.cx[i]);
-                tile.qy.push(self.cy[j]);
-            }
+        let cells = ci.len() * cj.len();
+        let blocks = spans.clone().map(|r| blocks::Span {
+            x: &self.xs[r.clone()],
+            y: &self.ys[r.clone()],
+            first: r.start,
+        });
+        let tie = if cells > GROUPED_CELLS {
+            tile.d.resize(cells, 0.0);
+            tile.slot.resize(cells, 0.0);
+            let (cols, rows) = (&self.cx[ci.clone()], &self.cy[cj.clone()]);
+            blocks::nearest_blocks(cols, rows, &blocks, &mut tile.d, &mut tile.slot)
+        } else {
+            tile.set_cells(&self.cx[ci.clone()], &self.cy[cj.clone()]);
+            tile.pad();
+            tile.d.resize(tile.qx.len(), 0.0);
+            tile.slot.resize(tile.qx.len(), 0.0);
+            blocks::nearest_groups(&tile.qx, &tile.qy, &blocks, &mut tile.d, &mut tile.slot)
+        };
+        if tie {
+            self.keyed_nearest(ci, cj, spans, tile);
         }
-        let cells = tile.qx.len();
-        if cells <= GROUPED_CELLS {
+        for (&d, &s) in tile.d[..cells].iter().zip(&tile.slot[..cells]) {
+            tile.best.push((d, s as u32));
+        }
+    }
+
+    /// [`SpatialOrder::tile_nearest`]'s answers with the keyed kernel (ties to the lower
+    /// input index), into `tile.d` and `tile.slot`.
+    fn keyed_nearest(
+        &self,
+        ci: &Range<usize>,
+        cj: &Range<usize>,
+        spans: &[Range<usize>; 3],
+        tile: &mut Tile,
+    ) {
+        tile.clear();
+        tile.set_cells(&self.cx[ci.clone()], &self.cy[cj.clone()]);
+        if tile.qx.len() <= GROUPED_CELLS {
             tile.pad();
         }
         let padded = tile.qx.len();
@@ -395,77 +434,18 @@ impl<'a> SpatialOrder<'a> {
             slot,
             ..
         } = tile;
-        if cells < PRUNE_CELLS {
-            for r in spans.iter().filter(|r| !r.is_empty()) {
-                let (x, y, k) = (
-                    &self.xs[r.clone()],
-                    &self.ys[r.clone()],
-                    &self.index[r.clone()],
-                );
-                let first = r.start;
-                crate::simd::vectorised(
-                    #[inline(always)]
-                    || nearest_kernel(qx, qy, x, y, k, |c| (first + c) as f64, d, key, slot),
-                );
-            }
-        } else {
-            cand.clear();
-            for r in spans {
-                for s in r.clone() {
-                    cand.push(self.xs[s], self.ys[s], self.index[s], s as u32);
-                }
-            }
-            self.prune(ci, cj, cand);
-            let sorted = &cand.sorted;
+        for r in spans.iter().filter(|r| !r.is_empty()) {
+            let (x, y, k) = (
+                &self.xs[r.clone()],
+                &self.ys[r.clone()],
+                &self.index[r.clone()],
+            );
+            let first = r.start;
             crate::simd::vectorised(
                 #[inline(always)]
-                || {
-                    nearest_kernel(
-                        qx,
-                        qy,
-                        &cand.x,
-                        &cand.y,
-                        &cand.index,
-                        |c| sorted[c] as f64,
-                        d,
-                        key,
-                        slot,
-                    )
-                },
+                || nearest_kernel(qx, qy, x, y, k, |c| (first + c) as f64, d, key, slot),
             );
         }
-        for (&d, &s) in tile.d[..cells].iter().zip(&tile.slot[..cells]) {
-            tile.best.push((d, s as u32));
-        }
-    }
-
-    /// Drops the candidates that cannot be nearest to any cell of the tile: those whose
-    /// distance from the tile exceeds some candidate's distance to its farthest cell.
-    fn prune(&self, ci: &Range<usize>, cj: &Range<usize>, cand: &mut Candidates) {
-        let (xa, xb) = (self.cx[ci.start], self.cx[ci.end - 1]);
-        let (ya, yb) = (self.cy[cj.start], self.cy[cj.end - 1]);
-        // Bounds on every cell's computed distance to each candidate, from the tile's extreme
-        // centres: the subtraction and squaring are monotone under rounding.
-        let near = |v: f64, a: f64, b: f64| {
-            if v < a {
-                a - v
-            } else if v > b {
-                v - b
-            } else {
-                0.0
-            }
-        };
-        let far = |v: f64, a: f64, b: f64| (a - v).abs().max((b - v).abs());
-        let upper = (0..cand.x.len())
-            .map(|c| {
-                let (ex, ey) = (far(cand.x[c], xa, xb), far(cand.y[c], ya, yb));
-                ex * ex + ey * ey
-            })
-            .fold(f64::INFINITY, f64::min);
-        cand.retain(|x, y| {
-            let (ex, ey) = (near(x, xa, xb), near(y, ya, yb));
-            ex * ex + ey * ey <= upper
-        });
     }
 
     /// [`SpatialOrder::certain`] for every point of the box with corners `lo <= hi`.
@@ -574,201 +554,13 @@ impl<'a> SpatialOrder<'a> {
 /// Cells the kernel handles at once: one AVX2 vector of f64.
 const LANES: usize = 4;
 
-/// Tiles of more cells than this go to [`nearest_loop`]: measured (cpu-clock samples, one
-/// run) at 28 and 36 cells (1024^2 x 10^5, 4096^2 x 10^6) it took 8 and 12% fewer than the
-/// groups, whose one dependent compare-and-blend chain per group overlaps less; at 4 cells
-/// (1024^2 x 10^6) the groups took half the kernel's time.
+/// Tiles of more cells than this go to the blocks of rows ([`blocks::nearest_blocks`]; with
+/// keys, to [`keyed::nearest_loop`]), smaller ones to groups of [`LANES`] cells. For the keyed
+/// kernels, measured (cpu-clock samples, one run) at 28 and 36 cells (1024^2 x 10^5, 4096^2 x
+/// 10^6) the loop took 8 and 12% fewer than the groups, whose one dependent
+/// compare-and-blend chain per group overlaps less; at 4 cells (1024^2 x 10^6) the groups
+/// took half the kernel's time.
 const GROUPED_CELLS: usize = 8;
-
-/// Each cell's nearest candidate over the tile's cell centres `qx`, `qy`: its squared
-/// distance `d`, input index `key` and `slot(c)` (its sorted index), updated from candidates
-/// `cx`, `cy`, `ck`. Nearer, or as near with a lower index, replaces the best, so the result
-/// does not depend on the candidates' order (indices below 2^32 are exact in f64).
-///
-/// A tile of up to
-/// [`GROUPED_CELLS`] cells (four at a million agents on 1024^2; padded to a multiple of
-/// [`LANES`], [`Tile::pad`]) goes in groups of [`LANES`],
-/// each group against every candidate with its bests held in registers ([`group_avx2`] where
-/// the CPU has AVX2, else [`group_portable`]), where the loop over a run-time count of cells
-/// ([`nearest_loop`], kept for larger tiles) ran masked loads and stores of all three bests
-/// per candidate.
-#[allow(clippy::too_many_arguments)]
-#[inline(always)]
-fn nearest_kernel(
-    qx: &[f64],
-    qy: &[f64],
-    cx: &[f64],
-    cy: &[f64],
-    ck: &[u32],
-    slot_of: impl Fn(usize) -> f64,
-    d: &mut [f64],
-    key: &mut [f64],
-    slot: &mut [f64],
-) {
-    let n = qx.len();
-    let (qy, d, key, slot) = (&qy[..n], &mut d[..n], &mut key[..n], &mut slot[..n]);
-    if n > GROUPED_CELLS {
-        return nearest_loop(qx, qy, cx, cy, ck, slot_of, d, key, slot);
-    }
-    debug_assert!(n.is_multiple_of(LANES));
-    let candidates = Candidate { cx, cy, ck };
-    #[cfg(target_arch = "x86_64")]
-    if std::arch::is_x86_feature_detected!("avx2") {
-        // SAFETY: the CPU supports AVX2, checked just above.
-        unsafe { each_group_avx2(qx, qy, d, key, slot, &candidates, &slot_of) };
-        return;
-    }
-    each_group(qx, qy, d, key, slot, |g| {
-        group_portable(g, &candidates, &slot_of)
-    });
-}
-
-/// [`nearest_kernel`] for tiles of many cells: every candidate against the cells in one loop
-/// that the compiler vectorises (and unrolls, so that several vectors' compare-and-blend
-/// chains overlap), the bests in memory.
-#[allow(clippy::too_many_arguments)]
-#[inline(always)]
-fn nearest_loop(
-    qx: &[f64],
-    qy: &[f64],
-    cx: &[f64],
-    cy: &[f64],
-    ck: &[u32],
-    slot_of: impl Fn(usize) -> f64,
-    d: &mut [f64],
-    key: &mut [f64],
-    slot: &mut [f64],
-) {
-    let n = qx.len();
-    let (qy, d, key, slot) = (&qy[..n], &mut d[..n], &mut key[..n], &mut slot[..n]);
-    for (c, ((&x, &y), &k)) in cx.iter().zip(cy).zip(ck).enumerate() {
-        let (k, id) = (k as f64, slot_of(c));
-        for t in 0..n {
-            let (ex, ey) = (qx[t] - x, qy[t] - y);
-            let e = ex * ex + ey * ey;
-            let better = e < d[t] || (e == d[t] && k < key[t]);
-            d[t] = if better { e } else { d[t] };
-            key[t] = if better { k } else { key[t] };
-            slot[t] = if better { id } else { slot[t] };
-        }
-    }
-}
-
-/// Runs `update` on each [`Group`] of the cells, storing its bests back.
-#[inline(always)]
-fn each_group(
-    qx: &[f64],
-    qy: &[f64],
-    d: &mut [f64],
-    key: &mut [f64],
-    slot: &mut [f64],
-    mut update: impl FnMut(&mut Group),
-) {
-    let lanes = |v: &[f64], g: usize| -> [f64; LANES] { v[g..g + LANES].try_into().unwrap() };
-    for g in (0..qx.len()).step_by(LANES) {
-        let mut group = Group {
-            x: lanes(qx, g),
-            y: lanes(qy, g),
-            d: lanes(d, g),
-            key: lanes(key, g),
-            slot: lanes(slot, g),
-        };
-        update(&mut group);
-        d[g..g + LANES].copy_from_slice(&group.d);
-        key[g..g + LANES].copy_from_slice(&group.key);
-        slot[g..g + LANES].copy_from_slice(&group.slot);
-    }
-}
-
-/// [`each_group`] with [`group_avx2`], the whole loop compiled for AVX2 (one feature check
-/// per tile, not per group).
-///
-/// # Safety
-/// The CPU must support AVX2.
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-unsafe fn each_group_avx2(
-    qx: &[f64],
-    qy: &[f64],
-    d: &mut [f64],
-    key: &mut [f64],
-    slot: &mut [f64],
-    candidates: &Candidate<'_>,
-    slot_of: &impl Fn(usize) -> f64,
-) {
-    // SAFETY: this function's callers guarantee AVX2.
-    each_group(qx, qy, d, key, slot, |g| unsafe {
-        group_avx2(g, candidates, slot_of)
-    });
-}
-
-/// [`LANES`] cells' centres and running bests (see [`nearest_kernel`]).
-struct Group {
-    x: [f64; LANES],
-    y: [f64; LANES],
-    d: [f64; LANES],
-    key: [f64; LANES],
-    slot: [f64; LANES],
-}
-
-/// The candidates of [`nearest_kernel`]: positions and input indices.
-struct Candidate<'c> {
-    cx: &'c [f64],
-    cy: &'c [f64],
-    ck: &'c [u32],
-}
-
-/// [`nearest_kernel`]'s update of one group, lane by lane.
-#[inline(always)]
-fn group_portable(g: &mut Group, c: &Candidate<'_>, slot_of: &impl Fn(usize) -> f64) {
-    for (at, ((&x, &y), &k)) in c.cx.iter().zip(c.cy).zip(c.ck).enumerate() {
-        let (k, id) = (k as f64, slot_of(at));
-        for t in 0..LANES {
-            let (ex, ey) = (g.x[t] - x, g.y[t] - y);
-            let e = ex * ex + ey * ey;
-            let better = e < g.d[t] || (e == g.d[t] && k < g.key[t]);
-            g.d[t] = if better { e } else { g.d[t] };
-            g.key[t] = if better { k } else { g.key[t] };
-            g.slot[t] = if better { id } else { g.slot[t] };
-        }
-    }
-}
-
-/// [`group_portable`] in AVX2 vectors: the same subtractions, products and sum (no fused
-/// multiply-add) and the same comparisons, so the same bits.
-///
-/// # Safety
-/// The CPU must support AVX2.
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-#[inline]
-unsafe fn group_avx2(g: &mut Group, c: &Candidate<'_>, slot_of: &impl Fn(usize) -> f64) {
-    use std::arch::x86_64::*;
-    // SAFETY (every intrinsic below): AVX2 is enabled, and the loads and stores go through
-    // arrays of exactly four f64.
-    let (gx, gy) = (_mm256_loadu_pd(g.x.as_ptr()), _mm256_loadu_pd(g.y.as_ptr()));
-    let mut d = _mm256_loadu_pd(g.d.as_ptr());
-    let mut key = _mm256_loadu_pd(g.key.as_ptr());
-    let mut slot = _mm256_loadu_pd(g.slot.as_ptr());
-    for (at, ((&x, &y), &k)) in c.cx.iter().zip(c.cy).zip(c.ck).enumerate() {
-        let k = _mm256_set1_pd(k as f64);
-        let ex = _mm256_sub_pd(gx, _mm256_set1_pd(x));
-        let ey = _mm256_sub_pd(gy, _mm256_set1_pd(y));
-        let e = _mm256_add_pd(_mm256_mul_pd(ex, ex), _mm256_mul_pd(ey, ey));
-        let nearer = _mm256_cmp_pd::<_CMP_LT_OQ>(e, d);
-        let tie = _mm256_and_pd(
-            _mm256_cmp_pd::<_CMP_EQ_OQ>(e, d),
-            _mm256_cmp_pd::<_CMP_LT_OQ>(k, key),
-        );
-        let better = _mm256_or_pd(nearer, tie);
-        d = _mm256_blendv_pd(d, e, better);
-        key = _mm256_blendv_pd(key, k, better);
-        slot = _mm256_blendv_pd(slot, _mm256_set1_pd(slot_of(at)), better);
-    }
-    _mm256_storeu_pd(g.d.as_mut_ptr(), d);
-    _mm256_storeu_pd(g.key.as_mut_ptr(), key);
-    _mm256_storeu_pd(g.slot.as_mut_ptr(), slot);
-}
 
 /// One tile's scratch: cell centres, the kernel's running bests, the answers.
 #[derive(Default)]
@@ -794,6 +586,16 @@ impl Tile {
         self.qy.resize(padded, y);
     }
 
+    /// The centres of the cells of columns `cols` by rows `rows`, row-major.
+    fn set_cells(&mut self, cols: &[f64], rows: &[f64]) {
+        for &y in rows {
+            for &x in cols {
+                self.qx.push(x);
+                self.qy.push(y);
+            }
+        }
+    }
+
     fn clear(&mut self) {
         self.qx.clear();
         self.qy.clear();
@@ -801,51 +603,6 @@ impl Tile {
         self.key.clear();
         self.slot.clear();
         self.best.clear();
-    }
-}
-
-/// A tile's candidate agents, structure of arrays.
-#[derive(Default)]
-struct Candidates {
-    x: Vec<f64>,
-    y: Vec<f64>,
-    index: Vec<u32>,
-    sorted: Vec<u32>,
-    crowded: bool,
-}
-
-impl Candidates {
-    fn clear(&mut self) {
-        self.x.clear();
-        self.y.clear();
-        self.index.clear();
-        self.sorted.clear();
-        self.crowded = false;
-    }
-
-    fn push(&mut self, x: f64, y: f64, index: u32, sorted: u32) {
-        self.x.push(x);
-        self.y.push(y);
-        self.index.push(index);
-        self.sorted.push(sorted);
-    }
-
-    /// Keeps the candidates whose position passes `keep`, in order.
-    fn retain(&mut self, keep: impl Fn(f64, f64) -> bool) {
-        let mut n = 0;
-        for c in 0..self.x.len() {
-            if keep(self.x[c], self.y[c]) {
-                self.x[n] = self.x[c];
-                self.y[n] = self.y[c];
-                self.index[n] = self.index[c];
-                self.sorted[n] = self.sorted[c];
-                n += 1;
-            }
-        }
-        self.x.truncate(n);
-        self.y.truncate(n);
-        self.index.truncate(n);
-        self.sorted.truncate(n);
     }
 }
 
