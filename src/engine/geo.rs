@@ -70,14 +70,23 @@ impl GeoStep {
     }
 
     /// The owner of every cell, [`NO_LABEL`] for blocked, unreached and out-of-range cells,
-    /// and with obstacles the first path bends ([`geodesic::Geodesic::first`]) and the
-    /// distances (to hand back to the buffers with the labels).
-    fn labels(&self, frame: &Frame, positions: &[DVec2]) -> (Vec<u32>, Option<(Bends, Vec<f64>)>) {
+    /// and with obstacles the first path bends ([`geodesic::Geodesic::first`]). The
+    /// distances are built only for a range's cut (and handed back to the buffers at once).
+    fn labels(&self, frame: &Frame, positions: &[DVec2]) -> (Vec<u32>, Option<Bends>) {
         match &self.mask {
             Some(mask) => {
                 let buffers = &mut *self.buffers.lock();
-                let g = geodesic::labels_reusing(frame, mask, positions, self.range, buffers);
-                (g.labels, Some((g.first, g.distance)))
+                match self.range {
+                    None => {
+                        let o = geodesic::owners_reusing(frame, mask, positions, buffers);
+                        (o.labels, Some(o.first))
+                    }
+                    Some(r) => {
+                        let g = geodesic::labels_reusing(frame, mask, positions, Some(r), buffers);
+                        buffers.recycle(Vec::new(), g.distance);
+                        (g.labels, Some(g.first))
+                    }
+                }
             }
             None => {
                 let mut l = labels::bucket_search::exact_labels(frame, positions);
@@ -113,7 +122,7 @@ impl GeoStep {
             Vec::new()
         };
         let targets = match (&self.mask, &geodesic) {
-            (Some(mask), Some((first, _))) => {
+            (Some(mask), Some(first)) => {
                 let w = runs.width as usize;
                 let spans = (0..runs.height()).flat_map(|j| {
                     runs.row(j)
@@ -133,8 +142,8 @@ impl GeoStep {
             _ => None,
         };
         let labels = match geodesic {
-            Some((_, distance)) if !plan.read_labels => {
-                self.buffers.lock().recycle(labels, distance);
+            Some(_) if !plan.read_labels => {
+                self.buffers.lock().recycle_labels(labels);
                 None
             }
             _ => plan.read_labels.then_some(labels),

@@ -32,22 +32,20 @@
 //! distance to that point added); an agent whose cell (the one its position rounds to,
 //! [`Frame::clamped_cell`]) is blocked reaches nothing and owns no cells.
 //!
-//! The loop is `labels/geodesic_relax.rs`; the connected components of unsettled cells run
-//! it in parallel, each with its own queue, to the same bits (`labels/geodesic_parts.rs`).
+//! The loop is `labels/geodesic_relax.rs`, its driver (seeds, parts, result)
+//! `labels/geodesic_reach.rs`; the connected components of unsettled cells run it in
+//! parallel, each with its own queue, to the same bits (`labels/geodesic_parts.rs`).
 //!
 //! The GPU stage relaxes the same rule synchronously (Jacobi, in integer arithmetic:
 //! `shaders/geodesic.wgsl`, its twin [`super::geodesic_sweep`]); its fixed point may differ
 //! from this Dijkstra order's at near-ties (when two candidates' distances differ by rounding,
 //! the order decides which anchor a cell keeps), measured in `tests/geodesic_gpu.rs`.
 
-use super::geodesic_parts::{self, Part};
-use super::geodesic_queue::BucketQueue;
-use super::geodesic_relax::{better, key, Relax, View};
-use super::{geodesic_seed, NO_LABEL};
+use super::geodesic_reach::{finish, propagate, Key, Path, Settled};
+use super::NO_LABEL;
 use crate::obstacles::Mask;
 use crate::world::Frame;
 use glam::DVec2;
-use rayon::prelude::*;
 
 /// The 8 neighbour offsets `(di, dj)` of a cell, in the order its candidates are taken (row
 /// below first; the first strictly better candidate wins, so the order is part of the rule).
@@ -88,9 +86,9 @@ pub struct Geodesic {
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct Bends {
     /// The cells whose path bends, ascending.
-    cells: Vec<usize>,
+    pub(super) cells: Vec<usize>,
     /// Their first bends (grid coordinates).
-    points: Vec<DVec2>,
+    pub(super) points: Vec<DVec2>,
 }
 
 impl Bends {
@@ -141,56 +139,17 @@ pub(super) struct State {
     pub first: DVec2,
 }
 
-/// A changeable cell's state. Its `(dist, owner)` live here during the propagation (so
-/// that parts of it can run in parallel on disjoint slices, `labels/geodesic_parts.rs`) and
-/// are written to the dense grids after it.
-#[derive(Clone, Copy, Debug)]
-pub(super) struct Path {
-    pub dist: f64,
-    pub owner: u32,
-    pub anchor: DVec2,
-    pub g: f64,
-    pub first: DVec2,
-}
-
-const UNREACHED_PATH: Path = Path {
-    dist: f64::INFINITY,
-    owner: NO_LABEL,
-    anchor: DVec2::ZERO,
-    g: f64::INFINITY,
-    first: DVec2::NAN,
-};
-
-/// Marks a cell the propagation never changes (settled by the shortcut, or blocked).
-pub(super) const FIXED: u32 = u32::MAX;
-
-/// Every cell's state, compactly: the owner and distance of every settled cell, dense (they
-/// are the output), and the state ([`Path`]) only of the free cells the shortcut did not
-/// settle (a few percent in rooms): a settled cell's anchor is its owner's position, its `g`
-/// zero and its path straight. A 56-byte state for every cell cost more in memory traffic
-/// and page faults than the propagation itself.
-struct Reach {
-    labels: Vec<u32>,
-    dist: Vec<f64>,
-    /// Index into `paths` of each changeable cell, [`FIXED`] for the others.
-    slot: Vec<u32>,
-    /// The changeable cells, ascending.
-    open: Vec<usize>,
-    paths: Vec<Path>,
-    /// Each agent's position in grid coordinates: the anchor of its settled cells.
-    origin: Vec<DVec2>,
-}
-
 /// The grid-sized buffers a labelling reuses from one call to the next
 /// ([`labels_reusing`]): at 1024^2 a step otherwise allocates, faults in and frees about
 /// 20 MB (owners, distances, slots), which cost about as much as the seeds' work.
 #[derive(Debug, Default)]
 pub struct Buffers {
-    labels: Vec<u32>,
-    dist: Vec<f64>,
-    /// [`FIXED`] everywhere between calls (a call resets the slots it set).
-    slot: Vec<u32>,
-    paths: Vec<Path>,
+    pub(super) labels: Vec<u32>,
+    pub(super) dist: Vec<f64>,
+    /// [`FIXED`](super::geodesic_reach::FIXED) everywhere between calls (a call resets the slots it set).
+    pub(super) slot: Vec<u32>,
+    pub(super) keys: Vec<Key>,
+    pub(super) paths: Vec<Path>,
 }
 
 impl Buffers {
@@ -199,59 +158,30 @@ impl Buffers {
         self.labels = labels;
         self.dist = distance;
     }
+
+    /// Hands an owner grid back ([`owners_reusing`]'s), for the next call to fill.
+    pub fn recycle_labels(&mut self, labels: Vec<u32>) {
+        self.labels = labels;
+    }
 }
 
-impl Reach {
-    /// `labels` and `dist` as given, the cells of `open` (ascending) changeable and
-    /// unreached; the slots and paths in `buffers`' memory; the changeable cells split into
-    /// at most `wanted` parts.
-    fn new(
-        labels: Vec<u32>,
-        dist: Vec<f64>,
-        open: Vec<usize>,
-        origin: Vec<DVec2>,
-        buffers: &mut Buffers,
-        (width, wanted): (usize, usize),
-    ) -> (Reach, Vec<Part>) {
-        let mut slot = std::mem::take(&mut buffers.slot);
-        if slot.len() != labels.len() {
-            slot = vec![FIXED; labels.len()];
-        }
-        let parts = geodesic_parts::split(&labels, &open, width, wanted, &mut slot, FIXED);
-        let mut paths = std::mem::take(&mut buffers.paths);
-        paths.clear();
-        paths.resize(open.len(), UNREACHED_PATH);
-        let reach = Reach {
-            paths,
-            labels,
-            dist,
-            slot,
-            open,
-            origin,
-        };
-        (reach, parts)
-    }
+/// The owners and first bends of a labelling without a range ([`owners_reusing`]): a
+/// [`Geodesic`] without its distance grid.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Owners {
+    /// As [`Geodesic::labels`].
+    pub labels: Vec<u32>,
+    /// As [`Geodesic::first`].
+    pub first: Bends,
+}
 
-    /// The whole propagation state, for one part holding every slot.
-    fn view(&mut self) -> View<'_> {
-        View {
-            labels: &self.labels,
-            dist: &self.dist,
-            slot: &self.slot,
-            origin: &self.origin,
-            base: 0,
-            paths: &mut self.paths,
-        }
-    }
-
-    /// Writes the changeable cells' `(dist, owner)` to the dense grids.
-    fn write_back(&mut self) {
-        for &c in &self.open {
-            let p = &self.paths[self.slot[c] as usize];
-            self.labels[c] = p.owner;
-            self.dist[c] = p.dist;
-        }
-    }
+/// Whether a labelling builds the dense distance grid.
+#[derive(Clone, Copy, PartialEq)]
+pub(super) enum Output {
+    /// Owners, bends and distances ([`Geodesic`]).
+    Distances,
+    /// Owners and bends only ([`Owners`]): no distance is computed for the settled cells.
+    Owners,
 }
 
 impl State {
@@ -291,8 +221,27 @@ pub fn labels_reusing(
     range: Option<f64>,
     buffers: &mut Buffers,
 ) -> Geodesic {
-    let (reach, _, _) = propagate(frame, mask, positions, Start::Shortcut, None, None, buffers);
+    let start = (Start::Shortcut, Output::Distances);
+    let (reach, _, _) = propagate(frame, mask, positions, start, None, None, buffers);
     finish(reach, range, buffers)
+}
+
+/// The owners and first bends of [`labels_reusing`] without a range (the same bits),
+/// without the distance grid: what a step needs, at about half the seeds' work
+/// (`buffers` as there; hand the owners back with [`Buffers::recycle_labels`]).
+pub fn owners_reusing(
+    frame: &Frame,
+    mask: &Mask,
+    positions: &[DVec2],
+    buffers: &mut Buffers,
+) -> Owners {
+    let start = (Start::Shortcut, Output::Owners);
+    let (reach, _, _) = propagate(frame, mask, positions, start, None, None, buffers);
+    let g = finish(reach, None, buffers);
+    Owners {
+        labels: g.labels,
+        first: g.first,
+    }
 }
 
 /// [`labels`] by the propagation from the agents alone, without the visible-nearest
@@ -305,13 +254,14 @@ pub fn labels_by_full_propagation(
     range: Option<f64>,
 ) -> Geodesic {
     let buffers = &mut Buffers::default();
-    let (reach, _, _) = propagate(frame, mask, positions, Start::Agents, None, None, buffers);
+    let start = (Start::Agents, Output::Distances);
+    let (reach, _, _) = propagate(frame, mask, positions, start, None, None, buffers);
     finish(reach, range, buffers)
 }
 
 /// Where a propagation starts.
 #[derive(Clone, Copy, PartialEq)]
-enum Start {
+pub(super) enum Start {
     /// From the agents' cells only.
     Agents,
     /// From the cells the visible-nearest shortcut settles, and the agents' cells among
@@ -337,12 +287,16 @@ pub fn path_bends(frame: &Frame, mask: &Mask, source: DVec2, c: usize) -> Option
         frame,
         mask,
         &[source],
-        Start::Shortcut,
+        (Start::Shortcut, Output::Owners),
         Some(c),
         Some(1),
         buffers,
     );
-    let s = reach.view().state(c);
+    let settled = Settled {
+        metric: Metric(frame.cell_size()),
+        w,
+    };
+    let s = reach.view(settled).state(c);
     if s.owner != 0 {
         return None;
     }
@@ -369,52 +323,6 @@ pub(super) fn point_key(p: DVec2) -> (u64, u64) {
 /// Parents of anchors made during a propagation: anchor -> (g, the anchor it was seen from).
 pub(super) type Parents = std::collections::HashMap<(u64, u64), (f64, DVec2)>;
 
-/// The labelling from the propagation's state; its slots (reset to [`FIXED`]) and paths go
-/// back to `buffers`.
-fn finish(reach: Reach, range: Option<f64>, buffers: &mut Buffers) -> Geodesic {
-    let Reach {
-        mut labels,
-        mut dist,
-        open,
-        paths,
-        mut slot,
-        ..
-    } = reach;
-    if let Some(limit) = range {
-        labels
-            .par_iter_mut()
-            .zip(dist.par_iter_mut())
-            .filter(|(_, d)| **d > limit)
-            .for_each(|(l, d)| {
-                *l = NO_LABEL;
-                *d = f64::INFINITY;
-            });
-    }
-    // Only changeable cells bend; an unlabelled one has no bend.
-    let mut first = Bends::default();
-    for &c in &open {
-        let p = &paths[slot[c] as usize];
-        if labels[c] != NO_LABEL && !p.first.is_nan() {
-            first.cells.push(c);
-            first.points.push(p.first);
-        }
-    }
-    for &c in &open {
-        slot[c] = FIXED;
-    }
-    buffers.slot = slot;
-    buffers.paths = paths;
-    Geodesic {
-        labels,
-        distance: dist,
-        first,
-    }
-}
-
-/// Changeable cells per part of the propagation, at least: below it a part's queue and
-/// task cost more than its pops.
-const PART_CELLS: usize = 2048;
-
 /// [`labels`] with the propagation split into at most `parts` parts, and the number of
 /// parts it ran in: every split gives the same result (`labels/geodesic_parts.rs`).
 #[cfg(test)]
@@ -426,134 +334,9 @@ pub(super) fn labels_in_parts(
     parts: usize,
 ) -> (Geodesic, usize) {
     let buffers = &mut Buffers::default();
-    let start = Start::Shortcut;
+    let start = (Start::Shortcut, Output::Distances);
     let (reach, _, ran) = propagate(frame, mask, positions, start, None, Some(parts), buffers);
     (finish(reach, range, buffers), ran)
-}
-
-/// The propagation of the module docs; with `goal` (and one part), also every new anchor's
-/// parent (the one of least `g`), stopping when the goal cell leaves the heap. Settled
-/// cells (the shortcut's) keep their state. The components of changeable cells propagate
-/// in parallel, in at most `parts` parts (by their count when `None`): the same result
-/// (`labels/geodesic_parts.rs`).
-fn propagate(
-    frame: &Frame,
-    mask: &Mask,
-    positions: &[DVec2],
-    start: Start,
-    goal: Option<usize>,
-    parts: Option<usize>,
-    buffers: &mut Buffers,
-) -> (Reach, Parents, usize) {
-    let mut parents = Parents::new();
-    let (w, h) = (frame.grid.width as i64, frame.grid.height as i64);
-    let metric = Metric(frame.cell_size());
-    let origin = positions.iter().map(|&p| frame.to_grid(p)).collect();
-    let (labels, dist, open) = match start {
-        Start::Agents => {
-            let cells = frame.grid.cells();
-            let blocked = mask.blocked_cells();
-            let free = (0..cells).filter(|&c| !blocked[c]).collect();
-            (vec![NO_LABEL; cells], vec![f64::INFINITY; cells], free)
-        }
-        Start::Shortcut => {
-            let grids = (
-                std::mem::take(&mut buffers.labels),
-                std::mem::take(&mut buffers.dist),
-            );
-            let seeds = geodesic_seed::settle_visible(frame, mask, positions, grids);
-            (seeds.labels, seeds.dist, seeds.unsettled)
-        }
-    };
-    let wanted = match (goal, parts) {
-        (Some(_), _) => 1,
-        (None, Some(n)) => n,
-        (None, None) => (open.len() / PART_CELLS).clamp(1, rayon::current_num_threads()),
-    };
-    let (mut reach, parts) = Reach::new(labels, dist, open, origin, buffers, (w as usize, wanted));
-    // The agents' own cells among the changeable ones start their paths.
-    let mut starts = Vec::new();
-    let lo = DVec2::splat(-0.5);
-    let hi = DVec2::new(w as f64 - 0.5, h as f64 - 0.5);
-    let mut view = reach.view();
-    for (k, &p) in positions.iter().enumerate() {
-        let (i, j) = frame.clamped_cell(p);
-        let (i, j) = (i as i64, j as i64);
-        if mask.blocked(i, j) {
-            continue;
-        }
-        let raw = frame.to_grid(p);
-        let anchor = raw.clamp(lo, hi);
-        let g = metric.len(raw - anchor);
-        let centre = DVec2::new(i as f64, j as f64);
-        let s = State {
-            dist: g + metric.len(centre - anchor),
-            owner: k as u32,
-            anchor,
-            g,
-            first: DVec2::NAN,
-        };
-        let c = (j * w + i) as usize;
-        if !view.fixed(c) && better(key(&s), view.key(c)) {
-            view.set(c, s);
-            starts.push((view.slot[c] as usize, c));
-        }
-    }
-    // Each part's queue: its frontier and its cells' starts (each cell once, at its final
-    // start: a start another agent's replaced would be a stale entry, skipped when popped).
-    starts.sort_unstable();
-    starts.dedup();
-    let buckets = 4 * (w + h) as usize;
-    let width = 0.5 * frame.cell_size().max_element();
-    let queue = |part: &Part, view: &View| {
-        let mut heap = BucketQueue::new(width, buckets);
-        for &c in &part.frontier {
-            let (d, owner) = view.key(c);
-            heap.push(d, owner, c);
-        }
-        for &(k, c) in &starts {
-            if part.slots.contains(&k) {
-                let (d, owner) = view.key(c);
-                heap.push(d, owner, c);
-            }
-        }
-        heap
-    };
-    let relax = Relax { mask, metric, w };
-    if let [part] = &parts[..] {
-        let mut heap = queue(part, &view);
-        let record = goal.is_some().then_some(&mut parents);
-        relax.run(&mut view, &mut heap, goal, record);
-    } else {
-        let View {
-            labels,
-            dist,
-            slot,
-            origin,
-            mut paths,
-            ..
-        } = view;
-        let mut views = Vec::with_capacity(parts.len());
-        for part in &parts {
-            let (mine, rest) = std::mem::take(&mut paths).split_at_mut(part.slots.len());
-            paths = rest;
-            let view = View {
-                labels,
-                dist,
-                slot,
-                origin,
-                base: part.slots.start,
-                paths: mine,
-            };
-            views.push((part, view));
-        }
-        views.into_par_iter().for_each(|(part, mut view)| {
-            let mut heap = queue(part, &view);
-            relax.run(&mut view, &mut heap, None, None);
-        });
-    }
-    reach.write_back();
-    (reach, parents, parts.len())
 }
 
 /// Cells farther than `range` (m, Euclidean) from their owner become [`NO_LABEL`]: the

@@ -3,36 +3,84 @@
 //!
 //! Inputs: the owners of the settled cells (the shortcut's, [`NO_LABEL`] elsewhere), the free
 //! changeable cells (ascending), the grid's width and the number of parts wanted.
-//! Outputs: parts, each whole connected components (8-neighbours) of changeable cells,
-//! balanced in cells (largest component first, into the least loaded part), with its
-//! frontier (the settled cells next to its cells, ascending); a slot for every changeable
-//! cell, each part's slots consecutive.
+//! Outputs: parts, each whole components of changeable cells (8-connected, and joined where
+//! two share a settled neighbour), balanced in cells (largest component first, into the
+//! least loaded part), with each component's frontier (the settled cells next to its
+//! cells, ascending); a slot for every changeable
+//! cell, each part's slots consecutive, each component's slots in row-major order (so that
+//! a cell's neighbours in its row are the next slots, and the propagation, which reads a
+//! popped cell's 8 neighbours, touches few cache lines of the paths).
 //!
 //! Why the split is exact. The propagation pops a cell and relaxes only its 8-neighbours that
 //! are changeable; what it reads is the popped cell's state, the neighbour's `(distance,
 //! owner)` and the mask (line of sight and corners are geometry, never another cell's state).
 //! Settled cells never change. So a changeable cell's neighbours are settled cells or
-//! changeable cells of its own component, and the pops that touch a component are the pops
-//! of its own cells and of the settled cells next to it. A queue holding one part's entries
-//! (its frontier and every entry pushed for its cells) then pops them in the order the
-//! global queue pops them among all entries: the global queue pops the least entry it holds
-//! (a total order: distance, owner, cell), which is the least of the part's entries it holds,
-//! and what it holds of the part is, step by step, what the part's queue holds. A settled
-//! cell next to two parts is popped once in each, relaxing only that part's cells there,
-//! as its single global pop relaxes both. Labels, distances and bends are the same bits.
+//! changeable cells of its own component, and, components that share a settled neighbour
+//! being joined, a settled cell's changeable neighbours all lie in one component: the pops
+//! that touch a component are the pops of its own cells and of its frontier, and they
+//! touch no other component. A queue holding one component's entries (its frontier and
+//! every entry pushed for its cells) then pops them in the order the global queue pops them
+//! among all entries: the global queue pops the least entry it holds (a total order:
+//! distance, owner, cell), which is the least of the component's entries it holds, and
+//! what it holds of the component is, step by step, what the component's queue holds. So
+//! each component may run from its own queue, in any order or in parallel (a part runs its
+//! components one after the other). Labels, distances and bends are the same bits.
 
 use super::NO_LABEL;
 use std::ops::Range;
-
-/// Marks, during the flood, a changeable cell not yet given a slot.
-const UNNUMBERED: u32 = u32::MAX - 1;
 
 /// A part of the propagation: whole components of changeable cells.
 pub(super) struct Part {
     /// Its cells' slots.
     pub slots: Range<usize>,
-    /// Settled cells next to its cells, ascending.
-    pub frontier: Vec<usize>,
+    /// Its components: each one's slots (consecutive ranges, covering `slots` in order) and
+    /// frontier (the settled cells next to its cells, ascending).
+    pub components: Vec<(Range<usize>, Vec<usize>)>,
+}
+
+impl Part {
+    /// The settled cells next to the part's cells, ascending.
+    pub fn frontier(&self) -> Vec<usize> {
+        let mut all: Vec<usize> = self.components.iter().flat_map(|c| c.1.clone()).collect();
+        all.sort_unstable();
+        all.dedup();
+        all
+    }
+}
+
+/// A row run of changeable cells: row `j`, columns `i0..i1`.
+#[derive(Clone, Copy)]
+struct Run {
+    j: usize,
+    i0: usize,
+    i1: usize,
+}
+
+/// The row runs of the ascending cells `open`, in order (row-major).
+fn runs(open: &[usize], w: usize) -> Vec<Run> {
+    let mut runs: Vec<Run> = Vec::new();
+    for &c in open {
+        let (i, j) = (c % w, c / w);
+        match runs.last_mut() {
+            Some(r) if r.j == j && r.i1 == i => r.i1 += 1,
+            _ => runs.push(Run {
+                j,
+                i0: i,
+                i1: i + 1,
+            }),
+        }
+    }
+    runs
+}
+
+/// The root of run `k` in the union-find forest `up`, halving the path on the way.
+fn root(up: &mut [u32], mut k: usize) -> usize {
+    while up[k] as usize != k {
+        let parent = up[k] as usize;
+        up[k] = up[parent];
+        k = parent;
+    }
+    k
 }
 
 /// Numbers the changeable cells `open` (ascending) component by component and groups whole
@@ -40,6 +88,11 @@ pub(super) struct Part {
 /// slot ranges ascending, consecutive, covering every slot). `slot` is a grid-sized buffer,
 /// `fixed` everywhere on entry; on return it holds each changeable cell's slot. `labels` is
 /// [`NO_LABEL`] except at settled cells.
+///
+/// The components are found on the cells' row runs (a few thousand, where the cells are
+/// tens of thousands): runs of neighbouring rows are 8-connected when their column ranges,
+/// each grown by one, overlap; a union-find joins them. The frontier of a component is
+/// the settled cells (owned) among its runs' 8-neighbourhoods, read row by row.
 pub(super) fn split(
     labels: &[u32],
     open: &[usize],
@@ -48,78 +101,119 @@ pub(super) fn split(
     slot: &mut [u32],
     fixed: u32,
 ) -> Vec<Part> {
+    debug_assert!(open.iter().all(|&c| slot[c] == fixed));
     let h = labels.len() / w.max(1);
-    for &c in open {
-        slot[c] = UNNUMBERED;
-    }
-    // Component ends (exclusive, in slots) and each component's frontier, flattened.
-    let mut ends = Vec::new();
-    let mut order = Vec::with_capacity(open.len());
-    let mut borders: Vec<Vec<usize>> = Vec::new();
-    for &start in open {
-        if slot[start] != UNNUMBERED {
-            continue;
-        }
-        let mut border = Vec::new();
-        slot[start] = order.len() as u32;
-        order.push(start);
-        let mut next = order.len() - 1;
-        while next < order.len() {
-            let c = order[next];
-            next += 1;
-            let (i, j) = (c % w, c / w);
-            for (di, dj) in super::geodesic::NEIGHBOURS {
-                let (ni, nj) = (i as i64 + di, j as i64 + dj);
-                if ni < 0 || nj < 0 || ni >= w as i64 || nj >= h as i64 {
-                    continue;
+    let runs = runs(open, w.max(1));
+    // Join the runs of each pair of neighbouring rows: both lists ascend by column.
+    let mut up: Vec<u32> = (0..runs.len() as u32).collect();
+    let mut row_start = 0;
+    let mut above = 0..0;
+    while row_start < runs.len() {
+        let j = runs[row_start].j;
+        let row_end = row_start + runs[row_start..].iter().take_while(|r| r.j == j).count();
+        if above.end > above.start && runs[above.start].j + 1 == j {
+            let mut a = above.start;
+            for b in row_start..row_end {
+                // Runs of the row below ending before b's grown range cannot meet later runs.
+                while a < above.end && runs[a].i1 < runs[b].i0 {
+                    a += 1;
                 }
-                let n = nj as usize * w + ni as usize;
-                if slot[n] == UNNUMBERED {
-                    slot[n] = order.len() as u32;
-                    order.push(n);
-                } else if slot[n] == fixed && labels[n] != NO_LABEL {
-                    border.push(n);
+                let mut k = a;
+                while k < above.end && runs[k].i0 <= runs[b].i1 {
+                    let (x, y) = (root(&mut up, k), root(&mut up, b));
+                    up[x.max(y)] = x.min(y) as u32;
+                    k += 1;
                 }
             }
         }
-        ends.push(order.len());
-        borders.push(border);
+        above = row_start..row_end;
+        row_start = row_end;
+    }
+    // The settled cells (owned) next to each run; components sharing one are joined, so
+    // that each settled cell's changeable neighbours lie in one component (what lets each
+    // run from its own queue). A settled cell's slot holds, meanwhile, the first run that
+    // found it.
+    let mut border = Vec::new();
+    for (k, r) in runs.iter().enumerate() {
+        let (lo, hi) = (r.i0.saturating_sub(1), (r.i1 + 1).min(w));
+        for nj in r.j.saturating_sub(1)..(r.j + 2).min(h) {
+            let row = nj * w;
+            for n in row + lo..row + hi {
+                if labels[n] == NO_LABEL {
+                    continue;
+                }
+                if slot[n] == fixed {
+                    slot[n] = k as u32;
+                } else {
+                    let (x, y) = (root(&mut up, k), root(&mut up, slot[n] as usize));
+                    up[x.max(y)] = x.min(y) as u32;
+                }
+                border.push((k as u32, n));
+            }
+        }
+    }
+    // Components numbered by their first run (so by their least cell; a root is its set's
+    // least run), their sizes and frontiers.
+    let mut component = vec![0u32; runs.len()];
+    let mut sizes: Vec<usize> = Vec::new();
+    for (k, r) in runs.iter().enumerate() {
+        let top = root(&mut up, k);
+        let id = if top == k {
+            sizes.push(0);
+            sizes.len() - 1
+        } else {
+            component[top] as usize
+        };
+        component[k] = id as u32;
+        sizes[id] += r.i1 - r.i0;
+    }
+    let mut borders: Vec<Vec<usize>> = vec![Vec::new(); sizes.len()];
+    for (k, n) in border {
+        slot[n] = fixed;
+        borders[component[k as usize] as usize].push(n);
     }
     // Whole components into `wanted` parts, largest first into the least loaded (so that
-    // the parts, run in parallel, end at about the same time), then renumbered so that each
-    // part's slots are consecutive.
-    let bins = wanted.clamp(1, ends.len().max(1));
-    let span = |k: usize| (if k == 0 { 0 } else { ends[k - 1] })..ends[k];
-    let mut by_size: Vec<usize> = (0..ends.len()).collect();
-    by_size.sort_by_key(|&k| (std::cmp::Reverse(span(k).len()), k));
+    // the parts, run in parallel, end at about the same time), then numbered so that each
+    // part's slots are consecutive, and each component's ascend with its cells.
+    let bins = wanted.clamp(1, sizes.len().max(1));
+    let mut by_size: Vec<usize> = (0..sizes.len()).collect();
+    by_size.sort_by_key(|&k| (std::cmp::Reverse(sizes[k]), k));
     let (mut load, mut members) = (vec![0usize; bins], vec![Vec::new(); bins]);
     for k in by_size {
         let b = (0..bins).min_by_key(|&b| (load[b], b)).unwrap_or(0);
-        load[b] += span(k).len();
+        load[b] += sizes[k];
         members[b].push(k);
     }
     let mut parts = Vec::new();
+    // Each component's next slot.
+    let mut first = vec![0u32; sizes.len()];
     let mut next = 0;
-    for components in members.into_iter().filter(|m| !m.is_empty()) {
-        let (begin, mut frontier) = (next, Vec::new());
-        for k in components {
-            for &c in &order[span(k)] {
-                slot[c] = next as u32;
-                next += 1;
-            }
-            frontier.extend(&borders[k]);
+    for members in members.into_iter().filter(|m| !m.is_empty()) {
+        let (begin, mut components) = (next, Vec::with_capacity(members.len()));
+        for k in members {
+            first[k] = next as u32;
+            next += sizes[k];
+            let mut frontier = std::mem::take(&mut borders[k]);
+            frontier.sort_unstable();
+            frontier.dedup();
+            components.push((first[k] as usize..next, frontier));
         }
-        frontier.sort_unstable();
-        frontier.dedup();
         parts.push(Part {
             slots: begin..next,
-            frontier,
+            components,
         });
+    }
+    for (r, &k) in runs.iter().zip(&component) {
+        let k = k as usize;
+        for s in &mut slot[r.j * w + r.i0..r.j * w + r.i1] {
+            *s = first[k];
+            first[k] += 1;
+        }
     }
     if parts.is_empty() {
         parts.push(Part {
             slots: 0..0,
-            frontier: Vec::new(),
+            components: Vec::new(),
         });
     }
     parts
@@ -190,5 +284,92 @@ mod tests {
             }
         }
         assert!(split_runs > 20, "{split_runs}");
+    }
+
+    /// The 8-connected components of the free cells the seeds leave unsettled, by a plain
+    /// flood (the reference), and how many settled cells have unsettled neighbours in two
+    /// of them.
+    fn settled_cells_between_components(
+        f: &Frame,
+        mask: &crate::obstacles::Mask,
+        p: &[DVec2],
+    ) -> usize {
+        let seeds = crate::labels::geodesic_seed::settle_visible(f, mask, p, (Vec::new(), None));
+        let (w, h) = (f.grid.width as i64, f.grid.height as i64);
+        let mut component = vec![usize::MAX; seeds.labels.len()];
+        let mut count = 0;
+        for &start in &seeds.unsettled {
+            if component[start] != usize::MAX {
+                continue;
+            }
+            component[start] = count;
+            let mut todo = vec![start];
+            while let Some(c) = todo.pop() {
+                let (i, j) = ((c as i64) % w, (c as i64) / w);
+                for (di, dj) in geodesic::NEIGHBOURS {
+                    let (ni, nj) = (i + di, j + dj);
+                    if (0..w).contains(&ni) && (0..h).contains(&nj) {
+                        let n = (nj * w + ni) as usize;
+                        if seeds.unsettled.binary_search(&n).is_ok() && component[n] == usize::MAX {
+                            component[n] = count;
+                            todo.push(n);
+                        }
+                    }
+                }
+            }
+            count += 1;
+        }
+        (0..seeds.labels.len())
+            .filter(|&c| seeds.labels[c] != super::NO_LABEL)
+            .filter(|&c| {
+                let (i, j) = ((c as i64) % w, (c as i64) / w);
+                let mut seen: Vec<usize> = geodesic::NEIGHBOURS
+                    .iter()
+                    .map(|&(di, dj)| (i + di, j + dj))
+                    .filter(|&(ni, nj)| (0..w).contains(&ni) && (0..h).contains(&nj))
+                    .map(|(ni, nj)| component[(nj * w + ni) as usize])
+                    .filter(|&k| k != usize::MAX)
+                    .collect();
+                seen.sort_unstable();
+                seen.dedup();
+                seen.len() > 1
+            })
+            .count()
+    }
+
+    /// A wall with a one-cell slit: the ray seen through it is about one cell wide, between
+    /// the shadows of the wall's two halves, so settled cells have changeable neighbours in
+    /// two 8-connected components (joined into one by the split): every split gives the
+    /// same labelling.
+    #[test]
+    fn components_sharing_a_settled_cell_split_alike() {
+        let f = Frame::new(
+            World::new(0.0, 0.0, 10.0, 10.0).unwrap(),
+            Grid::new(96, 80).unwrap(),
+        )
+        .unwrap();
+        let spec = "rect:x0=0,y0=5,x1=4.9,y1=5.3 + rect:x0=5,y0=5,x1=10,y1=5.3";
+        let mask = Obstacles::parse(spec, &f.world)
+            .unwrap()
+            .rasterise(&f)
+            .unwrap();
+        let mut shared = 0;
+        for p in [
+            vec![DVec2::new(4.95, 2.0)],
+            vec![DVec2::new(4.95, 1.0), DVec2::new(1.0, 1.0)],
+            vec![
+                DVec2::new(4.7, 3.5),
+                DVec2::new(9.0, 0.5),
+                DVec2::new(4.95, 9.0),
+            ],
+        ] {
+            shared += settled_cells_between_components(&f, &mask, &p);
+            let (one, _) = geodesic::labels_in_parts(&f, &mask, &p, None, 1);
+            for wanted in [2, 1000] {
+                let (many, _) = geodesic::labels_in_parts(&f, &mask, &p, None, wanted);
+                assert_eq!(one, many, "{p:?} parts={wanted}");
+            }
+        }
+        assert!(shared > 0, "{shared}");
     }
 }

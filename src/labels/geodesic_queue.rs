@@ -61,6 +61,13 @@ impl BucketQueue {
         }
     }
 
+    /// Makes an emptied queue (every entry popped) start again from the first bucket, as a
+    /// new one would, keeping its memory.
+    pub fn rewind(&mut self) {
+        debug_assert!(self.near.is_empty() && self.far == 0);
+        self.cur = 0;
+    }
+
     /// Removes and returns the least entry as `(distance bits, owner, cell)`.
     #[inline]
     pub fn pop(&mut self) -> Option<(u64, u32, usize)> {

@@ -8,19 +8,22 @@
 //! other cells' state only at the popped cell and its neighbours (what lets parts run in
 //! parallel, `labels/geodesic_parts.rs`).
 
-use super::geodesic::{Metric, Parents, Path, State, FIXED, NEIGHBOURS};
+use super::geodesic::{Metric, Parents, State, NEIGHBOURS};
 use super::geodesic_queue::BucketQueue;
+use super::geodesic_reach::{Key, Path, Settled, FIXED};
 use crate::obstacles::Mask;
 use glam::DVec2;
 
-/// What one part of the propagation reads and writes: the dense grids (read only: only
-/// settled cells are read there), and the paths of its slots `base..base + paths.len()`.
+/// What one part of the propagation reads and writes: the owner grid (read only: only
+/// settled cells are read there, their distances computed from their owners), and the
+/// keys and paths of its slots `base..base + paths.len()`.
 pub(super) struct View<'a> {
     pub labels: &'a [u32],
-    pub dist: &'a [f64],
+    pub settled: Settled,
     pub slot: &'a [u32],
     pub origin: &'a [DVec2],
     pub base: usize,
+    pub keys: &'a mut [Key],
     pub paths: &'a mut [Path],
 }
 
@@ -30,47 +33,59 @@ impl View<'_> {
         self.slot[c] == FIXED
     }
 
+    /// A settled cell's distance, infinite for a blocked one (no owner).
     #[inline]
-    pub fn key(&self, c: usize) -> (f64, u32) {
+    fn settled_dist(&self, c: usize, owner: u32) -> f64 {
+        match self.origin.get(owner as usize) {
+            Some(&o) => self.settled.dist(c, o),
+            None => f64::INFINITY,
+        }
+    }
+
+    #[inline]
+    pub fn key(&self, c: usize) -> Key {
         match self.slot[c] {
-            FIXED => (self.dist[c], self.labels[c]),
-            k => {
-                let p = &self.paths[k as usize - self.base];
-                (p.dist, p.owner)
+            FIXED => {
+                let owner = self.labels[c];
+                (self.settled_dist(c, owner), owner)
             }
+            k => self.keys[k as usize - self.base],
         }
     }
 
     #[inline]
     pub fn state(&self, c: usize) -> State {
-        let p = match self.slot[c] {
+        match self.slot[c] {
             FIXED => {
                 let owner = self.labels[c];
-                Path {
-                    dist: self.dist[c],
+                State {
+                    dist: self.settled_dist(c, owner),
                     owner,
                     anchor: self.origin[owner as usize],
                     g: 0.0,
                     first: DVec2::NAN,
                 }
             }
-            k => self.paths[k as usize - self.base],
-        };
-        State {
-            dist: p.dist,
-            owner: p.owner,
-            anchor: p.anchor,
-            g: p.g,
-            first: p.first,
+            k => {
+                let k = k as usize - self.base;
+                let ((dist, owner), p) = (self.keys[k], self.paths[k]);
+                State {
+                    dist,
+                    owner,
+                    anchor: p.anchor,
+                    g: p.g,
+                    first: p.first,
+                }
+            }
         }
     }
 
     /// Sets a changeable cell's state.
     #[inline]
     pub fn set(&mut self, c: usize, s: State) {
-        self.paths[self.slot[c] as usize - self.base] = Path {
-            dist: s.dist,
-            owner: s.owner,
+        let k = self.slot[c] as usize - self.base;
+        self.keys[k] = (s.dist, s.owner);
+        self.paths[k] = Path {
             anchor: s.anchor,
             g: s.g,
             first: s.first,
@@ -79,12 +94,12 @@ impl View<'_> {
 }
 
 /// `(distance, owner)`, the order cells take candidates in.
-pub(super) fn key(s: &State) -> (f64, u32) {
+pub(super) fn key(s: &State) -> Key {
     (s.dist, s.owner)
 }
 
 /// Whether `a` is lexicographically below `b` (ties in distance to the lower owner).
-pub(super) fn better(a: (f64, u32), b: (f64, u32)) -> bool {
+pub(super) fn better(a: Key, b: Key) -> bool {
     a.0 < b.0 || a.0 == b.0 && a.1 < b.1
 }
 
@@ -118,13 +133,18 @@ impl Relax<'_> {
             }
             let (ci, cj) = ((c as i64) % w, (c as i64) / w);
             let centre = DVec2::new(ci as f64, cj as f64);
+            let near = mask.blocked_around(ci, cj);
+            let blocked = |di: i64, dj: i64| near >> (3 * (dj + 1) + di + 1) & 1 != 0;
+            // Popped cells are free (settled, changeable or an agent's free cell).
+            debug_assert!(!blocked(0, 0));
             for (di, dj) in NEIGHBOURS {
-                let (ni, nj) = (ci + di, cj + dj);
-                if mask.blocked(ni, nj)
-                    || di != 0 && dj != 0 && mask.corner_blocked_between(ci, cj, ni, nj)
-                {
+                // A diagonal step crosses the corner the two cells share with the two beside
+                // them; with both ends free, that corner is blocked (a pinch) exactly when
+                // both cells beside are (`Mask::corner_blocked_between`).
+                if blocked(di, dj) || di != 0 && dj != 0 && blocked(di, 0) && blocked(0, dj) {
                     continue;
                 }
+                let (ni, nj) = (ci + di, cj + dj);
                 let n = (nj * w + ni) as usize;
                 if view.fixed(n) {
                     continue;

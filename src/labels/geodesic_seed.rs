@@ -38,20 +38,23 @@ use rayon::prelude::*;
 pub(super) struct Seeds {
     /// The owner of every settled cell, [`NO_LABEL`] elsewhere.
     pub labels: Vec<u32>,
-    /// The (straight-line) distance of every settled cell, infinity elsewhere.
-    pub dist: Vec<f64>,
+    /// The (straight-line) distance of every settled cell, infinity elsewhere; only when
+    /// asked for (a settled cell's distance is its owner's straight line, which the
+    /// propagation recomputes, bit for bit, at the few settled cells it reads).
+    pub dist: Option<Vec<f64>>,
     /// The free cells not settled, ascending.
     pub unsettled: Vec<usize>,
 }
 
 /// Settles every free cell whose Euclidean-nearest eligible agent sees its centre.
 /// `labels` and `dist` are buffers to fill (a previous call's, so that a step writes into
-/// memory already faulted in): every cell of them is overwritten.
+/// memory already faulted in): every cell of them is overwritten. Without `dist` no
+/// distance is computed: the square root per settled cell was about half the seeds' work.
 pub(super) fn settle_visible(
     frame: &Frame,
     mask: &Mask,
     positions: &[DVec2],
-    (mut labels, mut dist): (Vec<u32>, Vec<f64>),
+    (mut labels, mut dist): (Vec<u32>, Option<Vec<f64>>),
 ) -> Seeds {
     let cells = frame.grid.cells();
     let w = frame.grid.width as usize;
@@ -63,11 +66,15 @@ pub(super) fn settle_visible(
         })
         .collect();
     labels.resize(cells, NO_LABEL);
-    dist.resize(cells, f64::INFINITY);
+    if let Some(dist) = &mut dist {
+        dist.resize(cells, f64::INFINITY);
+    }
     let blocked = mask.blocked_cells();
     if ids.is_empty() {
         labels.fill(NO_LABEL);
-        dist.fill(f64::INFINITY);
+        if let Some(dist) = &mut dist {
+            dist.fill(f64::INFINITY);
+        }
         return Seeds {
             labels,
             dist,
@@ -93,15 +100,22 @@ pub(super) fn settle_visible(
             (g.clamp(lo, hi) == g).then_some(g)
         })
         .collect();
+    // Each row's distances, when asked for.
+    let rows: Vec<Option<&mut [f64]>> = match &mut dist {
+        Some(dist) => dist.chunks_mut(w).map(Some).collect(),
+        None => (0..frame.grid.height).map(|_| None).collect(),
+    };
     // Each row settles its runs, then lists its free cells left unsettled.
     let unsettled: Vec<Vec<usize>> = labels
         .par_chunks_mut(w)
-        .zip(dist.par_chunks_mut(w))
+        .zip(rows)
         .enumerate()
-        .map(|(j, (owners, lengths))| {
-            let free = &blocked[j * w..(j + 1) * w];
+        .map(|(j, (owners, mut lengths))| {
+            let blocked = &blocked[j * w..(j + 1) * w];
             owners.fill(NO_LABEL);
-            lengths.fill(f64::INFINITY);
+            if let Some(lengths) = lengths.as_deref_mut() {
+                lengths.fill(f64::INFINITY);
+            }
             let mut settle = |i0: usize, i1: usize, k: usize| {
                 let Some(a) = inside[k] else { return };
                 let y = j as f64 - a.y;
@@ -110,9 +124,15 @@ pub(super) fn settle_visible(
                         return;
                     }
                     let span = span.start as usize..span.end as usize;
-                    for i in span.filter(|&i| !free[i]) {
-                        owners[i] = ids[k];
-                        lengths[i] = metric.len(DVec2::new(i as f64 - a.x, y));
+                    for (o, &b) in owners[span.clone()].iter_mut().zip(&blocked[span.clone()]) {
+                        if !b {
+                            *o = ids[k];
+                        }
+                    }
+                    if let Some(lengths) = lengths.as_deref_mut() {
+                        for i in span.filter(|&i| !blocked[i]) {
+                            lengths[i] = metric.len(DVec2::new(i as f64 - a.x, y));
+                        }
                     }
                 });
             };
@@ -132,7 +152,7 @@ pub(super) fn settle_visible(
                 }
             }
             (0..w)
-                .filter(|&i| owners[i] == NO_LABEL && !free[i])
+                .filter(|&i| owners[i] == NO_LABEL && !blocked[i])
                 .map(|i| j * w + i)
                 .collect()
         })

@@ -26,6 +26,7 @@ pub mod geodesic;
 pub mod geodesic_gpu;
 mod geodesic_parts;
 mod geodesic_queue;
+mod geodesic_reach;
 mod geodesic_relax;
 mod geodesic_seed;
 pub mod geodesic_sweep;

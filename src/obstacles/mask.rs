@@ -96,6 +96,30 @@ impl Mask {
         self.blocked[j as usize * self.grid.width as usize + i as usize]
     }
 
+    /// The blocked flags of the 3 x 3 cells around cell `(i, j)` (outside the grid blocked):
+    /// bit `3 (dj + 1) + di + 1` for cell `(i + di, j + dj)`. One read of the three rows,
+    /// for a cell's eight neighbours and the corners between them.
+    #[inline]
+    pub fn blocked_around(&self, i: i64, j: i64) -> u16 {
+        let (w, h) = (self.grid.width as i64, self.grid.height as i64);
+        let mut bits = 0;
+        if i > 0 && j > 0 && i < w - 1 && j < h - 1 {
+            let c = (j * w + i) as usize;
+            for (r, row) in [c - w as usize, c, c + w as usize].into_iter().enumerate() {
+                for (k, &b) in self.blocked[row - 1..row + 2].iter().enumerate() {
+                    bits |= (b as u16) << (3 * r + k);
+                }
+            }
+        } else {
+            for dj in -1..=1 {
+                for di in -1..=1 {
+                    bits |= (self.blocked(i + di, j + dj) as u16) << (3 * (dj + 1) + di + 1);
+                }
+            }
+        }
+        bits
+    }
+
     /// The blocked flags of the four cells around corner `(u, v)`: below-left, below-right,
     /// above-left, above-right.
     #[inline]
@@ -560,6 +584,27 @@ mod tests {
             by_shadow * 2 > runs && hidden > 5000 && in_spans > 20000,
             "{runs} {by_shadow} {hidden} {in_spans}"
         );
+    }
+
+    /// The 3 x 3 flags are the per-cell test's, inside, on the edges and at the corners.
+    #[test]
+    fn blocked_around_reads_the_nine_cells() {
+        use rand::{Rng, SeedableRng};
+        let mut r = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        for _ in 0..20 {
+            let (w, h) = (r.random_range(1..9), r.random_range(1..9));
+            let m = random_mask(&mut r, w, h, 12);
+            let g = m.grid();
+            for j in 0..g.height as i64 {
+                for i in 0..g.width as i64 {
+                    let bits = m.blocked_around(i, j);
+                    for (dj, di) in (-1..=1).flat_map(|dj| (-1..=1).map(move |di| (dj, di))) {
+                        let bit = bits >> (3 * (dj + 1) + di + 1) & 1 != 0;
+                        assert_eq!(bit, m.blocked(i + di, j + dj), "{i},{j} {di},{dj}");
+                    }
+                }
+            }
+        }
     }
 
     #[test]
