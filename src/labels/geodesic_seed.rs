@@ -105,7 +105,8 @@ pub(super) fn settle_visible(
         Some(dist) => dist.chunks_mut(w).map(Some).collect(),
         None => (0..frame.grid.height).map(|_| None).collect(),
     };
-    // Each row settles its runs, then lists its free cells left unsettled.
+    // Each row settles its runs and lists the free cells of the spans it does not settle
+    // (runs and spans cover the row in order, so the list ascends).
     let unsettled: Vec<Vec<usize>> = labels
         .par_chunks_mut(w)
         .zip(rows)
@@ -116,14 +117,23 @@ pub(super) fn settle_visible(
             if let Some(lengths) = lengths.as_deref_mut() {
                 lengths.fill(f64::INFINITY);
             }
+            let mut unsettled = Vec::new();
             let mut settle = |i0: usize, i1: usize, k: usize| {
-                let Some(a) = inside[k] else { return };
+                let mut unseen = |span: std::ops::Range<usize>| {
+                    let free = span.filter(|&i| !blocked[i]).map(|i| j * w + i);
+                    unsettled.extend(free);
+                };
+                let Some(a) = inside[k] else {
+                    unseen(i0..i1);
+                    return;
+                };
                 let y = j as f64 - a.y;
                 mask.visible_along_row(a, j as i64, i0 as i64..i1 as i64, |span, seen| {
+                    let span = span.start as usize..span.end as usize;
                     if !seen {
+                        unseen(span);
                         return;
                     }
-                    let span = span.start as usize..span.end as usize;
                     for (o, &b) in owners[span.clone()].iter_mut().zip(&blocked[span.clone()]) {
                         if !b {
                             *o = ids[k];
@@ -151,10 +161,8 @@ pub(super) fn settle_visible(
                     }
                 }
             }
-            (0..w)
-                .filter(|&i| owners[i] == NO_LABEL && !blocked[i])
-                .map(|i| j * w + i)
-                .collect()
+            debug_assert!(unsettled.is_sorted());
+            unsettled
         })
         .collect();
     Seeds {
