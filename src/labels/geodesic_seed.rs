@@ -33,6 +33,7 @@ use crate::obstacles::Mask;
 use crate::world::Frame;
 use glam::DVec2;
 use rayon::prelude::*;
+use std::ops::Range;
 
 /// What the shortcut settles (see the module docs).
 pub(super) struct Seeds {
@@ -113,31 +114,29 @@ pub(super) fn settle_visible(
         .enumerate()
         .map(|(j, (owners, mut lengths))| {
             let blocked = &blocked[j * w..(j + 1) * w];
-            owners.fill(NO_LABEL);
             if let Some(lengths) = lengths.as_deref_mut() {
                 lengths.fill(f64::INFINITY);
             }
             let mut unsettled = Vec::new();
             let mut settle = |i0: usize, i1: usize, k: usize| {
-                let mut unseen = |span: std::ops::Range<usize>| {
-                    let free = span.filter(|&i| !blocked[i]).map(|i| j * w + i);
-                    unsettled.extend(free);
+                // The spans cover the row, so each writes all its owners (no fill before).
+                let unseen = |owners: &mut [u32], out: &mut Vec<usize>, span: Range<usize>| {
+                    owners[span.clone()].fill(NO_LABEL);
+                    out.extend(span.filter(|&i| !blocked[i]).map(|i| j * w + i));
                 };
                 let Some(a) = inside[k] else {
-                    unseen(i0..i1);
+                    unseen(owners, &mut unsettled, i0..i1);
                     return;
                 };
                 let y = j as f64 - a.y;
                 mask.visible_along_row(a, j as i64, i0 as i64..i1 as i64, |span, seen| {
                     let span = span.start as usize..span.end as usize;
                     if !seen {
-                        unseen(span);
+                        unseen(owners, &mut unsettled, span);
                         return;
                     }
                     for (o, &b) in owners[span.clone()].iter_mut().zip(&blocked[span.clone()]) {
-                        if !b {
-                            *o = ids[k];
-                        }
+                        *o = if b { NO_LABEL } else { ids[k] };
                     }
                     if let Some(lengths) = lengths.as_deref_mut() {
                         for i in span.filter(|&i| !blocked[i]) {
