@@ -63,16 +63,22 @@ impl Runs {
         self.row_start.len() - 1
     }
 
-    /// The full label grid, row-major.
+    /// The full label grid, row-major; rows in parallel only on grids of at least
+    /// `parallel::SMALL_WORK` (65536) cells (filling a smaller grid costs less than handing
+    /// it to the pool: the quick start's 200 x 200 grid on every frame's step).
     pub fn to_labels(&self) -> Vec<u32> {
         let mut out = vec![0u32; self.width as usize * self.height()];
-        out.par_chunks_mut(self.width as usize)
-            .enumerate()
-            .for_each(|(j, row)| {
-                for (a, b, k) in self.row(j) {
-                    row[a as usize..b as usize].fill(k);
-                }
-            });
+        let fill = |(j, row): (usize, &mut [u32])| {
+            for (a, b, k) in self.row(j) {
+                row[a as usize..b as usize].fill(k);
+            }
+        };
+        let width = (self.width as usize).max(1);
+        if out.len() < crate::parallel::SMALL_WORK {
+            out.chunks_mut(width).enumerate().for_each(fill);
+        } else {
+            out.par_chunks_mut(width).enumerate().for_each(fill);
+        }
         out
     }
 }
@@ -272,6 +278,8 @@ mod tests {
             (257, 129, 7),
             (100, 37, 200),
             (31, 300, 50),
+            // At least SMALL_WORK cells: to_labels fills its rows in parallel.
+            (257, 300, 7),
         ] {
             let frame = Frame::new(
                 World::new(-2.0, 1.0, 8.0, 6.0).unwrap(),
