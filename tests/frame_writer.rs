@@ -291,7 +291,8 @@ fn written_frames_decode_to_the_reference_drawing() {
 
 /// `encode_png` round trips, RGB and RGBA, on pictures whose rows repeat the one above
 /// (the frames' common case, filtered differently), repeat it but for one byte, or are
-/// random; sizes down to one pixel wide or high.
+/// random; sizes down to one pixel wide or high, and one whose image data takes more than
+/// one 64 KiB IDAT chunk.
 #[test]
 fn encoded_pngs_decode_to_their_pictures() {
     use swarmcover::render::{encode_png, Picture};
@@ -302,7 +303,15 @@ fn encoded_pngs_decode_to_their_pictures() {
         seed ^= seed << 17;
         seed
     };
-    for (w, h) in [(1, 1), (1, 9), (9, 1), (33, 20), (200, 64)] {
+    for (w, h) in [
+        (1, 1),
+        (1, 9),
+        (9, 1),
+        (2, 5),
+        (33, 20),
+        (200, 64),
+        (400, 160),
+    ] {
         for channels in [3usize, 4] {
             let row = w as usize * channels;
             let mut data: Vec<u8> = Vec::with_capacity(row * h as usize);

@@ -56,6 +56,7 @@ pub mod font;
 pub mod gpu;
 mod overlay;
 mod paint;
+mod png_encode;
 pub mod recorder;
 #[cfg(test)]
 mod reference;

@@ -13,18 +13,12 @@
 //! on that directory removes). The video is written the same way: ffmpeg writes
 //! `.run.mp4.tmp`, renamed to `run.mp4` once ffmpeg has succeeded.
 //!
-//! Encoding ([`encode_png`]): 8-bit RGB (the CPU renderer's frames) or RGBA (the GPU
-//! renderer's) as given, lossless, with the Paeth row filter and `png`'s fast deflate
-//! (fdeflate). The frames are mostly flat cells several pixels wide, which Paeth turns into
-//! runs of zeros: on the 800 x 800 paper frame this is about half the time of the adaptive
-//! filter for a file 1 % larger, and 8 % smaller than the RGBA file `image` wrote before.
-//! A row equal to the one above (most rows: a cell is several rows high) is filtered with
-//! Up instead, the same all-zero row without Paeth's arithmetic (Sub or Up throughout
-//! would be cheaper to filter but make that file 3x or 2x larger, and Sub slower to deflate).
-//! An exact palette does not fit: that frame has about 1800 colours (the heat map's shades
-//! and the anti-aliased edges), more than PNG's 256. A written picture's buffer goes back to
-//! a small pool ([`FrameWriter::spare_buffer`]) for the next frame to be drawn into.
+//! Encoding ([`encode_png`], `png_encode.rs`): 8-bit RGB (the CPU renderer's frames) or
+//! RGBA (the GPU renderer's) as given, lossless, Paeth-filtered (Up for a row repeating the
+//! one above) and deflated with fdeflate. A written picture's buffer goes back to a small
+//! pool ([`FrameWriter::spare_buffer`]) for the next frame to be drawn into.
 
+pub use super::png_encode::encode_png;
 use crate::atomic_file::{temp_path, AtomicFile};
 use crate::error::{Error, Result};
 use std::path::{Path, PathBuf};
@@ -82,41 +76,6 @@ impl From<image::RgbaImage> for Picture {
     fn from(p: image::RgbaImage) -> Picture {
         Picture::Rgba(p)
     }
-}
-
-/// Writes `picture` to `out` as a PNG in its own colour type; see the module docs for the
-/// settings.
-pub fn encode_png(picture: &Picture, out: impl std::io::Write) -> Result<()> {
-    let (w, h) = picture.dimensions();
-    let (colour, data) = match picture {
-        Picture::Rgb(p) => (png::ColorType::Rgb, p.as_raw()),
-        Picture::Rgba(p) => (png::ColorType::Rgba, p.as_raw()),
-    };
-    let mut encoder = png::Encoder::new(out, w, h);
-    encoder.set_color(colour);
-    encoder.set_depth(png::BitDepth::Eight);
-    encoder.set_compression(png::Compression::Fast);
-    // Paeth, but Up for a row equal to the one above: the same all-zero filtered row,
-    // found without Paeth's arithmetic (most rows repeat the one above in these frames).
-    encoder.set_filter(png::Filter::Paeth);
-    let fail = |e: png::EncodingError| Error::Render(format!("encoding PNG: {e}"));
-    let mut writer = encoder.write_header().map_err(fail)?;
-    // One IDAT chunk per 64 KiB of compressed data (a frame is about 50 KB).
-    let mut stream = writer.stream_writer_with_size(1 << 16).map_err(fail)?;
-    let row_len = (data.len() / h.max(1) as usize).max(1);
-    let mut above: Option<&[u8]> = None;
-    for row in data.chunks_exact(row_len) {
-        stream.set_filter(if above == Some(row) {
-            png::Filter::Up
-        } else {
-            png::Filter::Paeth
-        });
-        std::io::Write::write_all(&mut stream, row)
-            .map_err(|e| Error::Render(format!("encoding PNG: {e}")))?;
-        above = Some(row);
-    }
-    stream.finish().map_err(fail)?;
-    writer.finish().map_err(fail)
 }
 
 struct Job {
