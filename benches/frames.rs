@@ -3,9 +3,11 @@
 //!
 //! Two groups with the same ids: `frame_800` in wall time and `frame_800_cpu` in process
 //! CPU time (user + system of every thread, rayon's included: the target is CPU
-//! time, and the rows are drawn in parallel). Ids: `draw` (what the recorder does: the
-//! CPU renderer's RGB into a reused buffer, [`CpuRenderer::render_rgb`]), `draw_rgba`
-//! ([`CpuRenderer::render`], a fresh RGBA picture), `encode_scene` (the scene encoding
+//! time, and the rows may be drawn in parallel). Ids: `draw` (what the recorder does: the
+//! CPU renderer's RGB into a reused buffer, [`CpuRenderer::render_rgb`], on the calling
+//! thread, [`Threads::Calling`]), `draw_pool` (the same on rayon's pool, the renderer's
+//! default), `draw_rgba` ([`CpuRenderer::render`], a fresh RGBA picture, on the pool),
+//! `encode_scene` (the scene encoding
 //! alone: shapes and tile bins), `encode_png` (the writer's [`encode_png`] of that RGB
 //! frame into memory), and `draw_and_encode` (a frame as the recorder makes it, less the
 //! file write).
@@ -23,7 +25,7 @@
 use criterion::{criterion_group, criterion_main, Bencher, Criterion};
 use glam::DVec2;
 use std::time::Duration;
-use swarmcover::render::cpu::CpuRenderer;
+use swarmcover::render::cpu::{CpuRenderer, Threads};
 use swarmcover::render::{
     encode_png, AgentView, Cells, ColourScale, Picture, RenderOptions, Scene,
 };
@@ -198,8 +200,10 @@ fn frames(c: &mut Criterion) {
         .zip(data[0].labels.iter().zip(&data[1].labels))
         .filter(|((a, b), (k, l))| a.to_bits() != b.to_bits() || k != l)
         .count();
-    // One renderer per pixel format, as a run has one: each keeps its own rows.
-    let (mut renderer, mut rgba_renderer) = (CpuRenderer::new(), CpuRenderer::new());
+    // One renderer per pixel format and threading, as a run has one: each keeps its own
+    // rows.
+    let mut renderer = CpuRenderer::with_threads(Threads::Calling);
+    let (mut pool_renderer, mut rgba_renderer) = (CpuRenderer::new(), CpuRenderer::new());
     let picture = Picture::Rgb(
         renderer
             .render_rgb(&scenes[0], Vec::new())
@@ -222,6 +226,15 @@ fn frames(c: &mut Criterion) {
             measure(b, cpu, || {
                 next ^= 1;
                 let rgb = renderer
+                    .render_rgb(&scenes[next], buffer.take().unwrap_or_default())
+                    .expect("a frame");
+                buffer = Some(rgb.into_raw());
+            })
+        });
+        g.bench_function("draw_pool", |b| {
+            measure(b, cpu, || {
+                next ^= 1;
+                let rgb = pool_renderer
                     .render_rgb(&scenes[next], buffer.take().unwrap_or_default())
                     .expect("a frame");
                 buffer = Some(rgb.into_raw());

@@ -17,6 +17,7 @@
 //! more rows than the picture (then they take at most a picture's memory); else
 //! [`BaseRows::update`] declines and the renderer draws base rows per band as before.
 
+use super::cpu::Threads;
 use super::encode::{Encoded, Params, NO_CELL};
 use super::paint::{mix, quantise, CellPaint, CellPaints, Changes};
 use rayon::prelude::*;
@@ -120,15 +121,16 @@ pub(super) struct BaseRows {
 }
 
 impl BaseRows {
-    /// Brings every row up to date with this frame, in parallel; false (nothing kept) when
-    /// the rows are not kept for this picture (no paint table, or more grid rows than
-    /// picture rows).
+    /// Brings every row up to date with this frame, in parallel with [`Threads::Pool`];
+    /// false (nothing kept) when the rows are not kept for this picture (no paint table,
+    /// or more grid rows than picture rows).
     pub fn update<const C: usize>(
         &mut self,
         enc: &Encoded,
         labels: &[u32],
         runs: &Runs,
         cells: &CellPaints,
+        threads: Threads,
     ) -> bool {
         let p = &enc.params;
         let Some(Changes {
@@ -158,29 +160,34 @@ impl BaseRows {
             self.rows.resize((gh + 1) * row_len, 0);
         }
         self.update = Some(update);
-        let per_thread = (gh + 1).div_ceil(rayon::current_num_threads()).max(1);
-        self.rows
-            .par_chunks_mut(row_len)
-            .enumerate()
-            .with_min_len(per_thread)
-            .for_each(|(j, row)| {
-                let cj = if j == gh { NO_CELL } else { j as u32 };
-                match changed {
-                    None => base_row::<C>(enc, labels, runs, cj, cells, row),
-                    // The background row depends on nothing that changes.
-                    Some(_) if cj == NO_CELL => {}
-                    Some(changed) => {
-                        let changed = &changed[j * gw..(j + 1) * gw];
-                        let moved = |ci: u32| ci != NO_CELL && changed[ci as usize];
-                        for (k, &run) in runs.iter().enumerate() {
-                            let next = runs.get(k + 1).is_some_and(|r| moved(r.0));
-                            if moved(run.0) || next {
-                                draw_run::<C>(enc, labels, run, cj, cells, row, true);
-                            }
+        let redraw = |(j, row): (usize, &mut [u8])| {
+            let cj = if j == gh { NO_CELL } else { j as u32 };
+            match changed {
+                None => base_row::<C>(enc, labels, runs, cj, cells, row),
+                // The background row depends on nothing that changes.
+                Some(_) if cj == NO_CELL => {}
+                Some(changed) => {
+                    let changed = &changed[j * gw..(j + 1) * gw];
+                    let moved = |ci: u32| ci != NO_CELL && changed[ci as usize];
+                    for (k, &run) in runs.iter().enumerate() {
+                        let next = runs.get(k + 1).is_some_and(|r| moved(r.0));
+                        if moved(run.0) || next {
+                            draw_run::<C>(enc, labels, run, cj, cells, row, true);
                         }
                     }
                 }
-            });
+            }
+        };
+        if threads.pool() {
+            let per_thread = (gh + 1).div_ceil(rayon::current_num_threads()).max(1);
+            self.rows
+                .par_chunks_mut(row_len)
+                .enumerate()
+                .with_min_len(per_thread)
+                .for_each(redraw);
+        } else {
+            self.rows.chunks_mut(row_len).enumerate().for_each(redraw);
+        }
         true
     }
 

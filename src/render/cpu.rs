@@ -31,6 +31,29 @@ use rayon::prelude::*;
 #[derive(Debug, Default)]
 pub struct CpuRenderer {
     kept: Box<Kept>,
+    threads: Threads,
+}
+
+/// Where a [`CpuRenderer`] runs its loops (the picture is the same either way: every
+/// piece of a loop writes its own pixels and cache entries, from the same inputs).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Threads {
+    /// Pieces of each loop on rayon's pool (the default): the least wall time per frame.
+    #[default]
+    Pool,
+    /// Every loop on the thread that calls the renderer: no hand-off to the pool and back
+    /// (three per frame, each waking the pool's threads, which then spin and yield before
+    /// they sleep), so the least CPU time per frame. For callers that already keep the
+    /// other cores busy, such as a [`crate::render::Recorder`], whose PNG writer threads
+    /// encode earlier frames while this one is drawn.
+    Calling,
+}
+
+impl Threads {
+    /// Whether loops go to rayon's pool.
+    pub(super) fn pool(self) -> bool {
+        self == Threads::Pool
+    }
 }
 
 /// What a [`CpuRenderer`] keeps between frames (boxed: a renderer is passed around by value).
@@ -41,9 +64,27 @@ struct Kept {
 }
 
 impl CpuRenderer {
-    /// A CPU renderer.
+    /// A CPU renderer on rayon's pool ([`Threads::Pool`]).
     pub fn new() -> CpuRenderer {
         CpuRenderer::default()
+    }
+
+    /// A CPU renderer running its loops as `threads` says.
+    pub fn with_threads(threads: Threads) -> CpuRenderer {
+        CpuRenderer {
+            threads,
+            ..CpuRenderer::default()
+        }
+    }
+
+    /// Where this renderer runs its loops.
+    pub fn threads(&self) -> Threads {
+        self.threads
+    }
+
+    /// Runs the next frames' loops as `threads` says (the kept caches stay valid).
+    pub fn set_threads(&mut self, threads: Threads) {
+        self.threads = threads;
     }
 
     /// Draws `scene` after validating it; its grids must be on the host.
@@ -51,7 +92,14 @@ impl CpuRenderer {
         let (density, labels) = host_cells(scene)?;
         let enc = encode::encode(scene);
         let mut out = Vec::new();
-        rasterise_into::<4>(&enc, density, labels, &mut self.kept, &mut out);
+        rasterise_into::<4>(
+            &enc,
+            density,
+            labels,
+            &mut self.kept,
+            self.threads,
+            &mut out,
+        );
         let (w, h) = (enc.params.width, enc.params.height);
         Ok(image::RgbaImage::from_raw(w, h, out).expect("buffer has width * height * 4 bytes"))
     }
@@ -63,7 +111,14 @@ impl CpuRenderer {
         let (density, labels) = host_cells(scene)?;
         let enc = encode::encode(scene);
         let mut out = buffer;
-        rasterise_into::<3>(&enc, density, labels, &mut self.kept, &mut out);
+        rasterise_into::<3>(
+            &enc,
+            density,
+            labels,
+            &mut self.kept,
+            self.threads,
+            &mut out,
+        );
         let (w, h) = (enc.params.width, enc.params.height);
         Ok(image::RgbImage::from_raw(w, h, out).expect("buffer has width * height * 3 bytes"))
     }
@@ -87,7 +142,7 @@ fn host_cells<'a>(scene: &Scene<'a>) -> Result<(&'a [f32], &'a [u32])> {
 /// RGBA8, `C = 3` the same pixels without their alpha (always 255). The cells' paints and
 /// base rows come from `kept`'s caches, brought up to date with this frame.
 ///
-/// Rows are drawn in bands of [`TILE`] rows in parallel. A row starts as a copy of its
+/// Rows are drawn in bands of [`TILE`] rows, in parallel with [`Threads::Pool`]. A row starts as a copy of its
 /// *base row*, the cell colours with their borders ([`base_row`]), which depends only on
 /// the grid row under it and the one under the next picture row: the kept one
 /// ([`BaseRows`]), or where none is kept one drawn per band for each such pair. Then the
@@ -97,52 +152,61 @@ fn rasterise_into<const C: usize>(
     density: &[f32],
     labels: &[u32],
     kept: &mut Kept,
+    threads: Threads,
     out: &mut Vec<u8>,
 ) {
     let (w, h) = (enc.params.width as usize, enc.params.height as usize);
     out.resize(w * h * C, 0);
-    let cells = CellPaints::new(enc, density, labels, &mut kept.paints);
+    let cells = CellPaints::new(enc, density, labels, &mut kept.paints, threads);
     let shapes = Shapes::new(enc);
     let runs = column_runs(&enc.pixel_cells[..w]);
     let base_rows = kept
         .base_rows
-        .update::<C>(enc, labels, &runs, &cells)
+        .update::<C>(enc, labels, &runs, &cells, threads)
         .then_some(&kept.base_rows);
     let band = TILE as usize * w * C;
-    // As many pieces as threads, not one per band: each piece a thread takes costs CPU
-    // time in rayon beyond the drawing (waking, stealing, waiting for the next piece).
-    let bands = h.div_ceil(TILE as usize);
-    let per_thread = bands.div_ceil(rayon::current_num_threads()).max(1);
     // Each piece's base row and scratch space serve all its bands.
     let init = || (vec![0u8; w * C], RowScratch::new(w as u32));
-    out.par_chunks_mut(band)
-        .enumerate()
-        .with_min_len(per_thread)
-        .for_each_init(init, |(base, scratch), (b, rows)| {
-            // The grid row the base row (without borders below) was drawn for.
-            let mut base_cj = None;
-            for (r, row) in rows.chunks_mut(w * C).enumerate() {
-                let py = (b * TILE as usize + r) as u32;
-                let (cj, below) = row_cells(enc, py);
-                match base_rows {
-                    Some(kept) => row.copy_from_slice(kept.row(cj, w * C)),
-                    None => {
-                        if base_cj != Some(cj) {
-                            base_row::<C>(enc, labels, &runs, cj, &cells, base);
-                            base_cj = Some(cj);
-                        }
-                        row.copy_from_slice(base);
+    let draw_band = |(base, scratch): &mut (Vec<u8>, RowScratch), (b, rows): (usize, &mut [u8])| {
+        // The grid row the base row (without borders below) was drawn for.
+        let mut base_cj = None;
+        for (r, row) in rows.chunks_mut(w * C).enumerate() {
+            let py = (b * TILE as usize + r) as u32;
+            let (cj, below) = row_cells(enc, py);
+            match base_rows {
+                Some(kept) => row.copy_from_slice(kept.row(cj, w * C)),
+                None => {
+                    if base_cj != Some(cj) {
+                        base_row::<C>(enc, labels, &runs, cj, &cells, base);
+                        base_cj = Some(cj);
                     }
-                }
-                if let Some(cj2) = below {
-                    border_below::<C>(enc, labels, &runs, cj, cj2, &cells, row);
-                }
-                if shapes.any_in_band(py) {
-                    let start = |px| with_border(enc, labels, px, cj, below, &cells);
-                    shapes.overlay_row::<C>(py, row, scratch, start);
+                    row.copy_from_slice(base);
                 }
             }
-        });
+            if let Some(cj2) = below {
+                border_below::<C>(enc, labels, &runs, cj, cj2, &cells, row);
+            }
+            if shapes.any_in_band(py) {
+                let start = |px| with_border(enc, labels, px, cj, below, &cells);
+                shapes.overlay_row::<C>(py, row, scratch, start);
+            }
+        }
+    };
+    if threads.pool() {
+        // As many pieces as threads, not one per band: each piece a thread takes costs CPU
+        // time in rayon beyond the drawing (waking, stealing, waiting for the next piece).
+        let bands = h.div_ceil(TILE as usize);
+        let per_thread = bands.div_ceil(rayon::current_num_threads()).max(1);
+        out.par_chunks_mut(band)
+            .enumerate()
+            .with_min_len(per_thread)
+            .for_each_init(init, draw_band);
+    } else {
+        let mut state = init();
+        for piece in out.chunks_mut(band).enumerate() {
+            draw_band(&mut state, piece);
+        }
+    }
 }
 
 /// The grid row under picture row `py`, and the grid row under the next picture row when
@@ -244,16 +308,27 @@ mod tests {
         }
     }
 
-    /// One renderer drawing RGBA, one RGB, each keeping its caches from frame to frame.
-    #[derive(Default)]
+    /// One renderer drawing RGBA, one RGB, each keeping its caches from frame to frame,
+    /// and one drawing RGB on the calling thread ([`Threads::Calling`]).
     struct Renderers {
         rgba: CpuRenderer,
         rgb: CpuRenderer,
+        calling: CpuRenderer,
+    }
+
+    impl Default for Renderers {
+        fn default() -> Renderers {
+            Renderers {
+                rgba: CpuRenderer::new(),
+                rgb: CpuRenderer::new(),
+                calling: CpuRenderer::with_threads(Threads::Calling),
+            }
+        }
     }
 
     /// Asserts that `renderers` (whatever frames they drew before) draw every pixel of
     /// `scene` as the per-pixel reference does, in RGBA and in RGB (into a recycled buffer
-    /// of another size).
+    /// of another size), on rayon's pool and on the calling thread.
     fn assert_matches_reference(renderers: &mut Renderers, scene: &Scene, what: &str) {
         let Cells::Host { density, labels } = scene.cells else {
             unreachable!("host scenes only")
@@ -264,6 +339,11 @@ mod tests {
         assert!(
             rgb.as_raw() == &alpha_dropped,
             "{what}: the RGB raster differs"
+        );
+        let calling = renderers.calling.render_rgb(scene, vec![9u8; 77]).unwrap();
+        assert!(
+            calling.as_raw() == &alpha_dropped,
+            "{what}: the raster drawn on the calling thread differs"
         );
         let enc = encode::encode(scene);
         let (w, h) = got.dimensions();

@@ -62,7 +62,7 @@ pub mod recorder;
 mod reference;
 pub mod writer;
 
-pub use cpu::CpuRenderer;
+pub use cpu::{CpuRenderer, Threads};
 pub use gpu::GpuRenderer;
 pub use recorder::{Recorder, RecorderConfig, StepCells};
 pub use writer::{
@@ -229,7 +229,11 @@ impl Scene<'_> {
                         labels.len()
                     )));
                 }
-                if let Some(i) = density.iter().position(|v| !v.is_finite()) {
+                // Blocks folded without an early exit, which vectorises; the position
+                // is looked for only when there is one.
+                let finite = |c: &[f32]| c.iter().fold(true, |ok, v| ok & v.is_finite());
+                if !density.chunks(64).all(finite) {
+                    let i = density.iter().position(|v| !v.is_finite()).unwrap_or(0);
                     return Err(Error::Render(format!(
                         "density at cell {i} is not finite ({})",
                         density[i]

@@ -15,6 +15,7 @@
 //! the same parameters, colours, density bits and label it was painted from. `cpu.rs`
 //! tests it against the per-pixel reference, frame after frame through one cache.
 
+use super::cpu::Threads;
 use super::encode::{Encoded, Params, NO_CELL};
 use super::{BLOCKED_LABEL, NO_LABEL};
 use rayon::prelude::*;
@@ -154,13 +155,15 @@ pub(super) struct Changes<'a> {
 
 impl PaintCache {
     /// Brings the table up to date with `density` and `labels` (grid-sized) under
-    /// `palette`, by bands of grid rows in parallel; returns it and what changed.
+    /// `palette`, by bands of grid rows in parallel with [`Threads::Pool`]; returns it and
+    /// what changed.
     fn update(
         &mut self,
         enc: &Encoded,
         palette: &Palette,
         density: &[f32],
         labels: &[u32],
+        threads: Threads,
     ) -> (&[CellPaint], Changes<'_>) {
         let cells = density.len();
         let valid = self.params == Some(enc.params)
@@ -182,14 +185,21 @@ impl PaintCache {
             self.labels.extend_from_slice(labels);
             self.changed.resize(cells, true);
         }
-        let rows = 32 * enc.params.grid_w.max(1) as usize;
-        self.table
-            .par_chunks_mut(rows)
-            .zip(self.density.par_chunks_mut(rows))
-            .zip(self.labels.par_chunks_mut(rows))
-            .zip(self.changed.par_chunks_mut(rows))
-            .zip(density.par_chunks(rows).zip(labels.par_chunks(rows)))
-            .for_each(|((((out, seen_d), seen_l), changed), (density, labels))| {
+        let repaint = |((((out, seen_d), seen_l), changed), (density, labels)): Band| {
+            // Blocks of cells whose densities (as bits) and labels are all as seen (most of
+            // a run's frames' blocks) are found by two slice comparisons and only flagged.
+            let blocks = out
+                .chunks_mut(SEEN_BLOCK)
+                .zip(seen_d.chunks_mut(SEEN_BLOCK))
+                .zip(seen_l.chunks_mut(SEEN_BLOCK))
+                .zip(changed.chunks_mut(SEEN_BLOCK))
+                .zip(density.chunks(SEEN_BLOCK).zip(labels.chunks(SEEN_BLOCK)));
+            for ((((out, seen_d), seen_l), changed), (density, labels)) in blocks {
+                let bits: &[u32] = bytemuck::cast_slice(density);
+                if !fresh && *seen_d == *bits && *seen_l == *labels {
+                    changed.fill(false);
+                    continue;
+                }
                 let seen = seen_d.iter_mut().zip(seen_l).zip(changed);
                 let cells = out.iter_mut().zip(seen).zip(density.iter().zip(labels));
                 for ((o, ((seen_d, seen_l), changed)), (&d, &l)) in cells {
@@ -200,7 +210,22 @@ impl PaintCache {
                         *seen_l = l;
                     }
                 }
-            });
+            }
+        };
+        if threads.pool() {
+            let rows = 32 * enc.params.grid_w.max(1) as usize;
+            self.table
+                .par_chunks_mut(rows)
+                .zip(self.density.par_chunks_mut(rows))
+                .zip(self.labels.par_chunks_mut(rows))
+                .zip(self.changed.par_chunks_mut(rows))
+                .zip(density.par_chunks(rows).zip(labels.par_chunks(rows)))
+                .for_each(repaint);
+        } else {
+            let table = (&mut self.table[..], &mut self.density[..]);
+            let seen = ((table, &mut self.labels[..]), &mut self.changed[..]);
+            repaint((seen, (density, labels)));
+        }
         self.updates += 1;
         let changes = Changes {
             update: self.updates,
@@ -209,6 +234,19 @@ impl PaintCache {
         (&self.table, changes)
     }
 }
+
+/// Cells per block that [`PaintCache::update`] first compares whole with what it saw.
+const SEEN_BLOCK: usize = 64;
+
+/// One piece of [`PaintCache::update`]'s work: the table, seen densities (as bits), seen
+/// labels and change flags of some cells, then those cells' densities and labels.
+type Band<'b> = (
+    (
+        ((&'b mut [CellPaint], &'b mut [u32]), &'b mut [u32]),
+        &'b mut [bool],
+    ),
+    (&'b [f32], &'b [u32]),
+);
 
 /// Every grid cell's paint, as a table or computed when asked; see the module docs.
 pub(super) struct CellPaints<'a> {
@@ -229,13 +267,14 @@ impl<'a> CellPaints<'a> {
         density: &'a [f32],
         labels: &'a [u32],
         cache: &'a mut PaintCache,
+        threads: Threads,
     ) -> CellPaints<'a> {
         let p = &enc.params;
         let palette = Palette::of(enc);
         let (gw, gh) = (p.grid_w as usize, p.grid_h as usize);
         let (table, changes) = match gw * gh <= p.width as usize * p.height as usize {
             true => {
-                let (table, changes) = cache.update(enc, &palette, density, labels);
+                let (table, changes) = cache.update(enc, &palette, density, labels, threads);
                 (Some(table), Some(changes))
             }
             false => (None, None),

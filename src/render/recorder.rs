@@ -23,7 +23,7 @@
 //! last `trail_frames` frame positions.
 
 use super::{
-    AgentView, Cells, ColourScale, FrameWriter, RenderOptions, Renderer, Scene, Trails,
+    AgentView, Cells, ColourScale, FrameWriter, RenderOptions, Renderer, Scene, Threads, Trails,
     BLOCKED_LABEL,
 };
 use crate::density::Density;
@@ -107,9 +107,14 @@ pub struct Recorder {
 impl Recorder {
     /// A recorder writing `out_dir/frames/frame_*.png` for `agents` agents on `frame`, with
     /// the colour `scale` fixed for the run (see [`ColourScale::for_density`]).
+    ///
+    /// A CPU `renderer` is switched to draw on the calling thread ([`Threads::Calling`]):
+    /// the writer's threads encode the frames before this one meanwhile, so the frames
+    /// already run in parallel, and drawing on rayon's pool as well would only add the
+    /// hand-offs' CPU time (about 0.1 ms of a frame's 2 on the quick start).
     pub fn new(
         out_dir: &Path,
-        renderer: Renderer,
+        mut renderer: Renderer,
         frame: Frame,
         agents: usize,
         scale: ColourScale,
@@ -119,6 +124,9 @@ impl Recorder {
             return Err(Error::Render(
                 "a frame every 0 steps: use at least 1".into(),
             ));
+        }
+        if let Renderer::Cpu(cpu) = &mut renderer {
+            cpu.set_threads(Threads::Calling);
         }
         Ok(Recorder {
             renderer,
