@@ -10,7 +10,7 @@
 //! the threshold is zero too, gives every agent its own position, not 0/0).
 
 use super::{empty_threshold, AgentCell};
-use crate::labels::bucket_search::{permute, split_by, SpatialOrder};
+use crate::labels::bucket_search::{is_permutation, split_by, SpatialOrder};
 use crate::world::Frame;
 use glam::DVec2;
 use rayon::prelude::*;
@@ -110,6 +110,15 @@ struct Finish {
 }
 
 impl Finish {
+    /// A placeholder result (an empty cell at the origin), for memory about to be overwritten.
+    const EMPTY: AgentCell = AgentCell {
+        mass: 0.0,
+        centroid: DVec2::ZERO,
+        cost: 0.0,
+        cells: 0,
+        empty: true,
+    };
+
     fn new(frame: &Frame, bound: f64, scale: f64) -> Finish {
         let d = frame.cell_size();
         let area = d.x * d.y;
@@ -196,6 +205,18 @@ pub(crate) struct Moments {
 }
 
 impl Moments {
+    /// These sums with the cell count `cells`, as [`Finish::cell`] takes them.
+    #[inline(always)]
+    fn with_cells(&self, cells: u32) -> Acc {
+        Acc {
+            mass: self.mass,
+            mi: self.mi,
+            mj: self.mj,
+            cost: self.cost,
+            cells,
+        }
+    }
+
     #[inline(always)]
     fn add(&mut self, o: &Moments) {
         self.mass += o.mass;
@@ -206,17 +227,21 @@ impl Moments {
 }
 
 /// The sums of a spread step ([`integrate_spatial`]), kept between steps: one accumulator per
-/// agent in sorted order and its cell count, the label grid in sorted indices and each
-/// agent's sorted index.
+/// agent in sorted order and its cell count, and the label grid in sorted indices.
 #[derive(Debug, Default)]
 pub(crate) struct SpreadSums {
     acc: Vec<Moments>,
     cells: Vec<u32>,
     /// Sorted index of every cell's nearest agent, row-major, when the step asked for labels.
     pub labels: Vec<u32>,
-    /// The sorted index of each input index (the inverse of the order's input indices).
-    rank: Vec<u32>,
 }
+
+/// Where the bands of [`integrate_spatial`] write their agents' results, in input order:
+/// shared between threads only as a base pointer.
+struct Results(*mut AgentCell);
+// SAFETY: the bands write through the pointer to disjoint elements only (the agents of a
+// band, at their input indices: see `integrate_spatial`).
+unsafe impl Sync for Results {}
 
 /// Labels and integrates a spread swarm in one pass over the grid, in the spatial order of
 /// [`SpatialOrder`]: each band of bucket rows zeroes and sums into the accumulators of its
@@ -224,21 +249,22 @@ pub(crate) struct SpreadSums {
 /// the bands write disjoint memory), with the rare cell owned from another band kept aside
 /// and added after all bands, in band order, so the result does not depend on the thread
 /// count. Returns the integrals in input order, in `out`'s memory (its old contents are
-/// dropped; a caller that hands back the last step's vector spares a step the page faults
-/// of a fresh one, 40 MB at a million agents), and, when `want_labels`, leaves the label
-/// grid in sorted indices in `sums.labels` ([`SpatialOrder::input_index`] maps them back).
-/// `sums` is reused: with `out` handed back a step allocates nothing per agent.
+/// overwritten; a caller that hands back the last step's vector spares a step the page
+/// faults of a fresh one, 40 MB at a million agents), and, when `want_labels`, leaves the
+/// label grid in sorted indices in `sums.labels` ([`SpatialOrder::input_index`] maps them
+/// back). `sums` is reused: with `out` handed back a step allocates nothing per agent.
 ///
 /// Error budget: the same f64 terms as [`integrate`] (`Psi s`, its moments, `Psi s |c - p|^2`
 /// with the labelling's own distance), summed per agent in a different order: within a few
 /// ulps per cell of the agent's sums, i.e. relative 1e-13 for any cell of fewer than a
 /// million grid cells. With `costs` off every cost is 0 (not summed).
 ///
-/// The integrals go back to input order by a gather: each agent's sorted index (`rank`, one
-/// scatter of 4 bytes per agent) is looked up in input order, so the 40-byte results are
-/// written in order and only the reads of the accumulators jump (a scatter of the results
-/// themselves, measured in session 5, took 7% of a step at a million agents, its stores
-/// each waiting on a read of the line they land in).
+/// Each band finishes its own agents as soon as its sums are done, while their accumulators
+/// are still in cache, and stores the results at their input indices (the agents whose sums
+/// took a kept-aside cell are finished again after those are added). Until session 7 a
+/// separate pass gathered the results in input order, reading each agent's accumulator from
+/// memory at a random place, after a scatter of every agent's sorted index: together a
+/// quarter of a step at 1024^2 x 10^6.
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn integrate_spatial(
     frame: &Frame,
@@ -263,7 +289,6 @@ pub(crate) fn integrate_spatial(
         acc,
         cells: counts,
         labels,
-        rank,
     } = sums;
     // Only the lengths are set here (kept from the last step at the same N); every band
     // zeroes its own accumulators, in parallel and just before it sums into them.
@@ -289,6 +314,18 @@ pub(crate) fn integrate_spatial(
             }
         })
         .collect();
+    // The results' memory: the last step's (every element is overwritten below), else a
+    // fresh one of the right length (a placeholder written once).
+    if out.len() != n {
+        let none = Finish::EMPTY;
+        out.clear();
+        crate::huge_pages::reserve(&mut out, n);
+        out.resize(n, none);
+    }
+    let index = order.input_indices();
+    debug_assert!(is_permutation(index, n));
+    let results = Results(out.as_mut_ptr());
+    let rule = Finish::new(frame, bound, scale);
     let accs = split_by(acc, &owned);
     let band_counts = split_by(counts, &owned);
     let grids = split_by(labels, &cells);
@@ -335,6 +372,17 @@ pub(crate) fn integrate_spatial(
             }
             flush(s, sum, cells);
         });
+        let results = &results;
+        for (s, (a, &c)) in (from..).zip(acc.iter().zip(counts.iter())) {
+            let cell = rule.cell(&a.with_cells(c), order.sorted_position(s));
+            let k = index[s] as usize;
+            assert!(k < n);
+            // SAFETY: `k < n = out.len()`, and `index` is a permutation of `0..n` (the order's
+            // input indices, a counting sort's), so each element of `out` is written by the
+            // one band that owns its agent, once, while no one reads `out`; `AgentCell` is
+            // `Copy`, so overwriting the old value drops nothing.
+            unsafe { *results.0.add(k) = cell };
+        }
         aside
     };
     let pieces: Vec<Band<'_>> = accs.into_iter().zip(band_counts).collect();
@@ -344,28 +392,11 @@ pub(crate) fn integrate_spatial(
         acc[*s as usize].add(a);
         counts[*s as usize] += cells;
     }
-    crate::huge_pages::reserve(rank, n);
-    rank.resize(n, 0);
-    permute(order.input_indices(), |s| s as u32, rank);
-    let rule = Finish::new(frame, bound, scale);
-    let (acc, counts, rank, positions) = (&acc[..], &counts[..], &rank[..], order.positions());
-    let cell = |k: usize| {
-        let s = rank[k] as usize;
-        let a = &acc[s];
-        let sums = Acc {
-            mass: a.mass,
-            mi: a.mi,
-            mj: a.mj,
-            cost: a.cost,
-            cells: counts[s],
-        };
-        rule.cell(&sums, positions[k])
-    };
-    out.clear();
-    if n < crate::parallel::SMALL_WORK {
-        out.extend((0..n).map(cell));
-    } else {
-        out.par_extend((0..n).into_par_iter().map(cell));
+    // The agents that took a kept-aside cell, finished again from their full sums.
+    for &(s, _, _) in parts.iter().flatten() {
+        let s = s as usize;
+        let cell = rule.cell(&acc[s].with_cells(counts[s]), order.sorted_position(s));
+        out[index[s] as usize] = cell;
     }
     out
 }

@@ -18,7 +18,7 @@ mod counting_sort;
 mod kdtree;
 mod tiles;
 
-pub(crate) use counting_sort::{counting_sort, permute, split_by};
+pub(crate) use counting_sort::{counting_sort, is_permutation, split_by};
 pub use tiles::{OrderBuffers, SpatialOrder};
 
 use crate::world::Frame;

@@ -10,9 +10,8 @@
 //! contiguous part of the output. Every key is read twice per thread, but no two threads
 //! write the same memory, so the sort needs neither atomics nor unsafe code, and it runs at
 //! the speed of sequential reads (the sequential sort it replaces was a seventh of a step at
-//! a million agents). [`permute`], the scatter back to input order, is the one unsafe part:
-//! its threads write through a shared pointer, after a check that the index is a
-//! permutation (so every element is written once, by one thread).
+//! a million agents). [`is_permutation`] checks the sort's output in debug builds where a
+//! caller writes through it in parallel.
 
 use rayon::prelude::*;
 use std::ops::Range;
@@ -99,51 +98,17 @@ pub(crate) fn counting_sort<T: Sync, V: Copy + Default + Send>(
     }
 }
 
-/// `out[index[s]] = value(s)` for every `s`, in parallel over chunks of `s`.
-///
-/// # Panics
-/// When `index` is not a permutation of `0..out.len()` (checked before any write).
-pub(crate) fn permute<V: Send + Sync>(
-    index: &[u32],
-    value: impl Fn(usize) -> V + Sync,
-    out: &mut [V],
-) {
-    let n = out.len();
-    assert!(
-        is_permutation(index, n),
-        "permute: the index is not a permutation"
-    );
-    /// Where the chunks write; shared between threads only as a base pointer.
-    struct Base<V>(*mut V);
-    // SAFETY: the threads write through the pointer to disjoint elements only (below).
-    unsafe impl<V: Send> Sync for Base<V> {}
-    let base = Base(out.as_mut_ptr());
-    let write = |(c, chunk): (usize, &[u32])| {
-        let base = &base;
-        for (o, &k) in chunk.iter().enumerate() {
-            // SAFETY: `index` is a permutation of 0..n (asserted above), so each element of
-            // `out` (length n) is written exactly once, by one thread, while no one reads it;
-            // the old value is a plain value of `V` and is dropped by the assignment.
-            unsafe { *base.0.add(k as usize) = value(c * PERMUTE_CHUNK + o) };
-        }
-    };
-    if n < PARALLEL_ITEMS {
-        index.chunks(PERMUTE_CHUNK).enumerate().for_each(write);
-    } else {
-        index.par_chunks(PERMUTE_CHUNK).enumerate().for_each(write);
-    }
-}
-
-/// Agents per parallel piece of [`permute`].
-const PERMUTE_CHUNK: usize = 1 << 14;
-
 /// Whether `index` holds every number of `0..n` once (one pass over a bit set).
-fn is_permutation(index: &[u32], n: usize) -> bool {
+pub(crate) fn is_permutation(index: &[u32], n: usize) -> bool {
     if index.len() != n {
         return false;
     }
     let mut seen = vec![0u64; n.div_ceil(64)];
     for &k in index {
+        // Distinct values of which one is `n` or more would leave a number of `0..n` out.
+        if k as usize >= n {
+            return false;
+        }
         let (word, bit) = (k as usize / 64, 1u64 << (k % 64));
         match seen.get_mut(word) {
             Some(w) if *w & bit == 0 => *w |= bit,
@@ -167,6 +132,14 @@ pub(crate) fn split_by<'s, X>(mut data: &'s mut [X], ranges: &[Range<usize>]) ->
 #[cfg(test)]
 mod tests {
     use super::counting_sort;
+
+    #[test]
+    fn is_permutation_rejects_repeats_and_gaps() {
+        assert!(super::is_permutation(&[2, 0, 1], 3));
+        assert!(!super::is_permutation(&[2, 0, 0], 3));
+        assert!(!super::is_permutation(&[0, 1, 3], 3));
+        assert!(!super::is_permutation(&[0, 1], 3));
+    }
 
     #[test]
     fn equals_a_stable_sort_for_any_split() {
@@ -205,10 +178,7 @@ mod tests {
                 assert!(out[span].iter().all(|&p| keys[p as usize] == b as u32));
             }
             assert_eq!(start[buckets] as usize, n);
-            // And back: the inverse permutation restores input order.
-            let mut back = vec![u32::MAX; n];
-            super::permute(&out, |s| keys[out[s] as usize], &mut back);
-            assert_eq!(back, keys);
+            assert!(super::is_permutation(&out, n));
         }
     }
 }
