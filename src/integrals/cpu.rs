@@ -315,12 +315,16 @@ pub(crate) fn integrate_spatial(
         })
         .collect();
     // The results' memory: the last step's (every element is overwritten below), else a
-    // fresh one of the right length (a placeholder written once).
+    // fresh one of the right length, a placeholder written once (in parallel for many, so
+    // that the first step's page faults of 40 MB at a million agents are spread too).
     if out.len() != n {
-        let none = Finish::EMPTY;
         out.clear();
         crate::huge_pages::reserve(&mut out, n);
-        out.resize(n, none);
+        if n < crate::parallel::SMALL_WORK {
+            out.resize(n, Finish::EMPTY);
+        } else {
+            out.par_extend(rayon::iter::repeat_n(Finish::EMPTY, n));
+        }
     }
     let index = order.input_indices();
     debug_assert!(is_permutation(index, n));
