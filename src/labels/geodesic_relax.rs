@@ -42,6 +42,15 @@ impl View<'_> {
         }
     }
 
+    /// A changeable cell's index into `keys` and `paths`, `None` for a fixed one.
+    #[inline]
+    fn changeable(&self, c: usize) -> Option<usize> {
+        match self.slot[c] {
+            FIXED => None,
+            k => Some(k as usize - self.base),
+        }
+    }
+
     #[inline]
     pub fn key(&self, c: usize) -> Key {
         match self.slot[c] {
@@ -146,11 +155,24 @@ impl Relax<'_> {
                 }
                 let (ni, nj) = (ci + di, cj + dj);
                 let n = (nj * w + ni) as usize;
-                if view.fixed(n) {
+                let Some(k) = view.changeable(n) else {
+                    continue;
+                };
+                let held = view.keys[k];
+                let target = DVec2::new(ni as f64, nj as f64);
+                // A reached changeable cell's distance is always its path's
+                // `g + len(centre - anchor)` (every state set below and every start is made
+                // so), so a neighbour already on the popped cell's path (same owner, anchor
+                // and `g`: most of them, inside a shadow) would get its own distance's bits
+                // back, not better: skip the square root.
+                let p = &view.paths[k];
+                if held.1 == owner && p.g == s.g && p.anchor == s.anchor {
+                    debug_assert_eq!(
+                        held.0.to_bits(),
+                        (s.g + metric.len(target - s.anchor)).to_bits()
+                    );
                     continue;
                 }
-                let target = DVec2::new(ni as f64, nj as f64);
-                let held = view.key(n);
                 let direct = s.g + metric.len(target - s.anchor);
                 if !better((direct, owner), held) {
                     continue;
