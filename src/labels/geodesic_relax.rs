@@ -132,11 +132,12 @@ impl Relax<'_> {
     ) {
         let Relax { mask, metric, w } = self;
         while let Some((bits, owner, c)) = heap.pop() {
-            let (dist, held_owner) = view.key(c);
-            if dist.to_bits() != bits || held_owner != owner {
+            // The state's `(dist, owner)` is the cell's key (one lookup, and for a settled
+            // cell one square root, where the key and then the state took two).
+            let s = view.state(c);
+            if s.dist.to_bits() != bits || s.owner != owner {
                 continue;
             }
-            let s = view.state(c);
             if goal == Some(c) {
                 break;
             }
