@@ -89,6 +89,28 @@ impl View<'_> {
         }
     }
 
+    /// The state of cell `c` popped with key `(f64::from_bits(bits), owner)`, `None` when
+    /// the entry is stale (the cell's key has changed since). A settled cell is pushed only
+    /// with its own key, which never changes, so its distance is the popped bits (no square
+    /// root); a changeable cell's state's `(dist, owner)` is its key (one lookup).
+    #[inline]
+    pub fn popped(&self, c: usize, bits: u64, owner: u32) -> Option<State> {
+        let s = match self.slot[c] {
+            FIXED => {
+                debug_assert_eq!(self.key(c), (f64::from_bits(bits), owner));
+                return Some(State {
+                    dist: f64::from_bits(bits),
+                    owner,
+                    anchor: self.origin[owner as usize],
+                    g: 0.0,
+                    first: DVec2::NAN,
+                });
+            }
+            _ => self.state(c),
+        };
+        (s.dist.to_bits() == bits && s.owner == owner).then_some(s)
+    }
+
     /// Sets a changeable cell's state.
     #[inline]
     pub fn set(&mut self, c: usize, s: State) {
@@ -132,12 +154,9 @@ impl Relax<'_> {
     ) {
         let Relax { mask, metric, w } = self;
         while let Some((bits, owner, c)) = heap.pop() {
-            // The state's `(dist, owner)` is the cell's key (one lookup, and for a settled
-            // cell one square root, where the key and then the state took two).
-            let s = view.state(c);
-            if s.dist.to_bits() != bits || s.owner != owner {
+            let Some(s) = view.popped(c, bits, owner) else {
                 continue;
-            }
+            };
             if goal == Some(c) {
                 break;
             }
