@@ -42,6 +42,15 @@ impl View<'_> {
         }
     }
 
+    /// A changeable cell's index into `keys` and `paths`, `None` for a fixed one.
+    #[inline]
+    fn changeable(&self, c: usize) -> Option<usize> {
+        match self.slot[c] {
+            FIXED => None,
+            k => Some(k as usize - self.base),
+        }
+    }
+
     #[inline]
     pub fn key(&self, c: usize) -> Key {
         match self.slot[c] {
@@ -78,6 +87,28 @@ impl View<'_> {
                 }
             }
         }
+    }
+
+    /// The state of cell `c` popped with key `(f64::from_bits(bits), owner)`, `None` when
+    /// the entry is stale (the cell's key has changed since). A settled cell is pushed only
+    /// with its own key, which never changes, so its distance is the popped bits (no square
+    /// root); a changeable cell's state's `(dist, owner)` is its key (one lookup).
+    #[inline]
+    pub fn popped(&self, c: usize, bits: u64, owner: u32) -> Option<State> {
+        let s = match self.slot[c] {
+            FIXED => {
+                debug_assert_eq!(self.key(c), (f64::from_bits(bits), owner));
+                return Some(State {
+                    dist: f64::from_bits(bits),
+                    owner,
+                    anchor: self.origin[owner as usize],
+                    g: 0.0,
+                    first: DVec2::NAN,
+                });
+            }
+            _ => self.state(c),
+        };
+        (s.dist.to_bits() == bits && s.owner == owner).then_some(s)
     }
 
     /// Sets a changeable cell's state.
@@ -123,11 +154,9 @@ impl Relax<'_> {
     ) {
         let Relax { mask, metric, w } = self;
         while let Some((bits, owner, c)) = heap.pop() {
-            let (dist, held_owner) = view.key(c);
-            if dist.to_bits() != bits || held_owner != owner {
+            let Some(s) = view.popped(c, bits, owner) else {
                 continue;
-            }
-            let s = view.state(c);
+            };
             if goal == Some(c) {
                 break;
             }
@@ -146,11 +175,24 @@ impl Relax<'_> {
                 }
                 let (ni, nj) = (ci + di, cj + dj);
                 let n = (nj * w + ni) as usize;
-                if view.fixed(n) {
+                let Some(k) = view.changeable(n) else {
+                    continue;
+                };
+                let held = view.keys[k];
+                let target = DVec2::new(ni as f64, nj as f64);
+                // A reached changeable cell's distance is always its path's
+                // `g + len(centre - anchor)` (every state set below and every start is made
+                // so), so a neighbour already on the popped cell's path (same owner, anchor
+                // and `g`: most of them, inside a shadow) would get its own distance's bits
+                // back, not better: skip the square root.
+                let p = &view.paths[k];
+                if held.1 == owner && p.g == s.g && p.anchor == s.anchor {
+                    debug_assert_eq!(
+                        held.0.to_bits(),
+                        (s.g + metric.len(target - s.anchor)).to_bits()
+                    );
                     continue;
                 }
-                let target = DVec2::new(ni as f64, nj as f64);
-                let held = view.key(n);
                 let direct = s.g + metric.len(target - s.anchor);
                 if !better((direct, owner), held) {
                     continue;
