@@ -302,13 +302,7 @@ mod tests {
             if !std::arch::is_x86_feature_detected!("avx2") {
                 return;
             }
-            let mut s = 99u64;
-            let mut r = move || {
-                s = s
-                    .wrapping_mul(6364136223846793005)
-                    .wrapping_add(1442695040888963407);
-                (s >> 11) as f64 / (1u64 << 53) as f64
-            };
+            let mut r = super::super::tests::lcg(99);
             let mut ties = 0;
             for round in 0..300 {
                 let lattice = round % 2 == 0;

@@ -4,7 +4,7 @@ use super::keyed::{group_avx2, group_portable, Candidate, Group};
 use super::*;
 use crate::world::{Grid, World};
 
-fn lcg(mut s: u64) -> impl FnMut() -> f64 {
+pub(super) fn lcg(mut s: u64) -> impl FnMut() -> f64 {
     move || {
         s = s
             .wrapping_mul(6364136223846793005)
