@@ -306,13 +306,7 @@ mod tests {
             let mut ties = 0;
             for round in 0..300 {
                 let lattice = round % 2 == 0;
-                let mut coord = || {
-                    if lattice {
-                        (r() * 8.0).floor() * 0.5 + 1e5
-                    } else {
-                        r() * 4.0 + 1e5
-                    }
-                };
+                let mut coord = || super::super::tests::kernel_coordinate(lattice, &mut r);
                 let n = 1 + round % 30;
                 let x: Vec<f64> = (0..n).map(|_| coord()).collect();
                 let y: Vec<f64> = (0..n).map(|_| coord()).collect();

@@ -13,6 +13,16 @@ pub(super) fn lcg(mut s: u64) -> impl FnMut() -> f64 {
     }
 }
 
+/// A candidate or cell coordinate for the kernel tests, near 1e5 m: on a half-metre lattice
+/// (exact ties) or anywhere in a 4 m span.
+pub(super) fn kernel_coordinate(lattice: bool, r: &mut impl FnMut() -> f64) -> f64 {
+    if lattice {
+        (r() * 8.0).floor() * 0.5 + 1e5
+    } else {
+        r() * 4.0 + 1e5
+    }
+}
+
 /// Every cell's nearest agent and distance by brute force, ties to the lower index.
 fn brute(frame: &Frame, p: &[DVec2]) -> Vec<(f64, u32)> {
     let (w, h) = (frame.grid.width, frame.grid.height);
@@ -174,13 +184,7 @@ fn the_avx2_kernel_equals_the_portable_one() {
         let mut r = lcg(77);
         for round in 0..200 {
             let lattice = round % 2 == 0;
-            let mut coord = || {
-                if lattice {
-                    (r() * 8.0).floor() * 0.5 + 1e5
-                } else {
-                    r() * 4.0 + 1e5
-                }
-            };
+            let mut coord = || kernel_coordinate(lattice, &mut r);
             let n = 1 + round % 40;
             let mut cx: Vec<f64> = (0..n).map(|_| coord()).collect();
             let mut cy: Vec<f64> = (0..n).map(|_| coord()).collect();
