@@ -10,8 +10,9 @@
 //! contiguous part of the output. Every key is read twice per thread, but no two threads
 //! write the same memory, so the sort needs neither atomics nor unsafe code, and it runs at
 //! the speed of sequential reads (the sequential sort it replaces was a seventh of a step at
-//! a million agents). [`is_permutation`] checks the sort's output in debug builds where a
-//! caller writes through it in parallel.
+//! a million agents). The count does not branch on whether a key is in the thread's range
+//! (a branch mispredicted for about half of random keys): it adds 0 or 1. [`is_permutation`]
+//! checks the sort's output in debug builds where a caller writes through it in parallel.
 
 use rayon::prelude::*;
 use std::ops::Range;
@@ -47,13 +48,14 @@ pub(crate) fn counting_sort<T: Sync, V: Copy + Default + Send>(
     // Counts: each range counts its own keys into its own part of `start` (shifted by one).
     let counts = &mut start[1..];
     let mut slices = split_by(counts, &ranges);
+    // Without a branch on the key (mispredicted for about half of random keys): a key of
+    // another range adds 0 to this range's last count.
     let count = |(range, slice): (&Range<usize>, &mut &mut [u32])| {
+        let last = range.len() - 1;
         for part in parts {
             for item in *part {
-                let k = key(item) as usize;
-                if range.contains(&k) {
-                    slice[k - range.start] += 1;
-                }
+                let k = (key(item) as usize).wrapping_sub(range.start);
+                slice[k.min(last)] += (k <= last) as u32;
             }
         }
     };
@@ -72,6 +74,8 @@ pub(crate) fn counting_sort<T: Sync, V: Copy + Default + Send>(
         .collect();
     let mut outs = split_by(out, &bounds);
     let start = &start[..];
+    // The scatter keeps its branch: a select of the destination (writing other ranges' items
+    // to a spare) was slower still, measured at 1024^2 x 10^6 (session 8).
     let scatter = |(range, slice): (&Range<usize>, &mut &mut [V])| {
         let base = start[range.start] as usize;
         let mut fill: Vec<u32> = start[range.clone()]
@@ -139,6 +143,19 @@ mod tests {
         assert!(!super::is_permutation(&[2, 0, 0], 3));
         assert!(!super::is_permutation(&[0, 1, 3], 3));
         assert!(!super::is_permutation(&[0, 1], 3));
+    }
+
+    /// The same output for any thread count: one range of buckets (every key in it), and
+    /// several, where each thread's count meets other ranges' keys (counted as 0).
+    #[test]
+    fn equals_a_stable_sort_for_any_thread_count() {
+        for threads in [1, 3, 4] {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap();
+            pool.install(equals_a_stable_sort_for_any_split);
+        }
     }
 
     #[test]

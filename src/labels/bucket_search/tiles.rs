@@ -136,9 +136,13 @@ impl<'a> SpatialOrder<'a> {
         let (nbx, nby) = (w.div_ceil(side), h.div_ceil(side));
         let d = frame.cell_size();
         let (x0, y0) = (frame.world.x0, frame.world.y0);
+        // Buckets per metre: a product, not two quotients, per coordinate (the divisions were
+        // most of the key pass, session 7). Its rounding, a few ulps of the coordinate, lies
+        // far within `slack`.
+        let (per_x, per_y) = (1.0 / (d.x * side as f64), 1.0 / (d.y * side as f64));
         let bucket = |p: &DVec2| {
-            let bx = (((p.x - x0) / d.x / side as f64).max(0.0) as usize).min(nbx - 1);
-            let by = (((p.y - y0) / d.y / side as f64).max(0.0) as usize).min(nby - 1);
+            let bx = (((p.x - x0) * per_x).max(0.0) as usize).min(nbx - 1);
+            let by = (((p.y - y0) * per_y).max(0.0) as usize).min(nby - 1);
             (by * nbx + bx) as u32
         };
         let n = positions.len();
