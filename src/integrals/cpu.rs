@@ -10,7 +10,7 @@
 //! the threshold is zero too, gives every agent its own position, not 0/0).
 
 use super::{empty_threshold, AgentCell};
-use crate::labels::bucket_search::{is_permutation, split_by, SpatialOrder};
+use crate::labels::bucket_search::{is_permutation, split_by, SpatialOrder, TileAnswers};
 use crate::world::Frame;
 use glam::DVec2;
 use rayon::prelude::*;
@@ -349,32 +349,12 @@ pub(crate) fn integrate_spatial(
                 None => aside.push((s, sum, cells)),
             }
         };
-        // The cells of a run of the same agent along a tile row are summed in registers and
-        // added to the agent's accumulator once per run: adding every cell to memory chained
-        // each cell's sum on the last one's store. (`move`: the constants are the closure's
-        // own, not loaded through references every cell.)
-        order.label_rows(mine.clone(), labels, move |i0, j, row| {
-            let start = j * w + i0;
-            let (jf, psi) = (j as f64, &psi[start..start + row.len()]);
-            // The column as f64, counted (exact: below 2^53).
-            let mut fi = i0 as f64;
-            let (mut s, mut sum, mut cells) = (row[0].1, Moments::default(), 0);
-            for (&(d, k), &p) in row.iter().zip(psi) {
-                if k != s {
-                    flush(s, sum, cells);
-                    (s, sum, cells) = (k, Moments::default(), 0);
-                }
-                let m = p * scale;
-                sum.mass += m;
-                sum.mi += m * fi;
-                sum.mj += m * jf;
-                if costs {
-                    sum.cost += m * d;
-                }
-                fi += 1.0;
-                cells += 1;
+        order.label_rows(mine.clone(), labels, |t| {
+            if costs {
+                sum_tile::<true>(t, psi, w, scale, &mut flush)
+            } else {
+                sum_tile::<false>(t, psi, w, scale, &mut flush)
             }
-            flush(s, sum, cells);
         });
         let results = &results;
         for (s, (a, &c)) in (from..).zip(acc.iter().zip(counts.iter())) {
@@ -403,4 +383,45 @@ pub(crate) fn integrate_spatial(
         out[index[s] as usize] = cell;
     }
     out
+}
+
+/// Tile `t`'s sums ([`Moments`] of `Psi * scale` over `psi`, `w` cells a row; costs only with
+/// `COSTS`) run by run along its rows: `flush(sorted index, sums, cells)` once per run of
+/// cells of one agent, the run summed in registers. Adding every cell to the accumulator in
+/// memory chained each cell's sum on the last one's store; and summed inside the visitor of
+/// [`SpatialOrder::label_rows`] (one tile row a call, `costs` tested every cell, until
+/// session 8) the run's sums lived on the stack, the labelling's state having taken the
+/// registers: a separate function per tile keeps them in registers.
+#[inline(never)]
+fn sum_tile<const COSTS: bool>(
+    t: &TileAnswers<'_>,
+    psi: &[f64],
+    w: usize,
+    scale: f64,
+    mut flush: impl FnMut(u32, Moments, u32),
+) {
+    let rows = t.d.chunks_exact(t.width).zip(t.slot.chunks_exact(t.width));
+    for (j, (d, slot)) in (t.j0..).zip(rows) {
+        let (jf, psi) = (j as f64, &psi[j * w + t.i0..j * w + t.i0 + t.width]);
+        // The column as f64, counted (exact: below 2^53).
+        let mut fi = t.i0 as f64;
+        let mut s = slot[0];
+        let (mut sum, mut cells) = (Moments::default(), 0);
+        for ((&k, &d), &p) in slot.iter().zip(d).zip(psi) {
+            if k != s {
+                flush(s as u32, sum, cells);
+                (s, sum, cells) = (k, Moments::default(), 0);
+            }
+            let m = p * scale;
+            sum.mass += m;
+            sum.mi += m * fi;
+            sum.mj += m * jf;
+            if COSTS {
+                sum.cost += m * d;
+            }
+            fi += 1.0;
+            cells += 1;
+        }
+        flush(s as u32, sum, cells);
+    }
 }

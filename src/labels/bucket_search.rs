@@ -19,7 +19,7 @@ mod kdtree;
 mod tiles;
 
 pub(crate) use counting_sort::{counting_sort, is_permutation, split_by};
-pub use tiles::{OrderBuffers, SpatialOrder};
+pub use tiles::{OrderBuffers, SpatialOrder, TileAnswers};
 
 use crate::world::Frame;
 use glam::DVec2;
@@ -56,7 +56,7 @@ pub(crate) fn spatial_labels(frame: &Frame, order: &SpatialOrder<'_>) -> Vec<u32
     let mut out = vec![0u32; frame.grid.cells()];
     let chunk = order.cell_rows(0..1).len() * w;
     out.par_chunks_mut(chunk).enumerate().for_each(|(r, rows)| {
-        order.label_rows(r..r + 1, rows, |_, _, _| {});
+        order.label_rows(r..r + 1, rows, |_| {});
         for s in rows.iter_mut() {
             *s = order.input_index(*s);
         }

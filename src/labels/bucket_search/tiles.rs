@@ -281,16 +281,15 @@ impl<'a> SpatialOrder<'a> {
         &self.index
     }
 
-    /// Labels the cells of bucket rows `rows`: `visit(i0, j, row)` for every row of every
-    /// tile (tile by tile, each tile row by row), `row[t]` being cell `(i0 + t, j)`'s squared
-    /// distance and nearest agent's sorted index; `labels` (the rows' cells, row-major, or
-    /// empty) receives the sorted indices. A tile row at a time, so that the visitor can sum
-    /// a run of cells of the same agent in registers.
+    /// Labels the cells of bucket rows `rows`: `visit(tile)` for every tile, with its cells'
+    /// squared distances and nearest agents' sorted indices ([`TileAnswers`]); `labels` (the
+    /// rows' cells, row-major, or empty) receives the sorted indices. A whole tile at a time,
+    /// so that the visitor can sum each of the tile's few agents over all its cells at once.
     pub fn label_rows(
         &self,
         rows: Range<usize>,
         labels: &mut [u32],
-        mut visit: impl FnMut(usize, usize, &[(f64, u32)]),
+        mut visit: impl FnMut(&TileAnswers<'_>),
     ) {
         let w = self.cx.len();
         let first_row = self.cell_rows(rows.clone()).start;
@@ -298,6 +297,7 @@ impl<'a> SpatialOrder<'a> {
         for by in rows {
             for bx in 0..self.nbx {
                 let (ci, cj) = self.tile_cells(bx, by);
+                let cells = ci.len() * cj.len();
                 tile.clear();
                 let (spans, total) = self.block(bx, by);
                 let crowded = total > CROWDED;
@@ -312,37 +312,50 @@ impl<'a> SpatialOrder<'a> {
                             let q = DVec2::new(self.cx[i], self.cy[j]);
                             let b = self.slow_nearest(q, bx, by, hint, crowded);
                             hint = Some(b);
-                            tile.best.push((b.0, b.2));
+                            tile.d.push(b.0);
+                            tile.slot.push(b.2 as f64);
                         }
                     }
                 }
+                let (d, slot) = (&mut tile.d[..cells], &mut tile.slot[..cells]);
                 // The block's answers are certain where nearer than its border: first for the
                 // whole tile at once (from its extreme cells), else cell by cell.
                 let sure = !from_block || {
-                    let far = tile.best.iter().fold(0.0f64, |m, b| m.max(b.0));
+                    let far = d.iter().fold(0.0f64, |m, &b| m.max(b));
                     let corner = DVec2::new(self.cx[ci.start], self.cy[cj.start]);
                     let other = DVec2::new(self.cx[ci.end - 1], self.cy[cj.end - 1]);
                     self.certain_box(corner, other, bx, by, 1, far)
                 };
-                for (j, row) in cj.clone().zip(tile.best.chunks_exact_mut(ci.len())) {
+                let rows = d
+                    .chunks_exact_mut(ci.len())
+                    .zip(slot.chunks_exact_mut(ci.len()));
+                for (j, (row_d, row_slot)) in cj.clone().zip(rows) {
                     if !sure {
-                        for (i, b) in ci.clone().zip(row.iter_mut()) {
+                        let row = row_d.iter_mut().zip(row_slot.iter_mut());
+                        for (i, (d, slot)) in ci.clone().zip(row) {
                             let q = DVec2::new(self.cx[i], self.cy[j]);
-                            if !self.certain(q, bx, by, 1, b.0) {
-                                let hint = (b.0, self.index[b.1 as usize], b.1);
-                                let (d, _, s) = self.slow_nearest(q, bx, by, Some(hint), false);
-                                *b = (d, s);
+                            if !self.certain(q, bx, by, 1, *d) {
+                                let s = *slot as u32;
+                                let hint = (*d, self.index[s as usize], s);
+                                let (nd, _, ns) = self.slow_nearest(q, bx, by, Some(hint), false);
+                                (*d, *slot) = (nd, ns as f64);
                             }
                         }
                     }
                     if !labels.is_empty() {
                         let at = (j - first_row) * w + ci.start;
-                        for (l, b) in labels[at..at + ci.len()].iter_mut().zip(row.iter()) {
-                            *l = b.1;
+                        for (l, &s) in labels[at..at + ci.len()].iter_mut().zip(row_slot.iter()) {
+                            *l = s as u32;
                         }
                     }
-                    visit(ci.start, j, row);
                 }
+                visit(&TileAnswers {
+                    i0: ci.start,
+                    j0: cj.start,
+                    width: ci.len(),
+                    d,
+                    slot,
+                });
             }
         }
     }
@@ -370,7 +383,7 @@ impl<'a> SpatialOrder<'a> {
     }
 
     /// Each cell's nearest agent of the block `spans`, row-major over the tile, into
-    /// `tile.best` as `(d2, sorted index)`: by the keyless kernels of [`blocks`] (a tile of
+    /// `tile.d` and `tile.slot` (squared distance, sorted index; padded past the tile's cells): by the keyless kernels of [`blocks`] (a tile of
     /// more than [`GROUPED_CELLS`] cells in blocks of rows, a smaller one in groups of cells),
     /// redone by the keyed [`nearest_kernel`] only where they met a tie. Every candidate of
     /// the block is scanned: a pruning pass (tried until session 7) cost more per candidate
@@ -402,9 +415,6 @@ impl<'a> SpatialOrder<'a> {
         };
         if tie {
             self.keyed_nearest(ci, cj, spans, tile);
-        }
-        for (&d, &s) in tile.d[..cells].iter().zip(&tile.slot[..cells]) {
-            tile.best.push((d, s as u32));
         }
     }
 
@@ -562,7 +572,8 @@ const LANES: usize = 4;
 /// took half the kernel's time.
 const GROUPED_CELLS: usize = 8;
 
-/// One tile's scratch: cell centres, the kernel's running bests, the answers.
+/// One tile's scratch: cell centres and the kernel's running bests, which end as the
+/// answers (`d`, `slot`: row-major over the tile, possibly padded past its cells).
 #[derive(Default)]
 struct Tile {
     qx: Vec<f64>,
@@ -570,8 +581,17 @@ struct Tile {
     d: Vec<f64>,
     key: Vec<f64>,
     slot: Vec<f64>,
-    /// `(d2, sorted index)` per cell, row-major over the tile.
-    best: Vec<(f64, u32)>,
+}
+
+/// One labelled tile, as [`SpatialOrder::label_rows`] hands it over: the cells of columns
+/// `i0..i0 + width` and rows `j0..j0 + d.len() / width`, row-major, each with its squared
+/// distance `d` and its nearest agent's sorted index `slot` (an f64, exact below 2^53).
+pub struct TileAnswers<'t> {
+    pub i0: usize,
+    pub j0: usize,
+    pub width: usize,
+    pub d: &'t [f64],
+    pub slot: &'t [f64],
 }
 
 impl Tile {
@@ -602,7 +622,6 @@ impl Tile {
         self.d.clear();
         self.key.clear();
         self.slot.clear();
-        self.best.clear();
     }
 }
 

@@ -54,13 +54,16 @@ fn tiled(frame: &Frame, order: &SpatialOrder<'_>) -> Vec<(f64, u32)> {
     for band in [0..rows / 2, rows / 2..rows] {
         let cells = order.cell_rows(band.clone());
         let lab = &mut labels[cells.start * w..cells.end * w];
-        order.label_rows(band, lab, |i0, j, row| {
-            for (i, &(d, s)) in (i0..).zip(row) {
+        order.label_rows(band, lab, |t| {
+            assert_eq!(t.d.len(), t.slot.len());
+            assert!(t.d.len().is_multiple_of(t.width));
+            for (c, (&d, &s)) in t.d.iter().zip(t.slot).enumerate() {
+                let (i, j) = (t.i0 + c % t.width, t.j0 + c / t.width);
                 assert!(
                     out[j * w + i].1 == u32::MAX,
                     "cell ({i}, {j}) visited twice"
                 );
-                out[j * w + i] = (d, order.input_index(s));
+                out[j * w + i] = (d, order.input_index(s as u32));
             }
         });
     }
