@@ -108,8 +108,9 @@ enum Kernel {
     Avx2,
 }
 
-/// Splits the tile into blocks (the last column group padded with copies of its last
-/// column, whose answers are dropped) and runs each block over every span.
+/// Splits the tile into blocks (a last group of three columns padded with a copy of its last
+/// column, whose answers are dropped) and runs each block over every span. One or two
+/// columns left over go in flat groups of [`LANES`] of their cells instead ([`leftover`]).
 #[inline(always)]
 fn each_block(
     cols: &[f64],
@@ -121,8 +122,9 @@ fn each_block(
 ) -> bool {
     let (w, h) = (cols.len(), rows.len());
     debug_assert!(d.len() == w * h && slot.len() == w * h);
-    let mut tie = false;
-    for c0 in (0..w).step_by(LANES) {
+    let blocked = if w % LANES <= 2 { w - w % LANES } else { w };
+    let mut tie = leftover(cols, rows, blocked, spans, d, slot, kernel);
+    for c0 in (0..blocked).step_by(LANES) {
         let qx: [f64; LANES] = std::array::from_fn(|t| cols[(c0 + t).min(w - 1)]);
         for r0 in (0..h).step_by(BLOCK_ROWS) {
             let qy: [f64; LANES] = std::array::from_fn(|t| rows[(r0 + t).min(h - 1)]);
@@ -139,6 +141,42 @@ fn each_block(
                 ),
             };
         }
+    }
+    tie
+}
+
+/// The columns from `from` on (one or two), in flat groups of [`LANES`] cells taken
+/// row-major over those columns (the last group padded with copies of its last cell): a
+/// padded block of four columns would give them a quarter or half of its lanes (at 10^6
+/// agents on 4096^2 cells, tiles of 6 x 6: 12 cells in 24 lanes, against 12 in 12 here).
+/// Returns whether some candidate tied a best.
+#[inline(always)]
+fn leftover(
+    cols: &[f64],
+    rows: &[f64],
+    from: usize,
+    spans: &[Span<'_>],
+    d: &mut [f64],
+    slot: &mut [f64],
+    kernel: Kernel,
+) -> bool {
+    let (w, strip) = (cols.len(), cols.len() - from);
+    let cells = strip * rows.len();
+    let mut tie = false;
+    for g in (0..cells).step_by(LANES) {
+        let at = |t: usize| {
+            let q = (g + t).min(cells - 1);
+            (from + q % strip, q / strip)
+        };
+        let qx: [f64; LANES] = std::array::from_fn(|t| cols[at(t).0]);
+        let qy: [f64; LANES] = std::array::from_fn(|t| rows[at(t).1]);
+        let b = run::<1, true>(&qx, &qy, spans, kernel);
+        for t in 0..LANES.min(cells - g) {
+            let (i, j) = at(t);
+            d[j * w + i] = b.d[0][t];
+            slot[j * w + i] = b.slot[0][t];
+        }
+        tie |= b.tie;
     }
     tie
 }
@@ -350,38 +388,50 @@ mod tests {
         }
     }
 
-    /// A tile of scattered candidates (no ties) gets each cell's exact nearest, including
-    /// the padded last column group and a partial last block of rows.
+    /// A tile of scattered candidates (no ties) gets each cell's exact nearest, for every
+    /// width (one or two columns left over go to flat groups, three to a padded block) and
+    /// height (partial last blocks of rows, a padded last flat group).
     #[test]
     fn blocks_find_each_cells_nearest() {
-        let cols: Vec<f64> = (0..7).map(|i| i as f64 + 0.5).collect();
-        let rows: Vec<f64> = (0..6).map(|j| j as f64 + 0.5).collect();
-        let x: Vec<f64> = (0..9).map(|c| (c as f64 * 0.77).fract() * 7.0).collect();
-        let y: Vec<f64> = (0..9).map(|c| (c as f64 * 0.61).fract() * 6.0).collect();
-        let spans = [
-            Span {
-                x: &x[..4],
-                y: &y[..4],
-                first: 100,
-            },
-            Span {
-                x: &x[4..],
-                y: &y[4..],
-                first: 200,
-            },
-        ];
-        let (mut d, mut slot) = (vec![0.0; 42], vec![0.0; 42]);
-        let tie = nearest_blocks(&cols, &rows, &spans, &mut d, &mut slot);
-        assert!(!tie);
-        for (j, &qy) in rows.iter().enumerate() {
-            for (i, &qx) in cols.iter().enumerate() {
-                let (best, c) = (0..9)
-                    .map(|c| ((qx - x[c]) * (qx - x[c]) + (qy - y[c]) * (qy - y[c]), c))
-                    .min_by(|a, b| a.0.total_cmp(&b.0))
-                    .unwrap();
-                let id = if c < 4 { 100 + c } else { 196 + c };
-                assert_eq!(d[j * 7 + i].to_bits(), best.to_bits(), "cell ({i}, {j})");
-                assert_eq!(slot[j * 7 + i], id as f64, "cell ({i}, {j})");
+        for (w, h) in (1..=11).flat_map(|w| (1..=7).map(move |h| (w, h))) {
+            let cols: Vec<f64> = (0..w).map(|i| i as f64 + 0.5).collect();
+            let rows: Vec<f64> = (0..h).map(|j| j as f64 + 0.5).collect();
+            let x: Vec<f64> = (0..9)
+                .map(|c| (c as f64 * 0.77).fract() * w as f64)
+                .collect();
+            let y: Vec<f64> = (0..9)
+                .map(|c| (c as f64 * 0.61).fract() * h as f64)
+                .collect();
+            let spans = [
+                Span {
+                    x: &x[..4],
+                    y: &y[..4],
+                    first: 100,
+                },
+                Span {
+                    x: &x[4..],
+                    y: &y[4..],
+                    first: 200,
+                },
+            ];
+            let (mut d, mut slot) = (vec![f64::NAN; w * h], vec![f64::NAN; w * h]);
+            let tie = nearest_blocks(&cols, &rows, &spans, &mut d, &mut slot);
+            assert!(!tie, "{w} x {h}");
+            for (j, &qy) in rows.iter().enumerate() {
+                for (i, &qx) in cols.iter().enumerate() {
+                    let (best, c) = (0..9)
+                        .map(|c| ((qx - x[c]) * (qx - x[c]) + (qy - y[c]) * (qy - y[c]), c))
+                        .min_by(|a, b| a.0.total_cmp(&b.0))
+                        .unwrap();
+                    let id = if c < 4 { 100 + c } else { 196 + c };
+                    let at = j * w + i;
+                    assert_eq!(
+                        d[at].to_bits(),
+                        best.to_bits(),
+                        "{w} x {h}: cell ({i}, {j})"
+                    );
+                    assert_eq!(slot[at], id as f64, "{w} x {h}: cell ({i}, {j})");
+                }
             }
         }
     }
