@@ -41,7 +41,7 @@
 //! from this Dijkstra order's at near-ties (when two candidates' distances differ by rounding,
 //! the order decides which anchor a cell keeps), measured in `tests/geodesic_gpu.rs`.
 
-use super::geodesic_reach::{finish, propagate, Key, Path, Settled};
+use super::geodesic_reach::{finish, propagate, Held, Path, Settled};
 use super::NO_LABEL;
 use crate::obstacles::Mask;
 use crate::world::Frame;
@@ -137,6 +137,11 @@ pub(super) struct State {
     pub g: f64,
     /// The first anchor after the owner, NaN while the anchor is the owner itself.
     pub first: DVec2,
+    /// A name for the path `(owner, anchor, g)`: states with equal names have equal
+    /// paths (the converse need not hold). See `labels/geodesic_reach.rs`'s [`Held`].
+    ///
+    /// [`Held`]: super::geodesic_reach::Held
+    pub path: u32,
 }
 
 /// The grid-sized buffers a labelling reuses from one call to the next
@@ -148,7 +153,7 @@ pub struct Buffers {
     pub(super) dist: Vec<f64>,
     /// [`FIXED`](super::geodesic_reach::FIXED) everywhere between calls (a call resets the slots it set).
     pub(super) slot: Vec<u32>,
-    pub(super) keys: Vec<Key>,
+    pub(super) keys: Vec<Held>,
     pub(super) paths: Vec<Path>,
 }
 

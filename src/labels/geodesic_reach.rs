@@ -20,14 +20,50 @@ use glam::DVec2;
 use rayon::prelude::*;
 use std::ops::Range;
 
-/// A changeable cell's `(dist, owner)` during the propagation (here, so that parts of it
-/// can run in parallel on disjoint slices, `labels/geodesic_parts.rs`; written to the dense
-/// grids after it). Kept apart from the rest of its state ([`Path`]): the propagation
-/// reads the key of each of a popped cell's 8 neighbours, the rest only where it sets one,
-/// and the 16-byte keys take a third of the cache lines the whole states did.
+/// `(dist, owner)`: the order in which a cell takes candidates (ties in distance to the
+/// lower owner).
 pub(super) type Key = (f64, u32);
 
-const UNREACHED_KEY: Key = (f64::INFINITY, NO_LABEL);
+/// A changeable cell's key and path name during the propagation (here, so that parts of it
+/// can run in parallel on disjoint slices, `labels/geodesic_parts.rs`; written to the dense
+/// grids after it). Kept apart from the rest of its state ([`Path`]): the propagation
+/// reads this of each of a popped cell's 8 neighbours, the rest only where it sets one,
+/// and the 16-byte records take a third of the cache lines the whole states did.
+///
+/// `path` names the cell's path `(owner, anchor, g)`, so that the propagation can tell a
+/// neighbour already on the popped cell's path (most of them, inside a shadow) from this
+/// record alone. Names are only ever shared by equal paths: the owner's straight line
+/// (anchor the owner's origin, `g` zero: every settled cell's path) is named by the
+/// owner's index; a state made from another with the same anchor and `g` keeps its name;
+/// every other new path takes a name never given before in its part, from the number of
+/// agents up ([`View::fresh_path`]; [`NO_PATH`] once they run out, which matches nothing).
+/// Equal paths may have different names (two routes to one corner with equal `g`): the
+/// propagation then computes what a shared name would have let it skip, to the same result.
+///
+/// [`View::fresh_path`]: super::geodesic_relax::View::fresh_path
+#[derive(Clone, Copy, Debug)]
+pub(super) struct Held {
+    pub dist: f64,
+    pub owner: u32,
+    pub path: u32,
+}
+
+impl Held {
+    /// `(dist, owner)`.
+    #[inline]
+    pub fn key(self) -> Key {
+        (self.dist, self.owner)
+    }
+}
+
+/// The name no path has (unreached cells, and every path once the names run out).
+pub(super) const NO_PATH: u32 = u32::MAX;
+
+const UNREACHED_HELD: Held = Held {
+    dist: f64::INFINITY,
+    owner: NO_LABEL,
+    path: NO_PATH,
+};
 
 /// The rest of a changeable cell's state (see [`Key`]).
 #[derive(Clone, Copy, Debug)]
@@ -59,7 +95,7 @@ pub(super) struct Reach {
     slot: Vec<u32>,
     /// The changeable cells, ascending.
     open: Vec<usize>,
-    keys: Vec<Key>,
+    keys: Vec<Held>,
     paths: Vec<Path>,
     /// Each agent's position in grid coordinates: the anchor of its settled cells.
     origin: Vec<DVec2>,
@@ -84,7 +120,7 @@ impl Reach {
         let parts = geodesic_parts::split(&labels, &open, width, wanted, &mut slot, FIXED);
         let mut keys = std::mem::take(&mut buffers.keys);
         keys.clear();
-        keys.resize(open.len(), UNREACHED_KEY);
+        keys.resize(open.len(), UNREACHED_HELD);
         let mut paths = std::mem::take(&mut buffers.paths);
         paths.clear();
         paths.resize(open.len(), UNREACHED_PATH);
@@ -110,13 +146,14 @@ impl Reach {
             base: 0,
             keys: &mut self.keys,
             paths: &mut self.paths,
+            next_path: self.origin.len() as u32,
         }
     }
 
     /// Writes the changeable cells' `(dist, owner)` to the dense grids.
     fn write_back(&mut self) {
         for &c in &self.open {
-            let (d, owner) = self.keys[self.slot[c] as usize];
+            let Held { dist: d, owner, .. } = self.keys[self.slot[c] as usize];
             self.labels[c] = owner;
             if let Some(dist) = &mut self.dist {
                 dist[c] = d;
@@ -255,15 +292,21 @@ pub(super) fn propagate(
         let anchor = raw.clamp(lo, hi);
         let g = metric.len(raw - anchor);
         let centre = DVec2::new(i as f64, j as f64);
-        let s = State {
+        let mut s = State {
             dist: g + metric.len(centre - anchor),
             owner: k as u32,
             anchor,
             g,
             first: DVec2::NAN,
+            path: k as u32,
         };
         let c = (j * w + i) as usize;
         if !view.fixed(c) && better(key(&s), view.key(c)) {
+            // An agent inside the grid starts on its straight line (its settled cells'
+            // path); one outside, from the nearest point of the grid, on a path of its own.
+            if anchor != raw || g != 0.0 {
+                s.path = view.fresh_path();
+            }
             view.set(c, s);
             starts.push((view.slot[c] as usize, c));
         }
@@ -331,6 +374,7 @@ pub(super) fn propagate(
                 base: part.slots.start,
                 keys: my_keys,
                 paths: mine,
+                next_path: origin.len() as u32,
             };
             views.push((part, view));
         }

@@ -10,7 +10,7 @@
 
 use super::geodesic::{Metric, Parents, State, NEIGHBOURS};
 use super::geodesic_queue::BucketQueue;
-use super::geodesic_reach::{Key, Path, Settled, FIXED};
+use super::geodesic_reach::{Held, Key, Path, Settled, FIXED, NO_PATH};
 use crate::obstacles::Mask;
 use glam::DVec2;
 
@@ -23,8 +23,10 @@ pub(super) struct View<'a> {
     pub slot: &'a [u32],
     pub origin: &'a [DVec2],
     pub base: usize,
-    pub keys: &'a mut [Key],
+    pub keys: &'a mut [Held],
     pub paths: &'a mut [Path],
+    /// The next fresh path name ([`View::fresh_path`]); the number of agents at first.
+    pub next_path: u32,
 }
 
 impl View<'_> {
@@ -40,6 +42,15 @@ impl View<'_> {
             Some(&o) => self.settled.dist(c, o),
             None => f64::INFINITY,
         }
+    }
+
+    /// A path name given to no state before in this part, [`NO_PATH`] once they run out
+    /// (names below the number of agents are the agents' straight lines, [`Held`]).
+    #[inline]
+    pub fn fresh_path(&mut self) -> u32 {
+        let name = self.next_path;
+        self.next_path = self.next_path.saturating_add(1);
+        name
     }
 
     /// A changeable cell's index into `keys` and `paths`, `None` for a fixed one.
@@ -58,7 +69,7 @@ impl View<'_> {
                 let owner = self.labels[c];
                 (self.settled_dist(c, owner), owner)
             }
-            k => self.keys[k as usize - self.base],
+            k => self.keys[k as usize - self.base].key(),
         }
     }
 
@@ -73,17 +84,19 @@ impl View<'_> {
                     anchor: self.origin[owner as usize],
                     g: 0.0,
                     first: DVec2::NAN,
+                    path: owner,
                 }
             }
             k => {
                 let k = k as usize - self.base;
-                let ((dist, owner), p) = (self.keys[k], self.paths[k]);
+                let (h, p) = (self.keys[k], self.paths[k]);
                 State {
-                    dist,
-                    owner,
+                    dist: h.dist,
+                    owner: h.owner,
                     anchor: p.anchor,
                     g: p.g,
                     first: p.first,
+                    path: h.path,
                 }
             }
         }
@@ -104,6 +117,7 @@ impl View<'_> {
                     anchor: self.origin[owner as usize],
                     g: 0.0,
                     first: DVec2::NAN,
+                    path: owner,
                 });
             }
             _ => self.state(c),
@@ -115,7 +129,16 @@ impl View<'_> {
     #[inline]
     pub fn set(&mut self, c: usize, s: State) {
         let k = self.slot[c] as usize - self.base;
-        self.keys[k] = (s.dist, s.owner);
+        debug_assert!(
+            s.path == NO_PATH || s.path >= self.origin.len() as u32 || {
+                (s.anchor, s.g) == (self.origin[s.owner as usize], 0.0) && s.path == s.owner
+            }
+        );
+        self.keys[k] = Held {
+            dist: s.dist,
+            owner: s.owner,
+            path: s.path,
+        };
         self.paths[k] = Path {
             anchor: s.anchor,
             g: s.g,
@@ -178,17 +201,26 @@ impl Relax<'_> {
                 let Some(k) = view.changeable(n) else {
                     continue;
                 };
-                let held = view.keys[k];
+                let Held {
+                    dist,
+                    owner: held_owner,
+                    path,
+                } = view.keys[k];
+                let held = (dist, held_owner);
                 let target = DVec2::new(ni as f64, nj as f64);
                 // A reached changeable cell's distance is always its path's
                 // `g + len(centre - anchor)` (every state set below and every start is made
                 // so), so a neighbour already on the popped cell's path (same owner, anchor
                 // and `g`: most of them, inside a shadow) would get its own distance's bits
-                // back, not better: skip the square root.
-                let p = &view.paths[k];
-                if held.1 == owner && p.g == s.g && p.anchor == s.anchor {
+                // back, not better: skip the square root. The path's name says so without
+                // reading the neighbour's path (equal names, equal paths: [`Held`]).
+                if path == s.path && held_owner == owner && path != NO_PATH {
+                    debug_assert!({
+                        let p = &view.paths[k];
+                        p.g == s.g && p.anchor == s.anchor
+                    });
                     debug_assert_eq!(
-                        held.0.to_bits(),
+                        dist.to_bits(),
                         (s.g + metric.len(target - s.anchor)).to_bits()
                     );
                     continue;
@@ -197,7 +229,7 @@ impl Relax<'_> {
                 if !better((direct, owner), held) {
                     continue;
                 }
-                let cand = if mask.visible(s.anchor, target) {
+                let mut cand = if mask.visible(s.anchor, target) {
                     State { dist: direct, ..s }
                 } else {
                     corner_candidate(mask, metric, &s, ci, cj, target).unwrap_or(State {
@@ -206,9 +238,14 @@ impl Relax<'_> {
                         anchor: centre,
                         g: s.dist,
                         first: s.first_with(centre),
+                        path: NO_PATH,
                     })
                 };
                 if better(key(&cand), held) {
+                    // A new anchor (rules 2 and 3): a new path.
+                    if cand.path != s.path || cand.anchor != s.anchor || cand.g != s.g {
+                        cand.path = view.fresh_path();
+                    }
                     if let Some(parents) = parents.as_deref_mut() {
                         if cand.anchor != s.anchor {
                             let e = parents
@@ -255,6 +292,7 @@ fn corner_candidate(
                 anchor: q,
                 g,
                 first: s.first_with(q),
+                path: NO_PATH,
             });
         }
     }
