@@ -29,6 +29,27 @@ use glam::DVec2;
 /// Rows per parallel piece of [`runs_of`].
 const ROWS_PER_PIECE: usize = 32;
 
+/// Cells compared at once where [`runs_of`] skips through a run.
+const SKIP: usize = 16;
+
+/// The end of the run of `row[i]`'s owner that starts at `i` (the first index whose owner
+/// differs, or the row's length). Runs are long (tens to hundreds of cells): whole blocks of
+/// [`SKIP`] cells are compared at once, branch-free (so vectorised), then cell by cell.
+fn run_end(row: &[u32], i: usize) -> usize {
+    let l = row[i];
+    let mut e = i + 1;
+    while let Some(block) = row.get(e..e + SKIP) {
+        if !block.iter().fold(true, |all, &x| all & (x == l)) {
+            break;
+        }
+        e += SKIP;
+    }
+    while e < row.len() && row[e] == l {
+        e += 1;
+    }
+    e
+}
+
 /// The maximal runs of one owner in every row of the `width`-wide row-major `labels`.
 pub fn runs_of(labels: &[u32], width: usize) -> Runs {
     let height = labels.len() / width;
@@ -39,13 +60,11 @@ pub fn runs_of(labels: &[u32], width: usize) -> Runs {
             for j in p * ROWS_PER_PIECE..((p + 1) * ROWS_PER_PIECE).min(height) {
                 let row = &labels[j * width..(j + 1) * width];
                 let before = start.len();
-                let mut held = None;
-                for (i, &l) in row.iter().enumerate() {
-                    if held != Some(l) {
-                        held = Some(l);
-                        start.push(i as u32);
-                        owner.push(l);
-                    }
+                let mut i = 0;
+                while i < width {
+                    start.push(i as u32);
+                    owner.push(row[i]);
+                    i = run_end(row, i);
                 }
                 count.push((start.len() - before) as u32);
             }
@@ -107,6 +126,35 @@ pub fn integrate(
 mod tests {
     use super::*;
     use crate::labels::NO_LABEL;
+
+    /// Runs of a grid with unowned cells and one-cell runs turn back into the same grid,
+    /// and so do long runs (skipped by whole blocks), on rows narrower and wider than a
+    /// block, runs ending at a block's edge and just past it.
+    #[test]
+    fn runs_of_round_trips_long_runs() {
+        let mut state = 0x1234_5678u32;
+        for w in [1usize, 5, SKIP - 1, SKIP, SKIP + 1, 3 * SKIP, 100] {
+            let h = 40;
+            let mut labels = Vec::with_capacity(w * h);
+            let mut owner = 0;
+            for c in 0..w * h {
+                state ^= state << 13;
+                state ^= state >> 17;
+                state ^= state << 5;
+                // Runs of random length up to 3 blocks, some exactly a block long.
+                if c % w == 0 || state % (2 * SKIP as u32) == 0 || c % SKIP == 0 && state % 3 == 0 {
+                    owner = state % 4;
+                }
+                labels.push(if owner == 3 { NO_LABEL } else { owner });
+            }
+            let runs = runs_of(&labels, w);
+            assert_eq!(runs.to_labels(), labels, "w={w}");
+            for j in 0..h {
+                let row: Vec<_> = runs.row(j).collect();
+                assert!(row.windows(2).all(|p| p[0].2 != p[1].2), "w={w} row {j}");
+            }
+        }
+    }
 
     /// Runs of a grid with unowned cells and one-cell runs turn back into the same grid.
     #[test]

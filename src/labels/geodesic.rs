@@ -41,6 +41,7 @@
 //! from this Dijkstra order's at near-ties (when two candidates' distances differ by rounding,
 //! the order decides which anchor a cell keeps), measured in `tests/geodesic_gpu.rs`.
 
+use super::geodesic_queue::BucketQueue;
 use super::geodesic_reach::{finish, propagate, Held, Path, Settled};
 use super::NO_LABEL;
 use crate::obstacles::Mask;
@@ -155,6 +156,8 @@ pub struct Buffers {
     pub(super) slot: Vec<u32>,
     pub(super) keys: Vec<Held>,
     pub(super) paths: Vec<Path>,
+    /// The propagation's queues, one per part.
+    pub(super) queues: Vec<BucketQueue>,
 }
 
 impl Buffers {

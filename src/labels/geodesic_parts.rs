@@ -59,8 +59,15 @@ struct Run {
 /// The row runs of the ascending cells `open`, in order (row-major).
 fn runs(open: &[usize], w: usize) -> Vec<Run> {
     let mut runs: Vec<Run> = Vec::new();
+    // The row of the last cell and its first cell: a division per new row only, not per
+    // cell (the cells ascend).
+    let (mut j, mut row) = (0, 0);
     for &c in open {
-        let (i, j) = (c % w, c / w);
+        if c >= row + w {
+            (j, row) = (c / w, c / w * w);
+        }
+        let i = c - row;
+        debug_assert_eq!((i, j), (c % w, c / w));
         match runs.last_mut() {
             Some(r) if r.j == j && r.i1 == i => r.i1 += 1,
             _ => runs.push(Run {

@@ -22,6 +22,7 @@ use std::collections::BinaryHeap;
 
 /// The queue (see the module docs). Entries are stored bitwise inverted, so that the
 /// standard max-heap yields the least.
+#[derive(Debug, Default)]
 pub(super) struct BucketQueue {
     /// Buckets per metre (the inverse of the bucket width).
     per_metre: f64,
@@ -38,13 +39,9 @@ pub(super) struct BucketQueue {
 impl BucketQueue {
     /// An empty queue of `count` buckets (at least 1) of `width` metres each.
     pub fn new(width: f64, count: usize) -> BucketQueue {
-        BucketQueue {
-            per_metre: 1.0 / width,
-            buckets: vec![Vec::new(); count.max(1)],
-            cur: 0,
-            near: BinaryHeap::new(),
-            far: 0,
-        }
+        let mut q = BucketQueue::default();
+        q.reset(width, count);
+        q
     }
 
     /// Adds `(dist, owner, c)`.
@@ -59,6 +56,19 @@ impl BucketQueue {
             self.buckets[b].push(e);
             self.far += 1;
         }
+    }
+
+    /// Makes the queue empty, as [`BucketQueue::new`]`(width, count)` would make it, keeping
+    /// its memory (the buckets' vectors, which a step otherwise allocates and grows anew).
+    pub fn reset(&mut self, width: f64, count: usize) {
+        if self.far > 0 {
+            self.buckets.iter_mut().for_each(Vec::clear);
+            self.far = 0;
+        }
+        self.buckets.resize_with(count.max(1), Vec::new);
+        self.near.clear();
+        self.per_metre = 1.0 / width;
+        self.cur = 0;
     }
 
     /// Makes an emptied queue (every entry popped) start again from the first bucket, as a
@@ -138,5 +148,28 @@ mod tests {
             assert_eq!(q.pop(), None);
         }
         assert!(below > 1000, "{below}");
+    }
+
+    /// A reset queue pops like a new one: after a run left entries in it (in the heap and
+    /// in buckets above the current one), and with another width and bucket count.
+    #[test]
+    fn a_reset_queue_is_a_new_one() {
+        let mut r = rand_chacha::ChaCha8Rng::seed_from_u64(6);
+        let mut q = BucketQueue::new(0.5, 10);
+        for case in 0..50 {
+            let (width, count) = ([0.01, 0.3, 1.0][case % 3], r.random_range(1..40));
+            q.reset(width, count);
+            let mut fresh = BucketQueue::new(width, count);
+            for _ in 0..r.random_range(1..200) {
+                let (d, owner, c) = (r.random_range(0.0..30.0), r.random_range(0..3), case);
+                q.push(d, owner, c);
+                fresh.push(d, owner, c);
+            }
+            // Leave some entries behind for the next reset.
+            for _ in 0..r.random_range(0..100) {
+                assert_eq!(q.pop(), fresh.pop(), "case {case}");
+            }
+            assert!(case < 10 || q.far > 0 || q.near.len() > 0 || fresh.pop().is_none());
+        }
     }
 }

@@ -121,8 +121,9 @@ impl Reach {
         let mut keys = std::mem::take(&mut buffers.keys);
         keys.clear();
         keys.resize(open.len(), UNREACHED_HELD);
+        // The paths are read only where the keys say a cell was reached (so set since):
+        // the last call's values may stay.
         let mut paths = std::mem::take(&mut buffers.paths);
-        paths.clear();
         paths.resize(open.len(), UNREACHED_PATH);
         let reach = Reach {
             keys,
@@ -207,15 +208,13 @@ pub(super) fn finish(reach: Reach, range: Option<f64>, buffers: &mut Buffers) ->
     }
     // Only changeable cells bend; an unlabelled one has no bend.
     let mut first = Bends::default();
+    // (One pass, which also resets the slots.)
     for &c in &open {
-        let p = &paths[slot[c] as usize];
+        let p = &paths[std::mem::replace(&mut slot[c], FIXED) as usize];
         if labels[c] != NO_LABEL && !p.first.is_nan() {
             first.cells.push(c);
             first.points.push(p.first);
         }
-    }
-    for &c in &open {
-        slot[c] = FIXED;
     }
     buffers.slot = slot;
     buffers.keys = keys;
@@ -334,22 +333,25 @@ pub(super) fn propagate(
     // one queue for the part, `labels/geodesic_parts.rs`): a queue's pops then stay on one
     // component's front, whose cells' states stay in cache. With a goal, the part's one
     // queue, stopped when the goal leaves it.
-    let run_part = |part: &Part, view: &mut View, record: Option<&mut Parents>| {
-        let mut heap = BucketQueue::new(width, buckets);
+    // (Each part's queue is the last call's, reset: its buckets keep their memory.)
+    let mut queues = std::mem::take(&mut buffers.queues);
+    queues.resize_with(parts.len(), || BucketQueue::new(width, buckets));
+    let run_part = |part: &Part, view: &mut View, heap: &mut BucketQueue, record| {
+        heap.reset(width, buckets);
         if goal.is_some() {
-            fill(&mut heap, &part.slots, &part.frontier(), view);
-            relax.run(view, &mut heap, goal, record);
+            fill(heap, &part.slots, &part.frontier(), view);
+            relax.run(view, heap, goal, record);
             return;
         }
         for (slots, frontier) in &part.components {
             heap.rewind();
-            fill(&mut heap, slots, frontier, view);
-            relax.run(view, &mut heap, None, None);
+            fill(heap, slots, frontier, view);
+            relax.run(view, heap, None, None);
         }
     };
     if let [part] = &parts[..] {
         let record = goal.is_some().then_some(&mut parents);
-        run_part(part, &mut view, record);
+        run_part(part, &mut view, &mut queues[0], record);
     } else {
         let View {
             labels,
@@ -378,10 +380,14 @@ pub(super) fn propagate(
             };
             views.push((part, view));
         }
-        views.into_par_iter().for_each(|(part, mut view)| {
-            run_part(part, &mut view, None);
-        });
+        views
+            .into_par_iter()
+            .zip(&mut queues)
+            .for_each(|((part, mut view), heap)| {
+                run_part(part, &mut view, heap, None);
+            });
     }
+    buffers.queues = queues;
     reach.write_back();
     (reach, parents, parts.len())
 }

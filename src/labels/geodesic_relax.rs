@@ -176,6 +176,8 @@ impl Relax<'_> {
         mut parents: Option<&mut Parents>,
     ) {
         let Relax { mask, metric, w } = self;
+        // Cells are below 2^32 (the queue holds them as `u32`): a 32-bit division.
+        let w32 = w as u32;
         while let Some((bits, owner, c)) = heap.pop() {
             let Some(s) = view.popped(c, bits, owner) else {
                 continue;
@@ -183,7 +185,7 @@ impl Relax<'_> {
             if goal == Some(c) {
                 break;
             }
-            let (ci, cj) = ((c as i64) % w, (c as i64) / w);
+            let (ci, cj) = ((c as u32 % w32) as i64, (c as u32 / w32) as i64);
             let centre = DVec2::new(ci as f64, cj as f64);
             let near = mask.blocked_around(ci, cj);
             let blocked = |di: i64, dj: i64| near >> (3 * (dj + 1) + di + 1) & 1 != 0;

@@ -129,6 +129,9 @@ pub(super) fn settle_visible(
                     return;
                 };
                 let y = j as f64 - a.y;
+                // (A local owner: read through `ids` in the loop, it was reloaded and
+                // bounds-checked at every cell, and the loop did not vectorise.)
+                let id = ids[k];
                 mask.visible_along_row(a, j as i64, i0 as i64..i1 as i64, |span, seen| {
                     let span = span.start as usize..span.end as usize;
                     if !seen {
@@ -136,7 +139,7 @@ pub(super) fn settle_visible(
                         return;
                     }
                     for (o, &b) in owners[span.clone()].iter_mut().zip(&blocked[span.clone()]) {
-                        *o = if b { NO_LABEL } else { ids[k] };
+                        *o = if b { NO_LABEL } else { id };
                     }
                     if let Some(lengths) = lengths.as_deref_mut() {
                         for i in span.filter(|&i| !blocked[i]) {
