@@ -142,7 +142,8 @@ mod tests {
                 state ^= state >> 17;
                 state ^= state << 5;
                 // Runs of random length up to 3 blocks, some exactly a block long.
-                if c % w == 0 || state % (2 * SKIP as u32) == 0 || c % SKIP == 0 && state % 3 == 0 {
+                let (long, edge) = ((2 * SKIP) as u32, c % SKIP == 0);
+                if c % w == 0 || state.is_multiple_of(long) || edge && state.is_multiple_of(3) {
                     owner = state % 4;
                 }
                 labels.push(if owner == 3 { NO_LABEL } else { owner });

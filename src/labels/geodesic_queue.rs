@@ -156,6 +156,7 @@ mod tests {
     fn a_reset_queue_is_a_new_one() {
         let mut r = rand_chacha::ChaCha8Rng::seed_from_u64(6);
         let mut q = BucketQueue::new(0.5, 10);
+        let mut left = 0;
         for case in 0..50 {
             let (width, count) = ([0.01, 0.3, 1.0][case % 3], r.random_range(1..40));
             q.reset(width, count);
@@ -169,7 +170,8 @@ mod tests {
             for _ in 0..r.random_range(0..100) {
                 assert_eq!(q.pop(), fresh.pop(), "case {case}");
             }
-            assert!(case < 10 || q.far > 0 || q.near.len() > 0 || fresh.pop().is_none());
+            left += usize::from(q.far > 0 && !q.near.is_empty());
         }
+        assert!(left > 10, "{left}");
     }
 }

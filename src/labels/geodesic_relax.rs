@@ -147,6 +147,38 @@ impl View<'_> {
     }
 }
 
+/// Whether the cell at `(di, dj)` from a cell is blocked, from the 3 x 3 flags `near` around
+/// it ([`Mask::blocked_around`]).
+const fn blocked_in(near: u16, di: i64, dj: i64) -> bool {
+    near >> (3 * (dj + 1) + di + 1) & 1 != 0
+}
+
+/// For every 3 x 3 pattern of blocked flags around a popped cell ([`Mask::blocked_around`]),
+/// the neighbours it relaxes (bit `t` for `NEIGHBOURS[t]`): the free ones, less a diagonal
+/// one whose step crosses a blocked corner. With both ends free, that corner (shared with
+/// the two cells beside the step) is blocked (a pinch) exactly when both cells beside are
+/// (`Mask::corner_blocked_between`). A table: the loop then tests one bit per neighbour.
+const OPEN: [u8; 512] = open_neighbours();
+
+const fn open_neighbours() -> [u8; 512] {
+    let mut table = [0u8; 512];
+    let mut near = 0;
+    while near < 512 {
+        let mut t = 0;
+        while t < 8 {
+            let (di, dj) = NEIGHBOURS[t];
+            let b = near as u16;
+            let pinch = di != 0 && dj != 0 && blocked_in(b, di, 0) && blocked_in(b, 0, dj);
+            if !blocked_in(b, di, dj) && !pinch {
+                table[near] |= 1 << t;
+            }
+            t += 1;
+        }
+        near += 1;
+    }
+    table
+}
+
 /// `(distance, owner)`, the order cells take candidates in.
 pub(super) fn key(s: &State) -> Key {
     (s.dist, s.owner)
@@ -176,6 +208,8 @@ impl Relax<'_> {
         mut parents: Option<&mut Parents>,
     ) {
         let Relax { mask, metric, w } = self;
+        // The neighbours' offsets in the grid, in the order of NEIGHBOURS.
+        let step = NEIGHBOURS.map(|(di, dj)| dj * w + di);
         // Cells are below 2^32 (the queue holds them as `u32`): a 32-bit division.
         let w32 = w as u32;
         while let Some((bits, owner, c)) = heap.pop() {
@@ -188,18 +222,17 @@ impl Relax<'_> {
             let (ci, cj) = ((c as u32 % w32) as i64, (c as u32 / w32) as i64);
             let centre = DVec2::new(ci as f64, cj as f64);
             let near = mask.blocked_around(ci, cj);
-            let blocked = |di: i64, dj: i64| near >> (3 * (dj + 1) + di + 1) & 1 != 0;
             // Popped cells are free (settled, changeable or an agent's free cell).
-            debug_assert!(!blocked(0, 0));
-            for (di, dj) in NEIGHBOURS {
-                // A diagonal step crosses the corner the two cells share with the two beside
-                // them; with both ends free, that corner is blocked (a pinch) exactly when
-                // both cells beside are (`Mask::corner_blocked_between`).
-                if blocked(di, dj) || di != 0 && dj != 0 && blocked(di, 0) && blocked(0, dj) {
+            debug_assert!(!blocked_in(near, 0, 0));
+            let open = OPEN[near as usize];
+            for (t, &(di, dj)) in NEIGHBOURS.iter().enumerate() {
+                if open >> t & 1 == 0 {
                     continue;
                 }
                 let (ni, nj) = (ci + di, cj + dj);
-                let n = (nj * w + ni) as usize;
+                // (In the grid: cells outside it are blocked.)
+                let n = (c as i64 + step[t]) as usize;
+                debug_assert_eq!(n as i64, nj * w + ni);
                 let Some(k) = view.changeable(n) else {
                     continue;
                 };
@@ -299,4 +332,35 @@ fn corner_candidate(
         }
     }
     best
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The table's neighbours are those of the rule: free, and not a diagonal step between
+    /// two blocked cells, for every pattern (against the mask's own corner test).
+    #[test]
+    fn open_neighbours_follow_the_rule() {
+        let mut pinched = 0;
+        for near in 0..512u16 {
+            let blocked: Vec<bool> = (0..9).map(|b| near >> b & 1 != 0).collect();
+            let mask = Mask::new(crate::world::Grid::new(3, 3).unwrap(), blocked.clone());
+            let Ok(mask) = mask else {
+                continue; // all blocked
+            };
+            assert_eq!(mask.blocked_around(1, 1), near);
+            for (t, &(di, dj)) in NEIGHBOURS.iter().enumerate() {
+                let free = !blocked[(3 * (dj + 1) + di + 1) as usize];
+                let corner =
+                    di != 0 && dj != 0 && mask.corner_blocked_between(1, 1, 1 + di, 1 + dj);
+                let want = free && (blocked[4] || !corner);
+                if !blocked[4] {
+                    assert_eq!(OPEN[near as usize] >> t & 1 == 1, want, "{near:09b} {t}");
+                    pinched += usize::from(free && corner);
+                }
+            }
+        }
+        assert!(pinched > 50, "{pinched}");
+    }
 }

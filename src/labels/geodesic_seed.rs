@@ -35,6 +35,9 @@ use glam::DVec2;
 use rayon::prelude::*;
 use std::ops::Range;
 
+// The seeds write a blocked cell's owner as all ones.
+const _: () = assert!(NO_LABEL == u32::MAX);
+
 /// What the shortcut settles (see the module docs).
 pub(super) struct Seeds {
     /// The owner of every settled cell, [`NO_LABEL`] elsewhere.
@@ -129,8 +132,6 @@ pub(super) fn settle_visible(
                     return;
                 };
                 let y = j as f64 - a.y;
-                // (A local owner: read through `ids` in the loop, it was reloaded and
-                // bounds-checked at every cell, and the loop did not vectorise.)
                 let id = ids[k];
                 mask.visible_along_row(a, j as i64, i0 as i64..i1 as i64, |span, seen| {
                     let span = span.start as usize..span.end as usize;
@@ -138,8 +139,12 @@ pub(super) fn settle_visible(
                         unseen(owners, &mut unsettled, span);
                         return;
                     }
+                    // The owner, or NO_LABEL (all ones) on a blocked cell, branch-free, from
+                    // a local copy: read through `ids` (or a captured reference) it was
+                    // reloaded at every cell, and the loop did not vectorise.
+                    let owner = id;
                     for (o, &b) in owners[span.clone()].iter_mut().zip(&blocked[span.clone()]) {
-                        *o = if b { NO_LABEL } else { id };
+                        *o = owner | (b as u32).wrapping_neg();
                     }
                     if let Some(lengths) = lengths.as_deref_mut() {
                         for i in span.filter(|&i| !blocked[i]) {
