@@ -10,7 +10,7 @@
 
 use super::geodesic::{Metric, Parents, State, NEIGHBOURS};
 use super::geodesic_queue::BucketQueue;
-use super::geodesic_reach::{Key, Path, Settled, FIXED};
+use super::geodesic_reach::{Held, Key, Path, Settled, FIXED, NO_PATH};
 use crate::obstacles::Mask;
 use glam::DVec2;
 
@@ -23,8 +23,10 @@ pub(super) struct View<'a> {
     pub slot: &'a [u32],
     pub origin: &'a [DVec2],
     pub base: usize,
-    pub keys: &'a mut [Key],
+    pub keys: &'a mut [Held],
     pub paths: &'a mut [Path],
+    /// The next fresh path name ([`View::fresh_path`]); the number of agents at first.
+    pub next_path: u32,
 }
 
 impl View<'_> {
@@ -40,6 +42,15 @@ impl View<'_> {
             Some(&o) => self.settled.dist(c, o),
             None => f64::INFINITY,
         }
+    }
+
+    /// A path name given to no state before in this part, [`NO_PATH`] once they run out
+    /// (names below the number of agents are the agents' straight lines, [`Held`]).
+    #[inline]
+    pub fn fresh_path(&mut self) -> u32 {
+        let name = self.next_path;
+        self.next_path = self.next_path.saturating_add(1);
+        name
     }
 
     /// A changeable cell's index into `keys` and `paths`, `None` for a fixed one.
@@ -58,7 +69,7 @@ impl View<'_> {
                 let owner = self.labels[c];
                 (self.settled_dist(c, owner), owner)
             }
-            k => self.keys[k as usize - self.base],
+            k => self.keys[k as usize - self.base].key(),
         }
     }
 
@@ -73,17 +84,19 @@ impl View<'_> {
                     anchor: self.origin[owner as usize],
                     g: 0.0,
                     first: DVec2::NAN,
+                    path: owner,
                 }
             }
             k => {
                 let k = k as usize - self.base;
-                let ((dist, owner), p) = (self.keys[k], self.paths[k]);
+                let (h, p) = (self.keys[k], self.paths[k]);
                 State {
-                    dist,
-                    owner,
+                    dist: h.dist,
+                    owner: h.owner,
                     anchor: p.anchor,
                     g: p.g,
                     first: p.first,
+                    path: h.path,
                 }
             }
         }
@@ -104,6 +117,7 @@ impl View<'_> {
                     anchor: self.origin[owner as usize],
                     g: 0.0,
                     first: DVec2::NAN,
+                    path: owner,
                 });
             }
             _ => self.state(c),
@@ -115,13 +129,54 @@ impl View<'_> {
     #[inline]
     pub fn set(&mut self, c: usize, s: State) {
         let k = self.slot[c] as usize - self.base;
-        self.keys[k] = (s.dist, s.owner);
+        debug_assert!(
+            s.path == NO_PATH || s.path >= self.origin.len() as u32 || {
+                (s.anchor, s.g) == (self.origin[s.owner as usize], 0.0) && s.path == s.owner
+            }
+        );
+        self.keys[k] = Held {
+            dist: s.dist,
+            owner: s.owner,
+            path: s.path,
+        };
         self.paths[k] = Path {
             anchor: s.anchor,
             g: s.g,
             first: s.first,
         };
     }
+}
+
+/// Whether the cell at `(di, dj)` from a cell is blocked, from the 3 x 3 flags `near` around
+/// it ([`Mask::blocked_around`]).
+const fn blocked_in(near: u16, di: i64, dj: i64) -> bool {
+    near >> (3 * (dj + 1) + di + 1) & 1 != 0
+}
+
+/// For every 3 x 3 pattern of blocked flags around a popped cell ([`Mask::blocked_around`]),
+/// the neighbours it relaxes (bit `t` for `NEIGHBOURS[t]`): the free ones, less a diagonal
+/// one whose step crosses a blocked corner. With both ends free, that corner (shared with
+/// the two cells beside the step) is blocked (a pinch) exactly when both cells beside are
+/// (`Mask::corner_blocked_between`). A table: the loop then tests one bit per neighbour.
+const OPEN: [u8; 512] = open_neighbours();
+
+const fn open_neighbours() -> [u8; 512] {
+    let mut table = [0u8; 512];
+    let mut near = 0;
+    while near < 512 {
+        let mut t = 0;
+        while t < 8 {
+            let (di, dj) = NEIGHBOURS[t];
+            let b = near as u16;
+            let pinch = di != 0 && dj != 0 && blocked_in(b, di, 0) && blocked_in(b, 0, dj);
+            if !blocked_in(b, di, dj) && !pinch {
+                table[near] |= 1 << t;
+            }
+            t += 1;
+        }
+        near += 1;
+    }
+    table
 }
 
 /// `(distance, owner)`, the order cells take candidates in.
@@ -153,6 +208,10 @@ impl Relax<'_> {
         mut parents: Option<&mut Parents>,
     ) {
         let Relax { mask, metric, w } = self;
+        // The neighbours' offsets in the grid, in the order of NEIGHBOURS.
+        let step = NEIGHBOURS.map(|(di, dj)| dj * w + di);
+        // Cells are below 2^32 (the queue holds them as `u32`): a 32-bit division.
+        let w32 = w as u32;
         while let Some((bits, owner, c)) = heap.pop() {
             let Some(s) = view.popped(c, bits, owner) else {
                 continue;
@@ -160,35 +219,43 @@ impl Relax<'_> {
             if goal == Some(c) {
                 break;
             }
-            let (ci, cj) = ((c as i64) % w, (c as i64) / w);
+            let (ci, cj) = ((c as u32 % w32) as i64, (c as u32 / w32) as i64);
             let centre = DVec2::new(ci as f64, cj as f64);
             let near = mask.blocked_around(ci, cj);
-            let blocked = |di: i64, dj: i64| near >> (3 * (dj + 1) + di + 1) & 1 != 0;
             // Popped cells are free (settled, changeable or an agent's free cell).
-            debug_assert!(!blocked(0, 0));
-            for (di, dj) in NEIGHBOURS {
-                // A diagonal step crosses the corner the two cells share with the two beside
-                // them; with both ends free, that corner is blocked (a pinch) exactly when
-                // both cells beside are (`Mask::corner_blocked_between`).
-                if blocked(di, dj) || di != 0 && dj != 0 && blocked(di, 0) && blocked(0, dj) {
+            debug_assert!(!blocked_in(near, 0, 0));
+            let open = OPEN[near as usize];
+            for (t, &(di, dj)) in NEIGHBOURS.iter().enumerate() {
+                if open >> t & 1 == 0 {
                     continue;
                 }
                 let (ni, nj) = (ci + di, cj + dj);
-                let n = (nj * w + ni) as usize;
+                // (In the grid: cells outside it are blocked.)
+                let n = (c as i64 + step[t]) as usize;
+                debug_assert_eq!(n as i64, nj * w + ni);
                 let Some(k) = view.changeable(n) else {
                     continue;
                 };
-                let held = view.keys[k];
+                let Held {
+                    dist,
+                    owner: held_owner,
+                    path,
+                } = view.keys[k];
+                let held = (dist, held_owner);
                 let target = DVec2::new(ni as f64, nj as f64);
                 // A reached changeable cell's distance is always its path's
                 // `g + len(centre - anchor)` (every state set below and every start is made
                 // so), so a neighbour already on the popped cell's path (same owner, anchor
                 // and `g`: most of them, inside a shadow) would get its own distance's bits
-                // back, not better: skip the square root.
-                let p = &view.paths[k];
-                if held.1 == owner && p.g == s.g && p.anchor == s.anchor {
+                // back, not better: skip the square root. The path's name says so without
+                // reading the neighbour's path (equal names, equal paths: [`Held`]).
+                if path == s.path && held_owner == owner && path != NO_PATH {
+                    debug_assert!({
+                        let p = &view.paths[k];
+                        p.g == s.g && p.anchor == s.anchor
+                    });
                     debug_assert_eq!(
-                        held.0.to_bits(),
+                        dist.to_bits(),
                         (s.g + metric.len(target - s.anchor)).to_bits()
                     );
                     continue;
@@ -197,7 +264,7 @@ impl Relax<'_> {
                 if !better((direct, owner), held) {
                     continue;
                 }
-                let cand = if mask.visible(s.anchor, target) {
+                let mut cand = if mask.visible(s.anchor, target) {
                     State { dist: direct, ..s }
                 } else {
                     corner_candidate(mask, metric, &s, ci, cj, target).unwrap_or(State {
@@ -206,9 +273,14 @@ impl Relax<'_> {
                         anchor: centre,
                         g: s.dist,
                         first: s.first_with(centre),
+                        path: NO_PATH,
                     })
                 };
                 if better(key(&cand), held) {
+                    // A new anchor (rules 2 and 3): a new path.
+                    if cand.path != s.path || cand.anchor != s.anchor || cand.g != s.g {
+                        cand.path = view.fresh_path();
+                    }
                     if let Some(parents) = parents.as_deref_mut() {
                         if cand.anchor != s.anchor {
                             let e = parents
@@ -255,8 +327,40 @@ fn corner_candidate(
                 anchor: q,
                 g,
                 first: s.first_with(q),
+                path: NO_PATH,
             });
         }
     }
     best
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The table's neighbours are those of the rule: free, and not a diagonal step between
+    /// two blocked cells, for every pattern (against the mask's own corner test).
+    #[test]
+    fn open_neighbours_follow_the_rule() {
+        let mut pinched = 0;
+        for near in 0..512u16 {
+            let blocked: Vec<bool> = (0..9).map(|b| near >> b & 1 != 0).collect();
+            let mask = Mask::new(crate::world::Grid::new(3, 3).unwrap(), blocked.clone());
+            let Ok(mask) = mask else {
+                continue; // all blocked
+            };
+            assert_eq!(mask.blocked_around(1, 1), near);
+            for (t, &(di, dj)) in NEIGHBOURS.iter().enumerate() {
+                let free = !blocked[(3 * (dj + 1) + di + 1) as usize];
+                let corner =
+                    di != 0 && dj != 0 && mask.corner_blocked_between(1, 1, 1 + di, 1 + dj);
+                let want = free && (blocked[4] || !corner);
+                if !blocked[4] {
+                    assert_eq!(OPEN[near as usize] >> t & 1 == 1, want, "{near:09b} {t}");
+                    pinched += usize::from(free && corner);
+                }
+            }
+        }
+        assert!(pinched > 50, "{pinched}");
+    }
 }
