@@ -347,6 +347,22 @@ pub(super) fn labels_in_parts(
     (finish(reach, range, buffers), ran)
 }
 
+/// [`labels`] with the result's last pass in pieces of `chunk` cells (the same result,
+/// `labels/geodesic_reach.rs`'s `finish`).
+#[cfg(test)]
+pub(super) fn labels_in_pieces(
+    frame: &Frame,
+    mask: &Mask,
+    positions: &[DVec2],
+    range: Option<f64>,
+    chunk: usize,
+) -> Geodesic {
+    let buffers = &mut Buffers::default();
+    let start = (Start::Shortcut, Output::Distances);
+    let (reach, _, _) = propagate(frame, mask, positions, start, None, None, buffers);
+    super::geodesic_reach::finish_in_pieces(reach, range, buffers, chunk)
+}
+
 /// Cells farther than `range` (m, Euclidean) from their owner become [`NO_LABEL`]: the
 /// r-limited Voronoi cells of an obstacle-free world, from exact labels.
 pub fn limit_to_range(frame: &Frame, labels: &mut [u32], positions: &[DVec2], range: f64) {

@@ -293,6 +293,37 @@ mod tests {
         assert!(split_runs > 20, "{split_runs}");
     }
 
+    /// The result's last pass (`geodesic_reach::finish`: owners and distances written
+    /// back, range, bends) gives the same labelling in pieces of any size, down to one cell
+    /// (pieces that hold no changeable cell, or part of a run of them), with and without a
+    /// range: what the split of that pass into parallel pieces relies on.
+    #[test]
+    fn the_last_pass_in_any_pieces_gives_the_same_labelling() {
+        let f = Frame::new(
+            World::new(0.0, 0.0, 10.0, 10.0).unwrap(),
+            Grid::new(96, 80).unwrap(),
+        )
+        .unwrap();
+        let mut r = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+        for spec in MAPS {
+            let mask = Obstacles::parse(spec, &f.world)
+                .unwrap()
+                .rasterise(&f)
+                .unwrap();
+            let p: Vec<DVec2> = (0..12)
+                .map(|_| DVec2::new(r.random_range(0.0..10.0), r.random_range(0.0..10.0)))
+                .collect();
+            for range in [None, Some(2.0)] {
+                let whole = geodesic::labels(&f, &mask, &p, range);
+                assert!(!whole.first.cells.is_empty(), "{spec}: no bends to split");
+                for chunk in [1, 5, 96, 1000, 96 * 80] {
+                    let pieces = geodesic::labels_in_pieces(&f, &mask, &p, range, chunk);
+                    assert_eq!(whole, pieces, "{spec} range={range:?} chunk={chunk}");
+                }
+            }
+        }
+    }
+
     /// The 8-connected components of the free cells the seeds leave unsettled, by a plain
     /// flood (the reference), and how many settled cells have unsettled neighbours in two
     /// of them.

@@ -150,17 +150,6 @@ impl Reach {
             next_path: self.origin.len() as u32,
         }
     }
-
-    /// Writes the changeable cells' `(dist, owner)` to the dense grids.
-    fn write_back(&mut self) {
-        for &c in &self.open {
-            let Held { dist: d, owner, .. } = self.keys[self.slot[c] as usize];
-            self.labels[c] = owner;
-            if let Some(dist) = &mut self.dist {
-                dist[c] = d;
-            }
-        }
-    }
 }
 
 /// What a settled cell's distance is computed from: its owner's straight line to its
@@ -182,10 +171,29 @@ impl Settled {
     }
 }
 
-/// The labelling from the propagation's state; its slots (reset to [`FIXED`]) and paths go
-/// back to `buffers`. Without the distance grid ([`Output::Owners`]) the distance is empty
-/// and `range` must be `None`.
+/// Cells per parallel piece of [`finish`].
+const FINISH_CELLS: usize = 1 << 15;
+
+/// The labelling from the propagation's state: the changeable cells' `(dist, owner)` written
+/// to the dense grids, `range` applied, the bends collected; its slots (reset to [`FIXED`])
+/// and paths go back to `buffers`. Without the distance grid ([`Output::Owners`]) the
+/// distance is empty and `range` must be `None`.
+///
+/// One pass, in parallel over pieces of the grid (each piece's changeable cells are a slice of
+/// the ascending `open`, its bends ascend, and the pieces are joined in order: the result
+/// does not depend on the split). On two cores a serial pass here cost as much wall time
+/// as twice its work.
 pub(super) fn finish(reach: Reach, range: Option<f64>, buffers: &mut Buffers) -> Geodesic {
+    finish_in_pieces(reach, range, buffers, FINISH_CELLS)
+}
+
+/// [`finish`] in pieces of `chunk` cells (the same result for every `chunk`, tested).
+pub(super) fn finish_in_pieces(
+    reach: Reach,
+    range: Option<f64>,
+    buffers: &mut Buffers,
+    chunk: usize,
+) -> Geodesic {
     let Reach {
         mut labels,
         dist,
@@ -196,25 +204,57 @@ pub(super) fn finish(reach: Reach, range: Option<f64>, buffers: &mut Buffers) ->
         ..
     } = reach;
     let mut dist = dist.unwrap_or_default();
-    if let Some(limit) = range {
-        labels
-            .par_iter_mut()
-            .zip(dist.par_iter_mut())
-            .filter(|(_, d)| **d > limit)
-            .for_each(|(l, d)| {
-                *l = NO_LABEL;
-                *d = f64::INFINITY;
-            });
-    }
-    // Only changeable cells bend; an unlabelled one has no bend.
+    debug_assert!(range.is_none() || dist.len() == labels.len());
+    let cells = labels.len();
+    let chunk = chunk.max(1);
+    let pieces = cells.div_ceil(chunk);
+    let mut dists: Vec<Option<&mut [f64]>> = if dist.is_empty() {
+        (0..pieces).map(|_| None).collect()
+    } else {
+        dist.chunks_mut(chunk).map(Some).collect()
+    };
+    let (keys_ref, paths_ref, open_ref) = (&keys, &paths, &open);
+    let bends: Vec<Bends> = labels
+        .par_chunks_mut(chunk)
+        .zip(slot.par_chunks_mut(chunk))
+        .zip(dists.par_iter_mut())
+        .enumerate()
+        .map(|(p, ((labels, slot), dist))| {
+            let base = p * chunk;
+            let lo = open_ref.partition_point(|&c| c < base);
+            let hi = lo + open_ref[lo..].partition_point(|&c| c < base + labels.len());
+            let mut first = Bends::default();
+            for &c in &open_ref[lo..hi] {
+                let k = std::mem::replace(&mut slot[c - base], FIXED) as usize;
+                let Held { dist: d, owner, .. } = keys_ref[k];
+                labels[c - base] = owner;
+                if let Some(dist) = dist {
+                    dist[c - base] = d;
+                }
+                // Only changeable cells bend; an unlabelled one (unreached, or out of
+                // range: the pass below) has no bend.
+                let f = paths_ref[k].first;
+                if owner != NO_LABEL && !range.is_some_and(|r| d > r) && !f.is_nan() {
+                    first.cells.push(c);
+                    first.points.push(f);
+                }
+            }
+            if let (Some(limit), Some(dist)) = (range, dist) {
+                for (l, d) in labels.iter_mut().zip(dist.iter_mut()) {
+                    if *d > limit {
+                        *l = NO_LABEL;
+                        *d = f64::INFINITY;
+                    }
+                }
+            }
+            first
+        })
+        .collect();
+    drop(dists);
     let mut first = Bends::default();
-    // (One pass, which also resets the slots.)
-    for &c in &open {
-        let p = &paths[std::mem::replace(&mut slot[c], FIXED) as usize];
-        if labels[c] != NO_LABEL && !p.first.is_nan() {
-            first.cells.push(c);
-            first.points.push(p.first);
-        }
+    for b in bends {
+        first.cells.extend_from_slice(&b.cells);
+        first.points.extend_from_slice(&b.points);
     }
     buffers.slot = slot;
     buffers.keys = keys;
@@ -388,6 +428,5 @@ pub(super) fn propagate(
             });
     }
     buffers.queues = queues;
-    reach.write_back();
     (reach, parents, parts.len())
 }
