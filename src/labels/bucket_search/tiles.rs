@@ -30,8 +30,11 @@ use std::sync::OnceLock;
 
 mod blocks;
 mod keyed;
+mod tile;
 
 use keyed::nearest_kernel;
+pub use tile::TileAnswers;
+use tile::{Tile, GROUPED_CELLS, LANES};
 
 /// Average agents per bucket the bucket side aims at: fewer leave more cells uncertain after
 /// their block, more give each cell more candidates (1.5 to 3 measured alike at 1024^2 x
@@ -562,70 +565,6 @@ impl<'a> SpatialOrder<'a> {
             }
         }
         examined
-    }
-}
-
-/// Cells the kernel handles at once: one AVX2 vector of f64.
-const LANES: usize = 4;
-
-/// Tiles of more cells than this go to the blocks of rows ([`blocks::nearest_blocks`]; with
-/// keys, to [`keyed::nearest_loop`]), smaller ones to groups of [`LANES`] cells. For the keyed
-/// kernels, measured (cpu-clock samples, one run) at 28 and 36 cells (1024^2 x 10^5, 4096^2 x
-/// 10^6) the loop took 8 and 12% fewer than the groups, whose one dependent
-/// compare-and-blend chain per group overlaps less; at 4 cells (1024^2 x 10^6) the groups
-/// took half the kernel's time.
-const GROUPED_CELLS: usize = 8;
-
-/// One tile's scratch: cell centres and the kernel's running bests, which end as the
-/// answers (`d`, `slot`: row-major over the tile, possibly padded past its cells).
-#[derive(Default)]
-struct Tile {
-    qx: Vec<f64>,
-    qy: Vec<f64>,
-    d: Vec<f64>,
-    key: Vec<f64>,
-    slot: Vec<f64>,
-}
-
-/// One labelled tile, as [`SpatialOrder::label_rows`] hands it over: the cells of columns
-/// `i0..i0 + width` and rows `j0..j0 + d.len() / width`, row-major, each with its squared
-/// distance `d` and its nearest agent's sorted index `slot` (an f64, exact below 2^53).
-pub struct TileAnswers<'t> {
-    pub i0: usize,
-    pub j0: usize,
-    pub width: usize,
-    pub d: &'t [f64],
-    pub slot: &'t [f64],
-}
-
-impl Tile {
-    /// Repeats the last cell centre up to a multiple of [`LANES`] cells (their answers are
-    /// computed and dropped), for [`nearest_kernel`].
-    fn pad(&mut self) {
-        let (Some(&x), Some(&y)) = (self.qx.last(), self.qy.last()) else {
-            return;
-        };
-        let padded = self.qx.len().next_multiple_of(LANES);
-        self.qx.resize(padded, x);
-        self.qy.resize(padded, y);
-    }
-
-    /// The centres of the cells of columns `cols` by rows `rows`, row-major.
-    fn set_cells(&mut self, cols: &[f64], rows: &[f64]) {
-        for &y in rows {
-            for &x in cols {
-                self.qx.push(x);
-                self.qy.push(y);
-            }
-        }
-    }
-
-    fn clear(&mut self) {
-        self.qx.clear();
-        self.qy.clear();
-        self.d.clear();
-        self.key.clear();
-        self.slot.clear();
     }
 }
 
