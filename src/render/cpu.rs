@@ -89,18 +89,7 @@ impl CpuRenderer {
 
     /// Draws `scene` after validating it; its grids must be on the host.
     pub fn render(&mut self, scene: &Scene) -> Result<image::RgbaImage> {
-        let (density, labels) = host_cells(scene)?;
-        let enc = encode::encode(scene);
-        let mut out = Vec::new();
-        rasterise_into::<4>(
-            &enc,
-            density,
-            labels,
-            &mut self.kept,
-            self.threads,
-            &mut out,
-        );
-        let (w, h) = (enc.params.width, enc.params.height);
+        let (w, h, out) = self.draw::<4>(scene, Vec::new())?;
         Ok(image::RgbaImage::from_raw(w, h, out).expect("buffer has width * height * 4 bytes"))
     }
 
@@ -108,10 +97,20 @@ impl CpuRenderer {
     /// 255), into `buffer`: a recycled picture's bytes ([`crate::render::FrameWriter::spare_buffer`])
     /// or an empty `Vec`, resized as needed and overwritten whole.
     pub fn render_rgb(&mut self, scene: &Scene, buffer: Vec<u8>) -> Result<image::RgbImage> {
+        let (w, h, out) = self.draw::<3>(scene, buffer)?;
+        Ok(image::RgbImage::from_raw(w, h, out).expect("buffer has width * height * 3 bytes"))
+    }
+
+    /// The one drawing path of both: `C` channels per pixel into `out` (resized, overwritten
+    /// whole); returns the picture's width and height with its bytes.
+    fn draw<const C: usize>(
+        &mut self,
+        scene: &Scene,
+        mut out: Vec<u8>,
+    ) -> Result<(u32, u32, Vec<u8>)> {
         let (density, labels) = host_cells(scene)?;
         let enc = encode::encode(scene);
-        let mut out = buffer;
-        rasterise_into::<3>(
+        rasterise_into::<C>(
             &enc,
             density,
             labels,
@@ -119,8 +118,7 @@ impl CpuRenderer {
             self.threads,
             &mut out,
         );
-        let (w, h) = (enc.params.width, enc.params.height);
-        Ok(image::RgbImage::from_raw(w, h, out).expect("buffer has width * height * 3 bytes"))
+        Ok((enc.params.width, enc.params.height, out))
     }
 }
 
