@@ -86,6 +86,42 @@ fn json_has_one_result_per_configuration() {
 }
 
 #[test]
+fn batch_rows_time_all_worlds_together_and_report_world_steps() {
+    let (code, out, err) = bench(&[
+        "--backend",
+        "cpu",
+        "--grid",
+        "16,24",
+        "--agents",
+        "3",
+        "--repeats",
+        "2",
+        "--batch",
+        "4",
+        "--json",
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    let rs = v["results"].as_array().unwrap();
+    assert_eq!(rs.len(), 2);
+    for (r, w) in rs.iter().zip([16, 24]) {
+        assert_eq!((r["width"].as_u64(), r["n"].as_u64()), (Some(w), Some(3)));
+        assert_eq!(r["batch"], 4);
+        assert!(r["skipped"].is_null(), "{r}");
+        let ms = r["ms_per_step"].as_f64().unwrap();
+        let wps = r["world_steps_per_s"].as_f64().unwrap();
+        // Four worlds per timed call: world-steps per second is 4 over the call's median time.
+        assert!((wps - 4.0 / (ms * 1e-3)).abs() <= 1e-9 * wps, "{r}");
+        let cells = r["mcells_per_s"].as_f64().unwrap();
+        assert!(
+            (cells - (4 * w * w) as f64 / (ms * 1e-3) / 1e6).abs() <= 1e-9 * cells,
+            "{r}"
+        );
+    }
+    assert!(err.contains("x 4 worlds"), "{err}");
+}
+
+#[test]
 fn a_config_over_budget_is_skipped_with_a_note_and_larger_ones_are_not_run() {
     let (code, out, err) = bench(&[
         "--backend",
@@ -122,6 +158,7 @@ fn bad_flags_are_one_line_errors() {
         &["--world", "0,0,1"],
         &["--backend", "tpu"],
         &["--positions", "/nonexistent/agents.csv"],
+        &["--batch", "0"],
     ] {
         let backend: &[&str] = if args.contains(&"--backend") {
             &[]
