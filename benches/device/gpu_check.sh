@@ -32,6 +32,10 @@
 #   batch-B.md, batch-B.json  B = 1, 64, 1024 worlds x 16 agents on 128^2 in one batched
 #                          call (the Python environments' step), both backends: world-steps/s
 #   paper.txt              the paper run on each backend
+#   geo-free.json, geo-rooms.json  issue 12's geodesic step on the `rooms` preset's floor plan
+#                          and the same step without obstacles, both backends, 1024^2 and
+#                          2048^2, N = 5 to 10^4 (last, under its own timeout: the Jacobi
+#                          relaxation's iteration count grows with the grid)
 set -u
 BIN=${BIN:-target/release/swarmcover}
 OUT=${OUT:-/tmp/swarmcover-device}
@@ -39,12 +43,14 @@ if [ "${QUICK:-0}" = 1 ]; then
     GRIDS=64,96; AGENTS=5,100; COLD_GRIDS=64; COLD_AGENTS=100; BATCHES="1 8"
     SEP_GRIDS=64,96; SEP_AGENTS=5,100; DENS_GRIDS=64,96; DENS_AGENTS=5,100; DENS_BUDGET=3
     BATCH_GRID=32; REPEATS=2; BUDGET=5; PAPER_GRID=32; PAPER_T=2
+    GEO_GRIDS=64; GEO_AGENTS=5,100; GEO_TIMEOUT=60
 else
     GRIDS=1024,2048,4096; AGENTS=5,32,1000,100000,1000000; COLD_GRIDS=1024,4096
     COLD_AGENTS=1000,100000,1000000; BATCHES="1 64 1024"; BATCH_GRID=128; REPEATS=5
     SEP_GRIDS=1024,4096; SEP_AGENTS=32,1000,1000000
     DENS_GRIDS=1024,4096; DENS_AGENTS=32,100000; DENS_BUDGET=5
     BUDGET=20; PAPER_GRID=256; PAPER_T=""
+    GEO_GRIDS=1024,2048; GEO_AGENTS=5,100,1000,10000; GEO_TIMEOUT=150
 fi
 mkdir -p "$OUT"
 if [ -d .gl ]; then
@@ -100,3 +106,13 @@ for b in gpu cpu; do
         | grep -E "paper:|wall time|steps/s"
 done > "$OUT/paper.txt" 2>&1
 cat "$OUT/paper.txt"
+# The `rooms` preset's floor plan (benches/regenerate.py's ROOMS).
+ROOMS="rect:x0=4.9,y0=0,x1=5.1,y1=2 + rect:x0=4.9,y0=3,x1=5.1,y1=7 + rect:x0=4.9,y0=8,x1=5.1,y1=10 + rect:x0=0,y0=4.9,x1=2,y1=5.1 + rect:x0=3,y0=4.9,x1=4.9,y1=5.1 + rect:x0=5.1,y0=4.9,x1=7,y1=5.1 + rect:x0=8,y0=4.9,x1=10,y1=5.1"
+for map in free rooms; do
+    set -- ; [ "$map" = rooms ] && set -- --obstacles "$ROOMS"
+    timeout "$GEO_TIMEOUT" "$BIN" bench --backend all --grid "$GEO_GRIDS" --agents "$GEO_AGENTS" \
+        --repeats "$REPEATS" --budget 10 "$@" --json > "$OUT/geo-$map.json" 2>> "$OUT/bench.err"
+    echo "geodesic $map: exit $?"
+    grep -E '"(backend|width|n|ms_per_step)"' "$OUT/geo-$map.json" | tr -d ' \n' \
+        | sed 's/"backend"/\n"backend"/g'; echo
+done
