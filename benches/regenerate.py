@@ -225,7 +225,8 @@ def measure_peers(run: Run) -> tuple[dict, str]:
 
 def measure_scale(run: Run) -> tuple[dict, str]:
     s = run.size
-    data = peers(run, "scale", s["scale_grids"], s["scale_agents"], "ckdtree", ["--no-cc", "--no-gpu", "--masses-only"])
+    data = peers(run, "scale", s["scale_grids"], s["scale_agents"], "ckdtree",
+                 ["--no-cc", "--no-gpu", "--masses-only", "--own-repeats", "15"])
     out = [f"swarmcover's step: {data['swarmcover_step']}.", "",
            "| grid | N | cKDTree ms | swarmcover cpu ms | ratio | target |", "|---|---|---:|---:|---:|---:|"]
     for row in data["results"]:

@@ -257,6 +257,9 @@ def main():
     ap.add_argument("--grids", default="512,1024")
     ap.add_argument("--agents", default="5,32,100,1000")
     ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--own-repeats", type=int,
+                    help="timed steps of swarmcover's own step (default --repeats): a step of a few ms is "
+                         "cheap to repeat, and its median over more steps drifts less on a shared machine")
     ap.add_argument("--budget", type=float, default=20.0, help="seconds of timed steps per peer and config")
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--truncation", type=float, default=8.0,
@@ -363,7 +366,8 @@ def main():
                         row["peers"][name] = dict(mass_rel_err=dm, centroid_err_cells=dc)
                         print(f"{side}^2 N={n} {name}: vs cpu mass {dm:.2e}, centroid {dc:.2e} cells",
                               file=sys.stderr)
-                    s, where = swarmcover_bench(a.swarmcover, side, spec, csv, backend, a.repeats,
+                    s, where = swarmcover_bench(a.swarmcover, side, spec, csv, backend,
+                                                a.own_repeats or a.repeats,
                                                 a.masses_only)
                     row["peers"].setdefault(name, {}).update(s_per_step=s, where=where)
                     print(f"{side}^2 N={n} {name} ({where}): {s * 1e3:.2f} ms/step", file=sys.stderr)
