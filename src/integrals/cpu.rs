@@ -10,11 +10,15 @@
 //! the threshold is zero too, gives every agent its own position, not 0/0).
 
 use super::{empty_threshold, AgentCell};
-use crate::labels::bucket_search::{is_permutation, split_by, SpatialOrder, TileAnswers};
+use crate::labels::bucket_search::{is_permutation, split_by, SpatialOrder};
 use crate::world::Frame;
 use glam::DVec2;
 use rayon::prelude::*;
 use std::ops::Range;
+
+mod tile_sums;
+
+use tile_sums::{sum_tile, RunList};
 
 /// One agent's running sums, in scaled Psi units (`Psi * s`, [`super::sum_scale`]) and
 /// cell-index coordinates (cell (i, j)'s centre
@@ -365,6 +369,7 @@ pub(crate) fn integrate_spatial(
         counts.fill(0);
         let from = order.sorted_range(mine.clone()).start;
         let mut aside: Vec<(u32, Moments, u32)> = Vec::new();
+        let mut runs = RunList::default();
         let mut flush = |s: u32, sum: Moments, cells: u32| {
             let at = (s as usize).wrapping_sub(from);
             match acc.get_mut(at) {
@@ -377,9 +382,9 @@ pub(crate) fn integrate_spatial(
         };
         order.label_rows(mine.clone(), labels, |t| {
             if costs {
-                sum_tile::<true>(t, psi, w, scale, &mut flush)
+                sum_tile::<true>(t, psi, w, scale, &mut runs, &mut flush)
             } else {
-                sum_tile::<false>(t, psi, w, scale, &mut flush)
+                sum_tile::<false>(t, psi, w, scale, &mut runs, &mut flush)
             }
         });
         let results = &results;
@@ -412,45 +417,4 @@ pub(crate) fn integrate_spatial(
         out[index[s] as usize] = cell;
     }
     out
-}
-
-/// Tile `t`'s sums ([`Moments`] of `Psi * scale` over `psi`, `w` cells a row; costs only with
-/// `COSTS`) run by run along its rows: `flush(sorted index, sums, cells)` once per run of
-/// cells of one agent, the run summed in registers. Adding every cell to the accumulator in
-/// memory chained each cell's sum on the last one's store; and summed inside the visitor of
-/// [`SpatialOrder::label_rows`] (one tile row a call, `costs` tested every cell, until
-/// session 8) the run's sums lived on the stack, the labelling's state having taken the
-/// registers: a separate function per tile keeps them in registers.
-#[inline(never)]
-fn sum_tile<const COSTS: bool>(
-    t: &TileAnswers<'_>,
-    psi: &[f64],
-    w: usize,
-    scale: f64,
-    mut flush: impl FnMut(u32, Moments, u32),
-) {
-    let rows = t.d.chunks_exact(t.width).zip(t.slot.chunks_exact(t.width));
-    for (j, (d, slot)) in (t.j0..).zip(rows) {
-        let (jf, psi) = (j as f64, &psi[j * w + t.i0..j * w + t.i0 + t.width]);
-        // The column as f64, counted (exact: below 2^53).
-        let mut fi = t.i0 as f64;
-        let mut s = slot[0];
-        let (mut sum, mut cells) = (Moments::default(), 0);
-        for ((&k, &d), &p) in slot.iter().zip(d).zip(psi) {
-            if k != s {
-                flush(s as u32, sum, cells);
-                (s, sum, cells) = (k, Moments::default(), 0);
-            }
-            let m = p * scale;
-            sum.mass += m;
-            sum.mi += m * fi;
-            sum.mj += m * jf;
-            if COSTS {
-                sum.cost += m * d;
-            }
-            fi += 1.0;
-            cells += 1;
-        }
-        flush(s as u32, sum, cells);
-    }
 }

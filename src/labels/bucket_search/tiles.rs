@@ -305,7 +305,7 @@ impl<'a> SpatialOrder<'a> {
             for bx in 0..self.nbx {
                 let (ci, cj) = self.tile_cells(bx, by);
                 let cells = ci.len() * cj.len();
-                tile.clear();
+                tile.clear_centres();
                 let (spans, total) = self.block(bx, by);
                 let crowded = total > CROWDED;
                 let from_block = total > 0 && !crowded;
@@ -313,14 +313,16 @@ impl<'a> SpatialOrder<'a> {
                     self.tile_nearest(&ci, &cj, &spans, &mut tile);
                 } else {
                     // Crowded or empty block: cell by cell, each from the previous answer.
+                    tile.answers(cells);
                     let mut hint = None;
+                    let mut at = 0;
                     for j in cj.clone() {
                         for i in ci.clone() {
                             let q = DVec2::new(self.cx[i], self.cy[j]);
                             let b = self.slow_nearest(q, bx, by, hint, crowded);
                             hint = Some(b);
-                            tile.d.push(b.0);
-                            tile.slot.push(b.2 as f64);
+                            (tile.d[at], tile.slot[at]) = (b.0, b.2 as f64);
+                            at += 1;
                         }
                     }
                 }
@@ -360,6 +362,7 @@ impl<'a> SpatialOrder<'a> {
                     i0: ci.start,
                     j0: cj.start,
                     width: ci.len(),
+                    height: cj.len(),
                     d,
                     slot,
                 });
@@ -409,16 +412,17 @@ impl<'a> SpatialOrder<'a> {
             first: r.start,
         });
         let tie = if cells > GROUPED_CELLS {
-            tile.d.resize(cells, 0.0);
-            tile.slot.resize(cells, 0.0);
+            tile.answers(cells);
             let (cols, rows) = (&self.cx[ci.clone()], &self.cy[cj.clone()]);
-            blocks::nearest_blocks(cols, rows, &blocks, &mut tile.d, &mut tile.slot)
+            let (d, slot) = (&mut tile.d[..cells], &mut tile.slot[..cells]);
+            blocks::nearest_blocks(cols, rows, &blocks, d, slot)
         } else {
             tile.set_cells(&self.cx[ci.clone()], &self.cy[cj.clone()]);
             tile.pad();
-            tile.d.resize(tile.qx.len(), 0.0);
-            tile.slot.resize(tile.qx.len(), 0.0);
-            blocks::nearest_groups(&tile.qx, &tile.qy, &blocks, &mut tile.d, &mut tile.slot)
+            let padded = tile.qx.len();
+            tile.answers(padded);
+            let (d, slot) = (&mut tile.d[..padded], &mut tile.slot[..padded]);
+            blocks::nearest_groups(&tile.qx, &tile.qy, &blocks, d, slot)
         };
         if tie {
             self.keyed_nearest(ci, cj, spans, tile);

@@ -243,8 +243,15 @@ fn store<const R: usize>(b: Block<R>, at: Place, d: &mut [f64], slot: &mut [f64]
     let cols = (at.w - at.c0).min(LANES);
     for r in 0..R {
         let from = (at.r0 + r) * at.w + at.c0;
-        d[from..from + cols].copy_from_slice(&b.d[r][..cols]);
-        slot[from..from + cols].copy_from_slice(&b.slot[r][..cols]);
+        // A whole block row as a copy of fixed length, which compiles to vector moves (one of
+        // variable length was a `memcpy` call: four a tile at 1024^2 x 10^5).
+        if cols == LANES {
+            d[from..from + LANES].copy_from_slice(&b.d[r]);
+            slot[from..from + LANES].copy_from_slice(&b.slot[r]);
+        } else {
+            d[from..from + cols].copy_from_slice(&b.d[r][..cols]);
+            slot[from..from + cols].copy_from_slice(&b.slot[r][..cols]);
+        }
     }
     b.tie
 }

@@ -28,12 +28,13 @@ pub(super) struct Tile {
 }
 
 /// One labelled tile, as [`super::SpatialOrder::label_rows`] hands it over: the cells of columns
-/// `i0..i0 + width` and rows `j0..j0 + d.len() / width`, row-major, each with its squared
+/// `i0..i0 + width` and rows `j0..j0 + height`, row-major, each with its squared
 /// distance `d` and its nearest agent's sorted index `slot` (an f64, exact below 2^53).
 pub struct TileAnswers<'t> {
     pub i0: usize,
     pub j0: usize,
     pub width: usize,
+    pub height: usize,
     pub d: &'t [f64],
     pub slot: &'t [f64],
 }
@@ -57,6 +58,23 @@ impl Tile {
                 self.qx.push(x);
                 self.qy.push(y);
             }
+        }
+    }
+
+    /// Clears the cell centres and keys, not the answers: every kernel writes the answers of
+    /// all the cells it is given, so a tile's need not be zeroed first (a `resize` of the
+    /// emptied vectors cost a `memset` call per tile).
+    pub(super) fn clear_centres(&mut self) {
+        self.qx.clear();
+        self.qy.clear();
+        self.key.clear();
+    }
+
+    /// Makes `d` and `slot` at least `n` long, keeping what they hold.
+    pub(super) fn answers(&mut self, n: usize) {
+        if self.d.len() < n {
+            self.d.resize(n, 0.0);
+            self.slot.resize(n, 0.0);
         }
     }
 

@@ -1,0 +1,339 @@
+//! One labelled tile's sums, run by run: the per-cell half of [`super::integrate_spatial`].
+//!
+//! Inputs: a tile's answers ([`TileAnswers`]: each cell's squared distance and nearest
+//! agent's sorted index, row-major), the density samples `psi` (`w` cells a row) and the sum
+//! scale. Output: `flush(sorted index, sums, cells)` once per run of consecutive cells of one
+//! agent along a tile row, in row-major order, with the run's [`Moments`] of `Psi * scale`
+//! (costs only with `COSTS`, else 0) and its cell count.
+//!
+//! Invariant: a run's sums are its first cell's terms, then each further cell's added in
+//! column order, the terms being `m = psi * scale`, `m * i`, `m * j` and `m * d` with `i`, `j`
+//! the cell's column and row as f64. The AVX2 build and the portable one do exactly these
+//! operations (no fused multiply-add), so they flush the same bits, and the same as the
+//! branching loop of session 8 (which started each run from `0 + cell`: the same, since a
+//! -0 term adds to any sum as +0 does).
+//!
+//! Why branch-free: at 1024^2 cells x 10^5 agents runs are a cell or two long, and a branch
+//! at each run's end, mispredicted at most of them, made this a quarter of the step. Here
+//! every cell either starts a run or extends the current one by a blend, and writes the run
+//! so far to the next place of a short list ([`RunList`]), which moves on only where a run
+//! starts; the list is flushed once per tile (every few rows of a wide one).
+
+use super::Moments;
+use crate::labels::bucket_search::TileAnswers;
+use std::hint::select_unpredictable;
+
+/// Runs a [`RunList`] holds: two rows of the widest tile ([`SpatialOrder`]'s tiles are at
+/// most 32 cells wide), so that a tile of up to 64 cells (every side up to 8) flushes once.
+///
+/// [`SpatialOrder`]: crate::labels::bucket_search::SpatialOrder
+const RUN_LIST: usize = 64;
+
+/// [`sum_tile`]'s list of runs (sorted index, sums, cells), kept by a band between tiles so
+/// that a tile does not clear 3 KB of stack.
+pub(crate) struct RunList {
+    slots: [f64; RUN_LIST],
+    sums: [Moments; RUN_LIST],
+    counts: [u32; RUN_LIST],
+}
+
+impl Default for RunList {
+    fn default() -> RunList {
+        RunList {
+            slots: [0.0; RUN_LIST],
+            sums: [Moments::default(); RUN_LIST],
+            counts: [0; RUN_LIST],
+        }
+    }
+}
+
+impl RunList {
+    /// Flushes the first `len` runs, in order.
+    #[inline(always)]
+    fn flush(&self, len: usize, flush: &mut impl FnMut(u32, Moments, u32)) {
+        let runs = self.slots.iter().zip(&self.sums).zip(&self.counts);
+        for ((&s, &sum), &cells) in runs.take(len) {
+            flush(s as u32, sum, cells);
+        }
+    }
+}
+
+/// Tile `t`'s sums over `psi` (`w` cells a row, scaled by `scale`), flushed run by run (see
+/// the module docs), through `runs`.
+///
+/// Summed inside the visitor of [`SpatialOrder::label_rows`] (one tile row a call, until
+/// session 8) the runs' sums lived on the stack, the labelling's state having taken the
+/// registers: a separate function per tile keeps them in registers.
+///
+/// [`SpatialOrder::label_rows`]: crate::labels::bucket_search::SpatialOrder::label_rows
+#[inline(never)]
+pub(crate) fn sum_tile<const COSTS: bool>(
+    t: &TileAnswers<'_>,
+    psi: &[f64],
+    w: usize,
+    scale: f64,
+    runs: &mut RunList,
+    mut flush: impl FnMut(u32, Moments, u32),
+) {
+    debug_assert!(t.width <= RUN_LIST && t.d.len() == t.width * t.height);
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU supports AVX2, checked just above.
+        unsafe { sum_tile_avx2::<COSTS>(t, psi, w, scale, runs, &mut flush) };
+        return;
+    }
+    sum_tile_portable::<COSTS>(t, psi, w, scale, runs, &mut flush);
+}
+
+/// The rows of tile `t` as (row index, its `psi`, `d` and `slot`), each paired with the
+/// list's state: `row(j, psi, d, slot, len)` sums one row into `runs` from place `len` and
+/// returns the new length; the list is flushed before a row that might not fit, and at the
+/// end.
+#[inline(always)]
+fn each_row(
+    t: &TileAnswers<'_>,
+    psi: &[f64],
+    w: usize,
+    runs: &mut RunList,
+    flush: &mut impl FnMut(u32, Moments, u32),
+    mut row: impl FnMut(usize, &[f64], &[f64], &[f64], &mut RunList, usize) -> usize,
+) {
+    let width = t.width;
+    let mut len = 0;
+    for r in 0..t.height {
+        if len + width > RUN_LIST {
+            runs.flush(len, flush);
+            len = 0;
+        }
+        let j = t.j0 + r;
+        let at = j * w + t.i0;
+        let cells = r * width..(r + 1) * width;
+        let (psi, d, slot) = (&psi[at..at + width], &t.d[cells.clone()], &t.slot[cells]);
+        len = row(j, psi, d, slot, runs, len);
+    }
+    runs.flush(len, flush);
+}
+
+/// [`sum_tile`] in scalar f64, the selects marked unpredictable (which the compiler keeps as
+/// blends: plain ones it turned into branches).
+fn sum_tile_portable<const COSTS: bool>(
+    t: &TileAnswers<'_>,
+    psi: &[f64],
+    w: usize,
+    scale: f64,
+    runs: &mut RunList,
+    flush: &mut impl FnMut(u32, Moments, u32),
+) {
+    let i0 = t.i0 as f64;
+    each_row(t, psi, w, runs, flush, |j, psi, d, slot, runs, mut len| {
+        let jf = j as f64;
+        // The column as f64, counted (exact: below 2^53).
+        let mut fi = i0;
+        // No sorted index is NaN: a row's first cell starts a run.
+        let mut last = f64::NAN;
+        let (mut run, mut cells) = (Moments::default(), 0u32);
+        for ((&k, &d), &p) in slot.iter().zip(d).zip(psi) {
+            let more = k == last;
+            last = k;
+            len += !more as usize;
+            let m = p * scale;
+            let extend = |run: f64, cell: f64| select_unpredictable(more, run + cell, cell);
+            run = Moments {
+                mass: extend(run.mass, m),
+                mi: extend(run.mi, m * fi),
+                mj: extend(run.mj, m * jf),
+                cost: if COSTS { extend(run.cost, m * d) } else { 0.0 },
+            };
+            cells = select_unpredictable(more, cells + 1, 1);
+            // `len` is at least 1 here (the row's first cell started a run) and at most
+            // `RUN_LIST`: the list was flushed unless this row's cells fit.
+            let i = (len - 1) % RUN_LIST;
+            (runs.slots[i], runs.sums[i], runs.counts[i]) = (k, run, cells);
+            fi += 1.0;
+        }
+        len
+    });
+}
+
+/// [`sum_tile_portable`] with a run's four sums in one AVX2 vector: the cell's terms are
+/// `m` times the vector `(1, i, j, d)` (`m * 1` is `m`), the run is extended by one addition
+/// and one blend, and stored to the list as one vector.
+///
+/// # Safety
+/// The CPU must support AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn sum_tile_avx2<const COSTS: bool>(
+    t: &TileAnswers<'_>,
+    psi: &[f64],
+    w: usize,
+    scale: f64,
+    runs: &mut RunList,
+    flush: &mut impl FnMut(u32, Moments, u32),
+) {
+    use std::arch::x86_64::*;
+    let i0 = t.i0 as f64;
+    each_row(t, psi, w, runs, flush, |j, psi, d, slot, runs, mut len| {
+        // SAFETY (every intrinsic below): AVX2 is enabled; the one store goes to a
+        // `Moments`, four f64 aligned to 32 bytes.
+        unsafe {
+            let scale = _mm256_set1_pd(scale);
+            let next = _mm256_setr_pd(0.0, 1.0, 0.0, 0.0);
+            // (1, column, row, 0): the column counted (exact below 2^53); the last lane is
+            // the cell's distance with `COSTS`, else 0 (so the cost stays 0).
+            let mut at = _mm256_setr_pd(1.0, i0, j as f64, 0.0);
+            let mut last = _mm256_set1_pd(f64::NAN);
+            let (mut run, mut cells) = (_mm256_setzero_pd(), 0u32);
+            for ((&k, &d), &p) in slot.iter().zip(d).zip(psi) {
+                let key = _mm256_set1_pd(k);
+                let more = _mm256_cmp_pd::<_CMP_EQ_OQ>(key, last);
+                last = key;
+                let extends = _mm256_movemask_pd(more) & 1;
+                len += 1 - extends as usize;
+                let m = _mm256_mul_pd(_mm256_set1_pd(p), scale);
+                let of = if COSTS {
+                    _mm256_blend_pd::<0b1000>(at, _mm256_set1_pd(d))
+                } else {
+                    at
+                };
+                let cell = _mm256_mul_pd(m, of);
+                run = _mm256_blendv_pd(cell, _mm256_add_pd(run, cell), more);
+                cells = select_unpredictable(extends != 0, cells + 1, 1);
+                // `len` is in 1..=RUN_LIST: see `sum_tile_portable`.
+                let i = (len - 1) % RUN_LIST;
+                let sums: *mut Moments = &mut runs.sums[i];
+                _mm256_store_pd(sums.cast::<f64>(), run);
+                (runs.slots[i], runs.counts[i]) = (k, cells);
+                at = _mm256_add_pd(at, next);
+            }
+        }
+        len
+    });
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// One flushed run: sorted index, the bits of its four sums, cells.
+    type Flushed = (u32, [u64; 4], u32);
+
+    /// The branching loop of session 8, the reference: a run flushed at each change of agent
+    /// and at each row's end, its sums started from zero.
+    fn reference(
+        t: &TileAnswers<'_>,
+        psi: &[f64],
+        w: usize,
+        scale: f64,
+        costs: bool,
+    ) -> Vec<Flushed> {
+        let mut out = Vec::new();
+        let bits = |m: &Moments| [m.mass, m.mi, m.mj, m.cost].map(f64::to_bits);
+        for r in 0..t.height {
+            let j = t.j0 + r;
+            let (mut s, mut sum, mut cells) = (t.slot[r * t.width], Moments::default(), 0);
+            for c in 0..t.width {
+                let (k, d, p) = (
+                    t.slot[r * t.width + c],
+                    t.d[r * t.width + c],
+                    psi[j * w + t.i0 + c],
+                );
+                if k != s {
+                    out.push((s as u32, bits(&sum), cells));
+                    (s, sum, cells) = (k, Moments::default(), 0);
+                }
+                let m = p * scale;
+                sum.mass += m;
+                sum.mi += m * (t.i0 + c) as f64;
+                sum.mj += m * j as f64;
+                if costs {
+                    sum.cost += m * d;
+                }
+                cells += 1;
+            }
+            out.push((s as u32, bits(&sum), cells));
+        }
+        out
+    }
+
+    /// Every build's runs equal the reference's bit for bit, on tiles of every width up to
+    /// the widest (lists flushed mid-tile), with agents in long runs, alternating every
+    /// cell, in random runs, one agent for the whole tile, and zero and tiny densities.
+    #[test]
+    fn runs_equal_the_branching_loop() {
+        let mut state = 5u64;
+        let mut r = move || {
+            state = state
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            state >> 33
+        };
+        let (w, h) = (80usize, 70usize);
+        for round in 0..400 {
+            let width = 1 + round % 32;
+            let height = 1 + (round / 7) % 33;
+            let (i0, j0) = (round % (w - width), (3 * round) % (h - height));
+            let psi: Vec<f64> = (0..w * h)
+                .map(|_| match r() % 5 {
+                    0 => 0.0,
+                    1 => 1e-300 * (r() % 100) as f64,
+                    _ => (r() % 1000) as f64 / 7.0,
+                })
+                .collect();
+            let cells = width * height;
+            let pattern = round % 4;
+            let mut agent = 1000.0 + (r() % 50) as f64;
+            let slot: Vec<f64> = (0..cells)
+                .map(|c| {
+                    match pattern {
+                        0 => {}
+                        1 => agent = 7.0 + (c % 2) as f64,
+                        2 if r() % 3 == 0 => agent = (r() % 6) as f64,
+                        _ => {}
+                    }
+                    agent
+                })
+                .collect();
+            let d: Vec<f64> = (0..cells).map(|_| (r() % 997) as f64 / 13.0).collect();
+            let t = TileAnswers {
+                i0,
+                j0,
+                width,
+                height,
+                d: &d,
+                slot: &slot,
+            };
+            let scale = 0.25;
+            for costs in [false, true] {
+                let want = reference(&t, &psi, w, scale, costs);
+                let mut got = Vec::new();
+                let mut keep = |s: u32, m: Moments, cells: u32| {
+                    got.push((s, [m.mass, m.mi, m.mj, m.cost].map(f64::to_bits), cells));
+                };
+                let mut runs = RunList::default();
+                if costs {
+                    sum_tile_portable::<true>(&t, &psi, w, scale, &mut runs, &mut keep);
+                } else {
+                    sum_tile_portable::<false>(&t, &psi, w, scale, &mut runs, &mut keep);
+                }
+                assert_eq!(got, want, "portable, round {round}, costs {costs}");
+                #[cfg(target_arch = "x86_64")]
+                if std::arch::is_x86_feature_detected!("avx2") {
+                    got.clear();
+                    let mut keep = |s: u32, m: Moments, cells: u32| {
+                        got.push((s, [m.mass, m.mi, m.mj, m.cost].map(f64::to_bits), cells));
+                    };
+                    // SAFETY: AVX2 checked just above.
+                    unsafe {
+                        if costs {
+                            sum_tile_avx2::<true>(&t, &psi, w, scale, &mut runs, &mut keep);
+                        } else {
+                            sum_tile_avx2::<false>(&t, &psi, w, scale, &mut runs, &mut keep);
+                        }
+                    }
+                    assert_eq!(got, want, "avx2, round {round}, costs {costs}");
+                }
+            }
+        }
+    }
+}
