@@ -381,6 +381,7 @@ impl<'a> SpatialOrder<'a> {
 
     /// The 3x3 block of buckets around `(bx, by)`: one span of sorted indices per bucket row
     /// (empty where the row lies outside the grid), and their total length.
+    #[inline]
     fn block(&self, bx: usize, by: usize) -> ([Range<usize>; 3], usize) {
         let (x0, x1) = (bx.saturating_sub(1), (bx + 1).min(self.nbx - 1));
         let mut spans = [0..0, 0..0, 0..0];
@@ -406,10 +407,14 @@ impl<'a> SpatialOrder<'a> {
         tile: &mut Tile,
     ) {
         let cells = ci.len() * cj.len();
-        let blocks = spans.clone().map(|r| blocks::Span {
-            x: &self.xs[r.clone()],
-            y: &self.ys[r.clone()],
-            first: r.start,
+        // `from_fn`, not `[Range; 3]::map`, which stayed an out-of-line call per tile.
+        let blocks: [blocks::Span<'_>; 3] = std::array::from_fn(|t| {
+            let r = spans[t].clone();
+            blocks::Span {
+                x: &self.xs[r.clone()],
+                y: &self.ys[r.clone()],
+                first: r.start,
+            }
         });
         let tie = if cells > GROUPED_CELLS {
             tile.answers(cells);
