@@ -34,7 +34,9 @@ pub(crate) fn counting_sort<T: Sync, V: Copy + Default + Send>(
     let n: usize = parts.iter().map(|p| p.len()).sum();
     start.clear();
     start.resize(buckets + 1, 0);
-    out.clear();
+    // Not cleared: the scatter writes every one of the `n` places (the ranges' parts of `out`
+    // cover it, each holding exactly its range's items), so only a new length is filled
+    // (clearing rewrote 4 MB a step at a million agents).
     out.resize(n, V::default());
     let threads = if n < PARALLEL_ITEMS {
         1
@@ -167,17 +169,19 @@ mod tests {
             state ^= state << 17;
             (state % m) as u32
         };
-        // Sequential and parallel sizes, few and many buckets, empty buckets and parts.
+        // Sequential and parallel sizes, few and many buckets, empty buckets and parts; the
+        // buffers reused from the last sort (stale values, longer and shorter than needed).
+        let (mut start, mut out) = (vec![7; 2], vec![9u32; 5]);
         for (n, buckets) in [
             (0usize, 3usize),
             (1000, 7),
             (100_000, 5),
             (200_000, 150_000),
+            (1000, 7),
         ] {
             let keys: Vec<u32> = (0..n).map(|_| next(buckets as u64)).collect();
             let cut = n / 3;
             let parts = [&keys[..cut], &keys[cut..cut], &keys[cut..]];
-            let (mut start, mut out) = (vec![7; 2], vec![9u32; 5]);
             counting_sort(
                 &parts,
                 buckets,
