@@ -13,7 +13,8 @@
 //! branching loop of session 8 (which started each run from `0 + cell`: the same, since a
 //! -0 term adds to any sum as +0 does).
 //!
-//! Why branch-free: at 1024^2 cells x 10^5 agents runs are a cell or two long, and a branch
+//! Why branch-free (for tiles wider than two cells; narrower ones keep a branch per run,
+//! [`sum_tile_branching`]): at 1024^2 cells x 10^5 agents runs are a cell or two long, and a branch
 //! at each run's end, mispredicted at most of them, made this a quarter of the step. Here
 //! every cell either starts a run or extends the current one by a blend, and writes the run
 //! so far to the next place of a short list ([`RunList`]), which moves on only where a run
@@ -76,6 +77,10 @@ pub(crate) fn sum_tile<const COSTS: bool>(
     mut flush: impl FnMut(u32, Moments, u32),
 ) {
     debug_assert!(t.width <= RUN_LIST && t.d.len() == t.width * t.height);
+    if t.width <= BRANCHING_WIDTH {
+        sum_tile_branching::<COSTS>(t, psi, w, scale, &mut flush);
+        return;
+    }
     #[cfg(target_arch = "x86_64")]
     if std::arch::is_x86_feature_detected!("avx2") {
         // SAFETY: the CPU supports AVX2, checked just above.
@@ -83,6 +88,50 @@ pub(crate) fn sum_tile<const COSTS: bool>(
         return;
     }
     sum_tile_portable::<COSTS>(t, psi, w, scale, runs, &mut flush);
+}
+
+/// Tiles at most this wide are summed by [`sum_tile_branching`]: in rows of one or two cells
+/// (1024^2 cells x 10^6 agents: tiles of 2 x 2) a run ends at most once a row, and the
+/// list's flush loop, whose length varies tile by tile, cost more than the branch (measured,
+/// session 9: the sums took a quarter more instructions, single-threaded steps 3% longer).
+const BRANCHING_WIDTH: usize = 2;
+
+/// [`sum_tile`] with a branch at each run's end, which flushes the run: session 8's loop,
+/// for narrow tiles.
+fn sum_tile_branching<const COSTS: bool>(
+    t: &TileAnswers<'_>,
+    psi: &[f64],
+    w: usize,
+    scale: f64,
+    flush: &mut impl FnMut(u32, Moments, u32),
+) {
+    let width = t.width;
+    for r in 0..t.height {
+        let j = t.j0 + r;
+        let (jf, at) = (j as f64, j * w + t.i0);
+        let cells = r * width..(r + 1) * width;
+        let (psi, d, slot) = (&psi[at..at + width], &t.d[cells.clone()], &t.slot[cells]);
+        // The column as f64, counted (exact: below 2^53).
+        let mut fi = t.i0 as f64;
+        let mut s = slot[0];
+        let (mut sum, mut cells) = (Moments::default(), 0);
+        for ((&k, &d), &p) in slot.iter().zip(d).zip(psi) {
+            if k != s {
+                flush(s as u32, sum, cells);
+                (s, sum, cells) = (k, Moments::default(), 0);
+            }
+            let m = p * scale;
+            sum.mass += m;
+            sum.mi += m * fi;
+            sum.mj += m * jf;
+            if COSTS {
+                sum.cost += m * d;
+            }
+            fi += 1.0;
+            cells += 1;
+        }
+        flush(s as u32, sum, cells);
+    }
 }
 
 /// The rows of tile `t` as (row index, its `psi`, `d` and `slot`), each paired with the
@@ -256,7 +305,8 @@ mod tests {
         out
     }
 
-    /// Every build's runs equal the reference's bit for bit, on tiles of every width up to
+    /// Every way's runs (branching, branch-free portable and AVX2) equal the reference's bit
+    /// for bit, on tiles of every width up to
     /// the widest (lists flushed mid-tile), with agents in long runs, alternating every
     /// cell, in random runs, one agent for the whole tile, and zero and tiny densities.
     #[test]
@@ -307,6 +357,16 @@ mod tests {
             for costs in [false, true] {
                 let want = reference(&t, &psi, w, scale, costs);
                 let mut got = Vec::new();
+                let mut keep = |s: u32, m: Moments, cells: u32| {
+                    got.push((s, [m.mass, m.mi, m.mj, m.cost].map(f64::to_bits), cells));
+                };
+                if costs {
+                    sum_tile_branching::<true>(&t, &psi, w, scale, &mut keep);
+                } else {
+                    sum_tile_branching::<false>(&t, &psi, w, scale, &mut keep);
+                }
+                assert_eq!(got, want, "branching, round {round}, costs {costs}");
+                got.clear();
                 let mut keep = |s: u32, m: Moments, cells: u32| {
                     got.push((s, [m.mass, m.mi, m.mj, m.cost].map(f64::to_bits), cells));
                 };
