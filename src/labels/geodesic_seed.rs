@@ -29,7 +29,7 @@
 use super::geodesic::Metric;
 use super::{bucket_search, sweep, NO_LABEL};
 use crate::engine::SWEEP_AGENTS_PER_COLUMN;
-use crate::obstacles::Mask;
+use crate::obstacles::{Mask, RowScratch};
 use crate::world::Frame;
 use glam::DVec2;
 use rayon::prelude::*;
@@ -111,66 +111,71 @@ pub(super) fn settle_visible(
     };
     // Each row settles its runs and lists the free cells of the spans it does not settle
     // (runs and spans cover the row in order, so the list ascends).
+    // (Each rayon job's runs share one scratch for their line of sight.)
     let unsettled: Vec<Vec<usize>> = labels
         .par_chunks_mut(w)
         .zip(rows)
         .enumerate()
-        .map(|(j, (owners, mut lengths))| {
-            let blocked = &blocked[j * w..(j + 1) * w];
-            if let Some(lengths) = lengths.as_deref_mut() {
-                lengths.fill(f64::INFINITY);
-            }
-            let mut unsettled = Vec::new();
-            let mut settle = |i0: usize, i1: usize, k: usize| {
-                // The spans cover the row, so each writes all its owners (no fill before).
-                let unseen = |owners: &mut [u32], out: &mut Vec<usize>, span: Range<usize>| {
-                    owners[span.clone()].fill(NO_LABEL);
-                    out.extend(span.filter(|&i| !blocked[i]).map(|i| j * w + i));
-                };
-                let Some(a) = inside[k] else {
-                    unseen(owners, &mut unsettled, i0..i1);
-                    return;
-                };
-                let y = j as f64 - a.y;
-                let id = ids[k];
-                mask.visible_along_row(a, j as i64, i0 as i64..i1 as i64, |span, seen| {
-                    let span = span.start as usize..span.end as usize;
-                    if !seen {
-                        unseen(owners, &mut unsettled, span);
+        .map_init(
+            RowScratch::default,
+            |scratch, (j, (owners, mut lengths))| {
+                let blocked = &blocked[j * w..(j + 1) * w];
+                if let Some(lengths) = lengths.as_deref_mut() {
+                    lengths.fill(f64::INFINITY);
+                }
+                let mut unsettled = Vec::new();
+                let mut settle = |i0: usize, i1: usize, k: usize| {
+                    // The spans cover the row, so each writes all its owners (no fill before).
+                    let unseen = |owners: &mut [u32], out: &mut Vec<usize>, span: Range<usize>| {
+                        owners[span.clone()].fill(NO_LABEL);
+                        out.extend(span.filter(|&i| !blocked[i]).map(|i| j * w + i));
+                    };
+                    let Some(a) = inside[k] else {
+                        unseen(owners, &mut unsettled, i0..i1);
                         return;
-                    }
-                    // The owner, or NO_LABEL (all ones) on a blocked cell, branch-free, from
-                    // a local copy: read through `ids` (or a captured reference) it was
-                    // reloaded at every cell, and the loop did not vectorise.
-                    let owner = id;
-                    for (o, &b) in owners[span.clone()].iter_mut().zip(&blocked[span.clone()]) {
-                        *o = owner | (b as u32).wrapping_neg();
-                    }
-                    if let Some(lengths) = lengths.as_deref_mut() {
-                        for i in span.filter(|&i| !blocked[i]) {
-                            lengths[i] = metric.len(DVec2::new(i as f64 - a.x, y));
+                    };
+                    let y = j as f64 - a.y;
+                    let id = ids[k];
+                    let cols = i0 as i64..i1 as i64;
+                    mask.visible_along_row_in(scratch, a, j as i64, cols, |span, seen| {
+                        let span = span.start as usize..span.end as usize;
+                        if !seen {
+                            unseen(owners, &mut unsettled, span);
+                            return;
                         }
-                    }
-                });
-            };
-            match &runs {
-                Some(r) => r
-                    .row(j)
-                    .for_each(|(i0, i1, k)| settle(i0 as usize, i1 as usize, k as usize)),
-                None => {
-                    let labels = &nearest[j * w..(j + 1) * w];
-                    let mut i0 = 0;
-                    for i in 1..=w {
-                        if i == w || labels[i] != labels[i0] {
-                            settle(i0, i, labels[i0] as usize);
-                            i0 = i;
+                        // The owner, or NO_LABEL (all ones) on a blocked cell, branch-free, from
+                        // a local copy: read through `ids` (or a captured reference) it was
+                        // reloaded at every cell, and the loop did not vectorise.
+                        let owner = id;
+                        for (o, &b) in owners[span.clone()].iter_mut().zip(&blocked[span.clone()]) {
+                            *o = owner | (b as u32).wrapping_neg();
+                        }
+                        if let Some(lengths) = lengths.as_deref_mut() {
+                            for i in span.filter(|&i| !blocked[i]) {
+                                lengths[i] = metric.len(DVec2::new(i as f64 - a.x, y));
+                            }
+                        }
+                    });
+                };
+                match &runs {
+                    Some(r) => r
+                        .row(j)
+                        .for_each(|(i0, i1, k)| settle(i0 as usize, i1 as usize, k as usize)),
+                    None => {
+                        let labels = &nearest[j * w..(j + 1) * w];
+                        let mut i0 = 0;
+                        for i in 1..=w {
+                            if i == w || labels[i] != labels[i0] {
+                                settle(i0, i, labels[i0] as usize);
+                                i0 = i;
+                            }
                         }
                     }
                 }
-            }
-            debug_assert!(unsettled.is_sorted());
-            unsettled
-        })
+                debug_assert!(unsettled.is_sorted());
+                unsettled
+            },
+        )
         .collect();
     Seeds {
         labels,

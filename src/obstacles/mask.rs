@@ -183,6 +183,19 @@ impl Mask {
         a: DVec2,
         j: i64,
         cols: std::ops::Range<i64>,
+        see: impl FnMut(std::ops::Range<i64>, bool),
+    ) {
+        self.visible_along_row_in(&mut RowScratch::default(), a, j, cols, see);
+    }
+
+    /// [`Mask::visible_along_row`] in the memory of `scratch` (the same answers): a caller
+    /// deciding many runs keeps one, so that a run allocates nothing.
+    pub fn visible_along_row_in(
+        &self,
+        scratch: &mut RowScratch,
+        a: DVec2,
+        j: i64,
+        cols: std::ops::Range<i64>,
         mut see: impl FnMut(std::ops::Range<i64>, bool),
     ) {
         if cols.is_empty() {
@@ -190,15 +203,21 @@ impl Mask {
         }
         // The boxes' shadows on the row, once for the run: a cell well inside one is hidden,
         // well outside all is seen; only cells near a shadow's end take the exact test.
-        let shadows = (self.rects.tests() <= ROW_RECTS_MAX)
-            .then(|| {
-                self.rects
-                    .row_shadows(a, j as f64, cols.start as f64, (cols.end - 1) as f64)
-            })
-            .flatten();
-        if let Some(shadows) = shadows {
+        let (x0, x1) = (cols.start as f64, (cols.end - 1) as f64);
+        let by_shadows = self.rects.tests() <= ROW_RECTS_MAX
+            && self
+                .rects
+                .row_shadows_into(a, j as f64, x0, x1, &mut scratch.shadows);
+        if by_shadows {
             let centre = |i: i64| DVec2::new(i as f64, j as f64);
-            for (span, decided) in shadow_spans(&shadows, cols) {
+            let RowScratch {
+                shadows,
+                hidden,
+                unsure,
+                spans,
+            } = scratch;
+            shadow_spans(shadows, cols, (hidden, unsure), spans);
+            for (span, decided) in spans.drain(..) {
                 match decided {
                     Some(v) => see(span, v),
                     None => span.for_each(|i| see(i..i + 1, self.visible(a, centre(i)))),
@@ -288,51 +307,65 @@ impl Mask {
 /// float comparisons as the per-cell rule decide each span's ends: `x > v` for integer `x`
 /// is `x >= floor(v) + 1`, and the unsure columns (one or two per end) are found among
 /// the integers next to each end and kept only when the rule's own test holds.
+/// The spans go to `out` (emptied first); `hidden` and `unsure` are scratch.
 fn shadow_spans(
     shadows: &[(f64, f64)],
     cols: std::ops::Range<i64>,
-) -> Vec<(std::ops::Range<i64>, Option<bool>)> {
+    (hidden, unsure): (&mut Vec<(i64, i64)>, &mut Vec<i64>),
+    out: &mut Vec<(std::ops::Range<i64>, Option<bool>)>,
+) {
     let band = SHADOW_BAND;
     let (lo, hi) = (cols.start as f64, cols.end as f64);
     // Hidden column ranges, clamped to `cols` (ends may be infinite).
-    let mut hidden: Vec<(i64, i64)> = shadows
-        .iter()
-        .map(|&(l, r)| {
-            let first = ((l + band).floor() + 1.0).clamp(lo, hi) as i64;
-            let last = ((r - band).ceil() - 1.0).clamp(lo - 1.0, hi - 1.0) as i64;
-            (first, last + 1)
-        })
-        .filter(|(a, b)| a < b)
-        .collect();
+    hidden.clear();
+    hidden.extend(
+        shadows
+            .iter()
+            .map(|&(l, r)| {
+                let first = ((l + band).floor() + 1.0).clamp(lo, hi) as i64;
+                let last = ((r - band).ceil() - 1.0).clamp(lo - 1.0, hi - 1.0) as i64;
+                (first, last + 1)
+            })
+            .filter(|(a, b)| a < b),
+    );
     hidden.sort_unstable();
-    let mut merged: Vec<(i64, i64)> = Vec::with_capacity(hidden.len());
-    for (a, b) in hidden {
-        match merged.last_mut() {
+    // Overlapping ranges merged, in place.
+    let mut kept = 0usize;
+    for t in 0..hidden.len() {
+        let (a, b) = hidden[t];
+        match kept.checked_sub(1).map(|m| &mut hidden[m]) {
             Some(m) if a <= m.1 => m.1 = m.1.max(b),
-            _ => merged.push((a, b)),
+            _ => {
+                hidden[kept] = (a, b);
+                kept += 1;
+            }
         }
     }
+    hidden.truncate(kept);
+    let merged = &hidden[..];
     let is_hidden = |x: i64| merged.iter().any(|&(a, b)| a <= x && x < b);
-    let mut unsure: Vec<i64> = shadows
-        .iter()
-        .flat_map(|&(l, r)| [l, r])
-        .filter(|e| e.is_finite())
-        .flat_map(|e| {
-            let x = e.round() as i64;
-            x - 1..=x + 1
-        })
-        .filter(|&x| cols.contains(&x) && !is_hidden(x))
-        .filter(|&x| {
-            let x = x as f64;
-            shadows
-                .iter()
-                .any(|&(l, r)| (x - l).abs() <= band || (x - r).abs() <= band)
-        })
-        .collect();
+    unsure.clear();
+    unsure.extend(
+        shadows
+            .iter()
+            .flat_map(|&(l, r)| [l, r])
+            .filter(|e| e.is_finite())
+            .flat_map(|e| {
+                let x = e.round() as i64;
+                x - 1..=x + 1
+            })
+            .filter(|&x| cols.contains(&x) && !is_hidden(x))
+            .filter(|&x| {
+                let x = x as f64;
+                shadows
+                    .iter()
+                    .any(|&(l, r)| (x - l).abs() <= band || (x - r).abs() <= band)
+            }),
+    );
     unsure.sort_unstable();
     unsure.dedup();
     // Walk the columns: seen up to the next hidden range or unsure column.
-    let mut out = Vec::with_capacity(2 * (merged.len() + unsure.len()) + 1);
+    out.clear();
     let (mut h, mut u) = (merged.iter().peekable(), unsure.iter().peekable());
     let mut i = cols.start;
     while i < cols.end {
@@ -355,7 +388,18 @@ fn shadow_spans(
         out.push((i..stop, Some(true)));
         i = stop;
     }
-    out
+}
+
+/// The memory [`Mask::visible_along_row_in`] works in: a row run's shadows, hidden column
+/// ranges, unsure columns and spans. Five small vectors allocated and freed per run cost
+/// the seeds (`labels/geodesic_seed.rs`, thousands of runs a step) about as much as their
+/// arithmetic.
+#[derive(Debug, Default)]
+pub struct RowScratch {
+    shadows: Vec<(f64, f64)>,
+    hidden: Vec<(i64, i64)>,
+    unsure: Vec<i64>,
+    spans: Vec<(std::ops::Range<i64>, Option<bool>)>,
 }
 
 /// Rectangle tests that cost about as much as walking one cell (a box test is a few
@@ -537,8 +581,9 @@ mod tests {
     /// A row run decided by the boxes' shadows (`BlockedRects::row_shadows`) sees exactly
     /// what the per-cell test sees, on random masks (with and without pinches), from
     /// agents at random points, cell centres, corners, and just off grid lines (inside and
-    /// outside the guard); most runs take the shadows, they hide cells, and most cells are
-    /// decided in spans of several cells at once.
+    /// outside the guard), half of them in one scratch kept from run to run; most runs take
+    /// the shadows, they hide cells, and most cells are decided in spans of several cells at
+    /// once.
     #[test]
     fn row_shadows_see_what_each_cell_sees() {
         use rand::{Rng, SeedableRng};
@@ -547,6 +592,7 @@ mod tests {
         let (mut runs, mut by_shadow, mut hidden) = (0usize, 0usize, 0usize);
         // Cells decided in spans of more than one cell (the whole-span answers).
         let mut in_spans = 0usize;
+        let mut scratch = RowScratch::default();
         for map in 0..60 {
             let m = random_mask(&mut r, w, h, [0, 0, 3][map % 3]);
             for k in 0..200 {
@@ -560,14 +606,21 @@ mod tests {
                 let i0 = r.random_range(0..w);
                 let i1 = r.random_range(i0 + 1..=w);
                 let mut seen = Vec::new();
-                m.visible_along_row(a, j, i0..i1, |span, v| {
+                let see = |span: std::ops::Range<i64>, v| {
                     in_spans += if span.end - span.start > 1 {
                         span.end - span.start
                     } else {
                         0
                     } as usize;
                     seen.extend(span.map(|i| (i, v)));
-                });
+                };
+                // Every other run in the scratch the runs before left behind (other masks',
+                // agents' and rows'), as the seeds reuse it.
+                if k % 2 == 0 {
+                    m.visible_along_row(a, j, i0..i1, see);
+                } else {
+                    m.visible_along_row_in(&mut scratch, a, j, i0..i1, see);
+                }
                 let each: Vec<_> = (i0..i1)
                     .map(|i| (i, m.visible(a, p(i as f64, j as f64))))
                     .collect();

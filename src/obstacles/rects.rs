@@ -195,7 +195,24 @@ impl BlockedRects {
     /// a.x + (x1 - a.x) / t)`; both ends are monotone in `t`, so the union over `t` is the
     /// open interval between their extremes at `t0` and `t1` (an end at `t = 0` is
     /// infinite: `a` within the slab sees the box's shadow run to the grid's edge).
+    #[cfg(test)]
     pub fn row_shadows(&self, a: DVec2, j: f64, x0: f64, x1: f64) -> Option<Vec<(f64, f64)>> {
+        let mut shadows = Vec::new();
+        self.row_shadows_into(a, j, x0, x1, &mut shadows)
+            .then_some(shadows)
+    }
+
+    /// [`BlockedRects::row_shadows`] into `shadows` (emptied first): whether it applies
+    /// (`Some`), the intervals left in `shadows`.
+    pub fn row_shadows_into(
+        &self,
+        a: DVec2,
+        j: f64,
+        x0: f64,
+        x1: f64,
+        shadows: &mut Vec<(f64, f64)>,
+    ) -> bool {
+        shadows.clear();
         let s = j - a.y;
         let (lo, hi) = (a.min(DVec2::new(x0, j)), a.max(DVec2::new(x1, j)));
         if s.abs() < SHADOW_GUARD
@@ -206,19 +223,18 @@ impl BlockedRects {
                 .iter()
                 .any(|c| c.cmpge(lo).all() && c.cmple(hi).all())
         {
-            return None;
+            return false;
         }
-        let mut shadows = Vec::new();
         for &[bx0, bx1, by0, by1] in &self.boxes {
             if hi.x <= bx0 || lo.x >= bx1 || hi.y <= by0 || lo.y >= by1 {
                 continue;
             }
             let near = |p: f64, l: f64| (p - l).abs() < SHADOW_GUARD;
             if near(a.x, bx0) || near(a.x, bx1) || near(a.y, by0) || near(a.y, by1) {
-                return None;
+                return false;
             }
             if a.x > bx0 && a.x < bx1 && a.y > by0 && a.y < by1 {
-                return None;
+                return false;
             }
             let (ta, tb) = ((by0 - a.y) / s, (by1 - a.y) / s);
             let (t0, t1) = (ta.min(tb).max(0.0), ta.max(tb).min(1.0));
@@ -232,7 +248,7 @@ impl BlockedRects {
                 shadows.push((left, right));
             }
         }
-        Some(shadows)
+        true
     }
 }
 
