@@ -22,3 +22,24 @@ pub(crate) fn vectorised<R>(f: impl FnOnce() -> R) -> R {
 unsafe fn avx2<R>(f: impl FnOnce() -> R) -> R {
     f()
 }
+
+/// Asks for the cache lines of `*at` (both, where it straddles two) in the cache for
+/// reading, without waiting for them. Only a hint: any address is allowed, nothing is read
+/// or written. Does nothing off x86-64.
+#[inline(always)]
+pub(crate) fn prefetch_read<X>(at: *const X) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        use std::arch::x86_64::{_mm_prefetch, _MM_HINT_T0};
+        let first = at.cast::<i8>();
+        let last = first.wrapping_add(std::mem::size_of::<X>().max(1) - 1);
+        // SAFETY: a prefetch does not access memory (an invalid address is ignored); SSE is
+        // part of the x86-64 baseline.
+        unsafe {
+            _mm_prefetch::<_MM_HINT_T0>(first);
+            _mm_prefetch::<_MM_HINT_T0>(last);
+        }
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = at;
+}

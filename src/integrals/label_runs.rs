@@ -26,6 +26,9 @@ use crate::labels::sweep::Runs;
 use crate::world::Frame;
 use glam::DVec2;
 
+/// How many rows ahead [`integrate`] asks for the prefix sums its runs will read.
+const SUMS_AHEAD: usize = 2;
+
 /// Rows per parallel piece of [`runs_of`].
 const ROWS_PER_PIECE: usize = 32;
 
@@ -106,8 +109,18 @@ pub fn integrate(
     let d = frame.cell_size();
     let n = positions.len();
     let w = runs.width as usize;
+    let h = runs.height();
     // Accumulator `n` collects the uncovered Psi (unscaled) in its mass.
-    let mut acc = banded(runs.height(), n + 1, runs.start.len(), |j, acc| {
+    let mut acc = banded(h, n + 1, runs.start.len(), |j, acc| {
+        // The prefix sums at the run ends of a row a few ahead, asked for now: each is a
+        // cache miss (the sums grid is many times the cache), which the few operations per
+        // run did not hide (most of this loop's time, session 9's profile).
+        if j + SUMS_AHEAD < h {
+            let ahead = j + SUMS_AHEAD;
+            runs.row(ahead)
+                .for_each(|(a, _, _)| sums.prefetch(ahead, a));
+            sums.prefetch(ahead, runs.width);
+        }
         for (a, e, k) in runs.row(j) {
             if (k as usize) < n {
                 add_run(acc, j, a, e, k, sums.span(j, a, e), &grid, d);

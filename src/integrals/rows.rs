@@ -99,6 +99,17 @@ impl RowSums {
             });
     }
 
+    /// Asks for the cache lines of row `j`'s prefix sum before column `a` (as [`RowSums::span`]
+    /// reads it), without waiting for them: the sums are 24 bytes a cell (25 MB at 1024^2),
+    /// and a run's two ends are each a cache miss the arithmetic between them does not
+    /// hide. Only a hint: nothing is read; out-of-range arguments ask for nothing.
+    #[inline]
+    pub(crate) fn prefetch(&self, j: usize, a: u32) {
+        if let Some(entry) = self.sums.get(j * (self.width + 1) + a as usize) {
+            crate::simd::prefetch_read(entry);
+        }
+    }
+
     /// `(sum Psi, sum Psi i, sum Psi i^2)` over columns `a..b` of row `j`.
     pub(crate) fn span(&self, j: usize, a: u32, b: u32) -> (f64, f64, f64) {
         let row = j * (self.width + 1);
