@@ -53,15 +53,6 @@ impl View<'_> {
         name
     }
 
-    /// A changeable cell's index into `keys` and `paths`, `None` for a fixed one.
-    #[inline]
-    fn changeable(&self, c: usize) -> Option<usize> {
-        match self.slot[c] {
-            FIXED => None,
-            k => Some(k as usize - self.base),
-        }
-    }
-
     #[inline]
     pub fn key(&self, c: usize) -> Key {
         match self.slot[c] {
@@ -225,17 +216,27 @@ impl Relax<'_> {
             // Popped cells are free (settled, changeable or an agent's free cell).
             debug_assert!(!blocked_in(near, 0, 0));
             let open = OPEN[near as usize];
-            for (t, &(di, dj)) in NEIGHBOURS.iter().enumerate() {
-                if open >> t & 1 == 0 {
-                    continue;
+            // The open neighbours' slots first, all at once (independent loads, where one
+            // after the other each waited on the last one's branch), and which of them are
+            // changeable: only those are visited.
+            let mut slots = [FIXED; 8];
+            let mut todo = 0u8;
+            for (t, k) in slots.iter_mut().enumerate() {
+                if open >> t & 1 != 0 {
+                    // (In the grid: cells outside it are blocked.)
+                    *k = view.slot[(c as i64 + step[t]) as usize];
+                    todo |= u8::from(*k != FIXED) << t;
                 }
+            }
+            while todo != 0 {
+                // Ascending `t`: the order of NEIGHBOURS.
+                let t = todo.trailing_zeros() as usize;
+                todo &= todo - 1;
+                let (di, dj) = NEIGHBOURS[t];
                 let (ni, nj) = (ci + di, cj + dj);
-                // (In the grid: cells outside it are blocked.)
                 let n = (c as i64 + step[t]) as usize;
                 debug_assert_eq!(n as i64, nj * w + ni);
-                let Some(k) = view.changeable(n) else {
-                    continue;
-                };
+                let k = slots[t] as usize - view.base;
                 let Held {
                     dist,
                     owner: held_owner,
