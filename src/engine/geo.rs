@@ -112,35 +112,40 @@ impl GeoStep {
         let (labels, geodesic) = self.labels(frame, positions);
         let runs = label_runs::runs_of(&labels, frame.grid.width as usize);
         let blocked = self.mask.as_ref().map(Mask::blocked_cells);
-        let (agents, uncovered) =
-            label_runs::integrate(frame, sums, psi, blocked, &runs, positions, bound);
-        let neighbours = if plan.neighbours {
-            let mut pairs = crate::neighbours::pairs_from_runs(&runs);
-            pairs.retain(|&(_, l)| l != NO_LABEL);
-            pairs
-        } else {
-            Vec::new()
-        };
-        let targets = match (&self.mask, &geodesic) {
-            (Some(mask), Some(first)) => {
-                let w = runs.width as usize;
-                let spans = (0..runs.height()).flat_map(|j| {
-                    runs.row(j)
-                        .map(move |(a, e, k)| (j * w + a as usize..j * w + e as usize, k))
-                });
-                let goals = goal_cells(frame, self.motion.as_ref(), &labels, spans, &agents);
-                Some(steer(
-                    frame,
-                    mask,
-                    self.motion.as_ref(),
-                    &goals,
-                    first,
-                    &agents,
-                    positions,
-                ))
-            }
-            _ => None,
-        };
+        // The neighbour pairs beside the integrals and the steering targets (which need the
+        // integrals): the goals and targets are serial, and on two cores the other one
+        // would otherwise idle through them.
+        let ((agents, uncovered, targets), neighbours) = rayon::join(
+            || {
+                let (agents, uncovered) =
+                    label_runs::integrate(frame, sums, psi, blocked, &runs, positions, bound);
+                let targets = match (&self.mask, &geodesic) {
+                    (Some(mask), Some(first)) => {
+                        let w = runs.width as usize;
+                        let spans = (0..runs.height()).flat_map(|j| {
+                            runs.row(j)
+                                .map(move |(a, e, k)| (j * w + a as usize..j * w + e as usize, k))
+                        });
+                        let motion = self.motion.as_ref();
+                        let goals = goal_cells(frame, motion, &labels, spans, &agents);
+                        Some(steer(
+                            frame, mask, motion, &goals, first, &agents, positions,
+                        ))
+                    }
+                    _ => None,
+                };
+                (agents, uncovered, targets)
+            },
+            || {
+                if plan.neighbours {
+                    let mut pairs = crate::neighbours::pairs_from_runs(&runs);
+                    pairs.retain(|&(_, l)| l != NO_LABEL);
+                    pairs
+                } else {
+                    Vec::new()
+                }
+            },
+        );
         let labels = match geodesic {
             Some(_) if !plan.read_labels => {
                 self.buffers.lock().recycle_labels(labels);
