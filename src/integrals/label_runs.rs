@@ -20,14 +20,11 @@
 //! bands are summed and merged in a fixed order, so the result is deterministic.
 
 use super::cpu::{banded, finish};
-use super::rows::{add_run, grid_positions, RowSums};
+use super::rows::{add_run, grid_positions, RowSums, SUMS_AHEAD};
 use super::AgentCell;
 use crate::labels::sweep::Runs;
 use crate::world::Frame;
 use glam::DVec2;
-
-/// How many rows ahead [`integrate`] asks for the prefix sums its runs will read.
-const SUMS_AHEAD: usize = 2;
 
 /// Rows per parallel piece of [`runs_of`].
 const ROWS_PER_PIECE: usize = 32;
@@ -112,15 +109,7 @@ pub fn integrate(
     let h = runs.height();
     // Accumulator `n` collects the uncovered Psi (unscaled) in its mass.
     let mut acc = banded(h, n + 1, runs.start.len(), |j, acc| {
-        // The prefix sums at the run ends of a row a few ahead, asked for now: each is a
-        // cache miss (the sums grid is many times the cache), which the few operations per
-        // run did not hide (most of this loop's time, session 9's profile).
-        if j + SUMS_AHEAD < h {
-            let ahead = j + SUMS_AHEAD;
-            runs.row(ahead)
-                .for_each(|(a, _, _)| sums.prefetch(ahead, a));
-            sums.prefetch(ahead, runs.width);
-        }
+        sums.prefetch_runs(runs, j + SUMS_AHEAD);
         for (a, e, k) in runs.row(j) {
             if (k as usize) < n {
                 add_run(acc, j, a, e, k, sums.span(j, a, e), &grid, d);

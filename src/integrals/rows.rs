@@ -110,6 +110,17 @@ impl RowSums {
         }
     }
 
+    /// Asks for the prefix sums at every run end of row `j` of `runs` (nothing past the last
+    /// row): [`integrate`]'s loops call it [`SUMS_AHEAD`] rows ahead of the row they sum, so
+    /// that the run ends' cache misses overlap the rows between.
+    #[inline]
+    pub(crate) fn prefetch_runs(&self, runs: &Runs, j: usize) {
+        if j < runs.height() {
+            runs.row(j).for_each(|(a, _, _)| self.prefetch(j, a));
+            self.prefetch(j, runs.width);
+        }
+    }
+
     /// `(sum Psi, sum Psi i, sum Psi i^2)` over columns `a..b` of row `j`.
     pub(crate) fn span(&self, j: usize, a: u32, b: u32) -> (f64, f64, f64) {
         let row = j * (self.width + 1);
@@ -121,6 +132,12 @@ impl RowSums {
         )
     }
 }
+
+/// How many rows ahead of the row it sums an integration asks for the prefix sums its runs
+/// will read ([`RowSums::prefetch_runs`]): the sums are 24 bytes a cell, many times the
+/// cache, and each run end was a cache miss the few operations per run did not hide (most of
+/// the geodesic integration's time in session 9's profile).
+pub(crate) const SUMS_AHEAD: usize = 2;
 
 /// Per-agent integrals from label runs and row sums; `bound` sets the emptiness threshold
 /// exactly as in [`super::cpu::integrate`].
@@ -138,6 +155,7 @@ pub fn integrate(
         positions.len(),
         runs.start.len(),
         |j, acc| {
+            sums.prefetch_runs(runs, j + SUMS_AHEAD);
             for (a, e, k) in runs.row(j) {
                 add_run(acc, j, a, e, k, sums.span(j, a, e), &grid, d);
             }
