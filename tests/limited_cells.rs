@@ -78,7 +78,15 @@ fn range_limited_cells_equal_brute_force() {
     let psi = density.at(0.0).sample_grid(&frame);
     let mut r = rng(7);
     for swarm in Swarm::ALL {
-        for (n, range) in [(1usize, 2.5), (7, 1.3), (40, 0.6), (40, 100.0)] {
+        // 200 agents on a 64-wide grid: more agents than the grid has columns.
+        for (n, range) in [
+            (1usize, 2.5),
+            (7, 1.3),
+            (40, 0.6),
+            (40, 100.0),
+            (200, 0.6),
+            (200, 100.0),
+        ] {
             let p = swarm.positions(n, &world(), 64, r.random());
             let stats = engine(grid, None, Some(range))
                 .integrate(&density, 0.0, &p)

@@ -89,6 +89,9 @@ impl GeoStep {
                 }
             }
             None => {
+                // Not the row sweeps of the obstacle-free step, though they cost 15x less at
+                // 1024^2, N = 100: they may settle a near-tie (to rounding) either way, and
+                // the r-limited labels are exact against brute force, ties to the lower index.
                 let mut l = labels::bucket_search::exact_labels(frame, positions);
                 if let Some(r) = self.range {
                     geodesic::limit_to_range(frame, &mut l, positions, r);

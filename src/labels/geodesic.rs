@@ -366,14 +366,22 @@ pub(super) fn labels_in_pieces(
 /// Cells farther than `range` (m, Euclidean) from their owner become [`NO_LABEL`]: the
 /// r-limited Voronoi cells of an obstacle-free world, from exact labels.
 pub fn limit_to_range(frame: &Frame, labels: &mut [u32], positions: &[DVec2], range: f64) {
-    let w = frame.grid.width as usize;
+    let w = (frame.grid.width as usize).max(1);
     let r2 = range * range;
-    for (c, l) in labels.iter_mut().enumerate() {
-        if let Some(p) = positions.get(*l as usize) {
-            let q = frame.cell_centre((c % w) as u32, (c / w) as u32);
-            if (q - *p).length_squared() > r2 {
-                *l = NO_LABEL;
+    let cut = |(j, row): (usize, &mut [u32])| {
+        for (i, l) in row.iter_mut().enumerate() {
+            if let Some(p) = positions.get(*l as usize) {
+                let q = frame.cell_centre(i as u32, j as u32);
+                if (q - *p).length_squared() > r2 {
+                    *l = NO_LABEL;
+                }
             }
         }
+    };
+    if labels.len() < crate::parallel::SMALL_WORK {
+        labels.chunks_mut(w).enumerate().for_each(cut);
+    } else {
+        use rayon::prelude::*;
+        labels.par_chunks_mut(w).enumerate().for_each(cut);
     }
 }
