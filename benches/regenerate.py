@@ -55,6 +55,8 @@ SCALE_TARGETS = {(1024, 100_000): 30.0, (1024, 1_000_000): 30.0, (4096, 1_000_00
 GEODESIC_TARGET = 5.0
 # Alternated rounds (obstacle-free, then geodesic) that decide that target.
 GEODESIC_ROUNDS = 15
+# Alternated rounds (cKDTree, then swarmcover) behind each scale row.
+SCALE_ROUNDS = 5
 # Issue 13's frame target: CPU time (ms) to draw and encode one 800^2 paper frame.
 FRAME_TARGET_MS = 2.0
 
@@ -226,16 +228,26 @@ def measure_peers(run: Run) -> tuple[dict, str]:
 def measure_scale(run: Run) -> tuple[dict, str]:
     s = run.size
     data = peers(run, "scale", s["scale_grids"], s["scale_agents"], "ckdtree",
-                 ["--no-cc", "--no-gpu", "--masses-only", "--own-repeats", "15"])
+                 ["--no-cc", "--no-gpu", "--masses-only", "--own-repeats", "15", "--rounds", str(SCALE_ROUNDS)])
     out = [f"swarmcover's step: {data['swarmcover_step']}.", "",
            "| grid | N | cKDTree ms | swarmcover cpu ms | ratio | target |", "|---|---|---:|---:|---:|---:|"]
     for row in data["results"]:
         k, c = peer_ms(row, "ckdtree"), peer_ms(row, "swarmcover-cpu")
         target = SCALE_TARGETS.get((row["grid"], row["n"]))
         ratio = k / c if k and c else None
+        if "rounds" in row:
+            # Alternated rounds: the medians, and the ratio is the median of the per-round ratios.
+            rounds = row["rounds"]
+            k, c = median(rounds["peer_s"]) * 1e3, median(rounds["own_s"]) * 1e3
+            ratio = median(rounds["ratios"])
+        spread = (f" ({min(row['rounds']['ratios']):.1f}-{max(row['rounds']['ratios']):.1f})"
+                  if "rounds" in row else "")
         verdict = "-" if target is None else f"{target:.0f}x ({'met' if ratio and ratio >= target else 'not met'})"
         out.append(f"| {row['grid']}^2 | {fmt_n(row['n'])} | {fmt_ms(k) if k else '-'} | {fmt_ms(c) if c else '-'} | "
-                   f"{f'{ratio:.1f}x' if ratio else '-'} | {verdict} |")
+                   f"{f'{ratio:.1f}x' if ratio else '-'}{spread} | {verdict} |")
+    if any("rounds" in row for row in data["results"]):
+        out += ["", f"Each row: {SCALE_ROUNDS} alternated rounds (the cKDTree step over 3 steps, then swarmcover's "
+                "over 15), the medians of each column, and the median of the per-round ratios with their range."]
     out += ["", run.stamp(data["load"])]
     return data, "\n".join(out)
 

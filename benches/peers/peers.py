@@ -260,6 +260,9 @@ def main():
     ap.add_argument("--own-repeats", type=int,
                     help="timed steps of swarmcover's own step (default --repeats): a step of a few ms is "
                          "cheap to repeat, and its median over more steps drifts less on a shared machine")
+    ap.add_argument("--rounds", type=int, default=1,
+                    help="time the cKDTree peer and swarmcover's CPU step this many times each, alternated, "
+                         "and keep every round (a ratio from one round drifts with a shared machine's load)")
     ap.add_argument("--budget", type=float, default=20.0, help="seconds of timed steps per peer and config")
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--truncation", type=float, default=8.0,
@@ -375,6 +378,9 @@ def main():
                     msg = getattr(e, "stderr", None) or str(e)
                     row["peers"][name] = dict(error=msg.strip())
                     print(f"{side}^2 N={n} {name}: {msg.strip()}", file=sys.stderr)
+            alternate_rounds(a, row, lambda: ckdtree_step(grid, p),
+                             lambda: swarmcover_bench(a.swarmcover, side, spec, csv, "cpu",
+                                                      a.own_repeats or a.repeats, a.masses_only)[0])
             results.append(row)
 
     step = swarmcover_step(a.masses_only)
@@ -384,6 +390,22 @@ def main():
     if a.json:
         with open(a.json, "w") as f:
             json.dump(dict(results=results, cc_error=cc_error, swarmcover_step=step), f, indent=1)
+
+
+def alternate_rounds(a, row, peer_step, own_seconds):
+    """With --rounds R > 1: R - 1 more rounds of (the cKDTree peer, then swarmcover's CPU step)
+    after the first, kept in row["rounds"] with each round's ratio (peer / swarmcover)."""
+    peer, own = row["peers"].get("ckdtree", {}), row["peers"].get("swarmcover-cpu", {})
+    if a.rounds <= 1 or "s_per_step" not in peer or "s_per_step" not in own:
+        return
+    peer_s, own_s = [peer["s_per_step"]], [own["s_per_step"]]
+    for _ in range(a.rounds - 1):
+        peer_s.append(timed(peer_step, a.repeats, a.budget)[0])
+        own_s.append(own_seconds())
+    ratios = [x / y for x, y in zip(peer_s, own_s)]
+    row["rounds"] = dict(peer="ckdtree", peer_s=peer_s, own_s=own_s, ratios=ratios)
+    print(f"{row['grid']}^2 N={row['n']}: {a.rounds} alternated rounds, cKDTree / swarmcover "
+          + ", ".join(f"{r:.1f}x" for r in ratios), file=sys.stderr)
 
 
 def swarmcover_step(masses_only):
