@@ -100,7 +100,10 @@ class Run:
         self.quick = quick
         self.size = sizes(quick)
         self.commit = sh(["git", "rev-parse", "--short", "HEAD"]).strip()
-        dirty = sh(["git", "status", "--porcelain", "--untracked-files=no"]).strip()
+        # The documents and figure this script writes do not make the code measured "changed".
+        own = [str(d.relative_to(ROOT)) for d in DOCS] + ["docs/img/scaling.png", "docs/img/scaling-bench.json"]
+        dirty = sh(["git", "status", "--porcelain", "--untracked-files=no", "--", "."]
+                   + [f":(exclude){o}" for o in own]).strip()
         if dirty:
             self.commit += " + local changes"
         self.date = datetime.date.today().isoformat()
