@@ -29,17 +29,32 @@ unsafe fn avx2<R>(f: impl FnOnce() -> R) -> R {
 #[inline(always)]
 pub(crate) fn prefetch_read<X>(at: *const X) {
     #[cfg(target_arch = "x86_64")]
-    {
-        use std::arch::x86_64::{_mm_prefetch, _MM_HINT_T0};
-        let first = at.cast::<i8>();
-        let last = first.wrapping_add(std::mem::size_of::<X>().max(1) - 1);
-        // SAFETY: a prefetch does not access memory (an invalid address is ignored); SSE is
-        // part of the x86-64 baseline.
-        unsafe {
-            _mm_prefetch::<_MM_HINT_T0>(first);
-            _mm_prefetch::<_MM_HINT_T0>(last);
-        }
-    }
+    prefetch_lines::<X, { std::arch::x86_64::_MM_HINT_T0 }>(at);
     #[cfg(not(target_arch = "x86_64"))]
     let _ = at;
+}
+
+/// [`prefetch_read`], asking for the lines in the state for writing (`prefetchw`): a store
+/// to a line another core does not hold then needs no second trip.
+#[inline(always)]
+pub(crate) fn prefetch_write<X>(at: *const X) {
+    #[cfg(target_arch = "x86_64")]
+    prefetch_lines::<X, { std::arch::x86_64::_MM_HINT_ET0 }>(at);
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = at;
+}
+
+/// The first and last byte's cache lines of `*at`, with prefetch hint `HINT`.
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+fn prefetch_lines<X, const HINT: i32>(at: *const X) {
+    use std::arch::x86_64::_mm_prefetch;
+    let first = at.cast::<i8>();
+    let last = first.wrapping_add(std::mem::size_of::<X>().max(1) - 1);
+    // SAFETY: a prefetch does not access memory (an invalid address is ignored); SSE is part
+    // of the x86-64 baseline.
+    unsafe {
+        _mm_prefetch::<HINT>(first);
+        _mm_prefetch::<HINT>(last);
+    }
 }

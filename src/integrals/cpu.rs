@@ -246,26 +246,6 @@ pub(crate) struct SpreadSums {
 /// (measured at 1024^2 x 10^6, session 8: a fifth to a third fewer samples in the stores).
 const STORE_AHEAD: usize = 16;
 
-/// Asks for the cache lines of `*at` (both, where it straddles two) in the state for writing,
-/// without waiting for them. Only a hint: any address is allowed, nothing is read or written.
-#[inline(always)]
-fn prefetch_for_write<X>(at: *const X) {
-    #[cfg(target_arch = "x86_64")]
-    {
-        use std::arch::x86_64::{_mm_prefetch, _MM_HINT_ET0};
-        let first = at.cast::<i8>();
-        let last = first.wrapping_add(std::mem::size_of::<X>().max(1) - 1);
-        // SAFETY: a prefetch does not access memory (an invalid address is ignored); SSE is
-        // part of the x86-64 baseline.
-        unsafe {
-            _mm_prefetch::<_MM_HINT_ET0>(first);
-            _mm_prefetch::<_MM_HINT_ET0>(last);
-        }
-    }
-    #[cfg(not(target_arch = "x86_64"))]
-    let _ = at;
-}
-
 /// Where the bands of [`integrate_spatial`] write their agents' results, in input order:
 /// shared between threads only as a base pointer.
 struct Results(*mut AgentCell);
@@ -390,7 +370,7 @@ pub(crate) fn integrate_spatial(
         let results = &results;
         for (s, (a, &c)) in (from..).zip(acc.iter().zip(counts.iter())) {
             if let Some(&ahead) = index.get(s + STORE_AHEAD) {
-                prefetch_for_write(results.0.wrapping_add(ahead as usize));
+                crate::simd::prefetch_write(results.0.wrapping_add(ahead as usize));
             }
             let cell = rule.cell(&a.with_cells(c), order.sorted_position(s));
             let k = index[s] as usize;
