@@ -53,8 +53,9 @@ ROOMS = (
 SCALE_TARGETS = {(1024, 100_000): 30.0, (1024, 1_000_000): 30.0, (4096, 1_000_000): 60.0}
 # Issue 12's target: a geodesic step within this factor of an obstacle-free one.
 GEODESIC_TARGET = 5.0
-# Alternated rounds (obstacle-free, then geodesic) that decide that target.
-GEODESIC_ROUNDS = 15
+# Alternated rounds (obstacle-free, then geodesic) that decide that target, and the steps each
+# way per round, per backend.
+GEODESIC_ROUNDS = {"cpu": (15, 25), "gpu": (5, 3)}
 # Alternated rounds (cKDTree, then swarmcover) behind each scale row.
 SCALE_ROUNDS = 5
 # Issue 13's frame target: CPU time (ms) to draw and encode one 800^2 paper frame.
@@ -273,34 +274,45 @@ def measure_geodesic(run: Run) -> tuple[dict, str]:
     if skipped:
         out += ["", "Skipped (over the budget or unsupported): " + ", ".join(
             f"{b} {w}^2 N={n}" for b, w, n in skipped) + "."]
-    target = geodesic_target_rounds(run)
-    out += ["", target["text"], "", run.stamp(geo["load"])]
-    return dict(free=free, geodesic=geo, target=target), "\n".join(out)
+    backends = ["cpu"] + (["gpu"] if any(r["backend"] == "gpu" for r in free["results"]) else [])
+    targets = {b: geodesic_target_rounds(run, b) for b in backends}
+    for t in targets.values():
+        out += ["", t["text"]]
+    out += ["", run.stamp(geo["load"])]
+    return dict(free=free, geodesic=geo, target=targets["cpu"], targets=targets), "\n".join(out)
 
 
-def geodesic_target_rounds(run: Run) -> dict:
-    """Issue 12's target row timed in alternated rounds: obstacle-free, then geodesic, per round.
+def geodesic_target_rounds(run: Run, backend: str) -> dict:
+    """Issue 12's target row on one backend, timed in alternated rounds: obstacle-free, then geodesic.
 
     The table's two columns come from two runs minutes apart, and on a shared VM the same step's
     time drifts by 2x within minutes, so their quotient is noisy. Each round here times both
-    steps back to back (same binary, grid, agents and seed), and the verdict is the median of
-    the per-round ratios, with their range beside it.
+    steps back to back (same binary, backend, grid, agents and seed), and the verdict is the
+    median of the per-round ratios, with their range beside it. A GPU step takes seconds on a
+    software adapter, so the GPU row has fewer rounds of fewer steps.
     """
-    grid, n, rounds = ("256", "100", 3) if run.quick else ("1024", "100", GEODESIC_ROUNDS)
-    common = ["--backend", "cpu", "--grid", grid, "--agents", n, "--repeats", "25"]
-    before, free, geo = load(), [], []
+    rounds, repeats = GEODESIC_ROUNDS.get(backend, GEODESIC_ROUNDS["cpu"])
+    grid, n = ("256", "100") if run.quick else ("1024", "100")
+    if run.quick:
+        rounds = 3
+    common = ["--backend", backend, "--grid", grid, "--agents", n, "--repeats", str(repeats),
+              "--budget", "120"]
+    before, free, geo, adapter = load(), [], [], ""
     for _ in range(rounds):
-        free.append(run.bench(*common)["results"][0]["ms_per_step"])
+        row = run.bench(*common)["results"][0]
+        free.append(row["ms_per_step"])
         geo.append(run.bench(*common, "--obstacles", ROOMS)["results"][0]["ms_per_step"])
+        adapter = f", {row['adapter']}" if backend == "gpu" and row.get("adapter") else ""
     ratios = sorted(g / f for f, g in zip(free, geo))
     med = median(ratios)
     verdict = ("met" if med <= GEODESIC_TARGET else "not met") if not run.quick else "not judged (--quick)"
-    text = (f"Target row (CPU, {grid}^2, N = {n}), {rounds} alternated rounds of 25 steps each way: "
+    text = (f"Target row ({backend.upper()}{adapter}, {grid}^2, N = {n}), {rounds} alternated rounds of "
+            f"{repeats} steps each way: "
             f"obstacle-free {fmt_ms(median(free))} ms, geodesic {fmt_ms(median(geo))} ms (medians); "
             f"the per-round ratio's median is **{med:.2f}x** (range {ratios[0]:.2f}x to {ratios[-1]:.2f}x): "
             f"target {GEODESIC_TARGET:.0f}x, {verdict}. Load average {before} -> {load()}.")
-    return dict(grid=int(grid), n=int(n), free_ms=free, geodesic_ms=geo, ratios=ratios, median_ratio=med,
-                met=med <= GEODESIC_TARGET, text=text)
+    return dict(backend=backend, grid=int(grid), n=int(n), free_ms=free, geodesic_ms=geo, ratios=ratios,
+                median_ratio=med, met=med <= GEODESIC_TARGET, text=text)
 
 
 def median(xs: list[float]) -> float:
