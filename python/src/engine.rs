@@ -271,34 +271,32 @@ pub struct PyEngine {
     labels: Option<Py<PyArrayDyn<i32>>>,
 }
 
-/// A density argument: a `Density` or a SPEC string.
-fn density_arg<'a>(
-    engine_world: World,
-    cache: &'a mut Option<(String, Density)>,
-    obj: &'a Bound<'_, PyAny>,
-) -> PyResult<DensityRef<'a>> {
+/// Runs `f` on `engine` without the GIL, with the density argument `obj` resolved: a
+/// `Density`, or a SPEC string (parsed once while the same string repeats, in `cache`).
+fn with_density<R: Send>(
+    py: Python<'_>,
+    engine: &mut Engine,
+    cache: &mut Option<(String, Density)>,
+    obj: &Bound<'_, PyAny>,
+    f: impl FnOnce(&mut Engine, &Density) -> swarmcover::Result<R> + Send,
+) -> PyResult<R> {
     if let Ok(d) = obj.cast::<PyDensity>() {
-        return Ok(DensityRef::Py(d.clone().unbind()));
+        let d = &d.get().density;
+        return py.detach(|| f(engine, d)).py_err();
     }
     if let Ok(s) = obj.cast::<PyString>() {
         let spec = s.to_str()?;
         if cache.as_ref().is_none_or(|(k, _)| k != spec) {
-            *cache = Some((
-                spec.to_string(),
-                Density::parse(spec, &engine_world).py_err()?,
-            ));
+            let world = engine.frame().world;
+            *cache = Some((spec.to_string(), Density::parse(spec, &world).py_err()?));
         }
-        return Ok(DensityRef::Cached(&cache.as_ref().expect("just set").1));
+        let d = &cache.as_ref().expect("just set").1;
+        return py.detach(|| f(engine, d)).py_err();
     }
     Err(value_error(format!(
         "density must be a SPEC string or a swarmcover.Density, got {}",
         obj.get_type().name()?
     )))
-}
-
-enum DensityRef<'a> {
-    Py(Py<PyDensity>),
-    Cached(&'a Density),
 }
 
 #[pymethods]
@@ -361,18 +359,13 @@ impl PyEngine {
         t: f64,
     ) -> PyResult<PyCellResult> {
         let positions = arrays::positions(positions)?;
-        let world = self.engine.frame().world;
-        let dref = density_arg(world, &mut self.last_spec, density)?;
-        let held;
-        let d: &Density = match &dref {
-            DensityRef::Py(p) => {
-                held = p.clone_ref(py);
-                &held.get().density
-            }
-            DensityRef::Cached(d) => d,
-        };
-        let engine = &mut self.engine;
-        let mut stats = py.detach(|| engine.integrate(d, t, &positions)).py_err()?;
+        let mut stats = with_density(
+            py,
+            &mut self.engine,
+            &mut self.last_spec,
+            density,
+            |engine, d| engine.integrate(d, t, &positions),
+        )?;
         let result = PyCellResult::from_stats(py, &stats)?;
         if self.keep_labels {
             let grid = self.engine.frame().grid;
@@ -407,18 +400,13 @@ impl PyEngine {
         density: &Bound<'py, PyAny>,
         t: f64,
     ) -> PyResult<Bound<'py, PyArrayDyn<f32>>> {
-        let world = self.engine.frame().world;
-        let dref = density_arg(world, &mut self.last_spec, density)?;
-        let held;
-        let d: &Density = match &dref {
-            DensityRef::Py(p) => {
-                held = p.clone_ref(py);
-                &held.get().density
-            }
-            DensityRef::Cached(d) => d,
-        };
-        let engine = &mut self.engine;
-        let values = py.detach(|| engine.sample_density(d, t)).py_err()?;
+        let values = with_density(
+            py,
+            &mut self.engine,
+            &mut self.last_spec,
+            density,
+            |engine, d| engine.sample_density(d, t),
+        )?;
         let grid = self.engine.frame().grid;
         owned(py, values, &[grid.height as usize, grid.width as usize])
     }

@@ -162,7 +162,32 @@ class CoverageVecEnv(VectorEnv):
         return tuple(self.batch.render(i, w, h) for i in range(self.num_envs))
 
 
-class CoverageEnv(gymnasium.Env):
+class _OneWorld:
+    """What the single-world environments share: one ``CoverageBatch`` world and its frames."""
+
+    def _open_world(
+        self,
+        num_agents: int,
+        grid: int | tuple[int, int],
+        seed: int | None,
+        render_mode: str | None,
+        render_size: tuple[int, int],
+        options: dict[str, Any],
+    ) -> None:
+        _check_render_mode(render_mode)
+        self.batch = CoverageBatch(1, num_agents, grid, seed, **options)
+        self.render_mode = render_mode
+        self.render_size = render_size
+
+    def render(self) -> np.ndarray | None:
+        """The current frame as (H, W, 3) uint8, with ``render_mode="rgb_array"``."""
+        if self.render_mode != "rgb_array":
+            return None
+        w, h = self.render_size
+        return self.batch.render(0, w, h)
+
+
+class CoverageEnv(_OneWorld, gymnasium.Env):
     """One coverage environment as a ``gymnasium.Env`` (see the module docs).
 
     Observations are (N, D) float32 and actions (N, 2) in [-1, 1], one row per agent.
@@ -180,10 +205,7 @@ class CoverageEnv(gymnasium.Env):
         render_size: tuple[int, int] = (512, 512),
         **options: Any,
     ) -> None:
-        _check_render_mode(render_mode)
-        self.batch = CoverageBatch(1, num_agents, grid, seed, **options)
-        self.render_mode = render_mode
-        self.render_size = render_size
+        self._open_world(num_agents, grid, seed, render_mode, render_size, options)
         self.observation_space, self.action_space = _spaces(self.batch)
 
     def _info(self, info: tuple) -> dict[str, Any]:
@@ -215,13 +237,6 @@ class CoverageEnv(gymnasium.Env):
             self._info(info),
         )
 
-    def render(self) -> np.ndarray | None:
-        """The current frame as (H, W, 3) uint8, with ``render_mode="rgb_array"``."""
-        if self.render_mode != "rgb_array":
-            return None
-        w, h = self.render_size
-        return self.batch.render(0, w, h)
-
 
 def _parallel_base():
     try:
@@ -231,7 +246,7 @@ def _parallel_base():
     return ParallelEnv
 
 
-class CoverageParallelEnv(_parallel_base()):
+class CoverageParallelEnv(_OneWorld, _parallel_base()):
     """One coverage environment as a PettingZoo ``ParallelEnv`` (see the module docs).
 
     Agents are ``"agent_0" ... "agent_{N-1}"``; each observes its own (D,) row and acts with
@@ -252,10 +267,7 @@ class CoverageParallelEnv(_parallel_base()):
         render_size: tuple[int, int] = (512, 512),
         **options: Any,
     ) -> None:
-        _check_render_mode(render_mode)
-        self.batch = CoverageBatch(1, num_agents, grid, seed, **options)
-        self.render_mode = render_mode
-        self.render_size = render_size
+        self._open_world(num_agents, grid, seed, render_mode, render_size, options)
         self.possible_agents = [f"agent_{i}" for i in range(num_agents)]
         self.agents: list[str] = []
         obs, act = _spaces(self.batch)
@@ -315,12 +327,6 @@ class CoverageParallelEnv(_parallel_base()):
         if term or trunc:
             self.agents = []
         return observations, rewards, terms, truncs, infos
-
-    def render(self) -> np.ndarray | None:
-        if self.render_mode != "rgb_array":
-            return None
-        w, h = self.render_size
-        return self.batch.render(0, w, h)
 
     def state(self) -> np.ndarray:
         """The global state: every agent's observation row, (N, D)."""
