@@ -60,6 +60,8 @@ GEODESIC_ROUNDS = {"cpu": (15, 25), "gpu": (5, 3)}
 SCALE_ROUNDS = 5
 # Issue 13's frame target: CPU time (ms) to draw and encode one 800^2 paper frame.
 FRAME_TARGET_MS = 2.0
+# Alternated rounds (with frames, then without) behind that figure.
+FRAME_ROUNDS = 5
 
 
 def sizes(quick: bool) -> dict:
@@ -332,29 +334,45 @@ def timed_run(args: list[str]) -> tuple[float, float]:
 
 
 def measure_frames(run: Run) -> tuple[dict, str]:
-    """The quick start's job, `swarmcover run` (the paper preset), with and without frames."""
+    """The quick start's job, `swarmcover run` (the paper preset), with and without frames.
+
+    A frame's CPU time is the difference of the two runs' CPU times over the frames. The two
+    runs alternate for FRAME_ROUNDS rounds (the VM's speed drifts between minutes), and the
+    verdict is the median of the per-round figures, with their range; the table shows the
+    medians of each column.
+    """
     tmp = Path(tempfile.mkdtemp(prefix="swarmcover-regen-"))
+    rounds = 1 if run.quick else FRAME_ROUNDS
     try:
         before = load()
-        wall_f, cpu_f = timed_run(["--out", tmp / "frames", "--force"])
-        frames = len(list((tmp / "frames" / "frames").glob("*.png")))
-        wall_n, cpu_n = timed_run(["--out", tmp / "none", "--force", "--no-frames"])
+        with_frames, without = [], []
+        for k in range(rounds):
+            with_frames.append(timed_run(["--out", tmp / f"frames{k}", "--force"]))
+            without.append(timed_run(["--out", tmp / f"none{k}", "--force", "--no-frames"]))
+        frames = len(list((tmp / "frames0" / "frames").glob("*.png")))
         wall_g, cpu_g = timed_run(["--out", tmp / "gpu", "--force", "--no-frames", "--backend", "gpu"])
-        summary = json.loads((tmp / "none" / "summary.json").read_text())
+        summary = json.loads((tmp / "none0" / "summary.json").read_text())
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
     duration = summary["time_reached"]
-    per_frame = (cpu_f - cpu_n) / max(frames, 1) * 1e3
+    per_round = sorted((f[1] - n[1]) / max(frames, 1) * 1e3 for f, n in zip(with_frames, without))
+    per_frame = median(per_round)
+    wall_f, cpu_f = (median([r[i] for r in with_frames]) for i in (0, 1))
+    wall_n, cpu_n = (median([r[i] for r in without]) for i in (0, 1))
     data = dict(frames=frames, wall_frames=wall_f, cpu_frames=cpu_f, wall_no_frames=wall_n, cpu_no_frames=cpu_n,
-                wall_gpu=wall_g, cpu_gpu=cpu_g, per_frame_cpu_ms=per_frame, duration=duration,
-                load=f"{before} -> {load()}")
+                wall_gpu=wall_g, cpu_gpu=cpu_g, per_frame_cpu_ms=per_frame, per_frame_rounds_ms=per_round,
+                duration=duration, load=f"{before} -> {load()}")
+    verdict = "met" if per_frame <= FRAME_TARGET_MS else "not met"
+    spread = f" (range {per_round[0]:.2f} to {per_round[-1]:.2f} ms)" if rounds > 1 else ""
     out = ["| `swarmcover run` (the `paper` preset, 256^2) | wall s | CPU s (user + sys) |", "|---|---:|---:|",
            f"| with its {frames} frames (the quick start) | {wall_f:.1f} | {cpu_f:.1f} |",
            f"| `--no-frames`, CPU backend | {wall_n:.2f} | {cpu_n:.2f} |",
            f"| `--no-frames`, `--backend gpu` | {wall_g:.2f} | {cpu_g:.2f} |", "",
-           f"A frame (800^2) costs {per_frame:.2f} ms of CPU time to draw and encode (the difference of "
-           f"the first two rows over {frames} frames; target {FRAME_TARGET_MS:.0f} ms). The simulation "
-           f"runs {duration / wall_n:.0f}x faster than real time on the CPU backend. " + run.stamp(data["load"])]
+           f"A frame (800^2) costs **{per_frame:.2f} ms** of CPU time to draw and encode{spread}: the difference "
+           f"of the first two rows over {frames} frames, {rounds} alternated round{'s' if rounds > 1 else ''} "
+           f"of both runs, the median; target {FRAME_TARGET_MS:.0f} ms, {verdict}. The CPU rows are the medians "
+           f"of the rounds; the GPU row is one run. The simulation runs {duration / wall_n:.0f}x faster than "
+           f"real time on the CPU backend. " + run.stamp(data["load"])]
     return data, "\n".join(out)
 
 
