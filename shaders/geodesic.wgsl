@@ -6,6 +6,9 @@
 // of the larger cell side by an exact 64-bit square root), so the CPU twin
 // (src/labels/geodesic_sweep.rs) gives the same states bit for bit. The line of sight is
 // obstacles/mask.rs's grid walk with crossings ordered exactly by cross-multiplication.
+// Start (geodesic_sweep/start.rs): cells settled by line of sight (host-computed owners) are
+// final; only the frontier next to unsettled cells starts changed. Each iteration works on
+// lists only (mark, work_size, relax, apply, changed_size), never the whole grid.
 // Prepended: wide.wgsl (mul_wide).
 
 struct GeoParams {
@@ -38,19 +41,33 @@ const SUB: i32 = 64;
 
 @group(0) @binding(0) var<uniform> gp: GeoParams;
 @group(0) @binding(1) var<storage, read> mask: array<u32>;
-@group(0) @binding(2) var<storage, read> src: array<CellState>;
-@group(0) @binding(3) var<storage, read_write> dst: array<CellState>;
+// Every cell's state (`changed` always 0 here: `stamp` says which changed when).
+@group(0) @binding(2) var<storage, read_write> states: array<CellState>;
+// `relax`'s results, one per listed cell (slot order), applied after it by `apply`.
+@group(0) @binding(3) var<storage, read_write> next: array<CellState>;
+// Changed cells per iteration of the batch (slot (k - 1) % BATCH).
 @group(0) @binding(4) var<storage, read_write> counter: array<atomic<u32>>;
 @group(0) @binding(5) var<storage, read> seed_list: array<u32>;
 @group(0) @binding(6) var<storage, read_write> labels: array<u32>;
 @group(0) @binding(7) var<storage, read_write> mass_labels: array<u32>;
 @group(0) @binding(8) var<storage, read_write> first: array<vec2<u32>>;
-// The cells `relax` recomputes this iteration (those with a changed neighbour); work_args:
-// words 3 and 4 the list's length and the count being built; work_dispatch: the indirect
-// dispatch size of `relax` (a buffer of its own: `relax` binds work_args).
+// The cells `relax` recomputes this iteration (free neighbours of the changed cells).
 @group(0) @binding(9) var<storage, read_write> work: array<u32>;
-@group(0) @binding(10) var<storage, read_write> work_args: array<atomic<u32>>;
+// Words: 0 the changed list's length, 1 the work list being built, 2 its length, 3 the
+// changed list being built, 4 the iteration number k (from 1; 0 before the first).
+@group(0) @binding(10) var<storage, read_write> args: array<atomic<u32>>;
+// The indirect dispatch sizes over the work list and over the changed list (buffers of
+// their own: the size passes bind `args`).
 @group(0) @binding(11) var<storage, read_write> work_dispatch: array<u32>;
+@group(0) @binding(12) var<storage, read_write> changed_list: array<u32>;
+@group(0) @binding(13) var<storage, read_write> changed_dispatch: array<u32>;
+// Per cell: k + 1 where iteration k (0: the start) last changed it, 0 never.
+@group(0) @binding(14) var<storage, read_write> stamp: array<u32>;
+// Per cell: the last iteration that listed it for `relax` (dedup), 0 never.
+@group(0) @binding(15) var<storage, read_write> listed: array<atomic<u32>>;
+// Per cell: the owner line of sight settles it to, NONE elsewhere; per agent its anchor.
+@group(0) @binding(16) var<storage, read> owners: array<u32>;
+@group(0) @binding(17) var<storage, read> anchors: array<vec2<u32>>;
 
 fn blocked(i: i32, j: i32) -> bool {
     if i < 0 || j < 0 || i >= i32(gp.width) || j >= i32(gp.height) {
@@ -269,96 +286,165 @@ fn candidate(s: CellState, ci: i32, cj: i32, tx: u32, ty: u32, bd: u32, bo: u32)
     return nothing;
 }
 
-// Every cell to UNREACHED.
+// Every cell's starting state: the line-of-sight owner's straight line, else UNREACHED
+// (geodesic_sweep::visible_state).
 @compute @workgroup_size(16, 16)
-fn init(@builtin(global_invocation_id) id: vec3<u32>) {
+fn seed_visible(@builtin(global_invocation_id) id: vec3<u32>) {
     if id.x >= gp.width || id.y >= gp.height {
         return;
     }
-    dst[id.y * gp.width + id.x] = CellState(NONE, NONE, 0u, 0u, NONE, NONE, NONE, 0u);
+    let c = id.y * gp.width + id.x;
+    let o = owners[c];
+    if o == NONE {
+        states[c] = CellState(NONE, NONE, 0u, 0u, NONE, NONE, NONE, 0u);
+        return;
+    }
+    let a = anchors[o];
+    let d = add_sat(0u, len(a.x, a.y, centre(i32(id.x)), centre(i32(id.y))));
+    states[c] = CellState(d, o, a.x, a.y, 0u, NONE, NONE, 0u);
 }
 
-// The seeded cells (9 words each: cell, then the state).
+// The agents' own seeds in unsettled cells (9 words each: cell, then the state).
 @compute @workgroup_size(64)
 fn seed(@builtin(global_invocation_id) id: vec3<u32>) {
     if id.x >= gp.n_seeds {
         return;
     }
     let b = id.x * 9u;
-    dst[seed_list[b]] = CellState(seed_list[b + 1u], seed_list[b + 2u], seed_list[b + 3u],
-        seed_list[b + 4u], seed_list[b + 5u], seed_list[b + 6u], seed_list[b + 7u], seed_list[b + 8u]);
+    states[seed_list[b]] = CellState(seed_list[b + 1u], seed_list[b + 2u], seed_list[b + 3u],
+        seed_list[b + 4u], seed_list[b + 5u], seed_list[b + 6u], seed_list[b + 7u], 0u);
 }
 
 fn in_grid(i: i32, j: i32) -> bool {
     return i >= 0 && j >= 0 && i < i32(gp.width) && j < i32(gp.height);
 }
 
-// One iteration, first half: every cell copied to dst unchanged; the free cells with a
-// neighbour that changed in the last iteration listed for `relax` (only they can change:
-// an unchanged neighbour offers what it offered before). A software adapter runs masked
-// lanes through the whole of `relax`'s code, so the list keeps that code off the many cells
-// that have nothing to do.
+// The starting changed cells (geodesic_sweep::on_frontier): held, with a free neighbour not
+// settled by line of sight that is held by someone else or nobody; stamped as changed in
+// iteration 0 and listed.
 @compute @workgroup_size(16, 16)
-fn mark(@builtin(global_invocation_id) id: vec3<u32>) {
+fn frontier(@builtin(global_invocation_id) id: vec3<u32>) {
     if id.x >= gp.width || id.y >= gp.height {
         return;
     }
-    let ni = i32(id.x);
-    let nj = i32(id.y);
     let n = id.y * gp.width + id.x;
-    var own = src[n];
-    own.changed = 0u;
-    dst[n] = own;
+    let owner = states[n].owner;
+    if owner == NONE {
+        return;
+    }
     var any = false;
     for (var k = 0; k < 9; k++) {
-        let ci = ni + k % 3 - 1;
-        let cj = nj + k / 3 - 1;
-        if k != 4 && in_grid(ci, cj) && src[u32(cj) * gp.width + u32(ci)].changed == 1u {
+        let ci = i32(id.x) + k % 3 - 1;
+        let cj = i32(id.y) + k / 3 - 1;
+        if k == 4 || blocked(ci, cj) {
+            continue;
+        }
+        let m = u32(cj) * gp.width + u32(ci);
+        if owners[m] == NONE && states[m].owner != owner {
             any = true;
         }
     }
-    if any && !blocked(ni, nj) {
-        work[atomicAdd(&work_args[4], 1u)] = n;
+    if any {
+        stamp[n] = 1u;
+        changed_list[atomicAdd(&args[3], 1u)] = n;
     }
 }
 
-// The dispatch size of `relax` over the list (64 cells a workgroup, in 2D past 32768
-// workgroups), and the count reset for the next `mark`.
-@compute @workgroup_size(1)
-fn work_size() {
-    let c = atomicLoad(&work_args[4]);
-    let groups = (c + 63u) / 64u;
+// The workgroups of a list pass over `count` entries (64 a workgroup, in 2D past 32768).
+fn list_groups(count: u32) -> vec3<u32> {
+    let groups = (count + 63u) / 64u;
     let x = min(groups, 32768u);
-    work_dispatch[0] = max(x, 1u);
-    work_dispatch[1] = select(1u, (groups + x - 1u) / max(x, 1u), x > 0u);
-    work_dispatch[2] = 1u;
-    atomicStore(&work_args[3], c);
-    atomicStore(&work_args[4], 0u);
+    return vec3<u32>(max(x, 1u), select(1u, (groups + x - 1u) / max(x, 1u), x > 0u), 1u);
 }
 
-// One iteration, second half: each listed cell's state from src (geodesic_sweep::relax_cell);
-// counts the changed cells.
+fn list_slot(wg: vec3<u32>, groups: vec3<u32>, t: u32) -> u32 {
+    return (wg.y * groups.x + wg.x) * 64u + t;
+}
+
+// After the start and after each `apply`: the changed list frozen for `mark`, the next
+// iteration's number.
+@compute @workgroup_size(1)
+fn changed_size() {
+    let c = atomicLoad(&args[3]);
+    let g = list_groups(c);
+    changed_dispatch[0] = g.x;
+    changed_dispatch[1] = g.y;
+    changed_dispatch[2] = g.z;
+    atomicStore(&args[0], c);
+    atomicStore(&args[3], 0u);
+    atomicAdd(&args[4], 1u);
+}
+
+// One iteration, first pass: the free unsettled neighbours of the cells changed in the last
+// iteration (only they can change: an unchanged neighbour offers what it offered before),
+// each once.
+@compute @workgroup_size(64)
+fn mark(
+    @builtin(workgroup_id) wg: vec3<u32>,
+    @builtin(num_workgroups) groups: vec3<u32>,
+    @builtin(local_invocation_index) t: u32,
+) {
+    let slot = list_slot(wg, groups, t);
+    if slot >= atomicLoad(&args[0]) {
+        return;
+    }
+    let k = atomicLoad(&args[4]);
+    let c = changed_list[slot];
+    let ci = i32(c % gp.width);
+    let cj = i32(c / gp.width);
+    for (var q = 0; q < 9; q++) {
+        let ni = ci + q % 3 - 1;
+        let nj = cj + q / 3 - 1;
+        if q == 4 || blocked(ni, nj) {
+            continue;
+        }
+        let n = u32(nj) * gp.width + u32(ni);
+        // Cells settled by line of sight are final.
+        if owners[n] != NONE {
+            continue;
+        }
+        if atomicExchange(&listed[n], k) != k {
+            work[atomicAdd(&args[1], 1u)] = n;
+        }
+    }
+}
+
+// The work list frozen for `relax` and `apply`, and its dispatch size.
+@compute @workgroup_size(1)
+fn work_size() {
+    let c = atomicLoad(&args[1]);
+    let g = list_groups(c);
+    work_dispatch[0] = g.x;
+    work_dispatch[1] = g.y;
+    work_dispatch[2] = g.z;
+    atomicStore(&args[2], c);
+    atomicStore(&args[1], 0u);
+}
+
+// One iteration, second pass: each listed cell's next state from the states of its
+// neighbours that changed in the last iteration (geodesic_sweep::relax_cell), into `next`.
 @compute @workgroup_size(64)
 fn relax(
     @builtin(workgroup_id) wg: vec3<u32>,
     @builtin(num_workgroups) groups: vec3<u32>,
     @builtin(local_invocation_index) t: u32,
 ) {
-    let slot = (wg.y * groups.x + wg.x) * 64u + t;
-    if slot >= atomicLoad(&work_args[3]) {
+    let slot = list_slot(wg, groups, t);
+    if slot >= atomicLoad(&args[2]) {
         return;
     }
+    let k = atomicLoad(&args[4]);
     let n = work[slot];
     let ni = i32(n % gp.width);
     let nj = i32(n / gp.width);
     let w = i32(gp.width);
-    var best = src[n];
+    var best = states[n];
     best.changed = 0u;
     let tx = centre(ni);
     let ty = centre(nj);
-    for (var k = 0; k < 8; k++) {
+    for (var q = 0; q < 8; q++) {
         // geodesic_sweep::NEIGHBOURS: the 3x3 block row by row, the centre left out.
-        let at = select(k, k + 1, k >= 4);
+        let at = select(q, q + 1, q >= 4);
         let di = at % 3 - 1;
         let dj = at / 3 - 1;
         let ci = ni + di;
@@ -366,19 +452,40 @@ fn relax(
         if blocked(ci, cj) || (di != 0 && dj != 0 && corner_blocked(max(ci, ni), max(cj, nj))) {
             continue;
         }
-        let s = src[cj * w + ci];
-        if s.changed == 0u {
+        let m = u32(cj * w + ci);
+        if stamp[m] != k {
             continue;
         }
-        let c = candidate(s, ci, cj, tx, ty, best.dist, best.owner);
+        let c = candidate(states[m], ci, cj, tx, ty, best.dist, best.owner);
         if c.changed == 1u {
             best = c;
         }
     }
-    dst[n] = best;
-    if best.changed == 1u {
-        atomicAdd(&counter[0], 1u);
+    next[slot] = best;
+}
+
+// One iteration, last pass: the changed cells' new states, stamped, listed and counted.
+@compute @workgroup_size(64)
+fn apply(
+    @builtin(workgroup_id) wg: vec3<u32>,
+    @builtin(num_workgroups) groups: vec3<u32>,
+    @builtin(local_invocation_index) t: u32,
+) {
+    let slot = list_slot(wg, groups, t);
+    if slot >= atomicLoad(&args[2]) {
+        return;
     }
+    var s = next[slot];
+    if s.changed == 0u {
+        return;
+    }
+    let k = atomicLoad(&args[4]);
+    let n = work[slot];
+    s.changed = 0u;
+    states[n] = s;
+    stamp[n] = k + 1u;
+    changed_list[atomicAdd(&args[3], 1u)] = n;
+    atomicAdd(&counter[(k - 1u) % arrayLength(&counter)], 1u);
 }
 
 // Labels from the final states: the owner within `limit` (else NO_LABEL, as for blocked
@@ -389,7 +496,7 @@ fn finish(@builtin(global_invocation_id) id: vec3<u32>) {
         return;
     }
     let c = id.y * gp.width + id.x;
-    let s = src[c];
+    let s = states[c];
     let kept = s.owner != NONE && s.dist <= gp.limit;
     labels[c] = select(NONE, s.owner, kept);
     let free = !blocked(i32(id.x), i32(id.y));

@@ -80,8 +80,9 @@ pub const CERTIFY_FUSED_DENSITY_STORAGE_BUFFERS: u32 = 11;
 /// (`brute_fused_density`) binds: within the default limit, so every device can take it.
 pub const BRUTE_FUSED_DENSITY_STORAGE_BUFFERS: u32 = 7;
 
-/// Workgroup size of the geodesic seeding pass and of its relaxation over the cell list
-/// (`geodesic.wgsl`'s `seed` and `relax`).
+/// Workgroup size of the geodesic seeding pass and of its passes over the cell lists
+/// (`geodesic.wgsl`'s `seed`, `mark`, `relax` and `apply`; `list_groups` there sizes the
+/// indirect dispatches by it).
 pub const GEODESIC_LIST_WORKGROUP: u32 = 64;
 
 /// Psi at every cell centre (with the evaluation of `density_terms.wgsl` before it).
@@ -209,7 +210,17 @@ pub const GEODESIC: ShaderModule = ShaderModule {
     ),
     common: false,
     defines: &[],
-    entries: &["init", "seed", "mark", "work_size", "relax", "finish"],
+    entries: &[
+        "seed_visible",
+        "seed",
+        "frontier",
+        "changed_size",
+        "mark",
+        "work_size",
+        "relax",
+        "apply",
+        "finish",
+    ],
 };
 
 /// The frame renderer (its own bindings; no coverage prelude).

@@ -2,18 +2,24 @@
 //! [`super::geodesic_sweep`] (its CPU twin, same integer arithmetic, same states bit for
 //! bit), its pipelines and buffers.
 //!
-//! Inputs: the blocked-cell mask (uploaded once as bits), agent positions (seeded on the host
-//! by [`geodesic_sweep::seeds`]), the range. Outputs on the device: the final cell states,
-//! and after [`GeodesicStage::encode_finish`] the label grid (`NO_LABEL` for blocked,
-//! unreached and out-of-range cells), the label grid the integrals read (free cells nobody
-//! owns carry the label `uncovered`, so their mass is summed as one extra agent) and each
-//! cell's first path bend.
+//! Inputs: the blocked-cell mask (uploaded once as bits), agent positions, the range. The
+//! starting point is computed on the host ([`geodesic_sweep::start`]: the owners line of
+//! sight settles, by the CPU labeller's shortcut, about ten milliseconds at 1024^2; the
+//! agents' anchors; their own seeds in unsettled cells) and uploaded each step (4 bytes a
+//! cell); the shader builds the starting states and the frontier from it. Outputs on the
+//! device: the final cell states, and after [`GeodesicStage::encode_finish`] the label grid
+//! (`NO_LABEL` for blocked, unreached and out-of-range cells), the label grid the integrals
+//! read (free cells nobody owns carry the label `uncovered`, so their mass is summed as one
+//! extra agent) and each cell's first path bend.
 //!
-//! Iteration: [`BATCH`] iterations per submit, each three dispatches (list the cells with a
-//! changed neighbour, size the list, relax the listed cells; the rest keep their state), each
-//! counting its changed cells into its own counter slot; the host reads the slots after each submit and stops at the
-//! first iteration that changed nothing (later ones in the batch change nothing either), or
-//! errors past [`geodesic_sweep::iteration_bound`].
+//! Iteration: [`BATCH`] iterations per submit, each five dispatches, all over lists, none over
+//! the grid: list the free unsettled neighbours of the cells the last iteration changed (each
+//! once, by a per-cell stamp), size that list, relax the listed cells into a side buffer, apply
+//! the changed ones (stamping, listing and counting them into the iteration's counter slot),
+//! size the changed list. The host reads the slots after each submit and stops at the first
+//! iteration that changed nothing (later ones in the batch change nothing either), or errors
+//! past [`geodesic_sweep::iteration_bound`]. So an iteration costs about its changed cells,
+//! not the grid: the relaxation only walks the shadows behind obstacles.
 
 use super::geodesic_sweep::{self, CellState, Units};
 use crate::error::{Error, Result};
@@ -23,7 +29,7 @@ use crate::obstacles::Mask;
 use crate::world::Frame;
 use glam::DVec2;
 
-/// Relaxation dispatches per submit (even, so each batch leaves the states in buffer 0).
+/// Relaxation iterations per submit.
 pub const BATCH: u32 = 32;
 
 /// The uniform block of `geodesic.wgsl`.
@@ -50,54 +56,89 @@ pub struct RunStats {
 }
 
 struct Groups {
-    init: wgpu::BindGroup,
+    seed_visible: wgpu::BindGroup,
     seed: wgpu::BindGroup,
-    mark: [wgpu::BindGroup; 2],
+    frontier: wgpu::BindGroup,
+    changed_size: wgpu::BindGroup,
+    mark: wgpu::BindGroup,
     work_size: wgpu::BindGroup,
-    relax: Vec<wgpu::BindGroup>,
+    relax: wgpu::BindGroup,
+    apply: wgpu::BindGroup,
     finish: wgpu::BindGroup,
+}
+
+struct Pipelines {
+    seed_visible: wgpu::ComputePipeline,
+    seed: wgpu::ComputePipeline,
+    frontier: wgpu::ComputePipeline,
+    changed_size: wgpu::ComputePipeline,
+    mark: wgpu::ComputePipeline,
+    work_size: wgpu::ComputePipeline,
+    relax: wgpu::ComputePipeline,
+    apply: wgpu::ComputePipeline,
+    finish: wgpu::ComputePipeline,
 }
 
 /// Owns the geodesic pipelines and buffers.
 pub struct GeodesicStage {
-    init: wgpu::ComputePipeline,
-    seed: wgpu::ComputePipeline,
-    mark: wgpu::ComputePipeline,
-    work_size: wgpu::ComputePipeline,
-    relax: wgpu::ComputePipeline,
-    finish: wgpu::ComputePipeline,
+    pipelines: Pipelines,
     params: wgpu::Buffer,
     mask: GrowBuffer,
-    states: [GrowBuffer; 2],
+    states: GrowBuffer,
+    /// `relax`'s result per listed cell.
+    next: GrowBuffer,
     seeds: GrowBuffer,
+    /// Line-of-sight owner per cell, fixed-point position per agent.
+    owners: GrowBuffer,
+    anchors: GrowBuffer,
     counters: GrowBuffer,
-    /// The cells each iteration recomputes, and the indirect dispatch size over them.
+    /// The cells each iteration recomputes and the cells it changed, with the indirect
+    /// dispatch sizes over them and the list lengths (`args`).
     work: GrowBuffer,
-    work_args: GrowBuffer,
+    changed: GrowBuffer,
+    args: GrowBuffer,
     work_dispatch: GrowBuffer,
+    changed_dispatch: GrowBuffer,
+    /// Per cell: when it last changed, when it was last listed.
+    stamp: GrowBuffer,
+    listed: GrowBuffer,
     labels: GrowBuffer,
     mass_labels: GrowBuffer,
     first: GrowBuffer,
     staging: Staging,
-    slot: u64,
     groups: Option<Groups>,
     cells: u32,
     bound: u32,
+}
+
+/// An indirect-dispatch argument buffer the shader writes.
+fn indirect(ctx: &GpuContext, label: &'static str) -> Result<GrowBuffer> {
+    GrowBuffer::new(
+        ctx,
+        label,
+        16,
+        wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::INDIRECT | wgpu::BufferUsages::COPY_DST,
+    )
 }
 
 impl GeodesicStage {
     /// Compiles the shader and allocates the grid buffers for `frame` with `mask` uploaded.
     pub fn new(ctx: &GpuContext, frame: &Frame, mask: &Mask) -> Result<GeodesicStage> {
         let cells = frame.grid.cells() as u64;
-        let slot = ctx.limits.min_storage_buffer_offset_alignment.max(16) as u64;
         let storage = |label, bytes| GrowBuffer::storage(ctx, label, bytes);
+        let pipeline = |entry| ctx.stage_pipeline(&shader::GEODESIC, entry);
         let stage = GeodesicStage {
-            init: ctx.stage_pipeline(&shader::GEODESIC, "init"),
-            seed: ctx.stage_pipeline(&shader::GEODESIC, "seed"),
-            mark: ctx.stage_pipeline(&shader::GEODESIC, "mark"),
-            work_size: ctx.stage_pipeline(&shader::GEODESIC, "work_size"),
-            relax: ctx.stage_pipeline(&shader::GEODESIC, "relax"),
-            finish: ctx.stage_pipeline(&shader::GEODESIC, "finish"),
+            pipelines: Pipelines {
+                seed_visible: pipeline("seed_visible"),
+                seed: pipeline("seed"),
+                frontier: pipeline("frontier"),
+                changed_size: pipeline("changed_size"),
+                mark: pipeline("mark"),
+                work_size: pipeline("work_size"),
+                relax: pipeline("relax"),
+                apply: pipeline("apply"),
+                finish: pipeline("finish"),
+            },
             params: ctx.device.create_buffer(&wgpu::BufferDescriptor {
                 label: Some("geodesic params"),
                 size: std::mem::size_of::<GeoParams>() as u64,
@@ -105,27 +146,23 @@ impl GeodesicStage {
                 mapped_at_creation: false,
             }),
             mask: storage("geodesic mask", cells.div_ceil(32) * 4)?,
-            states: [
-                storage("geodesic states", cells * 32)?,
-                storage("geodesic states", cells * 32)?,
-            ],
+            states: storage("geodesic states", cells * 32)?,
+            next: storage("geodesic next states", cells * 32)?,
             seeds: storage("geodesic seeds", 36)?,
-            counters: storage("geodesic counters", BATCH as u64 * slot)?,
+            owners: storage("geodesic visible owners", cells * 4)?,
+            anchors: storage("geodesic anchors", 8)?,
+            counters: storage("geodesic counters", BATCH as u64 * 4)?,
             work: storage("geodesic cell list", cells * 4)?,
-            work_args: storage("geodesic cell list length", 32)?,
-            work_dispatch: GrowBuffer::new(
-                ctx,
-                "geodesic cell list dispatch",
-                16,
-                wgpu::BufferUsages::STORAGE
-                    | wgpu::BufferUsages::INDIRECT
-                    | wgpu::BufferUsages::COPY_DST,
-            )?,
+            changed: storage("geodesic changed list", cells * 4)?,
+            args: storage("geodesic list lengths", 32)?,
+            work_dispatch: indirect(ctx, "geodesic cell list dispatch")?,
+            changed_dispatch: indirect(ctx, "geodesic changed list dispatch")?,
+            stamp: storage("geodesic change stamps", cells * 4)?,
+            listed: storage("geodesic list stamps", cells * 4)?,
             labels: storage("geodesic labels", cells * 4)?,
             mass_labels: storage("geodesic mass labels", cells * 4)?,
             first: storage("geodesic first bends", cells * 8)?,
             staging: Staging::new(ctx, "geodesic counters read-back")?,
-            slot,
             groups: None,
             cells: frame.grid.cells() as u32,
             bound: geodesic_sweep::iteration_bound(mask),
@@ -140,90 +177,124 @@ impl GeodesicStage {
     }
 
     fn groups(&mut self, ctx: &GpuContext) -> &Groups {
-        let (p, m, s, c) = (&self.params, &self.mask, &self.states, &self.counters);
-        let slot = self.slot;
-        let (seeds, labels, mass, first) =
-            (&self.seeds, &self.labels, &self.mass_labels, &self.first);
-        let (init, seed, relax, finish) = (&self.init, &self.seed, &self.relax, &self.finish);
-        let (mark, work_size, work, args) =
-            (&self.mark, &self.work_size, &self.work, &self.work_args);
-        let dispatch_args = &self.work_dispatch;
-        let mark_group = |k: usize| {
-            bind_group(
-                ctx,
-                mark,
-                &[
-                    (0, p.as_entire_binding()),
-                    (1, m.buffer().as_entire_binding()),
-                    (2, s[k].buffer().as_entire_binding()),
-                    (3, s[1 - k].buffer().as_entire_binding()),
-                    (9, work.buffer().as_entire_binding()),
-                    (10, args.buffer().as_entire_binding()),
-                ],
-            )
+        let p = &self.pipelines;
+        let params = self.params.as_entire_binding();
+        let counters = wgpu::BindingResource::Buffer(wgpu::BufferBinding {
+            buffer: self.counters.buffer(),
+            offset: 0,
+            size: wgpu::BufferSize::new(BATCH as u64 * 4),
+        });
+        // Binding numbers of geodesic.wgsl.
+        fn b(k: u32, g: &GrowBuffer) -> (u32, wgpu::BindingResource<'_>) {
+            (k, g.buffer().as_entire_binding())
+        }
+        let (mask, states, next, seeds) = (
+            b(1, &self.mask),
+            b(2, &self.states),
+            b(3, &self.next),
+            b(5, &self.seeds),
+        );
+        let (labels, mass, first) = (
+            b(6, &self.labels),
+            b(7, &self.mass_labels),
+            b(8, &self.first),
+        );
+        let (work, args, work_dispatch) = (
+            b(9, &self.work),
+            b(10, &self.args),
+            b(11, &self.work_dispatch),
+        );
+        let (changed, changed_dispatch, stamp, listed) = (
+            b(12, &self.changed),
+            b(13, &self.changed_dispatch),
+            b(14, &self.stamp),
+            b(15, &self.listed),
+        );
+        let (owners, anchors) = (b(16, &self.owners), b(17, &self.anchors));
+        let u = (0, params);
+        let group = |pipeline: &wgpu::ComputePipeline,
+                     entries: &[&(u32, wgpu::BindingResource)]| {
+            let entries: Vec<(u32, wgpu::BindingResource)> =
+                entries.iter().map(|&e| e.clone()).collect();
+            bind_group(ctx, pipeline, &entries)
         };
         self.groups.get_or_insert_with(|| Groups {
-            init: bind_group(
-                ctx,
-                init,
+            seed_visible: group(&p.seed_visible, &[&u, &states, &owners, &anchors]),
+            seed: group(&p.seed, &[&u, &states, &seeds]),
+            frontier: group(
+                &p.frontier,
+                &[&u, &mask, &states, &changed, &args, &stamp, &owners],
+            ),
+            changed_size: group(&p.changed_size, &[&args, &changed_dispatch]),
+            mark: group(
+                &p.mark,
+                &[&u, &mask, &work, &args, &changed, &listed, &owners],
+            ),
+            work_size: group(&p.work_size, &[&args, &work_dispatch]),
+            relax: group(&p.relax, &[&u, &mask, &states, &next, &work, &args, &stamp]),
+            apply: group(
+                &p.apply,
                 &[
-                    (0, p.as_entire_binding()),
-                    (3, s[0].buffer().as_entire_binding()),
+                    &next,
+                    &states,
+                    &work,
+                    &args,
+                    &changed,
+                    &stamp,
+                    &(4, counters),
                 ],
             ),
-            seed: bind_group(
-                ctx,
-                seed,
-                &[
-                    (0, p.as_entire_binding()),
-                    (3, s[0].buffer().as_entire_binding()),
-                    (5, seeds.buffer().as_entire_binding()),
-                ],
-            ),
-            mark: [mark_group(0), mark_group(1)],
-            work_size: bind_group(
-                ctx,
-                work_size,
-                &[
-                    (10, args.buffer().as_entire_binding()),
-                    (11, dispatch_args.buffer().as_entire_binding()),
-                ],
-            ),
-            relax: (0..BATCH as usize)
-                .map(|k| {
-                    let counter = wgpu::BufferBinding {
-                        buffer: c.buffer(),
-                        offset: k as u64 * slot,
-                        size: wgpu::BufferSize::new(16),
-                    };
-                    bind_group(
-                        ctx,
-                        relax,
-                        &[
-                            (0, p.as_entire_binding()),
-                            (1, m.buffer().as_entire_binding()),
-                            (2, s[k % 2].buffer().as_entire_binding()),
-                            (3, s[1 - k % 2].buffer().as_entire_binding()),
-                            (4, wgpu::BindingResource::Buffer(counter)),
-                            (9, work.buffer().as_entire_binding()),
-                            (10, args.buffer().as_entire_binding()),
-                        ],
-                    )
-                })
-                .collect(),
-            finish: bind_group(
-                ctx,
-                finish,
-                &[
-                    (0, p.as_entire_binding()),
-                    (1, m.buffer().as_entire_binding()),
-                    (2, s[0].buffer().as_entire_binding()),
-                    (6, labels.buffer().as_entire_binding()),
-                    (7, mass.buffer().as_entire_binding()),
-                    (8, first.buffer().as_entire_binding()),
-                ],
-            ),
+            finish: group(&p.finish, &[&u, &mask, &states, &labels, &mass, &first]),
         })
+    }
+
+    /// Uploads the starting point ([`geodesic_sweep::start`]) and the parameters; returns
+    /// the number of listed seeds.
+    fn upload(
+        &mut self,
+        ctx: &GpuContext,
+        frame: &Frame,
+        mask: &Mask,
+        positions: &[DVec2],
+        range: Option<f64>,
+        uncovered: u32,
+    ) -> Result<u32> {
+        let units = Units::new(frame);
+        let start = geodesic_sweep::start(frame, mask, &units, positions);
+        let words: Vec<u32> = start
+            .seeds
+            .iter()
+            .flat_map(|(c, s)| std::iter::once(*c).chain(bytemuck::cast::<CellState, [u32; 8]>(*s)))
+            .collect();
+        let anchors: Vec<u32> = start.anchors.iter().flatten().copied().collect();
+        let grew_seeds = self.seeds.ensure(ctx, words.len() as u64 * 4)?;
+        let grew_anchors = self.anchors.ensure(ctx, anchors.len() as u64 * 4)?;
+        if grew_seeds || grew_anchors {
+            self.groups = None;
+        }
+        for (buffer, data) in [
+            (&self.seeds, &words),
+            (&self.anchors, &anchors),
+            (&self.owners, &start.owners),
+        ] {
+            if !data.is_empty() {
+                ctx.queue
+                    .write_buffer(buffer.buffer(), 0, bytemuck::cast_slice(data));
+            }
+        }
+        let params = GeoParams {
+            width: frame.grid.width,
+            height: frame.grid.height,
+            n_seeds: start.seeds.len() as u32,
+            wx: units.wx,
+            wy: units.wy,
+            limit: geodesic_sweep::range_units(&units, range),
+            uncovered,
+            _pad: 0,
+        };
+        ctx.queue
+            .write_buffer(&self.params, 0, bytemuck::bytes_of(&params));
+        Ok(params.n_seeds)
     }
 
     /// Seeds the agents and relaxes until no cell changes (several submits, each followed by
@@ -238,70 +309,62 @@ impl GeodesicStage {
         range: Option<f64>,
         uncovered: u32,
     ) -> Result<RunStats> {
-        let units = Units::new(frame);
-        let seeds = geodesic_sweep::seeds(frame, mask, &units, positions);
-        let words: Vec<u32> = seeds
-            .iter()
-            .flat_map(|(c, s)| std::iter::once(*c).chain(bytemuck::cast::<CellState, [u32; 8]>(*s)))
-            .collect();
-        if self.seeds.ensure(ctx, words.len() as u64 * 4)? {
-            self.groups = None;
-        }
-        if !words.is_empty() {
-            ctx.queue
-                .write_buffer(self.seeds.buffer(), 0, bytemuck::cast_slice(&words));
-        }
-        let params = GeoParams {
-            width: frame.grid.width,
-            height: frame.grid.height,
-            n_seeds: seeds.len() as u32,
-            wx: units.wx,
-            wy: units.wy,
-            limit: geodesic_sweep::range_units(&units, range),
-            uncovered,
-            _pad: 0,
-        };
-        ctx.queue
-            .write_buffer(&self.params, 0, bytemuck::bytes_of(&params));
+        let n_seeds = self.upload(ctx, frame, mask, positions, range, uncovered)?;
         let tiles = (
             frame.grid.width.div_ceil(shader::TILE_2D),
             frame.grid.height.div_ceil(shader::TILE_2D),
         );
-        let counter_bytes = BATCH as u64 * self.slot;
+        let counter_bytes = BATCH as u64 * 4;
         self.staging.ensure(ctx, counter_bytes)?;
         let mut stats = RunStats::default();
         loop {
             let mut encoder = ctx.device.create_command_encoder(&Default::default());
             encoder.clear_buffer(self.counters.buffer(), 0, None);
-            if stats.submits == 0 {
-                encoder.clear_buffer(self.work_args.buffer(), 0, None);
+            let first_batch = stats.submits == 0;
+            if first_batch {
+                for b in [&self.args, &self.stamp, &self.listed] {
+                    encoder.clear_buffer(b.buffer(), 0, None);
+                }
             }
             {
-                let (init, seed, relax) =
-                    (self.init.clone(), self.seed.clone(), self.relax.clone());
-                let (mark, work_size) = (self.mark.clone(), self.work_size.clone());
-                let args = self.work_dispatch.buffer().clone();
-                let n_seeds = seeds.len() as u32;
-                let first_batch = stats.submits == 0;
+                let (work_args, changed_args) = (
+                    self.work_dispatch.buffer().clone(),
+                    self.changed_dispatch.buffer().clone(),
+                );
+                let p = &self.pipelines;
+                let p = Pipelines {
+                    seed_visible: p.seed_visible.clone(),
+                    seed: p.seed.clone(),
+                    frontier: p.frontier.clone(),
+                    changed_size: p.changed_size.clone(),
+                    mark: p.mark.clone(),
+                    work_size: p.work_size.clone(),
+                    relax: p.relax.clone(),
+                    apply: p.apply.clone(),
+                    finish: p.finish.clone(),
+                };
                 let groups = self.groups(ctx);
                 let mut pass = encoder.begin_compute_pass(&Default::default());
                 if first_batch {
-                    dispatch(&mut pass, &init, &groups.init, tiles);
+                    dispatch(&mut pass, &p.seed_visible, &groups.seed_visible, tiles);
                     if n_seeds > 0 {
-                        dispatch(
-                            &mut pass,
-                            &seed,
-                            &groups.seed,
-                            (n_seeds.div_ceil(shader::GEODESIC_LIST_WORKGROUP), 1),
-                        );
+                        let g = n_seeds.div_ceil(shader::GEODESIC_LIST_WORKGROUP);
+                        dispatch(&mut pass, &p.seed, &groups.seed, (g, 1));
                     }
+                    dispatch(&mut pass, &p.frontier, &groups.frontier, tiles);
+                    dispatch(&mut pass, &p.changed_size, &groups.changed_size, (1, 1));
                 }
-                for (k, group) in groups.relax.iter().enumerate() {
-                    dispatch(&mut pass, &mark, &groups.mark[k % 2], tiles);
-                    dispatch(&mut pass, &work_size, &groups.work_size, (1, 1));
-                    pass.set_pipeline(&relax);
+                let indirect = |pass: &mut wgpu::ComputePass<'_>, pipeline, group, args| {
+                    pass.set_pipeline(pipeline);
                     pass.set_bind_group(0, group, &[]);
-                    pass.dispatch_workgroups_indirect(&args, 0);
+                    pass.dispatch_workgroups_indirect(args, 0);
+                };
+                for _ in 0..BATCH {
+                    indirect(&mut pass, &p.mark, &groups.mark, &changed_args);
+                    dispatch(&mut pass, &p.work_size, &groups.work_size, (1, 1));
+                    indirect(&mut pass, &p.relax, &groups.relax, &work_args);
+                    indirect(&mut pass, &p.apply, &groups.apply, &work_args);
+                    dispatch(&mut pass, &p.changed_size, &groups.changed_size, (1, 1));
                 }
             }
             encoder.copy_buffer_to_buffer(
@@ -315,8 +378,7 @@ impl GeodesicStage {
             stats.submits += 1;
             let data = self.staging.read(ctx, counter_bytes)?;
             let words: &[u32] = bytemuck::cast_slice(&data);
-            let step = (self.slot / 4) as usize;
-            let done = (0..BATCH as usize).find(|&k| words[k * step] == 0);
+            let done = words.iter().position(|&c| c == 0);
             if let Some(k) = done {
                 stats.iterations += k as u32 + 1;
                 return Ok(stats);
@@ -338,7 +400,7 @@ impl GeodesicStage {
         pass: &mut wgpu::ComputePass<'_>,
         frame: &Frame,
     ) {
-        let finish = self.finish.clone();
+        let finish = self.pipelines.finish.clone();
         let groups = self.groups(ctx);
         dispatch(
             pass,
@@ -353,7 +415,7 @@ impl GeodesicStage {
 
     /// The final cell states (8 words each, as [`CellState`]).
     pub fn states(&self) -> &wgpu::Buffer {
-        self.states[0].buffer()
+        self.states.buffer()
     }
 
     /// Owner per cell, `NO_LABEL` where unlabelled (after [`Self::encode_finish`]).

@@ -15,6 +15,13 @@
 //! unchanged neighbour offers the candidate it offered before, which the cell already held
 //! or beat, so skipping it changes nothing.
 //!
+//! Start ([`start`], `labels/geodesic_sweep/start.rs`): the cells whose Euclidean-nearest
+//! agent sees them are settled by line of sight (the CPU labeller's shortcut), the agents'
+//! own seeds fill the rest they reach; the settled cells are final, and only the frontier
+//! (held cells next to an unsettled free cell held by someone else or nobody) starts
+//! `changed`: the relaxation walks the shadows behind obstacles only, the iterations about
+//! the depth of the deepest shadow.
+//!
 //! Arithmetic ([`Units`]): points are fixed-point grid coordinates, 1/[`SUB`] of a cell,
 //! shifted by half a cell so every coordinate is non-negative (grid lines are multiples of
 //! `SUB`, cell centres `SUB k + SUB/2`; agents are rounded to the nearest sub-unit); lengths
@@ -36,6 +43,9 @@ use crate::obstacles::Mask;
 use crate::world::Frame;
 use glam::DVec2;
 use rayon::prelude::*;
+
+mod start;
+pub use start::{initial_states, on_frontier, seeds, start, visible_state, Start};
 
 /// Fixed-point sub-units per cell side for points.
 pub const SUB: u32 = 64;
@@ -157,63 +167,6 @@ pub fn from_fixed(x: u32) -> f64 {
 #[inline]
 fn centre(i: i64) -> u32 {
     (i as u32) * SUB + SUB / 2
-}
-
-/// The seeded states (cell index, state), one per seeded cell, ascending: each agent seeds
-/// the cell its position rounds to ([`Frame::clamped_cell`]) unless it is blocked, and each
-/// free neighbour of that cell whose centre it sees, with itself as the anchor; an agent
-/// outside the grid's rectangle starts from the nearest point of it, the distance to it
-/// added. Where seeds meet in a cell the lower `(dist, owner)` keeps it.
-///
-/// The neighbours are seeded so that agents sharing a cell (a cluster) each keep the cells
-/// next to them they are nearest to: with one state per cell, an agent that loses its own
-/// cell would otherwise own nothing, where the CPU labels (which settle every cell that
-/// sees its Euclidean-nearest agent exactly) give it its neighbourhood.
-pub fn seeds(
-    frame: &Frame,
-    mask: &Mask,
-    units: &Units,
-    positions: &[DVec2],
-) -> Vec<(u32, CellState)> {
-    let (w, h) = (frame.grid.width, frame.grid.height);
-    let lo = DVec2::splat(-0.5);
-    let hi = DVec2::new(w as f64 - 0.5, h as f64 - 0.5);
-    let mut out: Vec<(u32, CellState)> = Vec::new();
-    for (k, &p) in positions.iter().enumerate() {
-        let (i, j) = frame.clamped_cell(p);
-        if mask.blocked(i as i64, j as i64) {
-            continue;
-        }
-        let raw = frame.to_grid(p);
-        let anchor = raw.clamp(lo, hi);
-        let g = units.from_metres(((raw - anchor) * frame.cell_size()).length());
-        let (ax, ay) = (to_fixed(anchor.x, w), to_fixed(anchor.y, h));
-        for (di, dj) in std::iter::once((0, 0)).chain(NEIGHBOURS) {
-            let (ni, nj) = (i as i64 + di, j as i64 + dj);
-            let inside = (0..w as i64).contains(&ni) && (0..h as i64).contains(&nj);
-            if !inside || mask.blocked(ni, nj) {
-                continue;
-            }
-            let (cx, cy) = (centre(ni), centre(nj));
-            if (di, dj) != (0, 0) && !visible(mask, ax, ay, cx, cy) {
-                continue;
-            }
-            let s = CellState {
-                dist: add(g, units.len(ax, ay, cx, cy)),
-                owner: k as u32,
-                ax,
-                ay,
-                g,
-                fx: NONE,
-                fy: NONE,
-                changed: 1,
-            };
-            out.push((nj as u32 * w + ni as u32, s));
-        }
-    }
-    out.sort_by_key(|(c, s)| (*c, s.key()));
-    out.dedup_by_key(|(c, _)| *c);
-    out
 }
 
 /// Whether the segment between two fixed-point points is visible: `Mask::visible`'s walk
@@ -474,26 +427,12 @@ pub fn finish(
     }
 }
 
-/// The seeded initial states of every cell.
-pub fn initial_states(
-    frame: &Frame,
-    mask: &Mask,
-    units: &Units,
-    positions: &[DVec2],
-) -> Vec<CellState> {
-    let mut states = vec![CellState::UNREACHED; frame.grid.cells()];
-    for (c, s) in seeds(frame, mask, units, positions) {
-        states[c as usize] = s;
-    }
-    states
-}
-
 /// The relaxation's final states, its iteration count (the last iteration changed
 /// nothing, when converged) and whether it converged: what the shader leaves on the device.
 pub fn relax_all(frame: &Frame, mask: &Mask, positions: &[DVec2]) -> (Vec<CellState>, u32, bool) {
     let units = Units::new(frame);
     let w = frame.grid.width as i64;
-    let mut src = initial_states(frame, mask, &units, positions);
+    let (mut src, settled) = initial_states(frame, mask, &units, positions);
     let mut dst = src.clone();
     let bound = iteration_bound(mask);
     let mut iterations = 0;
@@ -506,7 +445,15 @@ pub fn relax_all(frame: &Frame, mask: &Mask, positions: &[DVec2]) -> (Vec<CellSt
             .enumerate()
             .for_each(|(j, row)| {
                 for (i, out) in row.iter_mut().enumerate() {
-                    *out = relax_cell(mask, &units, &src, w, i as i64, j as i64);
+                    let c = j * w as usize + i;
+                    *out = match settled[c] {
+                        // Settled by line of sight: final (see `start`).
+                        NONE => relax_cell(mask, &units, &src, w, i as i64, j as i64),
+                        _ => CellState {
+                            changed: 0,
+                            ..src[c]
+                        },
+                    };
                 }
             });
         std::mem::swap(&mut src, &mut dst);
