@@ -162,6 +162,11 @@ fn axis(a: i32, d: i32, along: bool) -> Axis {
     return Axis(line, -1, a - line * SUB, line, true);
 }
 
+fn add64_u32(a: vec2<u32>, b: u32) -> vec2<u32> {
+    let lo = a.x + b;
+    return vec2<u32>(lo, a.y + select(0u, 1u, lo < b));
+}
+
 // geodesic_sweep::visible.
 fn visible(pax: u32, pay: u32, pbx: u32, pby: u32) -> bool {
     let ax = i32(pax);
@@ -177,6 +182,12 @@ fn visible(pax: u32, pay: u32, pbx: u32, pby: u32) -> bool {
     var y = axis(ay, dy, on_y);
     let rx = abs(dx);
     let ry = abs(dy);
+    // x.e * ry and y.e * rx (64-bit), kept up to date by adding SUB * ry or SUB * rx
+    // (below 2^23) at each crossing instead of multiplying at each step.
+    var l = mul_wide(u32(x.e), u32(ry));
+    var r = mul_wide(u32(y.e), u32(rx));
+    let dl = u32(SUB * ry);
+    let dr = u32(SUB * rx);
     var ended_at_b = false;
     loop {
         let x_ok = x.moves && x.e <= rx;
@@ -187,8 +198,6 @@ fn visible(pax: u32, pay: u32, pbx: u32, pby: u32) -> bool {
         var x_here = x_ok;
         var y_here = y_ok;
         if x_ok && y_ok {
-            let l = mul_wide(u32(x.e), u32(ry));
-            let r = mul_wide(u32(y.e), u32(rx));
             x_here = !gt64(l, r);
             y_here = !gt64(r, l);
         }
@@ -214,11 +223,13 @@ fn visible(pax: u32, pay: u32, pbx: u32, pby: u32) -> bool {
             x.cell += x.step;
             x.e += SUB;
             x.line += x.step;
+            l = add64_u32(l, dl);
         }
         if y_here {
             y.cell += y.step;
             y.e += SUB;
             y.line += y.step;
+            r = add64_u32(r, dr);
         }
     }
     return false;
