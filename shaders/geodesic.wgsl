@@ -54,7 +54,8 @@ const SUB: i32 = 64;
 // The cells `relax` recomputes this iteration (free neighbours of the changed cells).
 @group(0) @binding(9) var<storage, read_write> work: array<u32>;
 // Words: 0 the changed list's length, 1 the work list being built, 2 its length, 3 the
-// changed list being built, 4 the iteration number k (from 1; 0 before the first).
+// changed list being built, 4 the iteration number k (from 1; 0 before the first), 5 the
+// frontier list's length, 6 the last iteration a frontier cell joins at.
 @group(0) @binding(10) var<storage, read_write> args: array<atomic<u32>>;
 // The indirect dispatch sizes over the work list and over the changed list (buffers of
 // their own: the size passes bind `args`).
@@ -68,6 +69,9 @@ const SUB: i32 = 64;
 // Per cell: the owner line of sight settles it to, NONE elsewhere; per agent its anchor.
 @group(0) @binding(16) var<storage, read> owners: array<u32>;
 @group(0) @binding(17) var<storage, read> anchors: array<vec2<u32>>;
+// The frontier cells (each joins when `stamp` says), and the dispatch size over them.
+@group(0) @binding(18) var<storage, read_write> frontier_list: array<u32>;
+@group(0) @binding(19) var<storage, read_write> frontier_dispatch: array<u32>;
 
 fn blocked(i: i32, j: i32) -> bool {
     if i < 0 || j < 0 || i >= i32(gp.width) || j >= i32(gp.height) {
@@ -356,8 +360,14 @@ fn frontier(@builtin(global_invocation_id) id: vec3<u32>) {
         }
     }
     if any {
-        stamp[n] = 1u;
-        changed_list[atomicAdd(&args[3], 1u)] = n;
+        // geodesic_sweep::activation: joins at iteration a + 1, as if changed in iteration a.
+        let s = states[n];
+        let ai = i32(min(s.ax / u32(SUB), gp.width - 1u));
+        let aj = i32(min(s.ay / u32(SUB), gp.height - 1u));
+        let a = u32(max(abs(i32(id.x) - ai), abs(i32(id.y) - aj)));
+        stamp[n] = a + 1u;
+        atomicMax(&args[6], a);
+        frontier_list[atomicAdd(&args[5], 1u)] = n;
     }
 }
 
@@ -384,23 +394,14 @@ fn changed_size() {
     atomicStore(&args[0], c);
     atomicStore(&args[3], 0u);
     atomicAdd(&args[4], 1u);
+    let f = list_groups(atomicLoad(&args[5]));
+    frontier_dispatch[0] = f.x;
+    frontier_dispatch[1] = f.y;
+    frontier_dispatch[2] = f.z;
 }
 
-// One iteration, first pass: the free unsettled neighbours of the cells changed in the last
-// iteration (only they can change: an unchanged neighbour offers what it offered before),
-// each once.
-@compute @workgroup_size(64)
-fn mark(
-    @builtin(workgroup_id) wg: vec3<u32>,
-    @builtin(num_workgroups) groups: vec3<u32>,
-    @builtin(local_invocation_index) t: u32,
-) {
-    let slot = list_slot(wg, groups, t);
-    if slot >= atomicLoad(&args[0]) {
-        return;
-    }
-    let k = atomicLoad(&args[4]);
-    let c = changed_list[slot];
+// Lists cell c's free unsettled neighbours for `relax` in iteration k, each once.
+fn list_neighbours(c: u32, k: u32) {
     let ci = i32(c % gp.width);
     let cj = i32(c / gp.width);
     for (var q = 0; q < 9; q++) {
@@ -418,6 +419,41 @@ fn mark(
             work[atomicAdd(&args[1], 1u)] = n;
         }
     }
+}
+
+// One iteration, first pass (b): the frontier cells joining now (stamped k) list their
+// neighbours.
+@compute @workgroup_size(64)
+fn mark_frontier(
+    @builtin(workgroup_id) wg: vec3<u32>,
+    @builtin(num_workgroups) groups: vec3<u32>,
+    @builtin(local_invocation_index) t: u32,
+) {
+    let slot = list_slot(wg, groups, t);
+    if slot >= atomicLoad(&args[5]) {
+        return;
+    }
+    let k = atomicLoad(&args[4]);
+    let f = frontier_list[slot];
+    if stamp[f] == k {
+        list_neighbours(f, k);
+    }
+}
+
+// One iteration, first pass: the free unsettled neighbours of the cells changed in the last
+// iteration (only they can change: an unchanged neighbour offers what it offered before),
+// each once.
+@compute @workgroup_size(64)
+fn mark(
+    @builtin(workgroup_id) wg: vec3<u32>,
+    @builtin(num_workgroups) groups: vec3<u32>,
+    @builtin(local_invocation_index) t: u32,
+) {
+    let slot = list_slot(wg, groups, t);
+    if slot >= atomicLoad(&args[0]) {
+        return;
+    }
+    list_neighbours(changed_list[slot], atomicLoad(&args[4]));
 }
 
 // The work list frozen for `relax` and `apply`, and its dispatch size.

@@ -162,7 +162,7 @@ fn workgroup_sizes_agree_with_the_dispatches() {
                 ("certify", "exact_query") => [shader::EXACT_QUERY_WORKGROUP, 1, 1],
                 ("certify", "overflow") => [shader::OVERFLOW_WORKGROUP, 1, 1],
                 ("certify", "queued_moments") => [shader::QUEUED_MOMENTS_WORKGROUP, 1, 1],
-                ("geodesic", "seed" | "mark" | "relax" | "apply") => {
+                ("geodesic", "seed" | "mark" | "mark_frontier" | "relax" | "apply") => {
                     [shader::GEODESIC_LIST_WORKGROUP, 1, 1]
                 }
                 ("geodesic", "work_size" | "changed_size") => [1, 1, 1],

@@ -216,6 +216,7 @@ pub const GEODESIC: ShaderModule = ShaderModule {
         "frontier",
         "changed_size",
         "mark",
+        "mark_frontier",
         "work_size",
         "relax",
         "apply",

@@ -61,6 +61,7 @@ struct Groups {
     frontier: wgpu::BindGroup,
     changed_size: wgpu::BindGroup,
     mark: wgpu::BindGroup,
+    mark_frontier: wgpu::BindGroup,
     work_size: wgpu::BindGroup,
     relax: wgpu::BindGroup,
     apply: wgpu::BindGroup,
@@ -73,6 +74,7 @@ struct Pipelines {
     frontier: wgpu::ComputePipeline,
     changed_size: wgpu::ComputePipeline,
     mark: wgpu::ComputePipeline,
+    mark_frontier: wgpu::ComputePipeline,
     work_size: wgpu::ComputePipeline,
     relax: wgpu::ComputePipeline,
     apply: wgpu::ComputePipeline,
@@ -99,6 +101,10 @@ pub struct GeodesicStage {
     args: GrowBuffer,
     work_dispatch: GrowBuffer,
     changed_dispatch: GrowBuffer,
+    /// The frontier cells (each joins the relaxation at its own iteration) and the
+    /// indirect dispatch size over them.
+    frontier: GrowBuffer,
+    frontier_dispatch: GrowBuffer,
     /// Per cell: when it last changed, when it was last listed.
     stamp: GrowBuffer,
     listed: GrowBuffer,
@@ -134,6 +140,7 @@ impl GeodesicStage {
                 frontier: pipeline("frontier"),
                 changed_size: pipeline("changed_size"),
                 mark: pipeline("mark"),
+                mark_frontier: pipeline("mark_frontier"),
                 work_size: pipeline("work_size"),
                 relax: pipeline("relax"),
                 apply: pipeline("apply"),
@@ -157,6 +164,8 @@ impl GeodesicStage {
             args: storage("geodesic list lengths", 32)?,
             work_dispatch: indirect(ctx, "geodesic cell list dispatch")?,
             changed_dispatch: indirect(ctx, "geodesic changed list dispatch")?,
+            frontier: storage("geodesic frontier list", cells * 4)?,
+            frontier_dispatch: indirect(ctx, "geodesic frontier list dispatch")?,
             stamp: storage("geodesic change stamps", cells * 4)?,
             listed: storage("geodesic list stamps", cells * 4)?,
             labels: storage("geodesic labels", cells * 4)?,
@@ -211,6 +220,7 @@ impl GeodesicStage {
             b(15, &self.listed),
         );
         let (owners, anchors) = (b(16, &self.owners), b(17, &self.anchors));
+        let (frontier, frontier_dispatch) = (b(18, &self.frontier), b(19, &self.frontier_dispatch));
         let u = (0, params);
         let group = |pipeline: &wgpu::ComputePipeline,
                      entries: &[&(u32, wgpu::BindingResource)]| {
@@ -223,12 +233,19 @@ impl GeodesicStage {
             seed: group(&p.seed, &[&u, &states, &seeds]),
             frontier: group(
                 &p.frontier,
-                &[&u, &mask, &states, &changed, &args, &stamp, &owners],
+                &[&u, &mask, &states, &frontier, &args, &stamp, &owners],
             ),
-            changed_size: group(&p.changed_size, &[&args, &changed_dispatch]),
+            changed_size: group(
+                &p.changed_size,
+                &[&args, &changed_dispatch, &frontier_dispatch],
+            ),
             mark: group(
                 &p.mark,
                 &[&u, &mask, &work, &args, &changed, &listed, &owners],
+            ),
+            mark_frontier: group(
+                &p.mark_frontier,
+                &[&u, &mask, &work, &args, &frontier, &stamp, &listed, &owners],
             ),
             work_size: group(&p.work_size, &[&args, &work_dispatch]),
             relax: group(&p.relax, &[&u, &mask, &states, &next, &work, &args, &stamp]),
@@ -315,7 +332,10 @@ impl GeodesicStage {
             frame.grid.height.div_ceil(shader::TILE_2D),
         );
         let counter_bytes = BATCH as u64 * 4;
-        self.staging.ensure(ctx, counter_bytes)?;
+        // The counters, then the list lengths (word 6: the last iteration a frontier cell
+        // joins at).
+        let read_bytes = counter_bytes + 32;
+        self.staging.ensure(ctx, read_bytes)?;
         let mut stats = RunStats::default();
         loop {
             let mut encoder = ctx.device.create_command_encoder(&Default::default());
@@ -327,9 +347,10 @@ impl GeodesicStage {
                 }
             }
             {
-                let (work_args, changed_args) = (
+                let (work_args, changed_args, frontier_args) = (
                     self.work_dispatch.buffer().clone(),
                     self.changed_dispatch.buffer().clone(),
+                    self.frontier_dispatch.buffer().clone(),
                 );
                 let p = &self.pipelines;
                 let p = Pipelines {
@@ -338,6 +359,7 @@ impl GeodesicStage {
                     frontier: p.frontier.clone(),
                     changed_size: p.changed_size.clone(),
                     mark: p.mark.clone(),
+                    mark_frontier: p.mark_frontier.clone(),
                     work_size: p.work_size.clone(),
                     relax: p.relax.clone(),
                     apply: p.apply.clone(),
@@ -361,6 +383,12 @@ impl GeodesicStage {
                 };
                 for _ in 0..BATCH {
                     indirect(&mut pass, &p.mark, &groups.mark, &changed_args);
+                    indirect(
+                        &mut pass,
+                        &p.mark_frontier,
+                        &groups.mark_frontier,
+                        &frontier_args,
+                    );
                     dispatch(&mut pass, &p.work_size, &groups.work_size, (1, 1));
                     indirect(&mut pass, &p.relax, &groups.relax, &work_args);
                     indirect(&mut pass, &p.apply, &groups.apply, &work_args);
@@ -374,11 +402,21 @@ impl GeodesicStage {
                 0,
                 counter_bytes,
             );
+            encoder.copy_buffer_to_buffer(
+                self.args.buffer(),
+                0,
+                self.staging.buffer(),
+                counter_bytes,
+                32,
+            );
             ctx.queue.submit([encoder.finish()]);
             stats.submits += 1;
-            let data = self.staging.read(ctx, counter_bytes)?;
+            let data = self.staging.read(ctx, read_bytes)?;
             let words: &[u32] = bytemuck::cast_slice(&data);
-            let done = words.iter().position(|&c| c == 0);
+            let last = words[BATCH as usize + 6];
+            // The first iteration k after the last frontier cell joined that changed nothing.
+            let base = stats.iterations;
+            let done = (0..BATCH as usize).find(|&i| base + i as u32 + 1 > last && words[i] == 0);
             if let Some(k) = done {
                 stats.iterations += k as u32 + 1;
                 return Ok(stats);

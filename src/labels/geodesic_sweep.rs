@@ -432,7 +432,8 @@ pub fn finish(
 pub fn relax_all(frame: &Frame, mask: &Mask, positions: &[DVec2]) -> (Vec<CellState>, u32, bool) {
     let units = Units::new(frame);
     let w = frame.grid.width as i64;
-    let (mut src, settled) = initial_states(frame, mask, &units, positions);
+    let (mut src, settled, mut stamps) = initial_states(frame, mask, &units, positions);
+    let last = stamps.iter().max().map_or(0, |&t| t.saturating_sub(1));
     let mut dst = src.clone();
     let bound = iteration_bound(mask);
     let mut iterations = 0;
@@ -441,6 +442,11 @@ pub fn relax_all(frame: &Frame, mask: &Mask, positions: &[DVec2]) -> (Vec<CellSt
             break false;
         }
         iterations += 1;
+        let k = iterations;
+        // Changed in iteration k - 1: stamped k (by the last iteration, or joining now).
+        src.par_iter_mut()
+            .zip(&stamps)
+            .for_each(|(s, &t)| s.changed = (t == k) as u32);
         dst.par_chunks_mut(w as usize)
             .enumerate()
             .for_each(|(j, row)| {
@@ -457,7 +463,12 @@ pub fn relax_all(frame: &Frame, mask: &Mask, positions: &[DVec2]) -> (Vec<CellSt
                 }
             });
         std::mem::swap(&mut src, &mut dst);
-        if !src.par_iter().any(|s| s.changed != 0) {
+        stamps
+            .par_iter_mut()
+            .zip(&src)
+            .filter(|(_, s)| s.changed != 0)
+            .for_each(|(t, _)| *t = k + 1);
+        if k > last && !src.par_iter().any(|s| s.changed != 0) {
             break true;
         }
     };

@@ -23,7 +23,9 @@
 //!    agent's seed): a settled neighbour takes nothing, and one held by the same owner holds
 //!    that owner's straight line already, which the cell's candidate (the same anchor) cannot
 //!    beat. So the relaxation only walks the shadows; with a range and no obstacles every cell
-//!    is settled and nothing relaxes.
+//!    is settled and nothing relaxes. Each frontier cell joins at the iteration its owner's
+//!    wave would reach it ([`activation`]), so paths enter the shadows in about wave order;
+//!    the relaxation runs until the last has joined and an iteration changed nothing.
 
 use super::{add, centre, to_fixed, visible, CellState, Units, NEIGHBOURS, NONE};
 use crate::labels::geodesic_seed::settle_visible;
@@ -112,16 +114,32 @@ pub fn on_frontier(
         })
 }
 
-/// The starting state of every cell (`start`'s, the frontier `changed`, see the module
-/// docs) and the settled owners ([`Start::owners`]: those cells the relaxation keeps).
+/// When a frontier cell joins the relaxation (the shader's `frontier`): the iteration a wave
+/// from its owner would reach it, the Chebyshev distance in cells from its anchor's cell. All
+/// at once, the far frontier (the edges of what an agent sees through a door) would send in
+/// poor paths (cell-centre anchors) long before the door's corner paths arrive, and every
+/// cell behind would change once per arrival; in wave order, about as the agent's own wave
+/// would, the good paths come first.
+#[inline]
+pub fn activation(w: u32, h: u32, s: &CellState, i: i64, j: i64) -> u32 {
+    let ai = (s.ax / super::SUB).min(w - 1) as i64;
+    let aj = (s.ay / super::SUB).min(h - 1) as i64;
+    (i - ai).unsigned_abs().max((j - aj).unsigned_abs()) as u32
+}
+
+/// The starting state of every cell (`start`'s, `changed` on the frontier, see the module
+/// docs), the settled owners ([`Start::owners`]: those cells the relaxation keeps), and the
+/// change stamps: `k + 1` for a frontier cell joining at iteration `k + 1` (as if changed in
+/// iteration `k`, [`activation`]), 0 elsewhere.
 pub fn initial_states(
     frame: &Frame,
     mask: &Mask,
     units: &Units,
     positions: &[DVec2],
-) -> (Vec<CellState>, Vec<u32>) {
+) -> (Vec<CellState>, Vec<u32>, Vec<u32>) {
     let start = start(frame, mask, units, positions);
-    let (w, h) = (frame.grid.width as i64, frame.grid.height as i64);
+    let (gw, gh) = (frame.grid.width, frame.grid.height);
+    let (w, h) = (gw as i64, gh as i64);
     let mut states: Vec<CellState> = start
         .owners
         .par_iter()
@@ -137,22 +155,20 @@ pub fn initial_states(
     for (c, s) in start.seeds {
         states[c as usize] = CellState { changed: 0, ..s };
     }
-    let changed: Vec<bool> = (0..states.len())
+    let stamps: Vec<u32> = (0..states.len())
         .into_par_iter()
         .map(|c| {
-            on_frontier(
-                mask,
-                &start.owners,
-                &states,
-                (w, h),
-                (c as i64 % w, c as i64 / w),
-            )
+            let (i, j) = (c as i64 % w, c as i64 / w);
+            match on_frontier(mask, &start.owners, &states, (w, h), (i, j)) {
+                true => activation(gw, gh, &states[c], i, j) + 1,
+                false => 0,
+            }
         })
         .collect();
-    for (s, f) in states.iter_mut().zip(changed) {
-        s.changed = f as u32;
+    for (s, &t) in states.iter_mut().zip(&stamps) {
+        s.changed = (t != 0) as u32;
     }
-    (states, start.owners)
+    (states, start.owners, stamps)
 }
 
 /// The seeded states (cell index, state), one per seeded cell, ascending: each agent seeds
@@ -312,9 +328,10 @@ mod tests {
             .map(|_| DVec2::new((r() % 1000) as f64 / 100.0, (r() % 1000) as f64 / 100.0))
             .collect();
         let units = Units::new(&frame);
-        let (states, settled) = initial_states(&frame, &mask, &units, &p);
+        let (states, settled, stamps) = initial_states(&frame, &mask, &units, &p);
         assert!(settled.iter().all(|&o| o != NONE));
         assert!(states.iter().all(|s| s.changed == 0));
+        assert!(stamps.iter().all(|&t| t == 0));
         let (_, iterations, converged) = relax_all(&frame, &mask, &p);
         assert!(converged);
         assert_eq!(iterations, 1);
