@@ -12,12 +12,14 @@
 //! read (free cells nobody owns carry the label `uncovered`, so their mass is summed as one
 //! extra agent) and each cell's first path bend.
 //!
-//! Iteration: [`BATCH`] iterations per submit, each five dispatches, all over lists, none over
-//! the grid: list the free unsettled neighbours of the cells the last iteration changed (each
-//! once, by a per-cell stamp), size that list, relax the listed cells into a side buffer, apply
+//! Iteration: [`BATCH`] iterations per submit, each six dispatches, all over lists, none over
+//! the grid: list the free unsettled neighbours of the cells the last iteration changed and of
+//! the frontier cells joining now ([`geodesic_sweep::activation`]; each cell once, by a
+//! per-cell stamp), size that list, relax the listed cells into a side buffer, apply
 //! the changed ones (stamping, listing and counting them into the iteration's counter slot),
-//! size the changed list. The host reads the slots after each submit and stops at the first
-//! iteration that changed nothing (later ones in the batch change nothing either), or errors
+//! size the changed list. The host reads the slots (and the last joining iteration) after each
+//! submit and stops at the first iteration after the last join that changed nothing (later
+//! ones in the batch change nothing either), or errors
 //! past [`geodesic_sweep::iteration_bound`]. So an iteration costs about its changed cells,
 //! not the grid: the relaxation only walks the shadows behind obstacles.
 
@@ -49,7 +51,8 @@ struct GeoParams {
 /// What one relaxation took.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct RunStats {
-    /// Iterations up to and including the first that changed nothing (as the twin counts).
+    /// Iterations up to and including the first after the last frontier cell joined that
+    /// changed nothing (as the twin counts).
     pub iterations: u32,
     /// Submits (each followed by one read-back of the counters).
     pub submits: u32,

@@ -45,7 +45,7 @@ use glam::DVec2;
 use rayon::prelude::*;
 
 mod start;
-pub use start::{initial_states, on_frontier, seeds, start, visible_state, Start};
+pub use start::{activation, initial_states, on_frontier, seeds, start, visible_state, Start};
 
 /// Fixed-point sub-units per cell side for points.
 pub const SUB: u32 = 64;
@@ -372,7 +372,8 @@ pub struct Sweep {
     pub dist: Vec<u32>,
     /// The first path bend (grid coordinates), NaN for a straight path or no label.
     pub first: Vec<DVec2>,
-    /// Iterations run, the last one changing nothing (when converged).
+    /// Iterations run, the last one (the first after the last frontier cell joined,
+    /// [`activation`], that changed nothing) included, when converged.
     pub iterations: u32,
     /// Whether the relaxation ended before [`iteration_bound`].
     pub converged: bool,
@@ -427,8 +428,10 @@ pub fn finish(
     }
 }
 
-/// The relaxation's final states, its iteration count (the last iteration changed
-/// nothing, when converged) and whether it converged: what the shader leaves on the device.
+/// The relaxation's final states, its iteration count (the last iteration, the first after
+/// the last frontier cell joined that changed nothing, included, when converged) and whether
+/// it converged: what the shader leaves on the device. Iteration `k` relaxes the cells next
+/// to those stamped `k` (changed in iteration `k - 1`, or frontier cells joining now).
 pub fn relax_all(frame: &Frame, mask: &Mask, positions: &[DVec2]) -> (Vec<CellState>, u32, bool) {
     let units = Units::new(frame);
     let w = frame.grid.width as i64;

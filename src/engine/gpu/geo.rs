@@ -9,7 +9,9 @@
 //! mass; blocked cells carry `NO_LABEL` and no mass), neighbour pairs between owned cells
 //! only, and with obstacles the steering targets from the label grid and first bends read
 //! back. A range without obstacles relaxes over an all-free mask (every anchor is visible,
-//! so distances are Euclidean from the owner).
+//! so distances are Euclidean from the owner): line of sight settles every cell at the start
+//! (`labels/geodesic_sweep/start.rs`) but those of agents outside the grid's rectangle, so
+//! little or nothing relaxes.
 
 use super::{GpuBackend, Pending};
 use crate::density::ResolvedDensity;
