@@ -49,17 +49,9 @@ use crate::world::Frame;
 use glam::DVec2;
 
 /// The 8 neighbour offsets `(di, dj)` of a cell, in the order its candidates are taken (row
-/// below first; the first strictly better candidate wins, so the order is part of the rule).
-pub const NEIGHBOURS: [(i64, i64); 8] = [
-    (-1, -1),
-    (0, -1),
-    (1, -1),
-    (-1, 0),
-    (1, 0),
-    (-1, 1),
-    (0, 1),
-    (1, 1),
-];
+/// below first; the first strictly better candidate wins, so the order is part of the rule):
+/// the mask's step order, so that bit `t` of [`Mask::open_steps`] is `NEIGHBOURS[t]`.
+pub const NEIGHBOURS: [(i64, i64); 8] = crate::obstacles::STEPS;
 
 /// The documented bound of the grid distance's error over the true Euclidean geodesic
 /// distance of the owner, in cells (the larger cell side), measured by `tests/geodesic.rs`

@@ -64,7 +64,7 @@ impl View<'_> {
         }
     }
 
-    #[inline]
+    #[inline(always)]
     pub fn state(&self, c: usize) -> State {
         match self.slot[c] {
             FIXED => {
@@ -138,38 +138,6 @@ impl View<'_> {
     }
 }
 
-/// Whether the cell at `(di, dj)` from a cell is blocked, from the 3 x 3 flags `near` around
-/// it ([`Mask::blocked_around`]).
-const fn blocked_in(near: u16, di: i64, dj: i64) -> bool {
-    near >> (3 * (dj + 1) + di + 1) & 1 != 0
-}
-
-/// For every 3 x 3 pattern of blocked flags around a popped cell ([`Mask::blocked_around`]),
-/// the neighbours it relaxes (bit `t` for `NEIGHBOURS[t]`): the free ones, less a diagonal
-/// one whose step crosses a blocked corner. With both ends free, that corner (shared with
-/// the two cells beside the step) is blocked (a pinch) exactly when both cells beside are
-/// (`Mask::corner_blocked_between`). A table: the loop then tests one bit per neighbour.
-const OPEN: [u8; 512] = open_neighbours();
-
-const fn open_neighbours() -> [u8; 512] {
-    let mut table = [0u8; 512];
-    let mut near = 0;
-    while near < 512 {
-        let mut t = 0;
-        while t < 8 {
-            let (di, dj) = NEIGHBOURS[t];
-            let b = near as u16;
-            let pinch = di != 0 && dj != 0 && blocked_in(b, di, 0) && blocked_in(b, 0, dj);
-            if !blocked_in(b, di, dj) && !pinch {
-                table[near] |= 1 << t;
-            }
-            t += 1;
-        }
-        near += 1;
-    }
-    table
-}
-
 /// `(distance, owner)`, the order cells take candidates in.
 pub(super) fn key(s: &State) -> Key {
     (s.dist, s.owner)
@@ -211,22 +179,51 @@ impl Relax<'_> {
                 break;
             }
             let (ci, cj) = ((c as u32 % w32) as i64, (c as u32 / w32) as i64);
-            let centre = DVec2::new(ci as f64, cj as f64);
-            let near = mask.blocked_around(ci, cj);
-            // Popped cells are free (settled, changeable or an agent's free cell).
-            debug_assert!(!blocked_in(near, 0, 0));
-            let open = OPEN[near as usize];
+            // Popped cells are free (settled, changeable or an agent's free cell), so their
+            // open steps are their free neighbours (less the diagonals through a pinch).
+            debug_assert!(!mask.blocked_cells()[c]);
+            let open = mask.open_steps()[c];
             // The open neighbours' slots first, all at once (independent loads, where one
             // after the other each waited on the last one's branch), and which of them are
-            // changeable: only those are visited.
+            // changeable: only those can change.
+            // (Without a branch: a step off the grid's rows reads FIXED, one off its sides
+            // another row's cell, and the open steps leave both out.)
             let mut slots = [FIXED; 8];
-            let mut todo = 0u8;
+            let mut changeable = 0u8;
             for (t, k) in slots.iter_mut().enumerate() {
-                if open >> t & 1 != 0 {
-                    // (In the grid: cells outside it are blocked.)
-                    *k = view.slot[(c as i64 + step[t]) as usize];
-                    todo |= u8::from(*k != FIXED) << t;
-                }
+                let n = (c as i64 + step[t]) as usize;
+                *k = view.slot.get(n).copied().unwrap_or(FIXED);
+                changeable |= u8::from(*k != FIXED) << t;
+            }
+            changeable &= open;
+            // Then, of those, the ones not on the popped cell's path: only they are
+            // visited. A reached changeable cell's distance is always its path's
+            // `g + len(centre - anchor)` (every state set below and every start is made so),
+            // so a neighbour already on the popped cell's path (same owner, anchor and `g`:
+            // most of them, inside a shadow) would get its own distance's bits back, not
+            // better. The path's name says so without reading the neighbour's path (equal
+            // names, equal paths: [`Held`]). Decided here for all of them at once (their
+            // keys' loads then overlap, and the loop below runs for the one or two left):
+            // setting a neighbour below changes only its own key, so these decisions are
+            // the ones the loop would make.
+            let mut todo = 0u8;
+            let named = s.path != NO_PATH;
+            while changeable != 0 {
+                let t = changeable.trailing_zeros() as usize;
+                changeable &= changeable - 1;
+                let h = view.keys[slots[t] as usize - view.base];
+                let on_path = named && h.path == s.path && h.owner == owner;
+                debug_assert!(
+                    !on_path || {
+                        let p = &view.paths[slots[t] as usize - view.base];
+                        let (di, dj) = NEIGHBOURS[t];
+                        let target = DVec2::new((ci + di) as f64, (cj + dj) as f64);
+                        p.g == s.g
+                            && p.anchor == s.anchor
+                            && h.dist.to_bits() == (s.g + metric.len(target - s.anchor)).to_bits()
+                    }
+                );
+                todo |= u8::from(!on_path) << t;
             }
             while todo != 0 {
                 // Ascending `t`: the order of NEIGHBOURS.
@@ -237,30 +234,8 @@ impl Relax<'_> {
                 let n = (c as i64 + step[t]) as usize;
                 debug_assert_eq!(n as i64, nj * w + ni);
                 let k = slots[t] as usize - view.base;
-                let Held {
-                    dist,
-                    owner: held_owner,
-                    path,
-                } = view.keys[k];
-                let held = (dist, held_owner);
+                let held = view.keys[k].key();
                 let target = DVec2::new(ni as f64, nj as f64);
-                // A reached changeable cell's distance is always its path's
-                // `g + len(centre - anchor)` (every state set below and every start is made
-                // so), so a neighbour already on the popped cell's path (same owner, anchor
-                // and `g`: most of them, inside a shadow) would get its own distance's bits
-                // back, not better: skip the square root. The path's name says so without
-                // reading the neighbour's path (equal names, equal paths: [`Held`]).
-                if path == s.path && held_owner == owner && path != NO_PATH {
-                    debug_assert!({
-                        let p = &view.paths[k];
-                        p.g == s.g && p.anchor == s.anchor
-                    });
-                    debug_assert_eq!(
-                        dist.to_bits(),
-                        (s.g + metric.len(target - s.anchor)).to_bits()
-                    );
-                    continue;
-                }
                 let direct = s.g + metric.len(target - s.anchor);
                 if !better((direct, owner), held) {
                     continue;
@@ -268,14 +243,7 @@ impl Relax<'_> {
                 let mut cand = if mask.visible(s.anchor, target) {
                     State { dist: direct, ..s }
                 } else {
-                    corner_candidate(mask, metric, &s, ci, cj, target).unwrap_or(State {
-                        dist: s.dist + metric.len(target - centre),
-                        owner,
-                        anchor: centre,
-                        g: s.dist,
-                        first: s.first_with(centre),
-                        path: NO_PATH,
-                    })
+                    bent_candidate(mask, metric, &s, (ci, cj), target)
                 };
                 if better(key(&cand), held) {
                     // A new anchor (rules 2 and 3): a new path.
@@ -298,6 +266,30 @@ impl Relax<'_> {
             }
         }
     }
+}
+
+/// The candidate of rules 2 and 3 for `target`, seen from popped cell `(ci, cj)` in state
+/// `s` when `s`'s anchor does not see it: the best corner, else the cell's centre. Rare
+/// (about 2% of the candidates in rooms), so kept out of the loop: inlined, its four
+/// corner distances were computed at every pop, ahead of the test that needs them.
+#[cold]
+#[inline(never)]
+fn bent_candidate(
+    mask: &Mask,
+    metric: Metric,
+    s: &State,
+    (ci, cj): (i64, i64),
+    target: DVec2,
+) -> State {
+    let centre = DVec2::new(ci as f64, cj as f64);
+    corner_candidate(mask, metric, s, ci, cj, target).unwrap_or(State {
+        dist: s.dist + metric.len(target - centre),
+        owner: s.owner,
+        anchor: centre,
+        g: s.dist,
+        first: s.first_with(centre),
+        path: NO_PATH,
+    })
 }
 
 /// The best anchor among cell `(ci, cj)`'s convex corners visible from `s`'s anchor and from
@@ -333,35 +325,4 @@ fn corner_candidate(
         }
     }
     best
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    /// The table's neighbours are those of the rule: free, and not a diagonal step between
-    /// two blocked cells, for every pattern (against the mask's own corner test).
-    #[test]
-    fn open_neighbours_follow_the_rule() {
-        let mut pinched = 0;
-        for near in 0..512u16 {
-            let blocked: Vec<bool> = (0..9).map(|b| near >> b & 1 != 0).collect();
-            let mask = Mask::new(crate::world::Grid::new(3, 3).unwrap(), blocked.clone());
-            let Ok(mask) = mask else {
-                continue; // all blocked
-            };
-            assert_eq!(mask.blocked_around(1, 1), near);
-            for (t, &(di, dj)) in NEIGHBOURS.iter().enumerate() {
-                let free = !blocked[(3 * (dj + 1) + di + 1) as usize];
-                let corner =
-                    di != 0 && dj != 0 && mask.corner_blocked_between(1, 1, 1 + di, 1 + dj);
-                let want = free && (blocked[4] || !corner);
-                if !blocked[4] {
-                    assert_eq!(OPEN[near as usize] >> t & 1 == 1, want, "{near:09b} {t}");
-                    pinched += usize::from(free && corner);
-                }
-            }
-        }
-        assert!(pinched > 50, "{pinched}");
-    }
 }

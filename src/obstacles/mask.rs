@@ -19,7 +19,9 @@ use crate::world::Grid;
 use glam::DVec2;
 
 mod row_runs;
+mod steps;
 pub use row_runs::RowScratch;
+pub use steps::STEPS;
 
 /// Blocked cells of a grid (row-major, `true` = blocked), at least one cell free.
 #[derive(Clone, Debug, PartialEq)]
@@ -29,6 +31,8 @@ pub struct Mask {
     /// The same cells as merged rectangles, for a line of sight without the cell walk
     /// (boxed: the mask travels inside the CPU backend, which should stay small).
     rects: Box<BlockedRects>,
+    /// Each cell's open steps to its neighbours (`mask/steps.rs`).
+    steps: Vec<u8>,
 }
 
 impl Mask {
@@ -50,10 +54,12 @@ impl Mask {
             )));
         }
         let rects = Box::new(BlockedRects::new(grid.width as usize, &blocked));
+        let steps = steps::open_steps(&blocked, grid.width as usize);
         Ok(Mask {
             grid,
             blocked,
             rects,
+            steps,
         })
     }
 
@@ -88,6 +94,13 @@ impl Mask {
     /// The row-major flags.
     pub fn blocked_cells(&self) -> &[bool] {
         &self.blocked
+    }
+
+    /// Each cell's steps to its 8 neighbours that stay in free space (row-major): bit `t`
+    /// for the step [`STEPS`]`[t]`, set when the neighbour is free and, for a diagonal
+    /// step, the corner it passes is not a pinch; 0 at a blocked cell.
+    pub fn open_steps(&self) -> &[u8] {
+        &self.steps
     }
 
     /// Whether cell `(i, j)` is blocked; cells outside the grid are.

@@ -14,7 +14,7 @@ mod mask;
 mod rects;
 pub mod spec;
 
-pub use mask::{Mask, RowScratch};
+pub use mask::{Mask, RowScratch, STEPS};
 
 use crate::density::ImageField;
 use crate::error::{Error, Result};
