@@ -56,8 +56,37 @@ struct Run {
     i1: usize,
 }
 
-/// The row runs of the ascending cells `open`, in order (row-major).
+/// Cells of `open` per parallel piece of [`runs`] and of the frontier scan, at least.
+const PIECE_CELLS: usize = 4096;
+
+/// The row runs of the ascending cells `open`, in order (row-major): in parallel over pieces
+/// of `open` cut at row starts (so no run spans two pieces, and the pieces' runs, joined in
+/// order, are the whole list's).
 fn runs(open: &[usize], w: usize) -> Vec<Run> {
+    let pieces = (open.len() / PIECE_CELLS).max(1);
+    // Piece p starts at the first cell of a row at or after p len / pieces.
+    let mut cuts: Vec<usize> = (0..pieces)
+        .map(|p| {
+            let mut k = p * open.len() / pieces;
+            while k > 0 && k < open.len() && open[k] / w == open[k - 1] / w {
+                k += 1;
+            }
+            k
+        })
+        .collect();
+    cuts.push(open.len());
+    cuts.dedup();
+    let parts: Vec<Vec<Run>> = crate::parallel::map_indexed(cuts.len() - 1, open.len(), |p| {
+        runs_in_piece(&open[cuts[p]..cuts[p + 1]], w)
+    });
+    parts.concat()
+}
+
+/// Runs per parallel piece of the frontier scan in [`split`].
+const PIECE_RUNS: usize = 256;
+
+/// [`runs`] of one piece, serially.
+fn runs_in_piece(open: &[usize], w: usize) -> Vec<Run> {
     let mut runs: Vec<Run> = Vec::new();
     // The row of the last cell and its first cell: a division per new row only, not per
     // cell (the cells ascend).
@@ -111,6 +140,24 @@ pub(super) fn split(
     debug_assert!(open.iter().all(|&c| slot[c] == fixed));
     let h = labels.len() / w.max(1);
     let runs = runs(open, w.max(1));
+    // The settled cells (owned) next to each run, in order of runs and cells, found in
+    // parallel (the labels' reads are most of the split's work); used below.
+    let border: Vec<(u32, usize)> =
+        crate::parallel::map_indexed(runs.len().div_ceil(PIECE_RUNS), open.len(), |p| {
+            let mut found = Vec::new();
+            let end = ((p + 1) * PIECE_RUNS).min(runs.len());
+            for (k, r) in runs.iter().enumerate().take(end).skip(p * PIECE_RUNS) {
+                let (lo, hi) = (r.i0.saturating_sub(1), (r.i1 + 1).min(w));
+                for nj in r.j.saturating_sub(1)..(r.j + 2).min(h) {
+                    let row = nj * w;
+                    let owned = labels[row + lo..row + hi].iter().enumerate();
+                    let owned = owned.filter(|&(_, &l)| l != NO_LABEL);
+                    found.extend(owned.map(|(i, _)| (k as u32, row + lo + i)));
+                }
+            }
+            found
+        })
+        .concat();
     // Join the runs of each pair of neighbouring rows: both lists ascend by column.
     let mut up: Vec<u32> = (0..runs.len() as u32).collect();
     let mut row_start = 0;
@@ -140,23 +187,12 @@ pub(super) fn split(
     // that each settled cell's changeable neighbours lie in one component (what lets each
     // run from its own queue). A settled cell's slot holds, meanwhile, the first run that
     // found it.
-    let mut border = Vec::new();
-    for (k, r) in runs.iter().enumerate() {
-        let (lo, hi) = (r.i0.saturating_sub(1), (r.i1 + 1).min(w));
-        for nj in r.j.saturating_sub(1)..(r.j + 2).min(h) {
-            let row = nj * w;
-            for n in row + lo..row + hi {
-                if labels[n] == NO_LABEL {
-                    continue;
-                }
-                if slot[n] == fixed {
-                    slot[n] = k as u32;
-                } else {
-                    let (x, y) = (root(&mut up, k), root(&mut up, slot[n] as usize));
-                    up[x.max(y)] = x.min(y) as u32;
-                }
-                border.push((k as u32, n));
-            }
+    for &(k, n) in &border {
+        if slot[n] == fixed {
+            slot[n] = k;
+        } else {
+            let (x, y) = (root(&mut up, k as usize), root(&mut up, slot[n] as usize));
+            up[x.max(y)] = x.min(y) as u32;
         }
     }
     // Components numbered by their first run (so by their least cell; a root is its set's
@@ -245,6 +281,29 @@ mod tests {
          rect:x0=6,y0=6,x1=9,y1=6.3 + rect:x0=7,y0=1,x1=7.4,y1=1.4 + \
          rect:x0=2,y0=7,x1=2.5,y1=9 + rect:x0=5,y0=3,x1=5.5,y1=3.5",
     ];
+
+    /// The row runs found in pieces (cut at row starts, in parallel) are those of one serial
+    /// pass, on random cell sets of many pieces: rows of one cell, full rows, empty rows,
+    /// rows longer than a piece, a grid one cell wide.
+    #[test]
+    fn runs_in_pieces_are_the_runs_of_one_pass() {
+        let mut r = rand_chacha::ChaCha8Rng::seed_from_u64(4);
+        let mut multi = 0;
+        for (w, h, p) in [
+            (300, 200, 0.5),
+            (9000, 3, 0.9),
+            (1, 20000, 0.7),
+            (64, 900, 0.05),
+        ] {
+            let open: Vec<usize> = (0..w * h).filter(|_| r.random_bool(p)).collect();
+            let one = super::runs_in_piece(&open, w);
+            let pieces = super::runs(&open, w);
+            multi += usize::from(open.len() >= 2 * super::PIECE_CELLS);
+            let key = |v: &[super::Run]| v.iter().map(|r| (r.j, r.i0, r.i1)).collect::<Vec<_>>();
+            assert_eq!(key(&one), key(&pieces), "{w}x{h}");
+        }
+        assert!(multi >= 3, "{multi}");
+    }
 
     /// Labels, distances (bit for bit) and first bends are the same whatever the number of
     /// parts, on maps with several components, for random agents plus adversarial ones: in
