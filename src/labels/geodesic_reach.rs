@@ -270,6 +270,11 @@ pub(super) fn finish_in_pieces(
 /// task cost more than its pops.
 pub(super) const PART_CELLS: usize = 2048;
 
+/// Parts of the propagation per thread, at most: more parts than threads, so that a thread
+/// that finishes early (on a busy machine, one whose core was taken away a while) takes
+/// another part instead of waiting for the last one.
+const PARTS_PER_THREAD: usize = 4;
+
 /// The propagation of the module docs; with `goal` (and one part), also every new anchor's
 /// parent (the one of least `g`), stopping when the goal cell leaves the heap. Settled
 /// cells (the shortcut's) keep their state. The components of changeable cells propagate
@@ -309,7 +314,9 @@ pub(super) fn propagate(
     let wanted = match (goal, parts) {
         (Some(_), _) => 1,
         (None, Some(n)) => n,
-        (None, None) => (open.len() / PART_CELLS).clamp(1, rayon::current_num_threads()),
+        (None, None) => {
+            (open.len() / PART_CELLS).clamp(1, PARTS_PER_THREAD * rayon::current_num_threads())
+        }
     };
     let (mut reach, parts) = Reach::new(labels, dist, open, origin, buffers, (w as usize, wanted));
     // The agents' own cells among the changeable ones start their paths.
