@@ -139,7 +139,11 @@ struct Scratch {
     runs: Vec<(u32, u32)>,
 }
 
-/// Appends row `j`'s runs `(first column, owner)` to `out`.
+/// Appends row `j`'s runs `(first column, owner)` to `out`. `#[inline]`: its one caller is
+/// the per-row loop of [`runs`], and whether it was inlined there followed the crate's
+/// split into codegen units: at 1024^2, N = 1000 with obstacles, out of line the step was
+/// about 1.3x slower (an unrelated change to another module moved it).
+#[inline]
 fn row_runs(
     frame: &Frame,
     grid: &[DVec2],
