@@ -56,6 +56,8 @@ GEODESIC_TARGET = 5.0
 # Alternated rounds (obstacle-free, then geodesic) that decide that target, and the steps each
 # way per round, per backend.
 GEODESIC_ROUNDS = {"cpu": (15, 25), "gpu": (5, 3)}
+# The budget (s) of the geodesic table's GPU rows that do not fit the usual one: one step each.
+GEODESIC_LATE_BUDGET = 150
 # Alternated rounds (cKDTree, then swarmcover) behind each scale row.
 SCALE_ROUNDS = 5
 # Issue 13's frame target: CPU time (ms) to draw and encode one 800^2 paper frame.
@@ -265,13 +267,26 @@ def measure_geodesic(run: Run) -> tuple[dict, str]:
     free = run.bench("--backend", "all", *common)
     geo = run.bench("--backend", "all", "--obstacles", ROOMS, *common)
     f, g = rows_by(free["results"]), rows_by(geo["results"])
+    # A software adapter's largest grids take longer a step than the budget allows for a warm-up
+    # and 3 steps: those rows get one timed step each under a larger budget instead.
+    late = sorted({r["width"] for r in geo["results"] if r.get("skipped") and r["backend"] == "gpu"})
+    single = set()
+    if late and not run.quick:
+        extra = ["--backend", "gpu", "--grid", ",".join(map(str, late)), "--agents", s["geo_agents"],
+                 "--repeats", "1", "--budget", str(GEODESIC_LATE_BUDGET)]
+        f2, g2 = rows_by(run.bench(*extra)["results"]), rows_by(run.bench(*extra, "--obstacles", ROOMS)["results"])
+        single = {k for k in g2 if k not in g}
+        f.update({k: v for k, v in f2.items() if k not in f})
+        g.update({k: v for k, v in g2.items() if k in single})
+        geo["results"] = [r for r in geo["results"] if (r["backend"], r["width"], r["n"]) not in single]
     out = ["Median ms per step on the `rooms` preset's floor plan against the same step without "
            f"obstacles (same grid, agents and run); target: within {GEODESIC_TARGET:.0f}x at 1024^2, N = 100.",
            "", "| backend | grid | N | obstacle-free ms | geodesic ms | ratio |", "|---|---|---|---:|---:|---:|"]
     for key in sorted(g, key=lambda k: (k[0], k[1], k[2])):
         if key in f:
             a, b = f[key]["ms_per_step"], g[key]["ms_per_step"]
-            out.append(f"| {key[0]} | {key[1]}^2 | {key[2]} | {fmt_ms(a)} | {fmt_ms(b)} | {b / a:.1f}x |")
+            mark = " (1 step)" if key in single else ""
+            out.append(f"| {key[0]} | {key[1]}^2 | {key[2]} | {fmt_ms(a)} | {fmt_ms(b)}{mark} | {b / a:.1f}x |")
     skipped = sorted({(r["backend"], r["width"], r["n"]) for r in geo["results"] if r.get("skipped")})
     if skipped:
         out += ["", "Skipped (over the budget or unsupported): " + ", ".join(
