@@ -71,6 +71,8 @@ struct Groups {
     finish: wgpu::BindGroup,
 }
 
+/// The stage's pipelines (cheap handles: a clone shares them).
+#[derive(Clone)]
 struct Pipelines {
     seed_visible: wgpu::ComputePipeline,
     seed: wgpu::ComputePipeline,
@@ -355,19 +357,8 @@ impl GeodesicStage {
                     self.changed_dispatch.buffer().clone(),
                     self.frontier_dispatch.buffer().clone(),
                 );
-                let p = &self.pipelines;
-                let p = Pipelines {
-                    seed_visible: p.seed_visible.clone(),
-                    seed: p.seed.clone(),
-                    frontier: p.frontier.clone(),
-                    changed_size: p.changed_size.clone(),
-                    mark: p.mark.clone(),
-                    mark_frontier: p.mark_frontier.clone(),
-                    work_size: p.work_size.clone(),
-                    relax: p.relax.clone(),
-                    apply: p.apply.clone(),
-                    finish: p.finish.clone(),
-                };
+                // A clone of the handles, so `groups` may borrow `self` mutably.
+                let p = self.pipelines.clone();
                 let groups = self.groups(ctx);
                 let mut pass = encoder.begin_compute_pass(&Default::default());
                 if first_batch {
