@@ -5,8 +5,8 @@
 //! place in the spatial order; [`SpatialOrder::input_index`] maps it back) and the squared
 //! distance, handed to a visitor tile by tile, and optionally written to a label grid.
 //!
-//! The agents are counting-sorted once per step into square buckets of `B x B` cells aligned
-//! with the grid (`B` chosen for about 1.5 agents per bucket), so that a bucket's agents are
+//! The agents are sorted once per step (stably, in two cache-sized passes: `bucket_sort.rs`)
+//! into square buckets of `B x B` cells aligned with the grid (`B` chosen for about 1.5 agents per bucket), so that a bucket's agents are
 //! one contiguous slice and a row of buckets one contiguous range of sorted indices. Agents
 //! outside the world fall into the edge buckets, each of which reaches to infinity outward.
 //! A tile (one bucket's cells) takes as candidates the agents of the 3x3 buckets around it
@@ -20,11 +20,11 @@
 //! scan's bit for bit. The border test keeps a slack far above the rounding of the
 //! bucket assignment.
 
-use super::counting_sort::counting_sort;
+use super::bucket_sort::{sort_into_buckets, BucketBuffers};
 use super::kdtree::KdTree;
 use crate::world::Frame;
 use glam::DVec2;
-use rayon::prelude::*;
+use std::mem::take;
 use std::ops::Range;
 use std::sync::OnceLock;
 
@@ -48,9 +48,6 @@ const CROWDED: usize = 64;
 /// hands a cell to the tree.
 const RING_SEARCH_RINGS: usize = 4;
 const RING_SEARCH_AGENTS: usize = 256;
-
-/// Agents per parallel piece of the bucket-key pass.
-const KEY_CHUNK: usize = 1 << 14;
 
 /// Largest tile side (cells): beyond it the per-tile scratch would outgrow L1.
 const MAX_SIDE: usize = 32;
@@ -78,18 +75,15 @@ pub struct SpatialOrder<'a> {
     /// The exact tree (input indices) and the sorted index of each input index, built when a
     /// cell first needs them.
     tree: OnceLock<(KdTree, Vec<u32>)>,
-    /// Each agent's bucket, in input order (kept only for [`SpatialOrder::into_buffers`]).
-    keys: Vec<u32>,
+    /// The sort's staging buffer (its outputs moved out into the fields above), kept only
+    /// for [`SpatialOrder::into_buffers`].
+    staging: OrderBuffers,
 }
 
 /// The per-agent buffers of a [`SpatialOrder`], kept between steps.
 #[derive(Debug, Default)]
 pub struct OrderBuffers {
-    keys: Vec<u32>,
-    start: Vec<u32>,
-    xs: Vec<f64>,
-    ys: Vec<f64>,
-    index: Vec<u32>,
+    sorted: BucketBuffers,
 }
 
 impl<'a> SpatialOrder<'a> {
@@ -146,36 +140,11 @@ impl<'a> SpatialOrder<'a> {
         let bucket = |p: &DVec2| {
             let bx = (((p.x - x0) * per_x).max(0.0) as usize).min(nbx - 1);
             let by = (((p.y - y0) * per_y).max(0.0) as usize).min(nby - 1);
-            (by * nbx + bx) as u32
+            (bx as u32, by as u32)
         };
         let n = positions.len();
         let mut buffers = std::mem::take(spare);
-        // Bucket keys and the largest coordinate in one parallel pass.
-        for v in [&mut buffers.keys, &mut buffers.index] {
-            crate::huge_pages::reserve(v, n);
-        }
-        buffers.keys.resize(n, 0);
-        let chunk = |(keys, points): (&mut [u32], &[DVec2])| {
-            let mut largest = 0.0f64;
-            for (key, p) in keys.iter_mut().zip(points) {
-                *key = bucket(p);
-                largest = largest.max(p.x.abs()).max(p.y.abs());
-            }
-            largest
-        };
-        let pieces = buffers
-            .keys
-            .chunks_mut(KEY_CHUNK)
-            .zip(positions.chunks(KEY_CHUNK));
-        let largest = if n < crate::parallel::SMALL_WORK {
-            pieces.map(chunk).fold(0.0, f64::max)
-        } else {
-            let pieces = buffers.keys.par_chunks_mut(KEY_CHUNK);
-            pieces
-                .zip(positions.par_chunks(KEY_CHUNK))
-                .map(chunk)
-                .reduce(|| 0.0, f64::max)
-        };
+        let largest = sort_into_buckets(positions, nbx, nby, bucket, &mut buffers.sorted);
         let largest = [
             frame.world.x0,
             frame.world.x1,
@@ -184,15 +153,8 @@ impl<'a> SpatialOrder<'a> {
         ]
         .iter()
         .fold(largest, |m, v| m.max(v.abs()));
-        let OrderBuffers {
-            keys,
-            start,
-            xs,
-            ys,
-            index,
-        } = &mut buffers;
-        counting_sort(&[keys], nbx * nby, |&k| k, |k, _| k as u32, start, index);
         if check_spread {
+            let start = &buffers.sorted.start;
             let empty = start.windows(2).filter(|s| s[0] == s[1]).count() as f64;
             let buckets = (nbx * nby) as f64;
             let expected = (-(n as f64) / buckets).exp();
@@ -201,53 +163,41 @@ impl<'a> SpatialOrder<'a> {
                 return None;
             }
         }
-        // Positions in sorted order (structure of arrays for the tile kernel).
-        crate::huge_pages::reserve(xs, n);
-        crate::huge_pages::reserve(ys, n);
-        xs.resize(n, 0.0);
-        ys.resize(n, 0.0);
-        let gather = |((x, y), &k): ((&mut f64, &mut f64), &u32)| {
-            (*x, *y) = (positions[k as usize].x, positions[k as usize].y);
-        };
-        if n < crate::parallel::SMALL_WORK {
-            xs.iter_mut()
-                .zip(ys.iter_mut())
-                .zip(index.iter())
-                .for_each(gather);
-        } else {
-            xs.par_iter_mut()
-                .zip(ys.par_iter_mut())
-                .zip(index.par_iter())
-                .for_each(gather);
-        }
+        let BucketBuffers {
+            start,
+            xs,
+            ys,
+            index,
+            ..
+        } = &mut buffers.sorted;
+        let (start, xs, ys, index) = (take(start), take(xs), take(ys), take(index));
         Some(SpatialOrder {
             positions,
             side,
             nbx,
             nby,
-            start: buffers.start,
-            xs: buffers.xs,
-            ys: buffers.ys,
-            index: buffers.index,
+            start,
+            xs,
+            ys,
+            index,
             cx: (0..w as u32).map(|i| frame.cell_centre(i, 0).x).collect(),
             cy: (0..h as u32).map(|j| frame.cell_centre(0, j).y).collect(),
             border_x: (0..=nbx).map(|b| x0 + (b * side) as f64 * d.x).collect(),
             border_y: (0..=nby).map(|b| y0 + (b * side) as f64 * d.y).collect(),
             slack: 1e-9 * side as f64 * d.x.max(d.y) + 1e-13 * largest,
             tree: OnceLock::new(),
-            keys: buffers.keys,
+            staging: buffers,
         })
     }
 
     /// The buffers of this order, for the next [`SpatialOrder::new_in`].
     pub fn into_buffers(self) -> OrderBuffers {
-        OrderBuffers {
-            keys: self.keys,
-            start: self.start,
-            xs: self.xs,
-            ys: self.ys,
-            index: self.index,
-        }
+        let mut buffers = self.staging;
+        buffers.sorted.start = self.start;
+        buffers.sorted.xs = self.xs;
+        buffers.sorted.ys = self.ys;
+        buffers.sorted.index = self.index;
+        buffers
     }
 
     /// Number of bucket rows; row `r` holds the cell rows [`SpatialOrder::cell_rows`]`(r)`.

@@ -1,0 +1,313 @@
+//! Agents sorted into square buckets in two cache-sized passes: by bucket row, then, within
+//! each row, by bucket column.
+//!
+//! Inputs: positions (m, input order), the bucket grid's size (`nbx` columns by `nby` rows)
+//! and a bucket function giving each position its `(column, row)`. Outputs, in the kept
+//! [`BucketBuffers`]: `start` (`nbx * nby + 1` offsets: bucket `b = row * nbx + column` holds
+//! sorted slots `start[b]..start[b + 1]`), and per sorted slot the position (`xs`, `ys`, the
+//! same bits) and input index (`index`). Invariant: the sort is stable (a bucket's agents
+//! keep their input order), so the result is that of one stable counting sort by bucket, for
+//! any thread count.
+//!
+//! Why two passes: a single counting sort by bucket (there are about 400 000 buckets at
+//! 1024^2 x 10^6) scatters every agent to one of that many places and then gathers every
+//! position from a random one; both miss the caches once per agent, and with the key pass
+//! they were a quarter of the step. Here the first pass writes each agent's position and
+//! index, in input order, to the part of a staging buffer of its bucket *row* (a few hundred
+//! rows: their write fronts fit the L1 cache), and the second sorts each row's agents by
+//! column where the row's records and outputs lie in L1 or L2. Every pass reads and writes
+//! memory in order, at the price of a 24-byte record per agent staged between them.
+
+use glam::DVec2;
+use rayon::prelude::*;
+use std::ops::Range;
+
+/// Below this many agents the sort runs on the calling thread.
+const PARALLEL_AGENTS: usize = 1 << 15;
+
+/// One agent on its way through the sort: its position, input index and bucket column.
+#[derive(Clone, Copy, Debug, Default)]
+#[repr(C)]
+pub(super) struct Record {
+    x: f64,
+    y: f64,
+    index: u32,
+    column: u32,
+}
+
+/// The sort's outputs and its staging buffer, kept between steps (so that a step reuses the
+/// last one's memory).
+#[derive(Debug, Default)]
+pub(super) struct BucketBuffers {
+    pub start: Vec<u32>,
+    pub xs: Vec<f64>,
+    pub ys: Vec<f64>,
+    pub index: Vec<u32>,
+    records: Vec<Record>,
+}
+
+/// Where the first pass writes its records: shared between threads only as a base pointer.
+struct Staging(*mut Record);
+// SAFETY: the first pass's pieces write through the pointer to disjoint elements only (each
+// piece has its own range of slots within every row: see `sort_into_buckets`).
+unsafe impl Sync for Staging {}
+
+/// Sorts `positions` into the `nbx x nby` buckets `bucket(p) = (column, row)` (each below
+/// `nbx`, `nby`), into `out` (resized; see the module docs). Returns the largest absolute
+/// coordinate of any position (0 for none), which the caller's rounding slack needs.
+pub(super) fn sort_into_buckets(
+    positions: &[DVec2],
+    nbx: usize,
+    nby: usize,
+    bucket: impl Fn(&DVec2) -> (u32, u32) + Sync,
+    out: &mut BucketBuffers,
+) -> f64 {
+    let n = positions.len();
+    assert!(n < u32::MAX as usize, "sort_into_buckets: too many agents");
+    let threads = if n < PARALLEL_AGENTS {
+        1
+    } else {
+        rayon::current_num_threads().clamp(1, 16)
+    };
+    let per = n.div_ceil(threads).max(1);
+    let pieces: Vec<Range<usize>> = (0..n.div_ceil(per))
+        .map(|p| p * per..((p + 1) * per).min(n))
+        .collect();
+    // Pass 1a: each piece of the input counts its agents per bucket row.
+    let count = |r: &Range<usize>| {
+        let mut rows = vec![0u32; nby];
+        let mut largest = 0.0f64;
+        for p in &positions[r.clone()] {
+            rows[bucket(p).1 as usize] += 1;
+            largest = largest.max(p.x.abs()).max(p.y.abs());
+        }
+        (rows, largest)
+    };
+    let counts: Vec<(Vec<u32>, f64)> = if threads == 1 {
+        pieces.iter().map(count).collect()
+    } else {
+        pieces.par_iter().map(count).collect()
+    };
+    let largest = counts.iter().fold(0.0f64, |m, c| m.max(c.1));
+    // Each row's slots, and within them each piece's, in piece (so input) order.
+    let mut row_start = Vec::with_capacity(nby + 1);
+    let mut fronts: Vec<Vec<u32>> = vec![Vec::with_capacity(nby); counts.len()];
+    let mut at = 0u32;
+    for row in 0..nby {
+        row_start.push(at);
+        for (front, (rows, _)) in fronts.iter_mut().zip(&counts) {
+            front.push(at);
+            at += rows[row];
+        }
+    }
+    row_start.push(at);
+    debug_assert_eq!(at as usize, n);
+    // Pass 1b: each piece writes its records to its own slots of every row.
+    let BucketBuffers {
+        start,
+        xs,
+        ys,
+        index,
+        records,
+    } = out;
+    for v in [&mut *xs, &mut *ys] {
+        crate::huge_pages::reserve(v, n);
+    }
+    crate::huge_pages::reserve(index, n);
+    crate::huge_pages::reserve(records, n);
+    // Not cleared: pass 1b writes every record and pass 2 every output (the pieces' slots
+    // cover `0..n`), so only a new length is filled.
+    records.resize(n, Record::default());
+    xs.resize(n, 0.0);
+    ys.resize(n, 0.0);
+    index.resize(n, 0);
+    start.resize(nbx * nby + 1, 0);
+    let staging = Staging(records.as_mut_ptr());
+    let stage = |(r, mut front): (&Range<usize>, Vec<u32>)| {
+        let staging = &staging;
+        for (k, p) in r.clone().zip(&positions[r.clone()]) {
+            let (column, row) = bucket(p);
+            let slot = &mut front[row as usize];
+            let record = Record {
+                x: p.x,
+                y: p.y,
+                index: k as u32,
+                column,
+            };
+            assert!((*slot as usize) < n);
+            // SAFETY: `*slot < n = records.len()`; the pieces' slots of a row are the disjoint
+            // ranges counted in pass 1a, so every slot is written once, by one piece, while
+            // nothing reads `records`; `Record` is `Copy` (nothing is dropped).
+            unsafe { *staging.0.add(*slot as usize) = record };
+            *slot += 1;
+        }
+    };
+    if threads == 1 {
+        pieces.iter().zip(fronts).for_each(stage);
+    } else {
+        pieces.par_iter().zip(fronts).for_each(stage);
+    }
+    // Pass 2: each row sorts its records by column, into its own part of the outputs.
+    let rows: Vec<Range<usize>> = row_start
+        .windows(2)
+        .map(|w| w[0] as usize..w[1] as usize)
+        .collect();
+    let records = &records[..];
+    let xs = super::split_by(xs, &rows);
+    let ys = super::split_by(ys, &rows);
+    let index = super::split_by(index, &rows);
+    let starts = start[..nbx * nby].chunks_mut(nbx);
+    let outs: Vec<RowOut<'_>> = xs
+        .into_iter()
+        .zip(ys)
+        .zip(index)
+        .zip(starts)
+        .map(|(((xs, ys), index), starts)| RowOut {
+            xs,
+            ys,
+            index,
+            starts,
+        })
+        .collect();
+    let by_column =
+        |(r, out): (&Range<usize>, RowOut<'_>)| sort_row(&records[r.clone()], r.start as u32, out);
+    if threads == 1 {
+        rows.iter().zip(outs).for_each(by_column);
+    } else {
+        rows.par_iter().zip(outs).for_each(by_column);
+    }
+    start[nbx * nby] = n as u32;
+    largest
+}
+
+/// One bucket row's part of the outputs: its sorted slots' positions and input indices,
+/// and its buckets' starts.
+struct RowOut<'r> {
+    xs: &'r mut [f64],
+    ys: &'r mut [f64],
+    index: &'r mut [u32],
+    starts: &'r mut [u32],
+}
+
+/// Sorts one bucket row's `records` (in input order) by column into `out`, stably;
+/// `out.starts[c]` gets bucket column `c`'s first sorted slot (`first` plus its offset in the
+/// row).
+fn sort_row(records: &[Record], first: u32, out: RowOut<'_>) {
+    let RowOut {
+        xs,
+        ys,
+        index,
+        starts,
+    } = out;
+    starts.fill(0);
+    for r in records {
+        starts[r.column as usize] += 1;
+    }
+    let mut at = 0u32;
+    for s in starts.iter_mut() {
+        let c = *s;
+        *s = at;
+        at += c;
+    }
+    for r in records {
+        let slot = &mut starts[r.column as usize];
+        let k = *slot as usize;
+        (xs[k], ys[k], index[k]) = (r.x, r.y, r.index);
+        *slot += 1;
+    }
+    // Each start now holds its bucket's end, the next bucket's start: shift back by one.
+    let mut prev = 0;
+    for s in starts.iter_mut() {
+        (*s, prev) = (prev + first, *s);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A stable sort by bucket, the plain way: the reference the two passes must equal.
+    fn reference(
+        positions: &[DVec2],
+        nbx: usize,
+        nby: usize,
+        bucket: impl Fn(&DVec2) -> (u32, u32),
+    ) -> BucketBuffers {
+        let key = |p: &DVec2| {
+            let (c, r) = bucket(p);
+            r as usize * nbx + c as usize
+        };
+        let mut order: Vec<u32> = (0..positions.len() as u32).collect();
+        order.sort_by_key(|&k| key(&positions[k as usize]));
+        let mut start = vec![0u32; nbx * nby + 1];
+        for p in positions {
+            start[key(p) + 1] += 1;
+        }
+        for b in 0..nbx * nby {
+            start[b + 1] += start[b];
+        }
+        BucketBuffers {
+            start,
+            xs: order.iter().map(|&k| positions[k as usize].x).collect(),
+            ys: order.iter().map(|&k| positions[k as usize].y).collect(),
+            index: order,
+            records: Vec::new(),
+        }
+    }
+
+    fn xorshift(state: &mut u64) -> f64 {
+        *state ^= *state << 13;
+        *state ^= *state >> 7;
+        *state ^= *state << 17;
+        (*state >> 11) as f64 / (1u64 << 53) as f64
+    }
+
+    /// Random agents (some outside the grid, some duplicated, some in few buckets) in pools
+    /// of 1, 2 and 3 threads: the two passes equal the stable sort bit for bit, kept buffers
+    /// reused between sizes.
+    #[test]
+    fn the_two_passes_equal_a_stable_sort() {
+        let mut s = 0x9E37_79B9_7F4A_7C15u64;
+        let mut kept = BucketBuffers::default();
+        for (n, nbx, nby) in [
+            (0, 3, 2),
+            (7, 1, 1),
+            (1000, 17, 5),
+            (70_000, 40, 60),
+            (40_000, 300, 2),
+        ] {
+            let mut positions: Vec<DVec2> = (0..n)
+                .map(|_| DVec2::new(xorshift(&mut s) * 12.0 - 1.0, xorshift(&mut s) * 12.0 - 1.0))
+                .collect();
+            // Duplicates and a cluster in one bucket.
+            for k in (0..n).step_by(5) {
+                positions[k] = positions[k / 2];
+            }
+            for k in (3..n).step_by(11) {
+                positions[k] = DVec2::new(5.0 + 1e-3 * xorshift(&mut s), 5.0);
+            }
+            let bucket = |p: &DVec2| {
+                let c = ((p.x / 10.0 * nbx as f64).max(0.0) as usize).min(nbx - 1);
+                let r = ((p.y / 10.0 * nby as f64).max(0.0) as usize).min(nby - 1);
+                (c as u32, r as u32)
+            };
+            let want = reference(&positions, nbx, nby, bucket);
+            let largest = positions
+                .iter()
+                .fold(0.0f64, |m, p| m.max(p.x.abs()).max(p.y.abs()));
+            for threads in [1, 2, 3] {
+                let pool = rayon::ThreadPoolBuilder::new()
+                    .num_threads(threads)
+                    .build()
+                    .unwrap();
+                let got =
+                    pool.install(|| sort_into_buckets(&positions, nbx, nby, bucket, &mut kept));
+                assert_eq!(got, largest);
+                assert_eq!(kept.start, want.start, "n {n}, {threads} threads");
+                assert_eq!(kept.index, want.index, "n {n}, {threads} threads");
+                assert_eq!(kept.xs, want.xs);
+                assert_eq!(kept.ys, want.ys);
+            }
+        }
+    }
+}
