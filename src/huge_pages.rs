@@ -1,8 +1,8 @@
 //! Transparent huge pages for the per-agent buffers of a step at a large N.
 //!
 //! At a million agents a spread step reads and writes several 4 to 40 MB buffers in an order
-//! that jumps (the accumulators read in input order while they lie in spatial order, the
-//! counting sort's scatter): with 4 KiB pages almost every such access also misses the TLB
+//! that jumps (the results stored at input indices while the agents are summed in spatial
+//! order, the bucket sort's staging by bucket row): with 4 KiB pages almost every such access also misses the TLB
 //! (its 1.5k entries cover 6 MB), and a fresh buffer costs one page fault per 4 KiB. Linux
 //! backs memory marked `MADV_HUGEPAGE` with 2 MiB pages where the system allows it
 //! (`/sys/kernel/mm/transparent_hugepage/enabled` set to `madvise` or `always`): 512 times

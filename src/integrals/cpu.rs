@@ -376,7 +376,7 @@ pub(crate) fn integrate_spatial(
             let k = index[s] as usize;
             assert!(k < n);
             // SAFETY: `k < n = out.len()`, and `index` is a permutation of `0..n` (the order's
-            // input indices, a counting sort's), so each element of `out` is written by the
+            // input indices, a stable sort's), so each element of `out` is written by the
             // one band that owns its agent, once, while no one reads `out`; `AgentCell` is
             // `Copy`, so overwriting the old value drops nothing.
             unsafe { *results.0.add(k) = cell };

@@ -9,7 +9,7 @@
 //! keep their input order), so the result is that of one stable counting sort by bucket, for
 //! any thread count.
 //!
-//! Why two passes: a single counting sort by bucket (there are about 400 000 buckets at
+//! Why two passes: a single counting sort by bucket (there are about 260 000 buckets at
 //! 1024^2 x 10^6) scatters every agent to one of that many places and then gathers every
 //! position from a random one; both miss the caches once per agent, and with the key pass
 //! they were a quarter of the step. Here the first pass writes each agent's position and

@@ -1,4 +1,5 @@
-//! A stable counting sort, parallel and without shared writes.
+//! A stable counting sort, parallel and without shared writes (used for the neighbour pairs
+//! of many agents; the spread step's agents are sorted by `bucket_sort.rs`).
 //!
 //! Inputs: items in one or more slices (taken in order, as one list), a key per item below
 //! `buckets`, a value to store per item. Outputs: `start` (`buckets + 1` offsets: bucket `b`
