@@ -30,6 +30,7 @@ use std::sync::OnceLock;
 
 mod blocks;
 mod keyed;
+mod narrow;
 mod tile;
 
 use keyed::nearest_kernel;
@@ -394,9 +395,12 @@ impl<'a> SpatialOrder<'a> {
     }
 
     /// Each cell's nearest agent of the block `spans`, row-major over the tile, into
-    /// `tile.d` and `tile.slot` (squared distance, sorted index; padded past the tile's cells): by the keyless kernels of [`blocks`] (a tile of
-    /// more than [`GROUPED_CELLS`] cells in blocks of rows, a smaller one in groups of cells),
-    /// redone by the keyed [`nearest_kernel`] only where they met a tie. Every candidate of
+    /// `tile.d` and `tile.slot` (squared distance, sorted index; padded past the tile's
+    /// cells). A tile of more than [`narrow::FEWEST_CELLS`] cells first by the f32 kernel
+    /// ([`narrow`]), kept where it proves every cell's f64 nearest; else (and without AVX2)
+    /// by the keyless f64 kernels of [`blocks`] (a tile of more than [`GROUPED_CELLS`]
+    /// cells in blocks of rows, a smaller one in groups of cells), redone by the keyed
+    /// [`nearest_kernel`] only where they met a tie. Every candidate of
     /// the block is scanned: a pruning pass (tried until session 7) cost more per candidate
     /// than the block kernel's scan of it.
     fn tile_nearest(
@@ -416,6 +420,16 @@ impl<'a> SpatialOrder<'a> {
                 first: r.start,
             }
         });
+        if cells > narrow::FEWEST_CELLS && narrow::available(self.xs.len()) {
+            let padded = cells.next_multiple_of(4);
+            tile.answers(padded);
+            let (cols, rows) = (&self.cx[ci.clone()], &self.cy[cj.clone()]);
+            let (d, slot) = (&mut tile.d[..padded], &mut tile.slot[..padded]);
+            let sorted = (&self.xs[..], &self.ys[..]);
+            if narrow::nearest(cols, rows, &blocks, sorted, &mut tile.narrow, d, slot) {
+                return;
+            }
+        }
         let tie = if cells > GROUPED_CELLS {
             tile.answers(cells);
             let (cols, rows) = (&self.cx[ci.clone()], &self.cy[cj.clone()]);

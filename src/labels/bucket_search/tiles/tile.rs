@@ -25,6 +25,8 @@ pub(super) struct Tile {
     pub(super) d: Vec<f64>,
     pub(super) key: Vec<f64>,
     pub(super) slot: Vec<f64>,
+    /// The f32 kernel's scratch ([`super::narrow`]).
+    pub(super) narrow: super::narrow::Narrow,
 }
 
 /// One labelled tile, as [`super::SpatialOrder::label_rows`] hands it over: the cells of columns

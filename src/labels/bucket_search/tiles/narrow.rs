@@ -1,0 +1,537 @@
+//! The tiles' first kernel: each cell's nearest candidate in f32, eight lanes an AVX2 vector,
+//! kept only where a proven margin shows the f64 answer is the same candidate; that one
+//! distance is then recomputed in f64. Cells within the margin (exact or near ties,
+//! duplicates, lattice-aligned swarms) send the tile back to the f64 kernels.
+//!
+//! Inputs: a tile's column and row centres (f64 m, [`Frame::cell_centre`]'s bits), the
+//! block's spans of candidates (sorted order). Output, per cell row-major: the squared
+//! distance `ex * ex + ey * ey` in f64 (no fused multiply-add: brute force's bits) and the
+//! candidate's sorted index, or `false` when some cell's f32 answer is not proven.
+//!
+//! # Why f32, and where
+//! Twice the lanes per instruction. It pays only on tiles of more than [`FEWEST_CELLS`]
+//! cells: per tile it adds a fixed cost (the candidates' conversion, the lanes, the test and
+//! the f64 recomputation, a few hundred instructions) that the cheaper scan recovers only
+//! over many cells. Callgrind, instructions in the kernel per step, f64 against f32:
+//! 4096^2 x 10^6 (6 x 6 tiles, ~22 candidates) 1664M against 1124M; 1024^2 x 10^5 (4 x 4,
+//! ~14) 119M against 149M; 1024^2 x 10^6 (2 x 2, ~34, two candidates a vector) 183M
+//! against 302M. So the smaller tiles keep the f64 kernels.
+//!
+//! Coordinates Coordinates are taken relative to the tile's centre
+//! `o`: offsets `p = c - o` (cells, at most `h` per axis) and `q = x - o` (candidates) are
+//! computed in f64 and rounded to f32, so the f32 values are small and their rounding is
+//! relative to the tile's extent and the distances, not to the world's coordinates (a world
+//! at 1e5 m loses nothing).
+//!
+//! # The bound
+//! With `u = 2^-24` (f32 unit roundoff), `D` the exact squared distance of a cell to a
+//! candidate, `ex = p - q` exact and `d32` the kernel's value `fl(fl(ex'^2) + fl(ey'^2))`
+//! with `ex' = fl(fl32(p) - fl32(q))`:
+//! - each offset's two roundings (f64 difference, then f32) err by at most `u1 |p|`,
+//!   `u1 = u + 2^-53 + u 2^-53`; with `|q| <= |p| + |ex|`, the f32 difference errs by at most
+//!   `a (h + |ex|)`, `a = 2.001 u`;
+//! - squaring: `|fl(ex'^2) - ex^2| <= 2 a (h |ex| + ex^2) + u ex^2` (second order dropped,
+//!   within the slack below); the same for `y`; the sum adds `u D`;
+//! - the kernel forms `ey'^2 + fl(ex'^2)` with one fused multiply-add, one rounding fewer
+//!   than this bound allows for;
+//! - so `|d32 - D| <= 4 u (hx |ex| + hy |ey|) + 6.01 u D <= 2 u H^2 + 8.01 u D` (Cauchy-Schwarz
+//!   and `2 sqrt(H^2 D) <= H^2 + D`, `H^2 = hx^2 + hy^2`), with `d32` in place of `D` on the
+//!   right at a relative cost of `8 u`.
+//!
+//! f64 distances `d64` err from `D` by at most `4.01 v D` (`v = 2^-53`). Let `b` and `s` be a
+//! cell's smallest and second smallest f32 distances (over all candidates, one occurrence of
+//! `b` excluded), `c*` the first candidate at `b`. Every other candidate `c` has
+//! `d32(c) >= s`, and `x - g(x)` grows with `x` for `g(x) = u (8.02 x + 2.01 H^2)`, so
+//! `D(c) >= s - g(s)` while `D(c*) <= b + g(b)`. Hence when
+//! `s - b > 16 u (s + b + H^2)` (twice `g(s) + g(b)`, covering the `4.01 v` of both f64
+//! values and the f32 rounding of this test's own three operations, `4 u` relative),
+//! `d64(c*) < d64(c)` for every other `c`: `c*` is the f64 nearest, unique, so the f64
+//! kernels (strict `<`, or keyed) pick it too, and `d` is its recomputed f64 distance.
+//!
+//! Edges of the f32 range: an underflowing operation errs by at most `2^-150` absolute, so
+//! the test adds `2^-100`; an overflowing one gives `+inf` only for `D >= 2^127`, and the test
+//! also requires `s < 2^100`, so an infinite `d32` never belongs to a near candidate. No NaN
+//! arises (finite inputs; `inf - inf` never occurs since cell offsets are finite).
+//!
+//! [`Frame::cell_centre`]: crate::world::Frame::cell_centre
+
+use super::blocks::Span;
+
+/// Tiles of more cells than this take the f32 kernel (see the module docs).
+pub(super) const FEWEST_CELLS: usize = 16;
+
+/// f32 lanes of one AVX2 vector.
+const WIDE: usize = 8;
+
+/// Most candidates a tile's block may hold here (more send the tile to the f64 kernels;
+/// [`super::CROWDED`] blocks go elsewhere anyway).
+const CAP: usize = 128;
+
+/// Most cells a tile may have here (8 x 8: larger tiles, in swarms of a few thousand
+/// agents, keep the f64 kernels), plus a row's excess lanes.
+const MAX_CELLS: usize = WIDE * WIDE + WIDE;
+
+/// Most vectors of cells one pass over the candidates holds (three registers each: best,
+/// second best, slot).
+const PASS_GROUPS: usize = 3;
+
+/// The margin factor of the near-tie test (see the module docs).
+const MARGIN: f32 = 16.0 / (1u32 << 24) as f32;
+/// The test's absolute term, for underflow.
+const TINY: f32 = 7.888609e-31; // 2^-100
+/// Largest second-best distance the test accepts (far from f32 overflow).
+const LARGE: f32 = 1.2676506e30; // 2^100
+
+/// One tile's f32 scratch: candidates (relative to the tile centre, f32, and their sorted
+/// indices), cell lanes (f32 relative, f64 absolute) and per-lane bests.
+pub(super) struct Narrow {
+    px: [f32; CAP],
+    py: [f32; CAP],
+    id: [u32; CAP],
+    qx: [f32; MAX_CELLS],
+    qy: [f32; MAX_CELLS],
+    cx: [f64; MAX_CELLS],
+    cy: [f64; MAX_CELLS],
+    best: [f32; MAX_CELLS],
+    second: [f32; MAX_CELLS],
+    slot: [u32; MAX_CELLS],
+    /// Tiles whose f32 answers were not all proven (for the tests).
+    #[cfg(test)]
+    pub(super) redone: usize,
+}
+
+impl Default for Narrow {
+    fn default() -> Self {
+        Narrow {
+            px: [0.0; CAP],
+            py: [0.0; CAP],
+            id: [0; CAP],
+            qx: [0.0; MAX_CELLS],
+            qy: [0.0; MAX_CELLS],
+            cx: [0.0; MAX_CELLS],
+            cy: [0.0; MAX_CELLS],
+            best: [0.0; MAX_CELLS],
+            second: [0.0; MAX_CELLS],
+            slot: [0; MAX_CELLS],
+            #[cfg(test)]
+            redone: 0,
+        }
+    }
+}
+
+/// Whether [`nearest`] can run here (AVX2 and FMA) for `agents` agents (sorted indices
+/// must fit the gathers' i32).
+#[inline]
+pub(super) fn available(agents: usize) -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        agents <= i32::MAX as usize
+            && std::arch::is_x86_feature_detected!("avx2")
+            && std::arch::is_x86_feature_detected!("fma")
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        let _ = agents;
+        false
+    }
+}
+
+/// Each cell's nearest candidate of `spans` (sorted indices into `xs`, `ys`, the positions
+/// in sorted order) over the tile with column centres `cols` and row centres `rows`, into
+/// `d` and `slot` (row-major, at least `cols.len() * rows.len()` rounded up to a multiple of
+/// four, the entries past the cells written with copies), when every cell's f32 answer is
+/// proven (returns true); else returns false, `d` and `slot` partly written. Only where
+/// [`available`]`(xs.len())`.
+pub(super) fn nearest(
+    cols: &[f64],
+    rows: &[f64],
+    spans: &[Span<'_>],
+    (xs, ys): (&[f64], &[f64]),
+    n: &mut Narrow,
+    d: &mut [f64],
+    slot: &mut [f64],
+) -> bool {
+    debug_assert!(available(xs.len()));
+    #[cfg(target_arch = "x86_64")]
+    {
+        // SAFETY: the caller checked `available`: AVX2, FMA, and indices within i32.
+        let proven = unsafe { nearest_avx2(cols, rows, spans, (xs, ys), n, d, slot) };
+        #[cfg(test)]
+        {
+            n.redone += !proven as usize;
+        }
+        proven
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        let _ = (cols, rows, spans, xs, ys, n, d, slot);
+        false
+    }
+}
+
+/// [`nearest`] compiled for AVX2 and FMA.
+///
+/// # Safety
+/// The CPU must support AVX2 and FMA; `xs.len()` must not exceed `i32::MAX`.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn nearest_avx2(
+    cols: &[f64],
+    rows: &[f64],
+    spans: &[Span<'_>],
+    (xs, ys): (&[f64], &[f64]),
+    n: &mut Narrow,
+    d: &mut [f64],
+    slot: &mut [f64],
+) -> bool {
+    use std::arch::x86_64::*;
+    let (w, h) = (cols.len(), rows.len());
+    let cells = w * h;
+    let padded = cells.next_multiple_of(4);
+    assert!(d.len() >= padded && slot.len() >= padded && cells > 0);
+    let total: usize = spans.iter().map(|s| s.x.len()).sum();
+    if total + 4 > CAP || w > WIDE || h > WIDE || total == 0 {
+        return false;
+    }
+    let o = (0.5 * (cols[0] + cols[w - 1]), 0.5 * (rows[0] + rows[h - 1]));
+    let reach = |v: &[f64], o: f64| v.iter().fold(0.0f64, |m, &c| m.max((c - o).abs()));
+    let (hx, hy) = (reach(cols, o.0), reach(rows, o.1));
+    let h2 = (hx * hx + hy * hy) as f32;
+    // Candidates four at a time from the sorted positions (spans lie in `xs`, `ys`; a
+    // last group reaching past their end goes one by one), each span's excess lanes
+    // overwritten by the next span or never read.
+    let mut m = 0;
+    for s in spans {
+        let len = s.x.len();
+        debug_assert!(s.first + len <= xs.len() && std::ptr::eq(s.x.as_ptr(), &xs[s.first]));
+        for k in (0..len).step_by(4) {
+            let (from, to) = (s.first + k, m + k);
+            if from + 4 <= xs.len().min(ys.len()) {
+                // SAFETY: `from + 4` is within `xs` and `ys`; `to + 4 <= total + 3 < CAP`.
+                let x = _mm256_sub_pd(_mm256_loadu_pd(xs.as_ptr().add(from)), _mm256_set1_pd(o.0));
+                let y = _mm256_sub_pd(_mm256_loadu_pd(ys.as_ptr().add(from)), _mm256_set1_pd(o.1));
+                _mm_storeu_ps(n.px[to..to + 4].as_mut_ptr(), _mm256_cvtpd_ps(x));
+                _mm_storeu_ps(n.py[to..to + 4].as_mut_ptr(), _mm256_cvtpd_ps(y));
+            } else {
+                for t in 0..(len - k).min(4) {
+                    n.px[to + t] = (xs[from + t] - o.0) as f32;
+                    n.py[to + t] = (ys[from + t] - o.1) as f32;
+                }
+            }
+            let id = _mm_add_epi32(_mm_set1_epi32(from as i32), _mm_setr_epi32(0, 1, 2, 3));
+            _mm_storeu_si128(n.id[to..to + 4].as_mut_ptr() as *mut __m128i, id);
+        }
+        m += len;
+    }
+    // Cell centres row-major (f64 for the recomputed distances, f32 offsets for the
+    // lanes), padded with copies of the last cell. A row is written as eight fixed lanes
+    // (vector moves), the next row overwriting the excess.
+    let lanes = cells.next_multiple_of(WIDE);
+    let (mut col64, mut colq) = ([0.0f64; WIDE], [0.0f32; WIDE]);
+    for (i, &x) in cols.iter().enumerate() {
+        (col64[i], colq[i]) = (x, (x - o.0) as f32);
+    }
+    for (j, &y) in rows.iter().enumerate() {
+        let yq = (y - o.1) as f32;
+        let at = j * w;
+        let row = at..at + WIDE;
+        n.cx[row.clone()].copy_from_slice(&col64);
+        n.cy[row.clone()].copy_from_slice(&[y; WIDE]);
+        n.qx[row.clone()].copy_from_slice(&colq);
+        n.qy[row].copy_from_slice(&[yq; WIDE]);
+    }
+    let last = cells - 1;
+    for t in cells..lanes {
+        (n.qx[t], n.qy[t]) = (n.qx[last], n.qy[last]);
+        (n.cx[t], n.cy[t]) = (n.cx[last], n.cy[last]);
+    }
+    // Lanes of every vector hold the same columns when a whole number of rows fills one.
+    let shared = WIDE.is_multiple_of(w);
+    let mut g0 = 0;
+    while g0 < lanes / WIDE {
+        let take = (lanes / WIDE - g0).min(PASS_GROUPS);
+        let at = g0 * WIDE;
+        match (shared, take) {
+            (false, 1) => pass::<1, false>(n, at, m),
+            (false, 2) => pass::<2, false>(n, at, m),
+            (false, _) => pass::<PASS_GROUPS, false>(n, at, m),
+            (true, 1) => pass::<1, true>(n, at, m),
+            (true, 2) => pass::<2, true>(n, at, m),
+            (true, _) => pass::<PASS_GROUPS, true>(n, at, m),
+        }
+        g0 += take;
+    }
+    if !all_proven(&n.best[..lanes], &n.second[..lanes], h2) {
+        return false;
+    }
+    // The f64 distance of each cell's proven nearest, four cells a vector: the same
+    // subtractions, products and sum as the f64 kernels (no fused multiply-add).
+    let (xs, ys) = (xs.as_ptr(), ys.as_ptr());
+    for g in (0..padded).step_by(4) {
+        // SAFETY: `g + 4 <= padded <= lanes` (the lanes are a multiple of 8 and cover the
+        // padded cells), every slot is a sorted index of a candidate, below `xs.len()` (which
+        // fits i32) and `ys.len()`, and `d`, `slot` hold `padded` entries.
+        let k = _mm_loadu_si128(n.slot[g..g + 4].as_ptr() as *const __m128i);
+        let x = _mm256_i32gather_pd::<8>(xs, k);
+        let y = _mm256_i32gather_pd::<8>(ys, k);
+        let ex = _mm256_sub_pd(_mm256_loadu_pd(n.cx[g..g + 4].as_ptr()), x);
+        let ey = _mm256_sub_pd(_mm256_loadu_pd(n.cy[g..g + 4].as_ptr()), y);
+        let e = _mm256_add_pd(_mm256_mul_pd(ex, ex), _mm256_mul_pd(ey, ey));
+        _mm256_storeu_pd(d[g..g + 4].as_mut_ptr(), e);
+        _mm256_storeu_pd(slot[g..g + 4].as_mut_ptr(), _mm256_cvtepi32_pd(k));
+    }
+    true
+}
+
+/// The near-tie test of the module docs for every lane, eight at a time: whether best `b`
+/// and second best `s` (f32) prove the cell's f64 nearest.
+///
+/// # Safety
+/// The CPU must support AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[inline]
+unsafe fn all_proven(best: &[f32], second: &[f32], h2: f32) -> bool {
+    use std::arch::x86_64::*;
+    assert!(best.len() == second.len() && best.len().is_multiple_of(WIDE));
+    let (h2, margin, tiny) = (
+        _mm256_set1_ps(h2),
+        _mm256_set1_ps(MARGIN),
+        _mm256_set1_ps(TINY),
+    );
+    let large = _mm256_set1_ps(LARGE);
+    let mut ok = _mm256_castsi256_ps(_mm256_set1_epi32(-1));
+    for g in (0..best.len()).step_by(WIDE) {
+        // SAFETY: within the lengths asserted above.
+        let b = _mm256_loadu_ps(best[g..].as_ptr());
+        let s = _mm256_loadu_ps(second[g..].as_ptr());
+        // s - b > (s + b + h2) * MARGIN + TINY, and s < LARGE.
+        let bound = _mm256_add_ps(
+            _mm256_mul_ps(_mm256_add_ps(_mm256_add_ps(s, b), h2), margin),
+            tiny,
+        );
+        let gap = _mm256_cmp_ps::<_CMP_GT_OQ>(_mm256_sub_ps(s, b), bound);
+        let small = _mm256_cmp_ps::<_CMP_LT_OQ>(s, large);
+        ok = _mm256_and_ps(ok, _mm256_and_ps(gap, small));
+    }
+    _mm256_movemask_ps(ok) == 0xff
+}
+
+/// One pass of `G` vectors of cell lanes from lane `at` over the `m` candidates, into
+/// `n.best`, `n.second` and `n.slot` (the nearest's sorted index, first of equals in
+/// candidate order). `SHARED`: every vector's lanes have the first one's columns, so one
+/// column term serves all.
+///
+/// # Safety
+/// The CPU must support AVX2 and FMA.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+#[inline]
+unsafe fn pass<const G: usize, const SHARED: bool>(n: &mut Narrow, at: usize, m: usize) {
+    use std::arch::x86_64::*;
+    assert!(at + G * WIDE <= MAX_CELLS && m <= CAP);
+    // SAFETY (every intrinsic below): AVX2 and FMA are enabled; the loads and stores stay
+    // within the arrays' lengths (asserted above).
+    let gx: [__m256; G] = std::array::from_fn(|g| _mm256_loadu_ps(n.qx[at + g * WIDE..].as_ptr()));
+    let gy: [__m256; G] = std::array::from_fn(|g| _mm256_loadu_ps(n.qy[at + g * WIDE..].as_ptr()));
+    let inf = _mm256_set1_ps(f32::INFINITY);
+    let (mut b, mut s) = ([inf; G], [inf; G]);
+    let mut k = [_mm256_setzero_si256(); G];
+    for c in 0..m {
+        let (x, y) = (_mm256_set1_ps(n.px[c]), _mm256_set1_ps(n.py[c]));
+        let id = _mm256_set1_epi32(n.id[c] as i32);
+        let ex0 = _mm256_sub_ps(x, gx[0]);
+        let ex2 = _mm256_mul_ps(ex0, ex0);
+        for g in 0..G {
+            let ex2 = if SHARED {
+                ex2
+            } else {
+                let ex = _mm256_sub_ps(x, gx[g]);
+                _mm256_mul_ps(ex, ex)
+            };
+            let ey = _mm256_sub_ps(y, gy[g]);
+            // One rounding fewer than a product and a sum: within the bound.
+            let e = _mm256_fmadd_ps(ey, ey, ex2);
+            let nearer = _mm256_castps_si256(_mm256_cmp_ps::<_CMP_LT_OQ>(e, b[g]));
+            s[g] = _mm256_min_ps(s[g], _mm256_max_ps(b[g], e));
+            b[g] = _mm256_min_ps(b[g], e);
+            k[g] = _mm256_blendv_epi8(k[g], id, nearer);
+        }
+    }
+    for g in 0..G {
+        let o = at + g * WIDE;
+        _mm256_storeu_ps(n.best[o..].as_mut_ptr(), b[g]);
+        _mm256_storeu_ps(n.second[o..].as_mut_ptr(), s[g]);
+        _mm256_storeu_si256(n.slot[o..].as_mut_ptr() as *mut __m256i, k[g]);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::tests::lcg;
+    use super::*;
+
+    /// One tile's inputs: cell centres of `w x h` cells of side `cell` from `(x0, y0)`, and
+    /// candidates (sorted positions, three spans).
+    struct Case {
+        cols: Vec<f64>,
+        rows: Vec<f64>,
+        xs: Vec<f64>,
+        ys: Vec<f64>,
+        cuts: [usize; 4],
+    }
+
+    impl Case {
+        fn spans(&self) -> [Span<'_>; 3] {
+            std::array::from_fn(|t| {
+                let r = self.cuts[t]..self.cuts[t + 1];
+                Span {
+                    x: &self.xs[r.clone()],
+                    y: &self.ys[r.clone()],
+                    first: r.start,
+                }
+            })
+        }
+
+        /// Runs the f32 kernel; where it proves its answers, checks them against brute
+        /// force (`ex * ex + ey * ey` in f64, the f64 kernels' bits; the lowest sorted
+        /// index of the nearest, though a proven nearest is unique). Returns whether proven.
+        fn check(&self, what: &str) -> bool {
+            let (w, h) = (self.cols.len(), self.rows.len());
+            let padded = (w * h).next_multiple_of(4);
+            let (mut d, mut slot) = (vec![f64::NAN; padded], vec![f64::NAN; padded]);
+            let mut n = Narrow::default();
+            let (xs, ys) = (&self.xs[..], &self.ys[..]);
+            let m = self.cuts[3];
+            let proven = nearest(
+                &self.cols,
+                &self.rows,
+                &self.spans(),
+                (xs, ys),
+                &mut n,
+                &mut d,
+                &mut slot,
+            );
+            assert_eq!(n.redone, !proven as usize);
+            if proven {
+                for (c, (d, slot)) in d.iter().zip(&slot).take(w * h).enumerate() {
+                    let (qx, qy) = (self.cols[c % w], self.rows[c / w]);
+                    let (best, k) = (0..m)
+                        .map(|k| {
+                            let (ex, ey) = (qx - xs[k], qy - ys[k]);
+                            (ex * ex + ey * ey, k)
+                        })
+                        .min_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)))
+                        .unwrap();
+                    assert_eq!(d.to_bits(), best.to_bits(), "{what}: cell {c} distance");
+                    assert_eq!(*slot, k as f64, "{what}: cell {c} slot");
+                }
+            }
+            proven
+        }
+    }
+
+    /// Candidates from `place(r)` (metres, absolute) around a `w x h` tile at `(x0, y0)`.
+    fn case(
+        (w, h): (usize, usize),
+        (x0, y0, cell): (f64, f64, f64),
+        m: usize,
+        r: &mut impl FnMut() -> f64,
+        mut place: impl FnMut(&mut dyn FnMut() -> f64) -> (f64, f64),
+    ) -> Case {
+        let cols = (0..w).map(|i| x0 + (i as f64 + 0.5) * cell).collect();
+        let rows = (0..h).map(|j| y0 + (j as f64 + 0.5) * cell).collect();
+        let (mut xs, mut ys) = (vec![], vec![]);
+        for _ in 0..m {
+            let (x, y) = place(r);
+            xs.push(x);
+            ys.push(y);
+        }
+        let a = (r() * m as f64) as usize;
+        let b = a + ((m - a) as f64 * r()) as usize;
+        Case {
+            cols,
+            rows,
+            xs,
+            ys,
+            cuts: [0, a, b, m],
+        }
+    }
+
+    /// Every shape up to 8 x 8 on worlds near 0, 4096 and 1e5 m: scattered, clustered,
+    /// grid-aligned (cell centres and corners: exact ties), duplicated candidates, and pairs
+    /// mirrored through a cell centre to within an ulp. Proven answers equal brute force bit
+    /// for bit; scattered tiles are mostly proven, and lattice and mirrored ones declined.
+    #[test]
+    fn proven_answers_equal_brute_force_and_ties_are_declined() {
+        let mut r = lcg(4242);
+        let (mut proven, mut declined) = ([0usize; 5], [0usize; 5]);
+        for round in 0..3000 {
+            let (w, h) = (1 + round % 8, 1 + (round / 8) % 8);
+            let (x0, y0, cell) = match round % 3 {
+                0 => (0.0, 0.0, 1.0),
+                1 => (4090.0 - w as f64, 4000.0, 1.0),
+                _ => (1e5, 1e5 + 3.0, 10.0 / 37.0),
+            };
+            let (sx, sy) = (3.0 * w as f64 * cell, 3.0 * h as f64 * cell);
+            let (bx, by) = (x0 - w as f64 * cell, y0 - h as f64 * cell);
+            let m = 2 + (r() * 40.0) as usize;
+            let kind = round % 5;
+            let mut c = match kind {
+                0 => case((w, h), (x0, y0, cell), m, &mut r, |r| {
+                    (bx + r() * sx, by + r() * sy)
+                }),
+                1 => case((w, h), (x0, y0, cell), m, &mut r, |r| {
+                    (x0 + 0.3 * cell + r() * 0.01, y0 + 0.2 * cell + r() * 0.01)
+                }),
+                2 => case((w, h), (x0, y0, cell), m, &mut r, |r| {
+                    let half = |v: f64| (v * 2.0).floor() * 0.5 * cell;
+                    (
+                        bx + half(r() * 3.0 * w as f64),
+                        by + half(r() * 3.0 * h as f64),
+                    )
+                }),
+                3 => {
+                    let mut c = case((w, h), (x0, y0, cell), m, &mut r, |r| {
+                        (bx + r() * sx, by + r() * sy)
+                    });
+                    // Copies of earlier candidates later in the order.
+                    for k in (m / 2..m).step_by(2) {
+                        (c.xs[k], c.ys[k]) = (c.xs[k - m / 2], c.ys[k - m / 2]);
+                    }
+                    c
+                }
+                _ => case((w, h), (x0, y0, cell), m, &mut r, |r| {
+                    (bx + r() * sx, by + r() * sy)
+                }),
+            };
+            if kind == 4 {
+                // Two candidates mirrored through a cell's centre, nearer than the rest,
+                // one of them nudged by an ulp: equal or one-ulp-apart f64 distances.
+                let (i, j) = ((r() * w as f64) as usize, (r() * h as f64) as usize);
+                let (qx, qy) = (c.cols[i], c.rows[j]);
+                let (ex, ey) = ((r() - 0.5) * 0.01 * cell, (r() - 0.5) * 0.01 * cell);
+                let (a, b) = (0, m - 1);
+                (c.xs[a], c.ys[a]) = (qx + ex, qy + ey);
+                let nudge = if r() < 0.5 { 1 } else { 0 };
+                (c.xs[b], c.ys[b]) = (f64::from_bits((qx - ex).to_bits() + nudge), qy - ey);
+            }
+            let what = format!("round {round}, kind {kind}, {w} x {h}");
+            if c.check(&what) {
+                proven[kind] += 1;
+            } else {
+                declined[kind] += 1;
+            }
+        }
+        // Scattered tiles are nearly all proven, tight clusters mostly; duplicated ones
+        // (a quarter of the candidates copied) only where no copy is a cell's nearest.
+        assert!(
+            proven[0] > 550 && proven[1] > 400,
+            "{proven:?} {declined:?}"
+        );
+        assert!(proven[3] > 30, "{proven:?} {declined:?}");
+        // Lattice tiles tie somewhere mostly; the mirrored pair always.
+        assert!(declined[2] > proven[2], "{proven:?} {declined:?}");
+        assert_eq!(proven[4], 0, "{proven:?} {declined:?}");
+    }
+}
