@@ -12,10 +12,11 @@
 //! Twice the lanes per instruction. It pays only on tiles of more than [`FEWEST_CELLS`]
 //! cells: per tile it adds a fixed cost (the candidates' conversion, the lanes, the test and
 //! the f64 recomputation, a few hundred instructions) that the cheaper scan recovers only
-//! over many cells. Callgrind, instructions in the kernel per step, f64 against f32:
-//! 4096^2 x 10^6 (6 x 6 tiles, ~22 candidates) 1664M against 1124M; 1024^2 x 10^5 (4 x 4,
-//! ~14) 119M against 149M; 1024^2 x 10^6 (2 x 2, ~34, two candidates a vector) 183M
-//! against 302M. So the smaller tiles keep the f64 kernels.
+//! over many cells. Callgrind, the kernel's instructions over the same steps, f64 against
+//! f32: 4096^2 x 10^6 (6 x 6 tiles, ~22 candidates) 1664M against 1124M; 1024^2 x 10^5
+//! (4 x 4, ~14) 119M against 149M; 1024^2 x 10^6 (2 x 2, ~34; a tried variant taking two
+//! candidates a vector, each cell in two lanes) 183M against 302M. So the smaller tiles
+//! keep the f64 kernels.
 //!
 //! Coordinates Coordinates are taken relative to the tile's centre
 //! `o`: offsets `p = c - o` (cells, at most `h` per axis) and `q = x - o` (candidates) are
