@@ -19,7 +19,7 @@
 //! pool ([`FrameWriter::spare_buffer`]) for the next frame to be drawn into.
 
 pub use super::png_encode::encode_png;
-use crate::atomic_file::{temp_path, AtomicFile};
+use crate::atomic_file::{temp_path, write_atomic};
 use crate::error::{Error, Result};
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -212,13 +212,15 @@ fn worker(
     keep: usize,
     dir: &Path,
 ) {
+    // The encoded PNG of each frame, reused: the file is then written in one call.
+    let mut png = Vec::new();
     loop {
         let job = match rx.lock() {
             Ok(rx) => rx.recv(),
             Err(_) => return,
         };
         let Ok(job) = job else { return };
-        if let Err(e) = write_frame(dir, job.index, &job.picture) {
+        if let Err(e) = write_frame(dir, job.index, &job.picture, &mut png) {
             errors.lock().unwrap_or_else(|p| p.into_inner()).push(e);
         }
         let mut spares = spares.lock().unwrap_or_else(|p| p.into_inner());
@@ -228,14 +230,17 @@ fn worker(
     }
 }
 
-fn write_frame(dir: &Path, index: u64, picture: &Picture) -> Result<()> {
+/// Encodes `picture` into `png` (cleared first) and writes it as frame `index`: the whole
+/// file in one `write` call (a frame is about 55 KB; streaming the encoder's chunks through
+/// the file's 8 KiB buffer took three or four), under its temporary name until whole.
+fn write_frame(dir: &Path, index: u64, picture: &Picture, png: &mut Vec<u8>) -> Result<()> {
     let dest = frame_path(dir, index);
-    let mut file = AtomicFile::create(&dest)?;
-    encode_png(picture, &mut file).map_err(|e| match e {
+    png.clear();
+    encode_png(picture, &mut *png).map_err(|e| match e {
         Error::Render(m) => Error::Render(format!("{}: {m}", dest.display())),
         e => e,
     })?;
-    file.commit()
+    write_atomic(&dest, png)
 }
 
 fn io_error(path: &Path, source: std::io::Error) -> Error {
