@@ -208,15 +208,35 @@ impl ResolvedDensity<'_> {
         use rayon::prelude::*;
         let w = frame.grid.width as usize;
         let mut out = vec![0.0; frame.grid.cells()];
-        let d = frame.cell_size();
-        out.par_chunks_mut(w).enumerate().for_each(|(j, row)| {
-            self.fill_row(
-                frame.world.x0,
-                d.x,
-                frame.world.y0 + (j as f64 + 0.5) * d.y,
-                row,
-            );
-        });
+        out.par_chunks_mut(w)
+            .enumerate()
+            .for_each(|(j, row)| self.fill_grid_row(frame, j, row));
         out
+    }
+
+    /// [`ResolvedDensity::sample_grid`]'s values as f32 (`v as f32`) into `out` (resized),
+    /// on the calling thread, through one reused row of f64 (`row`): for a caller that
+    /// samples once per frame and already keeps the other cores busy (the frame recorder),
+    /// where rayon's hand-off and a fresh grid would cost more than the sampling.
+    pub fn sample_grid_f32_into(
+        &self,
+        frame: &crate::world::Frame,
+        out: &mut Vec<f32>,
+        row: &mut Vec<f64>,
+    ) {
+        let w = frame.grid.width as usize;
+        out.clear();
+        row.resize(w, 0.0);
+        for j in 0..frame.grid.height as usize {
+            self.fill_grid_row(frame, j, row);
+            out.extend(row.iter().map(|&v| v as f32));
+        }
+    }
+
+    /// Psi at the cell centres of grid row `j` of `frame`.
+    fn fill_grid_row(&self, frame: &crate::world::Frame, j: usize, row: &mut [f64]) {
+        let d = frame.cell_size();
+        let y = frame.world.y0 + (j as f64 + 0.5) * d.y;
+        self.fill_row(frame.world.x0, d.x, y, row);
     }
 }

@@ -164,12 +164,17 @@ fn row_evaluation_equals_pointwise_values_bit_for_bit() {
     let mut sums = crate::integrals::rows::RowSums::empty();
     let mut psi = Vec::new();
     sums.sample(&r, &frame, &mut psi);
+    // The recorder's serial f32 grid, into reused buffers of other sizes.
+    let (mut psi32, mut row) = (vec![7.0f32; 5], vec![1.0; 99]);
+    r.sample_grid_f32_into(&frame, &mut psi32, &mut row);
+    assert_eq!(psi32.len(), 37 * 23);
     for j in 0..23u32 {
         for i in 0..37u32 {
             let v = r.value(frame.cell_centre(i, j));
             let k = (j * 37 + i) as usize;
             assert_eq!(grid[k].to_bits(), v.to_bits(), "cell ({i}, {j})");
             assert_eq!(psi[k].to_bits(), v.to_bits(), "cell ({i}, {j})");
+            assert_eq!(psi32[k].to_bits(), (v as f32).to_bits(), "cell ({i}, {j})");
         }
     }
 }

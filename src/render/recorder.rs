@@ -18,7 +18,7 @@
 //! renderer on the engine's device, [`Renderer::for_engine`] on a hardware GPU); on the
 //! host the step's labels and, when the engine kept it, the Psi grid the step sampled; a
 //! density the step left no grid of (a moving one sampled row by row on the CPU, any on a
-//! GPU the renderer is not on) is sampled here, once per frame. It then appends every
+//! GPU the renderer is not on) is sampled here, once per frame, on the calling thread. It then appends every
 //! agent's position to its trail, draws the frame and queues it for writing. Trails hold the
 //! last `trail_frames` frame positions.
 
@@ -96,6 +96,8 @@ pub struct Recorder {
     config: RecorderConfig,
     /// The f32 Psi grid of the current frame (host cells), reused between frames.
     psi: Vec<f32>,
+    /// One row of f64 Psi, where the recorder samples the density itself.
+    psi_row: Vec<f64>,
     /// Times `record` sampled the density on the grid itself.
     density_samples: u64,
     /// The obstacle mask's blocked cells ([`Recorder::with_obstacles`]), drawn as walls.
@@ -136,6 +138,7 @@ impl Recorder {
             scale,
             config,
             psi: Vec::new(),
+            psi_row: Vec::new(),
             density_samples: 0,
             blocked: None,
             shown_labels: Vec::new(),
@@ -245,9 +248,13 @@ impl Recorder {
                 match psi {
                     Some(grid) => self.psi.extend(grid.iter().map(|&v| v as f32)),
                     None => {
-                        let grid = density.at(t).sample_grid(&self.frame);
+                        let resolved = density.at(t);
+                        resolved.sample_grid_f32_into(
+                            &self.frame,
+                            &mut self.psi,
+                            &mut self.psi_row,
+                        );
                         self.density_samples += 1;
-                        self.psi.extend(grid.iter().map(|&v| v as f32));
                     }
                 }
                 let labels = match &self.blocked {
