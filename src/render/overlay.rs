@@ -10,7 +10,7 @@
 //! bounds and the coverage is positive (a zero mix returns the colour bit for bit). Here
 //! the shapes of a band of [`TILE`] rows are kept in drawing order with the columns of the
 //! tiles they are binned in ([`Shapes::new`]), and on each row a shape is evaluated only on
-//! the columns of its tiles and bounds where its coverage can be positive ([`span`]: the
+//! the columns of its tiles and bounds where its coverage can be positive ([`Outline::span`]: the
 //! row's crossing of the line's or triangle's outline widened by half a pixel more than
 //! coverage reaches), so the pixels skipped are pixels the shader leaves unmixed.
 
@@ -101,70 +101,124 @@ fn mixing_alphas(p: &Prim, y: f32, lo: u32, out: &mut [f32]) {
 }
 
 /// How far beyond the reach of its coverage (0.5 px outside the outline) a shape's
-/// [`span`] extends: far more than the f32 rounding of the shader's distances (about
+/// [`Outline::span`] extends: far more than the f32 rounding of the shader's distances (about
 /// 0.01 px for coordinates within [`SPAN_LIMIT`]).
 const SPAN_PAD: f64 = 0.5;
-/// Coordinates (px) beyond which [`span`] gives no bound, as the rounding grows with them.
+/// Coordinates (px) beyond which [`Outline::span`] gives no bound, as the rounding grows with them.
 const SPAN_LIMIT: f64 = 16384.0;
 
-/// The interval of `x` on the row at height `y` outside which `p`'s coverage is zero (it
-/// may be empty, `lo > hi`), or `None` where no bound is computed: boxes (their bounds are
-/// tight), lines within a thousandth of horizontal, degenerate shapes and coordinates
-/// beyond [`SPAN_LIMIT`].
-///
-/// A line's coverage is positive only within `half_width + 0.5` of it, and the distance
-/// to a segment is at least the distance to its line, which is linear in `x` on a row;
-/// a triangle's only where every edge's signed distance is below 0.5, one linear bound
-/// in `x` per edge that is not horizontal. Both are widened by [`SPAN_PAD`].
-fn span(p: &Prim, y: f32, width: u32, height: u32) -> Option<(f64, f64)> {
-    let points: &[[f32; 2]] = match p.kind {
-        KIND_SEGMENT => &[p.p0, p.p1],
-        KIND_TRIANGLE => &[p.p0, p.p1, p.p2],
-        _ => return None,
-    };
-    let within = |v: f64| v.abs() < SPAN_LIMIT;
-    let big = width.max(height) as f64;
-    let coordinates = points.iter().flatten().map(|&v| v as f64);
-    let in_range = [big, p.half_width as f64]
-        .into_iter()
-        .chain(coordinates)
-        .all(within);
-    if !in_range {
-        return None;
-    }
-    let y = y as f64;
-    let [ax, ay] = p.p0.map(f64::from);
-    if p.kind == KIND_SEGMENT {
-        let [bx, by] = p.p1.map(f64::from);
-        let (dx, dy) = (bx - ax, by - ay);
-        let len = (dx * dx + dy * dy).sqrt();
-        if len < 1e-3 || dy.abs() <= 1e-3 * len {
-            return None;
+/// What [`Outline::span`] needs of a shape, computed once per frame rather than per row.
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Outline {
+    /// No bound: boxes (their bounds are tight), lines within a thousandth of horizontal,
+    /// degenerate shapes and coordinates beyond [`SPAN_LIMIT`].
+    Unbounded,
+    /// A line from `(ax, ay)` along `(dx, dy)`, reaching `reach / len` px to either side.
+    Line {
+        ax: f64,
+        ay: f64,
+        dx: f64,
+        dy: f64,
+        reach: f64,
+    },
+    /// A triangle's edges that bound `x` on a row: `(ax, ay, ex, ey, reach)` each, the first
+    /// `used` of them.
+    Triangle {
+        edges: [(f64, f64, f64, f64, f64); 3],
+        used: usize,
+    },
+}
+
+impl Outline {
+    /// `p`'s outline in a picture of `width x height` pixels; see [`Outline::span`].
+    ///
+    /// A line's coverage is positive only within `half_width + 0.5` of it, and the distance
+    /// to a segment is at least the distance to its line, which is linear in `x` on a row;
+    /// a triangle's only where every edge's signed distance is below 0.5, one linear bound
+    /// in `x` per edge that is not horizontal. Both are widened by [`SPAN_PAD`].
+    fn of(p: &Prim, width: u32, height: u32) -> Outline {
+        let points: &[[f32; 2]] = match p.kind {
+            KIND_SEGMENT => &[p.p0, p.p1],
+            KIND_TRIANGLE => &[p.p0, p.p1, p.p2],
+            _ => return Outline::Unbounded,
+        };
+        let within = |v: f64| v.abs() < SPAN_LIMIT;
+        let big = width.max(height) as f64;
+        let coordinates = points.iter().flatten().map(|&v| v as f64);
+        let in_range = [big, p.half_width as f64]
+            .into_iter()
+            .chain(coordinates)
+            .all(within);
+        if !in_range {
+            return Outline::Unbounded;
         }
-        // |dx (y - ay) - dy (x - ax)| < reach * len on the line's band.
-        let reach = (p.half_width as f64 + 0.5 + SPAN_PAD) * len;
-        let c = dx * (y - ay);
-        let (u, v) = ((c - reach) / dy, (c + reach) / dy);
-        return Some((ax + u.min(v), ax + u.max(v)));
-    }
-    let (mut lo, mut hi) = (f64::NEG_INFINITY, f64::INFINITY);
-    for i in 0..3 {
-        let [ax, ay] = points[i].map(f64::from);
-        let [bx, by] = points[(i + 1) % 3].map(f64::from);
-        let (ex, ey) = (bx - ax, by - ay);
-        let e = (ex * ex + ey * ey).sqrt();
-        if e < 1e-3 || ey.abs() <= 1e-3 * e {
-            continue;
+        if p.kind == KIND_SEGMENT {
+            let [ax, ay] = p.p0.map(f64::from);
+            let [bx, by] = p.p1.map(f64::from);
+            let (dx, dy) = (bx - ax, by - ay);
+            let len = (dx * dx + dy * dy).sqrt();
+            if len < 1e-3 || dy.abs() <= 1e-3 * len {
+                return Outline::Unbounded;
+            }
+            // |dx (y - ay) - dy (x - ax)| < reach on the line's band.
+            let reach = (p.half_width as f64 + 0.5 + SPAN_PAD) * len;
+            return Outline::Line {
+                ax,
+                ay,
+                dx,
+                dy,
+                reach,
+            };
         }
-        // ey (x - ax) - ex (y - ay) < reach * e.
-        let bound = ax + ((0.5 + SPAN_PAD) * e + ex * (y - ay)) / ey;
-        if ey > 0.0 {
-            hi = hi.min(bound);
-        } else {
-            lo = lo.max(bound);
+        let mut edges = [(0.0, 0.0, 0.0, 0.0, 0.0); 3];
+        let mut used = 0;
+        for i in 0..3 {
+            let [ax, ay] = points[i].map(f64::from);
+            let [bx, by] = points[(i + 1) % 3].map(f64::from);
+            let (ex, ey) = (bx - ax, by - ay);
+            let e = (ex * ex + ey * ey).sqrt();
+            if e < 1e-3 || ey.abs() <= 1e-3 * e {
+                continue;
+            }
+            // ey (x - ax) - ex (y - ay) < reach.
+            edges[used] = (ax, ay, ex, ey, (0.5 + SPAN_PAD) * e);
+            used += 1;
+        }
+        Outline::Triangle { edges, used }
+    }
+
+    /// The interval of `x` on the row at height `y` outside which the shape's coverage is
+    /// zero (it may be empty, `lo > hi`), or `None` where no bound is computed
+    /// ([`Outline::Unbounded`]).
+    fn span(&self, y: f32) -> Option<(f64, f64)> {
+        let y = y as f64;
+        match *self {
+            Outline::Unbounded => None,
+            Outline::Line {
+                ax,
+                ay,
+                dx,
+                dy,
+                reach,
+            } => {
+                let c = dx * (y - ay);
+                let (u, v) = ((c - reach) / dy, (c + reach) / dy);
+                Some((ax + u.min(v), ax + u.max(v)))
+            }
+            Outline::Triangle { edges, used } => {
+                let (mut lo, mut hi) = (f64::NEG_INFINITY, f64::INFINITY);
+                for &(ax, ay, ex, ey, reach) in &edges[..used] {
+                    let bound = ax + (reach + ex * (y - ay)) / ey;
+                    if ey > 0.0 {
+                        hi = hi.min(bound);
+                    } else {
+                        lo = lo.max(bound);
+                    }
+                }
+                Some((lo, hi))
+            }
         }
     }
-    Some((lo, hi))
 }
 
 /// A picture's shapes by band of [`TILE`] rows, in drawing order, each with the columns of
@@ -173,6 +227,8 @@ pub(super) struct Shapes<'e> {
     enc: &'e Encoded,
     bands: Vec<Vec<u32>>,
     columns: Vec<(u32, u32)>,
+    /// Each shape's [`Outline`] (unbounded for shapes off the picture).
+    outlines: Vec<Outline>,
 }
 
 /// Per-row scratch space of [`Shapes::overlay_row`], reused from row to row.
@@ -202,6 +258,7 @@ impl<'e> Shapes<'e> {
         let tiles_y = p.height.div_ceil(TILE);
         let mut bands = vec![Vec::new(); tiles_y as usize];
         let mut columns = vec![(1, 0); enc.prims.len()];
+        let mut outlines = vec![Outline::Unbounded; enc.prims.len()];
         for (k, prim) in enc.prims.iter().enumerate() {
             let Some((tx0, ty0, tx1, ty1)) =
                 encode::tile_range(prim, p.width, p.height, p.tiles_x, tiles_y)
@@ -209,6 +266,7 @@ impl<'e> Shapes<'e> {
                 continue;
             };
             columns[k] = (tx0 * TILE, ((tx1 + 1) * TILE).min(p.width) - 1);
+            outlines[k] = Outline::of(prim, p.width, p.height);
             for band in &mut bands[ty0 as usize..=ty1 as usize] {
                 band.push(k as u32);
             }
@@ -217,6 +275,7 @@ impl<'e> Shapes<'e> {
             enc,
             bands,
             columns,
+            outlines,
         }
     }
 
@@ -248,7 +307,7 @@ impl<'e> Shapes<'e> {
             let (mut lo, mut hi) = self.columns[k as usize];
             lo = lo.max((b[0].max(0.0) as u32).saturating_sub(1));
             hi = hi.min((b[2].min(p.width as f32) as u32).saturating_add(1));
-            if let Some((x0, x1)) = span(prim, y, p.width, p.height) {
+            if let Some((x0, x1)) = self.outlines[k as usize].span(y) {
                 // Pixel px's centre is px + 0.5; a span left of the picture draws nothing.
                 let (x0, x1) = ((x0 - 0.5).ceil(), (x1 - 0.5).floor());
                 if x1 < 0.0 {
