@@ -158,6 +158,7 @@ fn rasterise_into<const C: usize>(
     let cells = CellPaints::new(enc, density, labels, &mut kept.paints, threads);
     let shapes = Shapes::new(enc);
     let runs = column_runs(&enc.pixel_cells[..w]);
+    let run_of = runs_by_column(&runs, enc.params.grid_w);
     let base_rows = kept
         .base_rows
         .update::<C>(enc, labels, &runs, &cells, threads)
@@ -182,7 +183,7 @@ fn rasterise_into<const C: usize>(
                 }
             }
             if let Some(cj2) = below {
-                border_below::<C>(enc, labels, &runs, cj, cj2, &cells, row);
+                border_below::<C>(enc, labels, &runs, run_of.as_deref(), cj, cj2, &cells, row);
             }
             if shapes.any_in_band(py) {
                 let start = |px| with_border(enc, labels, px, cj, below, &cells);
@@ -225,12 +226,37 @@ fn fill<const C: usize>(row: &mut [u8], x0: usize, x1: usize, rgba: [u8; 4]) {
     }
 }
 
+/// No run: a grid column no picture column lies over ([`runs_by_column`]).
+const NO_RUN: u32 = u32::MAX;
+
+/// For each grid column (of `grid_w`) the index of its run in `runs`, or [`NO_RUN`]; `None`
+/// when a column has more than one run or lies outside the grid (then [`border_below`]
+/// tests every run).
+fn runs_by_column(runs: &Runs, grid_w: u32) -> Option<Vec<u32>> {
+    let mut of = vec![NO_RUN; grid_w as usize];
+    for (k, &(ci, _, _)) in runs.iter().enumerate() {
+        if ci == NO_CELL {
+            continue;
+        }
+        let slot = of.get_mut(ci as usize)?;
+        if *slot != NO_RUN {
+            return None;
+        }
+        *slot = k as u32;
+    }
+    Some(of)
+}
+
 /// Turns a [`base_row`] over grid row `cj` into the row above grid row `cj2`: every run
-/// whose cell's label differs from the one below is border throughout.
+/// whose cell's label differs from the one below is border throughout. With `run_of`
+/// ([`runs_by_column`]) the two label rows are compared 8 cells at a time, and only the
+/// runs of cells that differ are visited (most cells have the label of the one below).
+#[allow(clippy::too_many_arguments)]
 fn border_below<const C: usize>(
     enc: &Encoded,
     labels: &[u32],
     runs: &Runs,
+    run_of: Option<&[u32]>,
     cj: u32,
     cj2: u32,
     cells: &CellPaints,
@@ -240,9 +266,29 @@ fn border_below<const C: usize>(
     if cj == NO_CELL {
         return;
     }
-    for &(ci, x0, x1) in runs {
-        if ci != NO_CELL && labels[(cj2 * gw + ci) as usize] != labels[(cj * gw + ci) as usize] {
-            fill::<C>(row, x0, x1, bordered(enc, &cells.get(ci, cj)));
+    let mut border = |(ci, x0, x1): (u32, usize, usize)| {
+        fill::<C>(row, x0, x1, bordered(enc, &cells.get(ci, cj)));
+    };
+    let Some(run_of) = run_of else {
+        for &(ci, x0, x1) in runs {
+            if ci != NO_CELL && labels[(cj2 * gw + ci) as usize] != labels[(cj * gw + ci) as usize]
+            {
+                border((ci, x0, x1));
+            }
+        }
+        return;
+    };
+    let row_of = |j: u32| &labels[(j * gw) as usize..][..gw as usize];
+    let (here, below) = (row_of(cj), row_of(cj2));
+    let eights = here.chunks(8).zip(below.chunks(8)).zip(run_of.chunks(8));
+    for ((here, below), run_of) in eights {
+        if here == below {
+            continue;
+        }
+        for ((h, b), &k) in here.iter().zip(below).zip(run_of) {
+            if h != b && k != NO_RUN {
+                border(runs[k as usize]);
+            }
         }
     }
 }
