@@ -168,6 +168,11 @@ impl BaseRows {
                 Some(_) if cj == NO_CELL => {}
                 Some(changed) => {
                     let changed = &changed[j * gw..(j + 1) * gw];
+                    // Most rows have no changed cell: one scan of the flags, not one test
+                    // per run.
+                    if !changed.contains(&true) {
+                        return;
+                    }
                     let moved = |ci: u32| ci != NO_CELL && changed[ci as usize];
                     for (k, &run) in runs.iter().enumerate() {
                         let next = runs.get(k + 1).is_some_and(|r| moved(r.0));
