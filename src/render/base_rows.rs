@@ -38,6 +38,27 @@ pub(super) fn column_runs(columns: &[u32]) -> Vec<(u32, usize, usize)> {
     runs
 }
 
+/// No run: a grid column no picture column lies over ([`runs_by_column`]).
+pub(super) const NO_RUN: u32 = u32::MAX;
+
+/// For each grid column (of `grid_w`) the index of its run in `runs`, or [`NO_RUN`]; `None`
+/// when a column has more than one run or lies outside the grid (then the renderer's
+/// `border_below` tests every run).
+pub(super) fn runs_by_column(runs: &Runs, grid_w: u32) -> Option<Vec<u32>> {
+    let mut of = vec![NO_RUN; grid_w as usize];
+    for (k, &(ci, _, _)) in runs.iter().enumerate() {
+        if ci == NO_CELL {
+            continue;
+        }
+        let slot = of.get_mut(ci as usize)?;
+        if *slot != NO_RUN {
+            return None;
+        }
+        *slot = k as u32;
+    }
+    Some(of)
+}
+
 /// Writes pixel `x` of `row` as one 4-byte store: for RGB the store also writes the next
 /// pixel's first byte, so the caller must write pixel `x + 1` after it (as [`base_row`],
 /// left to right, does); the row's last pixel is written alone.
@@ -204,5 +225,20 @@ impl BaseRows {
             cj => cj as usize,
         };
         &self.rows[j * row_len..(j + 1) * row_len]
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn runs_by_column_maps_each_column_to_its_one_run() {
+        // Letterboxed: background, columns 0 and 1 two pixels each, column 3 (2 has none).
+        let runs = column_runs(&[NO_CELL, 0, 0, 1, 1, 3, NO_CELL]);
+        assert_eq!(runs_by_column(&runs, 4), Some(vec![1, 2, NO_RUN, 3]));
+        // A column with two runs, or one outside the grid: no map.
+        assert_eq!(runs_by_column(&column_runs(&[0, 1, 0]), 2), None);
+        assert_eq!(runs_by_column(&column_runs(&[0, 5]), 2), None);
     }
 }

@@ -17,7 +17,7 @@
 //! mixed into the pixels they can cover (`overlay.rs`). Every pixel is bit-identical to the
 //! per-pixel reference (`reference.rs`, tested here on a busy scene and on random ones).
 
-use super::base_rows::{base_row, bordered, column_runs, BaseRows, Runs};
+use super::base_rows::{base_row, bordered, column_runs, runs_by_column, BaseRows, Runs, NO_RUN};
 use super::encode::{self, Encoded, NO_CELL, TILE};
 use super::overlay::{RowScratch, Shapes};
 use super::paint::{mix, CellPaints, PaintCache, Rgb};
@@ -224,27 +224,6 @@ fn fill<const C: usize>(row: &mut [u8], x0: usize, x1: usize, rgba: [u8; 4]) {
     for px in row[x0 * C..x1 * C].chunks_exact_mut(C) {
         px.copy_from_slice(&rgba[..C]);
     }
-}
-
-/// No run: a grid column no picture column lies over ([`runs_by_column`]).
-const NO_RUN: u32 = u32::MAX;
-
-/// For each grid column (of `grid_w`) the index of its run in `runs`, or [`NO_RUN`]; `None`
-/// when a column has more than one run or lies outside the grid (then [`border_below`]
-/// tests every run).
-fn runs_by_column(runs: &Runs, grid_w: u32) -> Option<Vec<u32>> {
-    let mut of = vec![NO_RUN; grid_w as usize];
-    for (k, &(ci, _, _)) in runs.iter().enumerate() {
-        if ci == NO_CELL {
-            continue;
-        }
-        let slot = of.get_mut(ci as usize)?;
-        if *slot != NO_RUN {
-            return None;
-        }
-        *slot = k as u32;
-    }
-    Some(of)
 }
 
 /// Turns a [`base_row`] over grid row `cj` into the row above grid row `cj2`: every run
