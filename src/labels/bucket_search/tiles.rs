@@ -108,10 +108,18 @@ impl<'a> SpatialOrder<'a> {
         let (w, h) = (frame.grid.width as usize, frame.grid.height as usize);
         let per_cell = positions.len() as f64 / (w * h) as f64;
         let side = ((AGENTS_PER_BUCKET / per_cell).sqrt().round() as usize).clamp(1, MAX_SIDE);
-        // A tile's blocks are four columns wide ([`blocks`]): a fifth column costs a padded
-        // block of its own, so five-cell sides become four (about 1.6 agents per bucket
-        // instead of 2.5; measured at 1024^2 x 10^5, session 7: a fifth less CPU time a step).
-        let side = if side == 5 { 4 } else { side };
+        // Five-cell sides suit neither kernel. The f64 blocks are four columns wide
+        // ([`blocks`]): a fifth column costs a padded block of its own, so the side becomes
+        // four (about 1.6 agents per bucket instead of 2.5; measured at 1024^2 x 10^5,
+        // session 7: a fifth less CPU time a step). Where the f32 kernel runs (tiles of more
+        // than 16 cells, [`narrow`]), six is better: 36 cells in 8-lane vectors (one thread,
+        // 1024^2 x 10^5, 6 alternated rounds, session 11: 0.91x the step with side four;
+        // sides 5, 7 and 8 read 1.0x, 1.9x and 3.3x its CPU time).
+        let side = match side {
+            5 if narrow::available(positions.len()) => 6,
+            5 => 4,
+            _ => side,
+        };
         // Many agents per cell: even one-cell buckets would make crowded blocks (every cell
         // to the tree), where the adaptive grid's finer buckets serve better.
         if 9.0 * per_cell * (side * side) as f64 > 0.75 * CROWDED as f64 {
