@@ -19,7 +19,9 @@ mod counting_sort;
 mod kdtree;
 mod tiles;
 
-pub(crate) use counting_sort::{counting_sort, is_permutation, split_by};
+pub(crate) use counting_sort::{
+    counting_sort, even_ranges, is_permutation, sort_threads, split_by,
+};
 pub use tiles::{OrderBuffers, SpatialOrder, TileAnswers};
 
 use crate::world::Frame;

@@ -64,15 +64,8 @@ pub(super) fn sort_into_buckets(
 ) -> f64 {
     let n = positions.len();
     assert!(n < u32::MAX as usize, "sort_into_buckets: too many agents");
-    let threads = if n < PARALLEL_AGENTS {
-        1
-    } else {
-        rayon::current_num_threads().clamp(1, 16)
-    };
-    let per = n.div_ceil(threads).max(1);
-    let pieces: Vec<Range<usize>> = (0..n.div_ceil(per))
-        .map(|p| p * per..((p + 1) * per).min(n))
-        .collect();
+    let threads = super::sort_threads(n, PARALLEL_AGENTS);
+    let pieces = super::even_ranges(n, threads);
     // Pass 1a: each piece of the input counts its agents per bucket row.
     let count = |r: &Range<usize>| {
         let mut rows = vec![0u32; nby];

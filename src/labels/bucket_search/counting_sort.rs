@@ -39,15 +39,8 @@ pub(crate) fn counting_sort<T: Sync, V: Copy + Default + Send>(
     // cover it, each holding exactly its range's items), so only a new length is filled
     // (clearing rewrote 4 MB a step at a million agents).
     out.resize(n, V::default());
-    let threads = if n < PARALLEL_ITEMS {
-        1
-    } else {
-        rayon::current_num_threads().clamp(1, 16)
-    };
-    let per = buckets.div_ceil(threads).max(1);
-    let ranges: Vec<Range<usize>> = (0..buckets.div_ceil(per))
-        .map(|r| r * per..((r + 1) * per).min(buckets))
-        .collect();
+    let threads = sort_threads(n, PARALLEL_ITEMS);
+    let ranges = even_ranges(buckets, threads);
     // Counts: each range counts its own keys into its own part of `start` (shifted by one).
     let counts = &mut start[1..];
     let mut slices = split_by(counts, &ranges);
@@ -103,6 +96,25 @@ pub(crate) fn counting_sort<T: Sync, V: Copy + Default + Send>(
     } else {
         ranges.par_iter().zip(outs.par_iter_mut()).for_each(scatter);
     }
+}
+
+/// How many threads a sort of `items` items splits its work over: one below `parallel_from`
+/// items, else the pool's (at most 16).
+pub(crate) fn sort_threads(items: usize, parallel_from: usize) -> usize {
+    if items < parallel_from {
+        1
+    } else {
+        rayon::current_num_threads().clamp(1, 16)
+    }
+}
+
+/// `0..len` cut into at most `parts` contiguous ranges of equal length (the last shorter),
+/// in order; none for an empty `len`.
+pub(crate) fn even_ranges(len: usize, parts: usize) -> Vec<Range<usize>> {
+    let per = len.div_ceil(parts.max(1)).max(1);
+    (0..len.div_ceil(per))
+        .map(|r| r * per..((r + 1) * per).min(len))
+        .collect()
 }
 
 /// Whether `index` holds every number of `0..n` once (one pass over a bit set).
