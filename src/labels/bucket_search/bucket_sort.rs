@@ -55,6 +55,8 @@ unsafe impl Sync for Staging {}
 /// Sorts `positions` into the `nbx x nby` buckets `bucket(p) = (column, row)` (each below
 /// `nbx`, `nby`), into `out` (resized; see the module docs). Returns the largest absolute
 /// coordinate of any position (0 for none), which the caller's rounding slack needs.
+/// `bucket` is called twice per agent (to count, then to place) and must give the same
+/// answer both times: the parallel placement's disjoint writes rest on it.
 pub(super) fn sort_into_buckets(
     positions: &[DVec2],
     nbx: usize,
@@ -129,7 +131,7 @@ pub(super) fn sort_into_buckets(
             };
             assert!((*slot as usize) < n);
             // SAFETY: `*slot < n = records.len()`; the pieces' slots of a row are the disjoint
-            // ranges counted in pass 1a, so every slot is written once, by one piece, while
+            // ranges counted in pass 1a (`bucket` gives the same row as it did there), so every slot is written once, by one piece, while
             // nothing reads `records`; `Record` is `Copy` (nothing is dropped).
             unsafe { *staging.0.add(*slot as usize) = record };
             *slot += 1;
