@@ -360,7 +360,7 @@ pub(crate) fn integrate_spatial(
                 None => aside.push((s, sum, cells)),
             }
         };
-        order.label_rows(mine.clone(), labels, |t| {
+        order.label_rows(mine.clone(), labels, costs, |t| {
             if costs {
                 sum_tile::<true>(t, psi, w, scale, &mut runs, &mut flush)
             } else {

@@ -59,7 +59,7 @@ pub(crate) fn spatial_labels(frame: &Frame, order: &SpatialOrder<'_>) -> Vec<u32
     let mut out = vec![0u32; frame.grid.cells()];
     let chunk = order.cell_rows(0..1).len() * w;
     out.par_chunks_mut(chunk).enumerate().for_each(|(r, rows)| {
-        order.label_rows(r..r + 1, rows, |_| {});
+        order.label_rows(r..r + 1, rows, false, |_| {});
         for s in rows.iter_mut() {
             *s = order.input_index(*s);
         }

@@ -32,10 +32,12 @@ mod blocks;
 mod keyed;
 mod narrow;
 mod tile;
+mod window;
 
 use keyed::nearest_kernel;
 pub use tile::TileAnswers;
 use tile::{Tile, GROUPED_CELLS, LANES};
+use window::Window;
 
 /// Average agents per bucket the bucket side aims at: fewer leave more cells uncertain after
 /// their block, more give each cell more candidates (1.5 to 3 measured alike at 1024^2 x
@@ -73,6 +75,9 @@ pub struct SpatialOrder<'a> {
     border_y: Vec<f64>,
     /// Subtracted from every border distance: covers the rounding of the bucket assignment.
     slack: f64,
+    /// How far past a tile's cells the f32 kernel takes candidates (m; infinite: the whole
+    /// block), [`window::narrow_reach`].
+    narrow_reach: f64,
     /// The exact tree (input indices) and the sorted index of each input index, built when a
     /// cell first needs them.
     tree: OnceLock<(KdTree, Vec<u32>)>,
@@ -194,6 +199,12 @@ impl<'a> SpatialOrder<'a> {
             border_x: (0..=nbx).map(|b| x0 + (b * side) as f64 * d.x).collect(),
             border_y: (0..=nby).map(|b| y0 + (b * side) as f64 * d.y).collect(),
             slack: 1e-9 * side as f64 * d.x.max(d.y) + 1e-13 * largest,
+            narrow_reach: if side * side > narrow::FEWEST_CELLS && narrow::available(n) {
+                let area = (frame.world.x1 - x0) * (frame.world.y1 - y0);
+                window::narrow_reach(n, area, side, d.x.min(d.y))
+            } else {
+                f64::INFINITY
+            },
             tree: OnceLock::new(),
             staging: buffers,
         })
@@ -251,10 +262,15 @@ impl<'a> SpatialOrder<'a> {
     /// squared distances and nearest agents' sorted indices ([`TileAnswers`]); `labels` (the
     /// rows' cells, row-major, or empty) receives the sorted indices. A whole tile at a time,
     /// so that the visitor can sum each of the tile's few agents over all its cells at once.
+    ///
+    /// Without `distances` a tile's `d` may hold upper bounds of the squared distances
+    /// instead (within a relative 1e-6 and `2^-22` times the tile's squared half-diagonal),
+    /// which spares the f32 kernel its f64 recomputation when no cost is summed.
     pub fn label_rows(
         &self,
         rows: Range<usize>,
         labels: &mut [u32],
+        distances: bool,
         mut visit: impl FnMut(&TileAnswers<'_>),
     ) {
         let w = self.cx.len();
@@ -268,8 +284,23 @@ impl<'a> SpatialOrder<'a> {
                 let (spans, total) = self.block(bx, by);
                 let crowded = total > CROWDED;
                 let from_block = total > 0 && !crowded;
+                let corner = DVec2::new(self.cx[ci.start], self.cy[cj.start]);
+                let other = DVec2::new(self.cx[ci.end - 1], self.cy[cj.end - 1]);
+                let block = self.ring_window(bx, by, 1);
+                // Answers are certain within the window their candidates filled: the narrowed
+                // one where the f32 kernel took it, else the block.
+                let mut window = block;
                 if from_block {
-                    self.tile_nearest(&ci, &cj, &spans, &mut tile);
+                    let filter = if self.narrow_reach.is_finite() {
+                        self.narrow_window(&block, corner, other)
+                    } else {
+                        Window::ALL
+                    };
+                    let cells = (&ci, &cj);
+                    let by_f32 = self.tile_nearest(cells, &spans, &filter, distances, &mut tile);
+                    if by_f32 && filter != Window::ALL {
+                        window = filter;
+                    }
                 } else {
                     // Crowded or empty block: cell by cell, each from the previous answer.
                     tile.answers(cells);
@@ -290,9 +321,7 @@ impl<'a> SpatialOrder<'a> {
                 // whole tile at once (from its extreme cells), else cell by cell.
                 let sure = !from_block || {
                     let far = d.iter().fold(0.0f64, |m, &b| m.max(b));
-                    let corner = DVec2::new(self.cx[ci.start], self.cy[cj.start]);
-                    let other = DVec2::new(self.cx[ci.end - 1], self.cy[cj.end - 1]);
-                    self.certain_box(corner, other, bx, by, 1, far)
+                    self.certain_in(corner, other, &window, far)
                 };
                 let rows = d
                     .chunks_exact_mut(ci.len())
@@ -302,7 +331,7 @@ impl<'a> SpatialOrder<'a> {
                         let row = row_d.iter_mut().zip(row_slot.iter_mut());
                         for (i, (d, slot)) in ci.clone().zip(row) {
                             let q = DVec2::new(self.cx[i], self.cy[j]);
-                            if !self.certain(q, bx, by, 1, *d) {
+                            if !self.certain_in(q, q, &window, *d) {
                                 let s = *slot as u32;
                                 let hint = (*d, self.index[s as usize], s);
                                 let (nd, _, ns) = self.slow_nearest(q, bx, by, Some(hint), false);
@@ -358,16 +387,19 @@ impl<'a> SpatialOrder<'a> {
     /// ([`narrow`]), kept where it proves every cell's f64 nearest; else (and without AVX2)
     /// by the keyless f64 kernels of [`blocks`] (a tile of more than [`GROUPED_CELLS`]
     /// cells in blocks of rows, a smaller one in groups of cells), redone by the keyed
-    /// [`nearest_kernel`] only where they met a tie. Every candidate of
-    /// the block is scanned: a pruning pass (tried until session 7) cost more per candidate
-    /// than the block kernel's scan of it.
+    /// [`nearest_kernel`] only where they met a tie. The f64 kernels scan every candidate of
+    /// the block (a pruning pass, tried until session 7, cost more per candidate than their
+    /// scan of it); the f32 kernel only those inside `filter` (see [`window`]), and without
+    /// `distances` it leaves upper bounds in `tile.d`. Returns whether the f32 kernel's
+    /// answers stand (then certain within `filter`, else within the block).
     fn tile_nearest(
         &self,
-        ci: &Range<usize>,
-        cj: &Range<usize>,
+        (ci, cj): (&Range<usize>, &Range<usize>),
         spans: &[Range<usize>; 3],
+        filter: &Window,
+        distances: bool,
         tile: &mut Tile,
-    ) {
+    ) -> bool {
         let cells = ci.len() * cj.len();
         // `from_fn`, not `[Range; 3]::map`, which stayed an out-of-line call per tile.
         let blocks: [blocks::Span<'_>; 3] = std::array::from_fn(|t| {
@@ -382,10 +414,12 @@ impl<'a> SpatialOrder<'a> {
             let padded = cells.next_multiple_of(4);
             tile.answers(padded);
             let (cols, rows) = (&self.cx[ci.clone()], &self.cy[cj.clone()]);
-            let (d, slot) = (&mut tile.d[..padded], &mut tile.slot[..padded]);
+            let answers = (&mut tile.d[..padded], &mut tile.slot[..padded]);
             let sorted = (&self.xs[..], &self.ys[..]);
-            if narrow::nearest(cols, rows, &blocks, sorted, &mut tile.narrow, d, slot) {
-                return;
+            let scratch = &mut tile.narrow;
+            let ask = (filter, distances);
+            if narrow::nearest((cols, rows), &blocks, sorted, ask, scratch, answers) {
+                return true;
             }
         }
         let tie = if cells > GROUPED_CELLS {
@@ -404,6 +438,7 @@ impl<'a> SpatialOrder<'a> {
         if tie {
             self.keyed_nearest(ci, cj, spans, tile);
         }
+        false
     }
 
     /// [`SpatialOrder::tile_nearest`]'s answers with the keyed kernel (ties to the lower
@@ -446,33 +481,11 @@ impl<'a> SpatialOrder<'a> {
         }
     }
 
-    /// [`SpatialOrder::certain`] for every point of the box with corners `lo <= hi`.
-    fn certain_box(&self, lo: DVec2, hi: DVec2, bx: usize, by: usize, r: usize, d: f64) -> bool {
-        let mut reach = f64::INFINITY;
-        if bx > r {
-            reach = reach.min(lo.x - self.border_x[bx - r]);
-        }
-        if bx + r + 2 <= self.nbx {
-            reach = reach.min(self.border_x[bx + r + 1] - hi.x);
-        }
-        if by > r {
-            reach = reach.min(lo.y - self.border_y[by - r]);
-        }
-        if by + r + 2 <= self.nby {
-            reach = reach.min(self.border_y[by + r + 1] - hi.y);
-        }
-        if reach == f64::INFINITY {
-            return true;
-        }
-        let reach = reach - self.slack;
-        reach > 0.0 && d < reach * reach
-    }
-
     /// Whether every agent outside the buckets within `r` of `(bx, by)` lies farther from `q`
     /// than squared distance `d` (edge buckets reach to infinity outward).
     #[inline(always)]
     fn certain(&self, q: DVec2, bx: usize, by: usize, r: usize, d: f64) -> bool {
-        self.certain_box(q, q, bx, by, r, d)
+        self.certain_in(q, q, &self.ring_window(bx, by, r), d)
     }
 
     /// The nearest agent to `q` (in bucket `(bx, by)`) as `(d2, input index, sorted index)`,

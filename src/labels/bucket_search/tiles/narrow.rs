@@ -57,6 +57,7 @@
 //! [`Frame::cell_centre`]: crate::world::Frame::cell_centre
 
 use super::blocks::Span;
+use super::window::Window;
 
 /// Tiles of more cells than this take the f32 kernel (see the module docs).
 pub(super) const FEWEST_CELLS: usize = 16;
@@ -76,8 +77,27 @@ const MAX_CELLS: usize = WIDE * WIDE + WIDE;
 /// second best, slot).
 const PASS_GROUPS: usize = 3;
 
+/// The f32 unit roundoff, `u = 2^-24`.
+const U: f64 = 1.0 / (1u32 << 24) as f64;
 /// The margin factor of the near-tie test (see the module docs).
 const MARGIN: f32 = 16.0 / (1u32 << 24) as f32;
+/// For each mask of four lanes, the kept lanes' indices first: `_mm_permutevar_ps` packs them.
+const PACK: [[i32; 4]; 16] = {
+    let mut pack = [[0; 4]; 16];
+    let mut mask = 0;
+    while mask < 16 {
+        let (mut lane, mut at) = (0, 0);
+        while lane < 4 {
+            if mask & (1 << lane) != 0 {
+                pack[mask][at] = lane;
+                at += 1;
+            }
+            lane += 1;
+        }
+        mask += 1;
+    }
+    pack
+};
 /// The test's absolute term, for underflow.
 const TINY: f32 = 7.888609e-31; // 2^-100
 /// Largest second-best distance the test accepts (far from f32 overflow).
@@ -138,25 +158,28 @@ pub(super) fn available(agents: usize) -> bool {
 }
 
 /// Each cell's nearest candidate of `spans` (sorted indices into `xs`, `ys`, the positions
-/// in sorted order) over the tile with column centres `cols` and row centres `rows`, into
-/// `d` and `slot` (row-major, at least `cols.len() * rows.len()` rounded up to a multiple of
-/// four, the entries past the cells written with copies), when every cell's f32 answer is
-/// proven (returns true); else returns false, `d` and `slot` partly written. Only where
+/// in sorted order) inside `filter` (the others are not compared) over the tile with column
+/// centres `cols` and row centres `rows`, into `d` and `slot` (row-major, at least
+/// `cols.len() * rows.len()` rounded up to a multiple of four, the entries past the cells
+/// written with copies), when every cell's f32 answer is proven (returns true); else returns
+/// false, `d` and `slot` partly written. `d` is the f64 squared distance when `exact`, else
+/// an upper bound of it, `b + u (8.1 b + 2.1 H^2)` from the f32 best `b` (module docs: it
+/// bounds `D(c*)`), which spares the recomputation's gathers. Only where
 /// [`available`]`(xs.len())`.
 pub(super) fn nearest(
-    cols: &[f64],
-    rows: &[f64],
+    (cols, rows): (&[f64], &[f64]),
     spans: &[Span<'_>],
     (xs, ys): (&[f64], &[f64]),
+    (filter, exact): (&Window, bool),
     n: &mut Narrow,
-    d: &mut [f64],
-    slot: &mut [f64],
+    (d, slot): (&mut [f64], &mut [f64]),
 ) -> bool {
     debug_assert!(available(xs.len()));
     #[cfg(target_arch = "x86_64")]
     {
         // SAFETY: the caller checked `available`: AVX2, FMA, and indices within i32.
-        let proven = unsafe { nearest_avx2(cols, rows, spans, (xs, ys), n, d, slot) };
+        let ask = (filter, exact);
+        let proven = unsafe { nearest_avx2((cols, rows), spans, (xs, ys), ask, n, (d, slot)) };
         #[cfg(test)]
         {
             n.redone += !proven as usize;
@@ -165,7 +188,7 @@ pub(super) fn nearest(
     }
     #[cfg(not(target_arch = "x86_64"))]
     {
-        let _ = (cols, rows, spans, xs, ys, n, d, slot);
+        let _ = (cols, rows, spans, xs, ys, filter, exact, n, d, slot);
         false
     }
 }
@@ -177,13 +200,12 @@ pub(super) fn nearest(
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
 unsafe fn nearest_avx2(
-    cols: &[f64],
-    rows: &[f64],
+    (cols, rows): (&[f64], &[f64]),
     spans: &[Span<'_>],
     (xs, ys): (&[f64], &[f64]),
+    (filter, exact): (&Window, bool),
     n: &mut Narrow,
-    d: &mut [f64],
-    slot: &mut [f64],
+    (d, slot): (&mut [f64], &mut [f64]),
 ) -> bool {
     use std::arch::x86_64::*;
     let (w, h) = (cols.len(), rows.len());
@@ -199,30 +221,58 @@ unsafe fn nearest_avx2(
     let (hx, hy) = (reach(cols, o.0), reach(rows, o.1));
     let h2 = (hx * hx + hy * hy) as f32;
     // Candidates four at a time from the sorted positions (spans lie in `xs`, `ys`; a
-    // last group reaching past their end goes one by one), each span's excess lanes
-    // overwritten by the next span or never read.
+    // last group reaching past their end goes one by one), those inside `filter` (bounds
+    // compared exactly, in f64) packed to the front of the group's four lanes, which are
+    // stored whole: the lanes past the kept ones are overwritten by the next group or never
+    // read.
+    let (wx0, wx1) = (_mm256_set1_pd(filter.x0), _mm256_set1_pd(filter.x1));
+    let (wy0, wy1) = (_mm256_set1_pd(filter.y0), _mm256_set1_pd(filter.y1));
+    let inside =
+        |x: f64, y: f64| x >= filter.x0 && x <= filter.x1 && y >= filter.y0 && y <= filter.y1;
     let mut m = 0;
     for s in spans {
         let len = s.x.len();
         debug_assert!(s.first + len <= xs.len() && std::ptr::eq(s.x.as_ptr(), &xs[s.first]));
         for k in (0..len).step_by(4) {
-            let (from, to) = (s.first + k, m + k);
+            let from = s.first + k;
+            let lanes = (len - k).min(4);
             if from + 4 <= xs.len().min(ys.len()) {
-                // SAFETY: `from + 4` is within `xs` and `ys`; `to + 4 <= total + 3 < CAP`.
-                let x = _mm256_sub_pd(_mm256_loadu_pd(xs.as_ptr().add(from)), _mm256_set1_pd(o.0));
-                let y = _mm256_sub_pd(_mm256_loadu_pd(ys.as_ptr().add(from)), _mm256_set1_pd(o.1));
-                _mm_storeu_ps(n.px[to..to + 4].as_mut_ptr(), _mm256_cvtpd_ps(x));
-                _mm_storeu_ps(n.py[to..to + 4].as_mut_ptr(), _mm256_cvtpd_ps(y));
+                // SAFETY: `from + 4` is within `xs` and `ys`; `m + 4 <= total + 4 <= CAP`
+                // (`m` counts kept candidates of those before this group).
+                let x = _mm256_loadu_pd(xs.as_ptr().add(from));
+                let y = _mm256_loadu_pd(ys.as_ptr().add(from));
+                let in_x = _mm256_and_pd(
+                    _mm256_cmp_pd::<_CMP_GE_OQ>(x, wx0),
+                    _mm256_cmp_pd::<_CMP_LE_OQ>(x, wx1),
+                );
+                let in_y = _mm256_and_pd(
+                    _mm256_cmp_pd::<_CMP_GE_OQ>(y, wy0),
+                    _mm256_cmp_pd::<_CMP_LE_OQ>(y, wy1),
+                );
+                let keep = _mm256_movemask_pd(_mm256_and_pd(in_x, in_y)) & ((1 << lanes) - 1);
+                let pack = _mm_loadu_si128(PACK[keep as usize].as_ptr() as *const __m128i);
+                let x = _mm256_cvtpd_ps(_mm256_sub_pd(x, _mm256_set1_pd(o.0)));
+                let y = _mm256_cvtpd_ps(_mm256_sub_pd(y, _mm256_set1_pd(o.1)));
+                _mm_storeu_ps(n.px[m..m + 4].as_mut_ptr(), _mm_permutevar_ps(x, pack));
+                _mm_storeu_ps(n.py[m..m + 4].as_mut_ptr(), _mm_permutevar_ps(y, pack));
+                let id = _mm_add_epi32(_mm_set1_epi32(from as i32), _mm_setr_epi32(0, 1, 2, 3));
+                let id = _mm_castps_si128(_mm_permutevar_ps(_mm_castsi128_ps(id), pack));
+                _mm_storeu_si128(n.id[m..m + 4].as_mut_ptr() as *mut __m128i, id);
+                m += keep.count_ones() as usize;
             } else {
-                for t in 0..(len - k).min(4) {
-                    n.px[to + t] = (xs[from + t] - o.0) as f32;
-                    n.py[to + t] = (ys[from + t] - o.1) as f32;
+                for c in from..from + lanes {
+                    if inside(xs[c], ys[c]) {
+                        n.px[m] = (xs[c] - o.0) as f32;
+                        n.py[m] = (ys[c] - o.1) as f32;
+                        n.id[m] = c as u32;
+                        m += 1;
+                    }
                 }
             }
-            let id = _mm_add_epi32(_mm_set1_epi32(from as i32), _mm_setr_epi32(0, 1, 2, 3));
-            _mm_storeu_si128(n.id[to..to + 4].as_mut_ptr() as *mut __m128i, id);
         }
-        m += len;
+    }
+    if m == 0 {
+        return false;
     }
     // Cell centres row-major (f64 for the recomputed distances, f32 offsets for the
     // lanes), padded with copies of the last cell. A row is written as eight fixed lanes
@@ -264,6 +314,25 @@ unsafe fn nearest_avx2(
     }
     if !all_proven(&n.best[..lanes], &n.second[..lanes], h2) {
         return false;
+    }
+    if !exact {
+        // Upper bounds `b + g(b)` (module docs), with `g`'s factors rounded up (the f64
+        // operations' own rounding lies far inside that), and the slots.
+        let (grow, add) = (
+            _mm256_set1_pd(1.0 + 8.1 * U),
+            _mm256_set1_pd(2.1 * U * (hx * hx + hy * hy) + TINY as f64),
+        );
+        for g in (0..padded).step_by(4) {
+            // SAFETY: `g + 4 <= padded <= lanes`, and `d`, `slot` hold `padded` entries.
+            let b = _mm256_cvtps_pd(_mm_loadu_ps(n.best[g..g + 4].as_ptr()));
+            let k = _mm_loadu_si128(n.slot[g..g + 4].as_ptr() as *const __m128i);
+            _mm256_storeu_pd(
+                d[g..g + 4].as_mut_ptr(),
+                _mm256_add_pd(_mm256_mul_pd(b, grow), add),
+            );
+            _mm256_storeu_pd(slot[g..g + 4].as_mut_ptr(), _mm256_cvtepi32_pd(k));
+        }
+        return true;
     }
     // The f64 distance of each cell's proven nearest, four cells a vector: the same
     // subtractions, products and sum as the f64 kernels (no fused multiply-add).
@@ -394,37 +463,52 @@ mod tests {
             })
         }
 
-        /// Runs the f32 kernel; where it proves its answers, checks them against brute
-        /// force (`ex * ex + ey * ey` in f64, the f64 kernels' bits; the lowest sorted
-        /// index of the nearest, though a proven nearest is unique). Returns whether proven.
-        fn check(&self, what: &str) -> bool {
+        /// Runs the f32 kernel on the candidates inside `filter`; where it proves its
+        /// answers, checks them against brute force over those candidates (`ex * ex + ey *
+        /// ey` in f64, the f64 kernels' bits; the lowest sorted index of the nearest, though
+        /// a proven nearest is unique). Without `exact`, each distance must be an upper bound
+        /// within the documented slack. Returns whether proven.
+        fn check(&self, what: &str, filter: &Window, exact: bool) -> bool {
             let (w, h) = (self.cols.len(), self.rows.len());
             let padded = (w * h).next_multiple_of(4);
             let (mut d, mut slot) = (vec![f64::NAN; padded], vec![f64::NAN; padded]);
             let mut n = Narrow::default();
             let (xs, ys) = (&self.xs[..], &self.ys[..]);
             let m = self.cuts[3];
+            let tile = (&self.cols[..], &self.rows[..]);
+            let answers = (&mut d[..], &mut slot[..]);
             let proven = nearest(
-                &self.cols,
-                &self.rows,
+                tile,
                 &self.spans(),
                 (xs, ys),
+                (filter, exact),
                 &mut n,
-                &mut d,
-                &mut slot,
+                answers,
             );
             assert_eq!(n.redone, !proven as usize);
+            let inside = |k: &usize| {
+                let (x, y) = (xs[*k], ys[*k]);
+                x >= filter.x0 && x <= filter.x1 && y >= filter.y0 && y <= filter.y1
+            };
+            let half = |v: &[f64]| 0.5 * (v[v.len() - 1] - v[0]);
+            let h2 = half(&self.cols).powi(2) + half(&self.rows).powi(2);
             if proven {
                 for (c, (d, slot)) in d.iter().zip(&slot).take(w * h).enumerate() {
                     let (qx, qy) = (self.cols[c % w], self.rows[c / w]);
                     let (best, k) = (0..m)
+                        .filter(inside)
                         .map(|k| {
                             let (ex, ey) = (qx - xs[k], qy - ys[k]);
                             (ex * ex + ey * ey, k)
                         })
                         .min_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)))
                         .unwrap();
-                    assert_eq!(d.to_bits(), best.to_bits(), "{what}: cell {c} distance");
+                    if exact {
+                        assert_eq!(d.to_bits(), best.to_bits(), "{what}: cell {c} distance");
+                    } else {
+                        let slack = 1e-6 * best + 2f64.powi(-22) * h2 + 1e-30;
+                        assert!(*d >= best && *d <= best + slack, "{what}: cell {c} bound");
+                    }
                     assert_eq!(*slot, k as f64, "{what}: cell {c} slot");
                 }
             }
@@ -518,11 +602,34 @@ mod tests {
                 (c.xs[b], c.ys[b]) = (f64::from_bits((qx - ex).to_bits() + nudge), qy - ey);
             }
             let what = format!("round {round}, kind {kind}, {w} x {h}");
-            if c.check(&what) {
+            let proved = c.check(&what, &Window::ALL, true);
+            if proved {
                 proven[kind] += 1;
             } else {
                 declined[kind] += 1;
             }
+            // Upper bounds instead of distances: the same tiles proven.
+            assert_eq!(
+                c.check(&what, &Window::ALL, false),
+                proved,
+                "{what}: bounds"
+            );
+            // A filter window about the tile (some sides open, some bounds on candidates):
+            // only the candidates inside it compared.
+            let (lo, hi) = ((c.cols[0], c.rows[0]), (c.cols[w - 1], c.rows[h - 1]));
+            let open = |side: usize, v: f64, inf: f64| if round % 7 == side { inf } else { v };
+            let reach = r() * 2.0 * w.max(h) as f64 * cell;
+            let mut filter = Window {
+                x0: open(0, lo.0 - reach, f64::NEG_INFINITY),
+                x1: open(1, hi.0 + reach, f64::INFINITY),
+                y0: open(2, lo.1 - reach, f64::NEG_INFINITY),
+                y1: open(3, hi.1 + reach, f64::INFINITY),
+            };
+            if round % 11 == 0 {
+                // A bound exactly on a candidate: kept (bounds are inclusive).
+                filter.x1 = c.xs[m / 2];
+            }
+            c.check(&what, &filter, round % 2 == 0);
         }
         // Scattered tiles are nearly all proven, tight clusters mostly; duplicated ones
         // (a quarter of the candidates copied) only where no copy is a cell's nearest.

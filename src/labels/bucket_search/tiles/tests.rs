@@ -46,6 +46,11 @@ fn brute(frame: &Frame, p: &[DVec2]) -> Vec<(f64, u32)> {
 
 /// Labels and distances from every bucket row of `order`, in input indices.
 fn tiled(frame: &Frame, order: &SpatialOrder<'_>) -> Vec<(f64, u32)> {
+    tiled_with(frame, order, true)
+}
+
+/// [`tiled`], asking for exact distances or not.
+fn tiled_with(frame: &Frame, order: &SpatialOrder<'_>, distances: bool) -> Vec<(f64, u32)> {
     let w = frame.grid.width as usize;
     let mut out = vec![(f64::NAN, u32::MAX); frame.grid.cells()];
     let mut labels = vec![u32::MAX; frame.grid.cells()];
@@ -54,7 +59,7 @@ fn tiled(frame: &Frame, order: &SpatialOrder<'_>) -> Vec<(f64, u32)> {
     for band in [0..rows / 2, rows / 2..rows] {
         let cells = order.cell_rows(band.clone());
         let lab = &mut labels[cells.start * w..cells.end * w];
-        order.label_rows(band, lab, |t| {
+        order.label_rows(band, lab, distances, |t| {
             assert_eq!(t.d.len(), t.slot.len());
             assert!(t.d.len().is_multiple_of(t.width));
             for (c, (&d, &s)) in t.d.iter().zip(t.slot).enumerate() {
@@ -149,6 +154,79 @@ fn tiles_match_brute_force_on_adversarial_swarms() {
                     assert_eq!(g.1, e.1, "{name}, side {side}, cell {c}: label");
                     assert_eq!(g.0, e.0, "{name}, side {side}, cell {c}: distance");
                 }
+            }
+        }
+    }
+}
+
+/// Sparse swarms (about 0.08 agents a cell, as 1024^2 x 10^5), where the f32 kernel scans
+/// only a narrowed window and the cells it leaves uncertain search rings: uniform, on a
+/// circle, on cell centres (ties), denser on one half (the other half's cells reach far), on
+/// a world far from the origin. Labels equal brute force's; distances too, or, without
+/// `distances`, are upper bounds within the documented slack.
+#[test]
+fn narrowed_windows_match_brute_force_on_sparse_swarms() {
+    let mut r = lcg(99);
+    for world in [
+        World::new(0.0, 0.0, 120.0, 90.0).unwrap(),
+        World::new(1e5, -40.0, 1e5 + 60.0, 5.0).unwrap(),
+    ] {
+        let frame = Frame::new(world, Grid::new(120, 90).unwrap()).unwrap();
+        let (x0, y0, sx, sy) = (world.x0, world.y0, world.x1 - world.x0, world.y1 - world.y0);
+        let n = 120 * 90 * 8 / 100;
+        let at = |u: f64, v: f64| DVec2::new(x0 + u * sx, y0 + v * sy);
+        let swarms: Vec<(&str, Vec<DVec2>)> = vec![
+            ("uniform", (0..n).map(|_| at(r(), r())).collect()),
+            (
+                "circle",
+                (0..n)
+                    .map(|k| {
+                        let t = k as f64 / n as f64 * std::f64::consts::TAU;
+                        at(0.5 + 0.45 * t.cos(), 0.5 + 0.45 * t.sin())
+                    })
+                    .collect(),
+            ),
+            (
+                "cell centres",
+                (0..n)
+                    .map(|_| {
+                        at(
+                            ((r() * 120.0).floor() + 0.5) / 120.0,
+                            ((r() * 90.0).floor() + 0.5) / 90.0,
+                        )
+                    })
+                    .collect(),
+            ),
+            (
+                "one half denser",
+                (0..n)
+                    .map(|k| {
+                        if k % 8 == 0 {
+                            at(0.5 + 0.5 * r(), r())
+                        } else {
+                            at(0.5 * r(), r())
+                        }
+                    })
+                    .collect(),
+            ),
+        ];
+        for (name, p) in &swarms {
+            let want = brute(&frame, p);
+            let order =
+                SpatialOrder::with_side(&frame, p, 6, false, &mut Default::default()).unwrap();
+            if narrow::available(p.len()) {
+                assert!(order.narrow_reach.is_finite(), "{name}: no narrowed window");
+            }
+            let exact = tiled_with(&frame, &order, true);
+            let bounds = tiled_with(&frame, &order, false);
+            for (c, ((g, b), e)) in exact.iter().zip(&bounds).zip(&want).enumerate() {
+                assert_eq!(g.1, e.1, "{name}, cell {c}: label");
+                assert_eq!(g.0, e.0, "{name}, cell {c}: distance");
+                assert_eq!(b.1, e.1, "{name}, cell {c}: label without distances");
+                assert!(
+                    b.0 >= e.0 && b.0 <= e.0 * (1.0 + 1e-6) + 1e-4,
+                    "{name}, cell {c}: bound"
+                );
             }
         }
     }
