@@ -57,6 +57,19 @@ impl RunList {
             flush(s as u32, sum, cells);
         }
     }
+
+    /// [`RunList::flush`] for [`sum_tile_avx2`]: without `COSTS` a run's cell count is its
+    /// sums' last lane, handed over as the count, the cost as 0.
+    #[inline(always)]
+    fn flush_runs<const COSTS: bool>(&self, len: usize, flush: &mut impl FnMut(u32, Moments, u32)) {
+        if COSTS {
+            return self.flush(len, flush);
+        }
+        for (&s, &sum) in self.slots.iter().zip(&self.sums).take(len) {
+            let cells = sum.cost as u32;
+            flush(s as u32, Moments { cost: 0.0, ..sum }, cells);
+        }
+    }
 }
 
 /// Tile `t`'s sums over `psi` (`w` cells a row, scaled by `scale`), flushed run by run (see
@@ -206,7 +219,11 @@ fn sum_tile_portable<const COSTS: bool>(
 
 /// [`sum_tile_portable`] with a run's four sums in one AVX2 vector: the cell's terms are
 /// `m` times the vector `(1, i, j, d)` (`m * 1` is `m`), the run is extended by one addition
-/// and one blend, and stored to the list as one vector.
+/// and one blend, and stored to the list as one vector. Without `COSTS` the last lane counts
+/// the run's cells instead (a 1 per cell, exact), sparing a count kept apart.
+///
+/// Written over raw row pointers (one bounds check a row, not one a cell): the iterator
+/// version ran about 35 instructions a cell, this one about 20.
 ///
 /// # Safety
 /// The CPU must support AVX2.
@@ -221,43 +238,70 @@ unsafe fn sum_tile_avx2<const COSTS: bool>(
     flush: &mut impl FnMut(u32, Moments, u32),
 ) {
     use std::arch::x86_64::*;
-    let i0 = t.i0 as f64;
-    each_row(t, psi, w, runs, flush, |j, psi, d, slot, runs, mut len| {
-        // SAFETY (every intrinsic below): AVX2 is enabled; the one store goes to a
-        // `Moments`, four f64 aligned to 32 bytes.
-        unsafe {
-            let scale = _mm256_set1_pd(scale);
-            let next = _mm256_setr_pd(0.0, 1.0, 0.0, 0.0);
-            // (1, column, row, 0): the column counted (exact below 2^53); the last lane is
-            // the cell's distance with `COSTS`, else 0 (so the cost stays 0).
-            let mut at = _mm256_setr_pd(1.0, i0, j as f64, 0.0);
-            let mut last = _mm256_set1_pd(f64::NAN);
-            let (mut run, mut cells) = (_mm256_setzero_pd(), 0u32);
-            for ((&k, &d), &p) in slot.iter().zip(d).zip(psi) {
+    let width = t.width;
+    assert!(width <= RUN_LIST && t.d.len() >= width * t.height && t.slot.len() >= t.d.len());
+    let next = _mm256_setr_pd(0.0, 1.0, 0.0, 0.0);
+    let one = _mm256_set1_pd(1.0);
+    let mut len = 0usize;
+    for r in 0..t.height {
+        if len + width > RUN_LIST {
+            runs.flush_runs::<COSTS>(len, flush);
+            len = 0;
+        }
+        let j = t.j0 + r;
+        let from = j * w + t.i0;
+        let cells = r * width..(r + 1) * width;
+        let (psi, d, slot) = (
+            &psi[from..from + width],
+            &t.d[cells.clone()],
+            &t.slot[cells],
+        );
+        let (sums, slots, counts) = (
+            runs.sums.as_mut_ptr(),
+            runs.slots.as_mut_ptr(),
+            runs.counts.as_mut_ptr(),
+        );
+        // (1, column, row, 0): the column counted (exact below 2^53); the last lane is the
+        // cell's distance with `COSTS`, else replaced by the count's 1.
+        let mut at = _mm256_setr_pd(1.0, t.i0 as f64, j as f64, 0.0);
+        let mut last = _mm256_set1_pd(f64::NAN);
+        let (mut run, mut count) = (_mm256_setzero_pd(), 0u32);
+        // The place of the current run in the list: the row's first cell starts one (no
+        // sorted index equals NaN), so it is `len` there, and at most `len + width - 1 <
+        // RUN_LIST` (the list was flushed unless this row fits).
+        let mut i = len.wrapping_sub(1);
+        for c in 0..width {
+            // SAFETY: `c < width`, the length of `psi`, `d` and `slot`; `i < RUN_LIST`
+            // (above), within `sums`, `slots` and `counts`; `sums[i]` is a `Moments`, four
+            // f64 aligned to 32 bytes.
+            unsafe {
+                let k = *slot.get_unchecked(c);
                 let key = _mm256_set1_pd(k);
                 let more = _mm256_cmp_pd::<_CMP_EQ_OQ>(key, last);
                 last = key;
-                let extends = _mm256_movemask_pd(more) & 1;
-                len += 1 - extends as usize;
-                let m = _mm256_mul_pd(_mm256_set1_pd(p), scale);
-                let of = if COSTS {
-                    _mm256_blend_pd::<0b1000>(at, _mm256_set1_pd(d))
+                let extends = (_mm256_movemask_pd(more) & 1) as usize;
+                i = i.wrapping_add(1 - extends);
+                debug_assert!(i < RUN_LIST);
+                let m = _mm256_set1_pd(*psi.get_unchecked(c) * scale);
+                let cell = if COSTS {
+                    let of = _mm256_blend_pd::<0b1000>(at, _mm256_set1_pd(*d.get_unchecked(c)));
+                    _mm256_mul_pd(m, of)
                 } else {
-                    at
+                    _mm256_blend_pd::<0b1000>(_mm256_mul_pd(m, at), one)
                 };
-                let cell = _mm256_mul_pd(m, of);
                 run = _mm256_blendv_pd(cell, _mm256_add_pd(run, cell), more);
-                cells = select_unpredictable(extends != 0, cells + 1, 1);
-                // `len` is in 1..=RUN_LIST: see `sum_tile_portable`.
-                let i = (len - 1) % RUN_LIST;
-                let sums: *mut Moments = &mut runs.sums[i];
-                _mm256_store_pd(sums.cast::<f64>(), run);
-                (runs.slots[i], runs.counts[i]) = (k, cells);
+                _mm256_store_pd(sums.add(i).cast::<f64>(), run);
+                *slots.add(i) = k;
+                if COSTS {
+                    count = select_unpredictable(extends != 0, count + 1, 1);
+                    *counts.add(i) = count;
+                }
                 at = _mm256_add_pd(at, next);
             }
         }
-        len
-    });
+        len = i.wrapping_add(1);
+    }
+    runs.flush_runs::<COSTS>(len, flush);
 }
 
 #[cfg(test)]
