@@ -320,9 +320,21 @@ impl<'a> SpatialOrder<'a> {
                 // The block's answers are certain where nearer than its border: first for the
                 // whole tile at once (from its extreme cells), else cell by cell.
                 let sure = !from_block || {
-                    let far = d.iter().fold(0.0f64, |m, &b| m.max(b));
+                    // Distances are never NaN: a plain compare (one `maxsd`), not `f64::max`.
+                    let far = d.iter().fold(0.0f64, |m, &b| if b > m { b } else { m });
                     self.certain_in(corner, other, &window, far)
                 };
+                if sure && labels.is_empty() {
+                    visit(&TileAnswers {
+                        i0: ci.start,
+                        j0: cj.start,
+                        width: ci.len(),
+                        height: cj.len(),
+                        d,
+                        slot,
+                    });
+                    continue;
+                }
                 let rows = d
                     .chunks_exact_mut(ci.len())
                     .zip(slot.chunks_exact_mut(ci.len()));
