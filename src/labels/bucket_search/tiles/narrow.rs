@@ -116,6 +116,11 @@ pub(super) struct Narrow {
     best: [f32; MAX_CELLS],
     second: [f32; MAX_CELLS],
     slot: [u32; MAX_CELLS],
+    /// The tile shape the lane pattern is for, and each lane's column and row in the tile
+    /// (the last cell's for the lanes past the cells).
+    shape: (usize, usize),
+    col_of: [i32; MAX_CELLS],
+    row_of: [i32; MAX_CELLS],
     /// Tiles whose f32 answers were not all proven (for the tests).
     #[cfg(test)]
     pub(super) redone: usize,
@@ -134,9 +139,28 @@ impl Default for Narrow {
             best: [0.0; MAX_CELLS],
             second: [0.0; MAX_CELLS],
             slot: [0; MAX_CELLS],
+            shape: (0, 0),
+            col_of: [0; MAX_CELLS],
+            row_of: [0; MAX_CELLS],
             #[cfg(test)]
             redone: 0,
         }
+    }
+}
+
+impl Narrow {
+    /// The lane pattern of a `w x h` tile (kept while the shape repeats, as it does for
+    /// every tile but the grid's last column and row): lane `t` holds cell `min(t, w h - 1)`.
+    fn lay_out(&mut self, w: usize, h: usize) {
+        if self.shape == (w, h) {
+            return;
+        }
+        let last = w * h - 1;
+        for t in 0..MAX_CELLS {
+            let c = t.min(last);
+            (self.col_of[t], self.row_of[t]) = ((c % w) as i32, (c / w) as i32);
+        }
+        self.shape = (w, h);
     }
 }
 
@@ -274,27 +298,36 @@ unsafe fn nearest_avx2(
     if m == 0 {
         return false;
     }
-    // Cell centres row-major (f64 for the recomputed distances, f32 offsets for the
-    // lanes), padded with copies of the last cell. A row is written as eight fixed lanes
-    // (vector moves), the next row overwriting the excess.
+    // The cells' f32 offsets row-major, padded with copies of the last cell: each vector of
+    // lanes permuted from the tile's column and row offsets by the shape's lane pattern, and
+    // stored whole. (Rows written as overlapping eight-lane stores, until session 12, made
+    // the scan's loads of whole vectors wait for stores they could not forward from.)
     let lanes = cells.next_multiple_of(WIDE);
+    n.lay_out(w, h);
     let (mut col64, mut colq) = ([0.0f64; WIDE], [0.0f32; WIDE]);
     for (i, &x) in cols.iter().enumerate() {
         (col64[i], colq[i]) = (x, (x - o.0) as f32);
     }
+    let (mut row64, mut rowq) = ([0.0f64; WIDE], [0.0f32; WIDE]);
     for (j, &y) in rows.iter().enumerate() {
-        let yq = (y - o.1) as f32;
-        let at = j * w;
-        let row = at..at + WIDE;
-        n.cx[row.clone()].copy_from_slice(&col64);
-        n.cy[row.clone()].copy_from_slice(&[y; WIDE]);
-        n.qx[row.clone()].copy_from_slice(&colq);
-        n.qy[row].copy_from_slice(&[yq; WIDE]);
+        (row64[j], rowq[j]) = (y, (y - o.1) as f32);
     }
-    let last = cells - 1;
-    for t in cells..lanes {
-        (n.qx[t], n.qy[t]) = (n.qx[last], n.qy[last]);
-        (n.cx[t], n.cy[t]) = (n.cx[last], n.cy[last]);
+    let (colq, rowq) = (
+        _mm256_loadu_ps(colq.as_ptr()),
+        _mm256_loadu_ps(rowq.as_ptr()),
+    );
+    for g in (0..lanes).step_by(WIDE) {
+        // SAFETY: `g + WIDE <= lanes <= MAX_CELLS`, within the lane arrays.
+        let ci = _mm256_loadu_si256(n.col_of[g..g + WIDE].as_ptr() as *const __m256i);
+        let ri = _mm256_loadu_si256(n.row_of[g..g + WIDE].as_ptr() as *const __m256i);
+        _mm256_storeu_ps(
+            n.qx[g..g + WIDE].as_mut_ptr(),
+            _mm256_permutevar8x32_ps(colq, ci),
+        );
+        _mm256_storeu_ps(
+            n.qy[g..g + WIDE].as_mut_ptr(),
+            _mm256_permutevar8x32_ps(rowq, ri),
+        );
     }
     // Lanes of every vector hold the same columns when a whole number of rows fills one.
     let shared = WIDE.is_multiple_of(w);
@@ -335,7 +368,12 @@ unsafe fn nearest_avx2(
         return true;
     }
     // The f64 distance of each cell's proven nearest, four cells a vector: the same
-    // subtractions, products and sum as the f64 kernels (no fused multiply-add).
+    // subtractions, products and sum as the f64 kernels (no fused multiply-add), from the
+    // cells' centres laid out as their offsets were.
+    for t in 0..padded {
+        n.cx[t] = col64[n.col_of[t] as usize];
+        n.cy[t] = row64[n.row_of[t] as usize];
+    }
     let (xs, ys) = (xs.as_ptr(), ys.as_ptr());
     for g in (0..padded).step_by(4) {
         // SAFETY: `g + 4 <= padded <= lanes` (the lanes are a multiple of 8 and cover the
