@@ -55,6 +55,9 @@ const RING_SEARCH_AGENTS: usize = 256;
 /// Largest tile side (cells): beyond it the per-tile scratch would outgrow L1.
 const MAX_SIDE: usize = 32;
 
+/// Lanes of the grouped kernel's largest tile, padded to whole groups.
+const SMALL_LANES: usize = GROUPED_CELLS.next_multiple_of(LANES);
+
 /// The agents in bucket order, with the grid geometry the tiles need.
 pub struct SpatialOrder<'a> {
     positions: &'a [DVec2],
@@ -440,12 +443,23 @@ impl<'a> SpatialOrder<'a> {
             let (d, slot) = (&mut tile.d[..cells], &mut tile.slot[..cells]);
             blocks::nearest_blocks(cols, rows, &blocks, d, slot)
         } else {
-            tile.set_cells(&self.cx[ci.clone()], &self.cy[cj.clone()]);
-            tile.pad();
-            let padded = tile.qx.len();
+            // At most GROUPED_CELLS cells (2 x 2 tiles at 1024^2 x 10^6): their centres on the
+            // stack, padded with the last, rather than pushed to the tile's vectors.
+            let (mut qx, mut qy) = ([0.0; SMALL_LANES], [0.0; SMALL_LANES]);
+            let mut at = 0;
+            for &y in &self.cy[cj.clone()] {
+                for &x in &self.cx[ci.clone()] {
+                    (qx[at], qy[at]) = (x, y);
+                    at += 1;
+                }
+            }
+            let padded = at.next_multiple_of(LANES);
+            for t in at..padded {
+                (qx[t], qy[t]) = (qx[at - 1], qy[at - 1]);
+            }
             tile.answers(padded);
             let (d, slot) = (&mut tile.d[..padded], &mut tile.slot[..padded]);
-            blocks::nearest_groups(&tile.qx, &tile.qy, &blocks, d, slot)
+            blocks::nearest_groups(&qx[..padded], &qy[..padded], &blocks, d, slot)
         };
         if tie {
             self.keyed_nearest(ci, cj, spans, tile);

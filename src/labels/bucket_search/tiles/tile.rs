@@ -73,6 +73,7 @@ impl Tile {
     }
 
     /// Makes `d` and `slot` at least `n` long, keeping what they hold.
+    #[inline]
     pub(super) fn answers(&mut self, n: usize) {
         if self.d.len() < n {
             self.d.resize(n, 0.0);
