@@ -81,6 +81,9 @@ const PASS_GROUPS: usize = 3;
 const U: f64 = 1.0 / (1u32 << 24) as f64;
 /// The margin factor of the near-tie test (see the module docs).
 const MARGIN: f32 = 16.0 / (1u32 << 24) as f32;
+/// The number of lanes each mask of four keeps (a table: `count_ones` is no `popcnt` here, the
+/// baseline target lacking it, but a dozen instructions).
+const KEPT: [u8; 16] = [0, 1, 1, 2, 1, 2, 2, 3, 1, 2, 2, 3, 2, 3, 3, 4];
 /// For each mask of four lanes, the kept lanes' indices first: `_mm_permutevar_ps` packs them.
 const PACK: [[i32; 4]; 16] = {
     let mut pack = [[0; 4]; 16];
@@ -282,7 +285,7 @@ unsafe fn nearest_avx2(
                 let id = _mm_add_epi32(_mm_set1_epi32(from as i32), _mm_setr_epi32(0, 1, 2, 3));
                 let id = _mm_castps_si128(_mm_permutevar_ps(_mm_castsi128_ps(id), pack));
                 _mm_storeu_si128(n.id[m..m + 4].as_mut_ptr() as *mut __m128i, id);
-                m += keep.count_ones() as usize;
+                m += KEPT[keep as usize] as usize;
             } else {
                 for c in from..from + lanes {
                     if inside(xs[c], ys[c]) {
@@ -578,6 +581,16 @@ mod tests {
             xs,
             ys,
             cuts: [0, a, b, m],
+        }
+    }
+
+    /// The filter's tables: each mask's lane count, and its kept lanes first in order.
+    #[test]
+    fn pack_tables_match_the_masks() {
+        for mask in 0..16usize {
+            assert_eq!(KEPT[mask] as u32, (mask as u32).count_ones(), "mask {mask}");
+            let kept: Vec<i32> = (0..4).filter(|l| mask & (1 << l) != 0).collect();
+            assert_eq!(&PACK[mask][..kept.len()], &kept[..], "mask {mask}");
         }
     }
 
