@@ -44,8 +44,23 @@ use window::Window;
 /// 10^5 and 10^6).
 const AGENTS_PER_BUCKET: f64 = 2.5;
 
-/// A 3x3 block with more agents than this sends its cells to the tree.
-const CROWDED: usize = 64;
+/// A 3x3 block with more agents than this sends its cells to the tree. The tree is built for
+/// the whole swarm when a cell first needs it, several steps' time at 10^6 agents, so this
+/// sits far above a spread swarm's blocks: at 64 (until session 12) one block in a few
+/// thousand of a uniform swarm with 6 x 6 tiles at 1024^2 x 10^5 passed it by chance, and
+/// with 7 x 7 tiles every step built the tree (three times the step). Scanning 120
+/// candidates costs a tile far less.
+const CROWDED: usize = 120;
+
+/// Swarms whose 3x3 blocks would hold more agents than this on average are left to the
+/// adaptive grid of [`super::Locator`] (many agents a cell: even one-cell buckets crowd).
+const SPREAD_BLOCK_AGENTS: f64 = 48.0;
+
+/// Average agents per bucket where the f32 kernel takes the tiles (sides 6 to 8): larger
+/// tiles than [`AGENTS_PER_BUCKET`] gives fill its vectors better and share a narrowed
+/// window's margin among more cells (4096^2 x 10^6, session 12: side 8 against 6, 0.85x the
+/// step on one thread, 0.91x on two).
+const F32_AGENTS_PER_BUCKET: f64 = 3.5;
 
 /// Rings of buckets (beyond the block) and agents the fallback search may examine before it
 /// hands a cell to the tree.
@@ -120,17 +135,28 @@ impl<'a> SpatialOrder<'a> {
         // ([`blocks`]): a fifth column costs a padded block of its own, so the side becomes
         // four (about 1.6 agents per bucket instead of 2.5; measured at 1024^2 x 10^5,
         // session 7: a fifth less CPU time a step). Where the f32 kernel runs (tiles of more
-        // than 16 cells, [`narrow`]), six is better: 36 cells in 8-lane vectors (one thread,
-        // 1024^2 x 10^5, 6 alternated rounds, session 11: 0.91x the step with side four;
-        // sides 5, 7 and 8 read 1.0x, 1.9x and 3.3x its CPU time).
+        // than 16 cells, [`narrow`]), sides from six to eight at [`F32_AGENTS_PER_BUCKET`]:
+        // 36 cells in 8-lane vectors beat side four at 1024^2 x 10^5 (one thread, session
+        // 11: 0.91x the step), and 64 beat 36 at 4096^2 x 10^6 (session 12). Session 11's
+        // sides 7 and 8 at 10^5 read 1.9x and 3.3x the CPU time of 6: a chance crowded block
+        // built the tree every step (see [`CROWDED`]), and at 8 the swarm left the spread
+        // path (its blocks average 55 agents). The blocks stay below that limit here.
+        let block_agents = |side: usize| 9.0 * per_cell * (side * side) as f64;
         let side = match side {
-            5 if narrow::available(positions.len()) => 6,
+            5..=7 if narrow::available(positions.len()) => {
+                let f32_side = (F32_AGENTS_PER_BUCKET / per_cell).sqrt().round() as usize;
+                let mut side = f32_side.clamp(6, 8);
+                while side > 6 && block_agents(side) > 0.9 * SPREAD_BLOCK_AGENTS {
+                    side -= 1;
+                }
+                side
+            }
             5 => 4,
             _ => side,
         };
         // Many agents per cell: even one-cell buckets would make crowded blocks (every cell
         // to the tree), where the adaptive grid's finer buckets serve better.
-        if 9.0 * per_cell * (side * side) as f64 > 0.75 * CROWDED as f64 {
+        if block_agents(side) > SPREAD_BLOCK_AGENTS {
             return None;
         }
         Self::with_side(frame, positions, side, true, buffers)

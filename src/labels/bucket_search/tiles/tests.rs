@@ -232,6 +232,35 @@ fn narrowed_windows_match_brute_force_on_sparse_swarms() {
     }
 }
 
+/// Uniform swarms at the f32 tiles' densities (0.045 to 0.12 agents a cell) take sides 6 to
+/// 8 there, stay on the spread path, and label every cell without building the tree (which
+/// costs several steps; session 11's sides 7 and 8 built it every step).
+#[test]
+fn f32_tile_sides_never_build_the_tree_for_uniform_swarms() {
+    // 1024^2: enough blocks (about 29 000 at 0.12 a cell, 6 x 6 tiles, 39 agents a block)
+    // that a limit of 64 would be passed by chance.
+    let world = World::new(0.0, 0.0, 1024.0, 1024.0).unwrap();
+    let frame = Frame::new(world, Grid::new(1024, 1024).unwrap()).unwrap();
+    let mut r = lcg(31);
+    for per_cell in [0.045, 0.06, 0.08, 0.12] {
+        let n = (per_cell * 1024.0 * 1024.0) as usize;
+        let p: Vec<DVec2> = (0..n)
+            .map(|_| DVec2::new(r() * 1024.0, r() * 1024.0))
+            .collect();
+        let order = SpatialOrder::new(&frame, &p).expect("a uniform swarm is spread");
+        if narrow::available(n) {
+            assert!(
+                (6..=8).contains(&order.side),
+                "{per_cell}: side {}",
+                order.side
+            );
+        }
+        let mut labels = vec![0u32; frame.grid.cells()];
+        order.label_rows(0..order.bucket_rows(), &mut labels, false, |_| {});
+        assert!(order.tree.get().is_none(), "{per_cell}: the tree was built");
+    }
+}
+
 #[test]
 fn clustered_swarms_are_left_to_the_adaptive_grid() {
     let world = World::new(0.0, 0.0, 10.0, 10.0).unwrap();
