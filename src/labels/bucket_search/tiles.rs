@@ -353,20 +353,16 @@ impl<'a> SpatialOrder<'a> {
                     let far = d.iter().fold(0.0f64, |m, &b| if b > m { b } else { m });
                     self.certain_in(corner, other, &window, far)
                 };
-                if sure && labels.is_empty() {
-                    visit(&TileAnswers {
-                        i0: ci.start,
-                        j0: cj.start,
-                        width: ci.len(),
-                        height: cj.len(),
-                        d,
-                        slot,
-                    });
-                    continue;
-                }
+                // A row pass only for uncertain cells or a label grid to fill.
+                let passes = if sure && labels.is_empty() {
+                    0
+                } else {
+                    cj.len()
+                };
                 let rows = d
                     .chunks_exact_mut(ci.len())
-                    .zip(slot.chunks_exact_mut(ci.len()));
+                    .zip(slot.chunks_exact_mut(ci.len()))
+                    .take(passes);
                 for (j, (row_d, row_slot)) in cj.clone().zip(rows) {
                     if !sure {
                         let row = row_d.iter_mut().zip(row_slot.iter_mut());
