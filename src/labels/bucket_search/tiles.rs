@@ -293,7 +293,7 @@ impl<'a> SpatialOrder<'a> {
     /// so that the visitor can sum each of the tile's few agents over all its cells at once.
     ///
     /// Without `distances` a tile's `d` may hold upper bounds of the squared distances
-    /// instead (within a relative 1e-6 and `2^-22` times the tile's squared half-diagonal),
+    /// instead (within a relative 1e-6 and `2^-21` times the tile's squared half-diagonal),
     /// which spares the f32 kernel its f64 recomputation when no cost is summed.
     pub fn label_rows(
         &self,

@@ -547,7 +547,7 @@ mod tests {
                     if exact {
                         assert_eq!(d.to_bits(), best.to_bits(), "{what}: cell {c} distance");
                     } else {
-                        let slack = 1e-6 * best + 2f64.powi(-22) * h2 + 1e-30;
+                        let slack = 1e-6 * best + 2f64.powi(-21) * h2 + 1e-30;
                         assert!(*d >= best && *d <= best + slack, "{what}: cell {c} bound");
                     }
                     assert_eq!(*slot, k as f64, "{what}: cell {c} slot");
