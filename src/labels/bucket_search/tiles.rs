@@ -6,7 +6,7 @@
 //! distance, handed to a visitor tile by tile, and optionally written to a label grid.
 //!
 //! The agents are sorted once per step (stably, in two cache-sized passes: `bucket_sort.rs`)
-//! into square buckets of `B x B` cells aligned with the grid (`B` chosen for about 1.5 agents per bucket), so that a bucket's agents are
+//! into square buckets of `B x B` cells aligned with the grid (`B` chosen for about 2.5 agents per bucket, 3.5 where the f32 kernel takes 6- to 8-cell tiles), so that a bucket's agents are
 //! one contiguous slice and a row of buckets one contiguous range of sorted indices. Agents
 //! outside the world fall into the edge buckets, each of which reaches to infinity outward.
 //! A tile (one bucket's cells) takes as candidates the agents of the 3x3 buckets around it
