@@ -196,9 +196,11 @@ pub fn integrate(
 }
 
 /// One agent's sums in a spread step ([`Acc`] without the cell count, which
-/// [`SpreadSums::cells`] keeps apart): 32 bytes aligned to 32, so that the write-back's read of
-/// an agent's sums, which jumps through the array, fetches one cache line (a 40-byte [`Acc`]
-/// straddles two in 5 of every 8 places).
+/// [`SpreadSums::cells`] keeps apart when costs are summed; without costs the `cost` lane
+/// counts the cells instead, so that a run is added to its agent in one vector addition):
+/// 32 bytes aligned to 32, so that the write-back's read of an agent's sums, which jumps
+/// through the array, fetches one cache line (a 40-byte [`Acc`] straddles two in 5 of every
+/// 8 places).
 #[derive(Clone, Copy, Debug, Default)]
 #[repr(C, align(32))]
 pub(crate) struct Moments {
@@ -209,14 +211,21 @@ pub(crate) struct Moments {
 }
 
 impl Moments {
-    /// These sums with the cell count `cells`, as [`Finish::cell`] takes them.
+    /// These sums with the cell count `cells`, as [`Finish::cell`] takes them; `None` when
+    /// the last lane holds the count instead of a cost (a step without costs, whose cost is
+    /// then 0).
     #[inline(always)]
-    fn with_cells(&self, cells: u32) -> Acc {
+    fn with_cells(&self, cells: Option<u32>) -> Acc {
+        let (cost, cells) = match cells {
+            Some(cells) => (self.cost, cells),
+            // The count is an integer below 2^32, exact in f64.
+            None => (0.0, self.cost as u32),
+        };
         Acc {
             mass: self.mass,
             mi: self.mi,
             mj: self.mj,
-            cost: self.cost,
+            cost,
             cells,
         }
     }
@@ -231,7 +240,8 @@ impl Moments {
 }
 
 /// The sums of a spread step ([`integrate_spatial`]), kept between steps: one accumulator per
-/// agent in sorted order and its cell count, and the label grid in sorted indices.
+/// agent in sorted order and its cell count (when costs are summed), and the label grid in
+/// sorted indices.
 #[derive(Debug, Default)]
 pub(crate) struct SpreadSums {
     acc: Vec<Moments>,
@@ -267,7 +277,8 @@ unsafe impl Sync for Results {}
 /// Error budget: the same f64 terms as [`integrate`] (`Psi s`, its moments, `Psi s |c - p|^2`
 /// with the labelling's own distance), summed per agent in a different order: within a few
 /// ulps per cell of the agent's sums, i.e. relative 1e-13 for any cell of fewer than a
-/// million grid cells. With `costs` off every cost is 0 (not summed).
+/// million grid cells. With `costs` off every cost is 0 (not summed: the accumulators' last
+/// lane counts the cells instead, and `sums.cells` is left alone).
 ///
 /// Each band finishes its own agents as soon as its sums are done, while their accumulators
 /// are still in cache, and stores the results at their input indices (the agents whose sums
@@ -302,15 +313,19 @@ pub(crate) fn integrate_spatial(
     } = sums;
     // Only the lengths are set here (kept from the last step at the same N); every band
     // zeroes its own accumulators, in parallel and just before it sums into them.
-    crate::huge_pages::reserve(acc, n);
-    crate::huge_pages::reserve(counts, n);
-    acc.resize(n, Moments::default());
-    counts.resize(n, 0);
-    labels.resize(if want_labels { frame.grid.cells() } else { 0 }, 0);
     let owned: Vec<Range<usize>> = bands
         .iter()
         .map(|b| order.sorted_range(b.clone()))
         .collect();
+    crate::huge_pages::reserve(acc, n);
+    acc.resize(n, Moments::default());
+    if costs {
+        crate::huge_pages::reserve(counts, n);
+        counts.resize(n, 0);
+    }
+    // Without costs the counts are the accumulators' last lane: `counts` is not split.
+    let counted: &[Range<usize>] = if costs { &owned } else { &[] };
+    labels.resize(if want_labels { frame.grid.cells() } else { 0 }, 0);
     debug_assert!(owned.first().is_none_or(|r| r.start == 0));
     debug_assert!(owned.last().is_none_or(|r| r.end == n));
     let cells: Vec<Range<usize>> = bands
@@ -341,60 +356,109 @@ pub(crate) fn integrate_spatial(
     let results = Results(out.as_mut_ptr());
     let rule = Finish::new(frame, bound, scale);
     let accs = split_by(acc, &owned);
-    let band_counts = split_by(counts, &owned);
+    let mut band_counts = split_by(counts, counted);
+    band_counts.resize_with(owned.len(), Default::default);
     let grids = split_by(labels, &cells);
     type Band<'b> = (&'b mut [Moments], &'b mut [u32]);
+    let shared = BandInputs {
+        order,
+        psi,
+        w,
+        scale,
+        results: &results,
+        rule: &rule,
+    };
     let band = |((mine, (acc, counts)), labels): ((&Range<usize>, Band<'_>), &mut [u32])| {
-        acc.fill(Moments::default());
-        counts.fill(0);
-        let from = order.sorted_range(mine.clone()).start;
-        let mut aside: Vec<(u32, Moments, u32)> = Vec::new();
-        let mut runs = RunList::default();
-        let mut flush = |s: u32, sum: Moments, cells: u32| {
-            let at = (s as usize).wrapping_sub(from);
-            match acc.get_mut(at) {
-                Some(a) => {
-                    a.add(&sum);
-                    counts[at] += cells;
-                }
-                None => aside.push((s, sum, cells)),
-            }
-        };
-        order.label_rows(mine.clone(), labels, costs, |t| {
-            if costs {
-                sum_tile::<true>(t, psi, w, scale, &mut runs, &mut flush)
-            } else {
-                sum_tile::<false>(t, psi, w, scale, &mut runs, &mut flush)
-            }
-        });
-        let results = &results;
-        for (s, (a, &c)) in (from..).zip(acc.iter().zip(counts.iter())) {
-            if let Some(&ahead) = index.get(s + STORE_AHEAD) {
-                crate::simd::prefetch_write(results.0.wrapping_add(ahead as usize));
-            }
-            let cell = rule.cell(&a.with_cells(c), order.sorted_position(s));
-            let k = index[s] as usize;
-            assert!(k < n);
-            // SAFETY: `k < n = out.len()`, and `index` is a permutation of `0..n` (the order's
-            // input indices, a stable sort's), so each element of `out` is written by the
-            // one band that owns its agent, once, while no one reads `out`; `AgentCell` is
-            // `Copy`, so overwriting the old value drops nothing.
-            unsafe { *results.0.add(k) = cell };
+        if costs {
+            sum_band::<true>(&shared, mine.clone(), (acc, counts), labels)
+        } else {
+            sum_band::<false>(&shared, mine.clone(), (acc, counts), labels)
         }
-        aside
     };
     let pieces: Vec<Band<'_>> = accs.into_iter().zip(band_counts).collect();
     let parts: Vec<Vec<(u32, Moments, u32)>> =
         bands.par_iter().zip(pieces).zip(grids).map(band).collect();
     for (s, a, cells) in parts.iter().flatten() {
         acc[*s as usize].add(a);
-        counts[*s as usize] += cells;
+        if costs {
+            counts[*s as usize] += cells;
+        }
     }
     // The agents that took a kept-aside cell, finished again from their full sums.
     for &(s, _, _) in parts.iter().flatten() {
         let s = s as usize;
-        let cell = rule.cell(&acc[s].with_cells(counts[s]), order.sorted_position(s));
+        let cells = costs.then(|| counts[s]);
+        let cell = rule.cell(&acc[s].with_cells(cells), order.sorted_position(s));
         out[index[s] as usize] = cell;
     }
     out
+}
+
+/// What every band of [`integrate_spatial`] reads.
+struct BandInputs<'a, 'o> {
+    order: &'a SpatialOrder<'o>,
+    psi: &'a [f64],
+    w: usize,
+    scale: f64,
+    results: &'a Results,
+    rule: &'a Finish,
+}
+
+/// One band of [`integrate_spatial`]: labels and sums bucket rows `mine` into its agents'
+/// accumulators `acc` (and, with `COSTS`, cell counts `counts`; without, the accumulators'
+/// last lane counts the cells), finishes its agents into their results at their input
+/// indices, and returns the runs it found owned by agents of other bands. Generic over
+/// `COSTS` so that each run's flush stays inlined in the tile sums.
+fn sum_band<const COSTS: bool>(
+    inputs: &BandInputs<'_, '_>,
+    mine: Range<usize>,
+    (acc, counts): (&mut [Moments], &mut [u32]),
+    labels: &mut [u32],
+) -> Vec<(u32, Moments, u32)> {
+    let BandInputs {
+        order,
+        psi,
+        w,
+        scale,
+        results,
+        rule,
+    } = *inputs;
+    let index = order.input_indices();
+    let n = index.len();
+    acc.fill(Moments::default());
+    counts.fill(0);
+    let from = order.sorted_range(mine.clone()).start;
+    let mut aside: Vec<(u32, Moments, u32)> = Vec::new();
+    let mut runs = RunList::default();
+    // Without costs `sum`'s last lane is the run's count (`cells` is 0, `counts` empty).
+    let mut flush = |s: u32, sum: Moments, cells: u32| {
+        let at = (s as usize).wrapping_sub(from);
+        match acc.get_mut(at) {
+            Some(a) => {
+                a.add(&sum);
+                if COSTS {
+                    counts[at] += cells;
+                }
+            }
+            None => aside.push((s, sum, cells)),
+        }
+    };
+    order.label_rows(mine, labels, COSTS, |t| {
+        sum_tile::<COSTS>(t, psi, w, scale, &mut runs, &mut flush)
+    });
+    for (at, (s, a)) in (from..).zip(acc.iter()).enumerate() {
+        if let Some(&ahead) = index.get(s + STORE_AHEAD) {
+            crate::simd::prefetch_write(results.0.wrapping_add(ahead as usize));
+        }
+        let cells = if COSTS { Some(counts[at]) } else { None };
+        let cell = rule.cell(&a.with_cells(cells), order.sorted_position(s));
+        let k = index[s] as usize;
+        assert!(k < n);
+        // SAFETY: `k < n = out.len()`, and `index` is a permutation of `0..n` (the order's
+        // input indices, a stable sort's), so each element of `out` is written by the
+        // one band that owns its agent, once, while no one reads `out`; `AgentCell` is
+        // `Copy`, so overwriting the old value drops nothing.
+        unsafe { *results.0.add(k) = cell };
+    }
+    aside
 }

@@ -4,11 +4,13 @@
 //! agent's sorted index, row-major), the density samples `psi` (`w` cells a row) and the sum
 //! scale. Output: `flush(sorted index, sums, cells)` once per run of consecutive cells of one
 //! agent along a tile row, in row-major order, with the run's [`Moments`] of `Psi * scale`
-//! (costs only with `COSTS`, else 0) and its cell count.
+//! and its cell count: with `COSTS` the sums' last lane is the cost and `cells` the count;
+//! without, that lane is the count (exact in f64) and `cells` is 0, so that the caller adds
+//! a run to its agent in one vector addition.
 //!
 //! Invariant: a run's sums are its first cell's terms, then each further cell's added in
-//! column order, the terms being `m = psi * scale`, `m * i`, `m * j` and `m * d` with `i`, `j`
-//! the cell's column and row as f64. The AVX2 build and the portable one do exactly these
+//! column order, the terms being `m = psi * scale`, `m * i`, `m * j` and `m * d` (or 1) with
+//! `i`, `j` the cell's column and row as f64. The AVX2 build and the portable one do exactly these
 //! operations (no fused multiply-add), so they flush the same bits, and the same as the
 //! branching loop of session 8 (which started each run from `0 + cell`: the same, since a
 //! -0 term adds to any sum as +0 does).
@@ -59,15 +61,14 @@ impl RunList {
     }
 
     /// [`RunList::flush`] for [`sum_tile_avx2`]: without `COSTS` a run's cell count is its
-    /// sums' last lane, handed over as the count, the cost as 0.
+    /// sums' last lane (the counts are not kept), and `cells` is 0.
     #[inline(always)]
     fn flush_runs<const COSTS: bool>(&self, len: usize, flush: &mut impl FnMut(u32, Moments, u32)) {
         if COSTS {
             return self.flush(len, flush);
         }
         for (&s, &sum) in self.slots.iter().zip(&self.sums).take(len) {
-            let cells = sum.cost as u32;
-            flush(s as u32, Moments { cost: 0.0, ..sum }, cells);
+            flush(s as u32, sum, 0);
         }
     }
 }
@@ -97,7 +98,12 @@ pub(crate) fn sum_tile<const COSTS: bool>(
     #[cfg(target_arch = "x86_64")]
     if std::arch::is_x86_feature_detected!("avx2") {
         // SAFETY: the CPU supports AVX2, checked just above.
-        unsafe { sum_tile_avx2::<COSTS>(t, psi, w, scale, runs, &mut flush) };
+        unsafe {
+            match t.width {
+                8 => sum_tile_avx2::<COSTS, 8>(t, psi, w, scale, runs, &mut flush),
+                _ => sum_tile_avx2::<COSTS, 0>(t, psi, w, scale, runs, &mut flush),
+            }
+        };
         return;
     }
     sum_tile_portable::<COSTS>(t, psi, w, scale, runs, &mut flush);
@@ -130,20 +136,18 @@ fn sum_tile_branching<const COSTS: bool>(
         let (mut sum, mut cells) = (Moments::default(), 0);
         for ((&k, &d), &p) in slot.iter().zip(d).zip(psi) {
             if k != s {
-                flush(s as u32, sum, cells);
+                flush(s as u32, sum, if COSTS { cells } else { 0 });
                 (s, sum, cells) = (k, Moments::default(), 0);
             }
             let m = p * scale;
             sum.mass += m;
             sum.mi += m * fi;
             sum.mj += m * jf;
-            if COSTS {
-                sum.cost += m * d;
-            }
+            sum.cost += if COSTS { m * d } else { 1.0 };
             fi += 1.0;
             cells += 1;
         }
-        flush(s as u32, sum, cells);
+        flush(s as u32, sum, if COSTS { cells } else { 0 });
     }
 }
 
@@ -204,9 +208,13 @@ fn sum_tile_portable<const COSTS: bool>(
                 mass: extend(run.mass, m),
                 mi: extend(run.mi, m * fi),
                 mj: extend(run.mj, m * jf),
-                cost: if COSTS { extend(run.cost, m * d) } else { 0.0 },
+                cost: extend(run.cost, if COSTS { m * d } else { 1.0 }),
             };
-            cells = select_unpredictable(more, cells + 1, 1);
+            cells = if COSTS {
+                select_unpredictable(more, cells + 1, 1)
+            } else {
+                0
+            };
             // `len` is at least 1 here (the row's first cell started a run) and at most
             // `RUN_LIST`: the list was flushed unless this row's cells fit.
             let i = (len - 1) % RUN_LIST;
@@ -229,7 +237,7 @@ fn sum_tile_portable<const COSTS: bool>(
 /// The CPU must support AVX2.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-unsafe fn sum_tile_avx2<const COSTS: bool>(
+unsafe fn sum_tile_avx2<const COSTS: bool, const WIDTH: usize>(
     t: &TileAnswers<'_>,
     psi: &[f64],
     w: usize,
@@ -238,7 +246,9 @@ unsafe fn sum_tile_avx2<const COSTS: bool>(
     flush: &mut impl FnMut(u32, Moments, u32),
 ) {
     use std::arch::x86_64::*;
-    let width = t.width;
+    // A tile width known at compile time (the common 8, [`sum_tile`]) unrolls each row.
+    debug_assert!(WIDTH == 0 || WIDTH == t.width);
+    let width = if WIDTH > 0 { WIDTH } else { t.width };
     assert!(width <= RUN_LIST && t.d.len() >= width * t.height && t.slot.len() >= t.d.len());
     let next = _mm256_setr_pd(0.0, 1.0, 0.0, 0.0);
     let one = _mm256_set1_pd(1.0);
@@ -331,20 +341,20 @@ mod tests {
                     t.d[r * t.width + c],
                     psi[j * w + t.i0 + c],
                 );
+                // Without costs the last lane counts the cells and `cells` is 0.
+                let cells_of = |cells: u32| if costs { cells } else { 0 };
                 if k != s {
-                    out.push((s as u32, bits(&sum), cells));
+                    out.push((s as u32, bits(&sum), cells_of(cells)));
                     (s, sum, cells) = (k, Moments::default(), 0);
                 }
                 let m = p * scale;
                 sum.mass += m;
                 sum.mi += m * (t.i0 + c) as f64;
                 sum.mj += m * j as f64;
-                if costs {
-                    sum.cost += m * d;
-                }
+                sum.cost += if costs { m * d } else { 1.0 };
                 cells += 1;
             }
-            out.push((s as u32, bits(&sum), cells));
+            out.push((s as u32, bits(&sum), if costs { cells } else { 0 }));
         }
         out
     }
@@ -430,9 +440,9 @@ mod tests {
                     // SAFETY: AVX2 checked just above.
                     unsafe {
                         if costs {
-                            sum_tile_avx2::<true>(&t, &psi, w, scale, &mut runs, &mut keep);
+                            sum_tile_avx2::<true, 0>(&t, &psi, w, scale, &mut runs, &mut keep);
                         } else {
-                            sum_tile_avx2::<false>(&t, &psi, w, scale, &mut runs, &mut keep);
+                            sum_tile_avx2::<false, 0>(&t, &psi, w, scale, &mut runs, &mut keep);
                         }
                     }
                     assert_eq!(got, want, "avx2, round {round}, costs {costs}");
