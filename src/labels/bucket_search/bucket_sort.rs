@@ -74,7 +74,10 @@ pub(super) fn sort_into_buckets(
         let mut largest = 0.0f64;
         for p in &positions[r.clone()] {
             rows[bucket(p).1 as usize] += 1;
-            largest = largest.max(p.x.abs()).max(p.y.abs());
+            // Plain compares (`maxsd`), not `f64::max`'s NaN handling: both skip NaN.
+            let (x, y) = (p.x.abs(), p.y.abs());
+            largest = if x > largest { x } else { largest };
+            largest = if y > largest { y } else { largest };
         }
         (rows, largest)
     };

@@ -6,7 +6,7 @@
 //! distance, handed to a visitor tile by tile, and optionally written to a label grid.
 //!
 //! The agents are sorted once per step (stably, in two cache-sized passes: `bucket_sort.rs`)
-//! into square buckets of `B x B` cells aligned with the grid (`B` chosen for about 2.5 agents per bucket, 3.5 where the f32 kernel takes 6- to 8-cell tiles), so that a bucket's agents are
+//! into square buckets of `B x B` cells aligned with the grid (`B` chosen for about 2.5 agents per bucket, 3.5 where the f32 kernel takes 6- to 8-cell tiles, and 4 for the f32 kernel's 4 x 4 tiles at about one agent a cell), so that a bucket's agents are
 //! one contiguous slice and a row of buckets one contiguous range of sorted indices. Agents
 //! outside the world fall into the edge buckets, each of which reaches to infinity outward.
 //! A tile (one bucket's cells) takes as candidates the agents of the 3x3 buckets around it
@@ -62,6 +62,11 @@ const SPREAD_BLOCK_AGENTS: f64 = 48.0;
 /// step on one thread, 0.91x on two).
 const F32_AGENTS_PER_BUCKET: f64 = 3.5;
 
+/// 4 x 4 tiles take the f32 kernel where their blocks average more agents than this (the
+/// side-2 swarms [`SpatialOrder::new`] gives side 4 have at least 58); sparser ones keep the
+/// f64 kernels, which scan a block of ~14 agents faster (1024^2 x 10^5, session 11).
+const F32_BLOCK_AGENTS: f64 = 48.0;
+
 /// Rings of buckets (beyond the block) and agents the fallback search may examine before it
 /// hands a cell to the tree.
 const RING_SEARCH_RINGS: usize = 4;
@@ -72,6 +77,21 @@ const MAX_SIDE: usize = 32;
 
 /// Lanes of the grouped kernel's largest tile, padded to whole groups.
 const SMALL_LANES: usize = GROUPED_CELLS.next_multiple_of(LANES);
+
+/// The bucket `floor(v)` of a coordinate `v` in buckets, clamped to `0..=last` (NaN to 0):
+/// the same as `(v.max(0.0) as usize).min(last)`, by two plain compares and one conversion
+/// rather than `f64::max`'s NaN handling and a saturating cast (a third of the sort's key
+/// pass at 10^6 agents, which computes this twice per agent).
+#[inline(always)]
+fn bucket_index(v: f64, last: f64) -> u32 {
+    // `>` and `<` are false for NaN, which so becomes 0.
+    let v = if v > 0.0 { v } else { 0.0 };
+    let v = if v < last { v } else { last };
+    debug_assert!((0.0..=last).contains(&v) && last < u32::MAX as f64);
+    // SAFETY: `v` is finite and within `0..=last`, and `last` (a bucket count less one)
+    // fits u32, so the truncation is representable.
+    unsafe { v.to_int_unchecked::<u32>() }
+}
 
 /// The agents in bucket order, with the grid geometry the tiles need.
 pub struct SpatialOrder<'a> {
@@ -93,9 +113,14 @@ pub struct SpatialOrder<'a> {
     border_y: Vec<f64>,
     /// Subtracted from every border distance: covers the rounding of the bucket assignment.
     slack: f64,
+    /// Whether the tiles try the f32 kernel first ([`narrow`]).
+    f32_tiles: bool,
     /// How far past a tile's cells the f32 kernel takes candidates (m; infinite: the whole
     /// block), [`window::narrow_reach`].
     narrow_reach: f64,
+    /// A 3x3 block with more agents than this is crowded ([`CROWDED`], or three times the
+    /// mean block where the narrowed f32 tiles take large blocks).
+    crowded: usize,
     /// The exact tree (input indices) and the sorted index of each input index, built when a
     /// cell first needs them.
     tree: OnceLock<(KdTree, Vec<u32>)>,
@@ -142,6 +167,12 @@ impl<'a> SpatialOrder<'a> {
         // built the tree every step (see [`CROWDED`]), and at 8 the swarm left the spread
         // path (its blocks average 55 agents). The blocks stay below that limit here.
         let block_agents = |side: usize| 9.0 * per_cell * (side * side) as f64;
+        // Many agents per cell: even one-cell buckets would make crowded blocks (every cell
+        // to the tree), where the adaptive grid's finer buckets serve better. (The sides
+        // chosen below keep their blocks within their crowded limits.)
+        if block_agents(side) > SPREAD_BLOCK_AGENTS {
+            return None;
+        }
         let side = match side {
             5..=7 if narrow::available(positions.len()) => {
                 let f32_side = (F32_AGENTS_PER_BUCKET / per_cell).sqrt().round() as usize;
@@ -151,14 +182,15 @@ impl<'a> SpatialOrder<'a> {
                 }
                 side
             }
+            // About one agent a cell (0.4 to 1.1: 1024^2 x 10^6): 2 x 2 tiles scanned a block
+            // of ~34 agents for every 4 cells, and their per-tile work matched the scan's.
+            // 4 x 4 tiles in the f32 kernel scan only their narrowed window (~45 agents for
+            // 16 cells) of a block of ~140 (callgrind, session 13: 0.87x the step's
+            // instructions at 10^6, 0.75x at 5 x 10^5; sides 5 and 6 read 0.89x and 0.87x).
+            2 if narrow::available(positions.len()) => 4,
             5 => 4,
             _ => side,
         };
-        // Many agents per cell: even one-cell buckets would make crowded blocks (every cell
-        // to the tree), where the adaptive grid's finer buckets serve better.
-        if block_agents(side) > SPREAD_BLOCK_AGENTS {
-            return None;
-        }
         Self::with_side(frame, positions, side, true, buffers)
     }
 
@@ -180,10 +212,12 @@ impl<'a> SpatialOrder<'a> {
         // most of the key pass, session 7). Its rounding, a few ulps of the coordinate, lies
         // far within `slack`.
         let (per_x, per_y) = (1.0 / (d.x * side as f64), 1.0 / (d.y * side as f64));
+        let (last_x, last_y) = ((nbx - 1) as f64, (nby - 1) as f64);
         let bucket = |p: &DVec2| {
-            let bx = (((p.x - x0) * per_x).max(0.0) as usize).min(nbx - 1);
-            let by = (((p.y - y0) * per_y).max(0.0) as usize).min(nby - 1);
-            (bx as u32, by as u32)
+            (
+                bucket_index((p.x - x0) * per_x, last_x),
+                bucket_index((p.y - y0) * per_y, last_y),
+            )
         };
         let n = positions.len();
         let mut buffers = std::mem::take(spare);
@@ -206,6 +240,12 @@ impl<'a> SpatialOrder<'a> {
                 return None;
             }
         }
+        // The f32 kernel takes tiles of more than FEWEST_CELLS cells, and 4 x 4 ones whose
+        // blocks are large (where its narrowed window drops most candidates).
+        let mean_block = 9.0 * (side * side) as f64 * n as f64 / (w * h) as f64;
+        let f32_tiles = narrow::available(n)
+            && (side * side > narrow::FEWEST_CELLS
+                || (side * side == narrow::FEWEST_CELLS && mean_block > F32_BLOCK_AGENTS));
         let BucketBuffers {
             start,
             xs,
@@ -228,11 +268,17 @@ impl<'a> SpatialOrder<'a> {
             border_x: (0..=nbx).map(|b| x0 + (b * side) as f64 * d.x).collect(),
             border_y: (0..=nby).map(|b| y0 + (b * side) as f64 * d.y).collect(),
             slack: 1e-9 * side as f64 * d.x.max(d.y) + 1e-13 * largest,
-            narrow_reach: if side * side > narrow::FEWEST_CELLS && narrow::available(n) {
+            f32_tiles,
+            narrow_reach: if f32_tiles {
                 let area = (frame.world.x1 - x0) * (frame.world.y1 - y0);
                 window::narrow_reach(n, area, side, d.x.min(d.y))
             } else {
                 f64::INFINITY
+            },
+            crowded: if f32_tiles {
+                CROWDED.max((3.0 * mean_block) as usize)
+            } else {
+                CROWDED
             },
             tree: OnceLock::new(),
             staging: buffers,
@@ -311,7 +357,7 @@ impl<'a> SpatialOrder<'a> {
                 let cells = ci.len() * cj.len();
                 tile.clear_centres();
                 let (spans, total) = self.block(bx, by);
-                let crowded = total > CROWDED;
+                let crowded = total > self.crowded;
                 let from_block = total > 0 && !crowded;
                 let corner = DVec2::new(self.cx[ci.start], self.cy[cj.start]);
                 let other = DVec2::new(self.cx[ci.end - 1], self.cy[cj.end - 1]);
@@ -447,7 +493,7 @@ impl<'a> SpatialOrder<'a> {
                 first: r.start,
             }
         });
-        if cells > narrow::FEWEST_CELLS && narrow::available(self.xs.len()) {
+        if self.f32_tiles {
             let padded = cells.next_multiple_of(4);
             tile.answers(padded);
             let (cols, rows) = (&self.cx[ci.clone()], &self.cy[cj.clone()]);

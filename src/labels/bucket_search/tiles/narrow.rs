@@ -65,8 +65,8 @@ pub(super) const FEWEST_CELLS: usize = 16;
 /// f32 lanes of one AVX2 vector.
 const WIDE: usize = 8;
 
-/// Most candidates a tile's block may hold here (more send the tile to the f64 kernels;
-/// [`super::CROWDED`] blocks go elsewhere anyway).
+/// Most candidates a tile may keep from its block here (more send the tile to the f64
+/// kernels).
 const CAP: usize = 128;
 
 /// Most cells a tile may have here (8 x 8: larger tiles, in swarms of a few thousand
@@ -240,7 +240,7 @@ unsafe fn nearest_avx2(
     let padded = cells.next_multiple_of(4);
     assert!(d.len() >= padded && slot.len() >= padded && cells > 0);
     let total: usize = spans.iter().map(|s| s.x.len()).sum();
-    if total + 4 > CAP || w > WIDE || h > WIDE || total == 0 {
+    if w > WIDE || h > WIDE || total == 0 {
         return false;
     }
     let o = (0.5 * (cols[0] + cols[w - 1]), 0.5 * (rows[0] + rows[h - 1]));
@@ -261,11 +261,16 @@ unsafe fn nearest_avx2(
         let len = s.x.len();
         debug_assert!(s.first + len <= xs.len() && std::ptr::eq(s.x.as_ptr(), &xs[s.first]));
         for k in (0..len).step_by(4) {
+            // A group stores four lanes from `m`: more kept candidates than the scratch
+            // holds send the tile to the f64 kernels.
+            if m + 4 > CAP {
+                return false;
+            }
             let from = s.first + k;
             let lanes = (len - k).min(4);
             if from + 4 <= xs.len().min(ys.len()) {
-                // SAFETY: `from + 4` is within `xs` and `ys`; `m + 4 <= total + 4 <= CAP`
-                // (`m` counts kept candidates of those before this group).
+                // SAFETY: `from + 4` is within `xs` and `ys`; `m + 4 <= CAP` (checked above;
+                // `m` counts kept candidates of those before this group).
                 let x = _mm256_loadu_pd(xs.as_ptr().add(from));
                 let y = _mm256_loadu_pd(ys.as_ptr().add(from));
                 let in_x = _mm256_and_pd(

@@ -261,6 +261,73 @@ fn f32_tile_sides_never_build_the_tree_for_uniform_swarms() {
     }
 }
 
+/// Swarms of about one agent a cell (0.45 to 1.05), where [`SpatialOrder::new`] gives the
+/// f32 kernel 4 x 4 tiles over blocks of 60 to 150 agents: uniform (never building the
+/// tree: a block limit of [`CROWDED`] would send a chance large block there), with
+/// duplicates and agents on cell centres (ties), on a lattice, and with a clump. Labels and
+/// distances equal brute force's, and without `distances` the bounds hold.
+#[test]
+fn dense_swarms_take_f32_four_by_four_tiles_and_match_brute_force() {
+    let world = World::new(-3.0, 2.0, 157.0, 122.0).unwrap();
+    let frame = Frame::new(world, Grid::new(160, 120).unwrap()).unwrap();
+    let cells = 160 * 120;
+    let mut r = lcg(77);
+    let at = |u: f64, v: f64| DVec2::new(-3.0 + 160.0 * u, 2.0 + 120.0 * v);
+    for per_cell in [0.45, 0.7, 1.05] {
+        let n = (per_cell * cells as f64) as usize;
+        let uniform: Vec<DVec2> = (0..n).map(|_| at(r(), r())).collect();
+        let mut ties = uniform.clone();
+        for k in 0..n / 10 {
+            ties[n / 2 + k] = ties[k];
+            ties[k * 3 + 1] = frame.cell_centre((k * 7 % 160) as u32, (k * 3 % 120) as u32);
+        }
+        let lattice: Vec<DVec2> = (0..n)
+            .map(|k| {
+                let side = (n as f64).sqrt().ceil() as usize;
+                at(
+                    (k % side) as f64 / side as f64,
+                    (k / side) as f64 / side as f64,
+                )
+            })
+            .collect();
+        // A clump of 250 agents in 3 x 3 m: tiles near it keep more candidates than the f32
+        // scratch holds and fall back to the f64 kernels.
+        let mut clump = uniform.clone();
+        for a in clump.iter_mut().take(250) {
+            *a = DVec2::new(60.0 + 3.0 * r(), 50.0 + 3.0 * r());
+        }
+        let swarms = [
+            ("uniform", &uniform),
+            ("ties", &ties),
+            ("lattice", &lattice),
+            ("clump", &clump),
+        ];
+        for (name, p) in swarms {
+            let Some(order) = SpatialOrder::new(&frame, p) else {
+                panic!("{name} {per_cell}: not spread");
+            };
+            if narrow::available(n) {
+                assert_eq!(order.side, 4, "{name} {per_cell}");
+                assert!(order.f32_tiles && order.narrow_reach.is_finite());
+            }
+            let want = brute(&frame, p);
+            let exact = tiled_with(&frame, &order, true);
+            let bounds = tiled_with(&frame, &order, false);
+            for (c, ((g, b), e)) in exact.iter().zip(&bounds).zip(&want).enumerate() {
+                assert_eq!(*g, *e, "{name} {per_cell}, cell {c}");
+                assert_eq!(
+                    b.1, e.1,
+                    "{name} {per_cell}, cell {c}: label without distances"
+                );
+                assert!(b.0 >= e.0 && b.0 <= e.0 * (1.0 + 1e-6) + 1e-4);
+            }
+            if name == "uniform" {
+                assert!(order.tree.get().is_none(), "{per_cell}: the tree was built");
+            }
+        }
+    }
+}
+
 #[test]
 fn clustered_swarms_are_left_to_the_adaptive_grid() {
     let world = World::new(0.0, 0.0, 10.0, 10.0).unwrap();
