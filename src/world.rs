@@ -263,7 +263,10 @@ pub(crate) fn validate_agents_with_max(
     let chunk = |ps: &[DVec2]| {
         ps.iter().fold((true, 0.0f64), |(ok, m), &p| {
             let ok = ok & inside(p.x, world.x0, world.x1) & inside(p.y, world.y0, world.y1);
-            (ok, m.max(f(p)))
+            // A plain compare: with every position finite (else `ok` is false and the
+            // largest is not used) `f` is not NaN.
+            let v = f(p);
+            (ok, if v > m { v } else { m })
         })
     };
     let both = |a: (bool, f64), b: (bool, f64)| (a.0 & b.0, a.1.max(b.1));

@@ -131,11 +131,14 @@ pub fn check_magnitudes(frame: &Frame, bound: f64, positions: &[DVec2]) -> Resul
     check_bounds(frame, bound, far)
 }
 
-/// The squared distance from `p` to the farthest corner of `w`.
+/// The squared distance from `p` to the farthest corner of `w` (NaN or anything for a
+/// non-finite `p`, which the callers reject).
 #[inline]
 pub(crate) fn far_squared(w: &crate::world::World, p: DVec2) -> f64 {
-    let dx = (p.x - w.x0).abs().max((p.x - w.x1).abs());
-    let dy = (p.y - w.y0).abs().max((p.y - w.y1).abs());
+    // Plain compares (`maxsd`), not `f64::max`'s NaN handling: this runs per agent per step.
+    let larger = |a: f64, b: f64| if a > b { a } else { b };
+    let dx = larger((p.x - w.x0).abs(), (p.x - w.x1).abs());
+    let dy = larger((p.y - w.y0).abs(), (p.y - w.y1).abs());
     dx * dx + dy * dy
 }
 
