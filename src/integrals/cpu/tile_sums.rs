@@ -359,8 +359,8 @@ mod tests {
         out
     }
 
-    /// Every way's runs (branching, branch-free portable and AVX2) equal the reference's bit
-    /// for bit, on tiles of every width up to
+    /// Every way's runs (branching, branch-free portable, AVX2, and the dispatch with its
+    /// unrolled 8-wide rows) equal the reference's bit for bit, on tiles of every width up to
     /// the widest (lists flushed mid-tile), with agents in long runs, alternating every
     /// cell, in random runs, one agent for the whole tile, and zero and tiny densities.
     #[test]
@@ -446,6 +446,17 @@ mod tests {
                         }
                     }
                     assert_eq!(got, want, "avx2, round {round}, costs {costs}");
+                    // And through the dispatch, which unrolls 8-wide rows.
+                    got.clear();
+                    let mut keep = |s: u32, m: Moments, cells: u32| {
+                        got.push((s, [m.mass, m.mi, m.mj, m.cost].map(f64::to_bits), cells));
+                    };
+                    if costs {
+                        sum_tile::<true>(&t, &psi, w, scale, &mut runs, &mut keep);
+                    } else {
+                        sum_tile::<false>(&t, &psi, w, scale, &mut runs, &mut keep);
+                    }
+                    assert_eq!(got, want, "sum_tile, round {round}, costs {costs}");
                 }
             }
         }
