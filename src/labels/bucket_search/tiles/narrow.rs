@@ -16,7 +16,10 @@
 //! f32: 4096^2 x 10^6 (6 x 6 tiles, ~22 candidates) 1664M against 1124M; 1024^2 x 10^5
 //! (4 x 4, ~14) 119M against 149M; 1024^2 x 10^6 (2 x 2, ~34; a tried variant taking two
 //! candidates a vector, each cell in two lanes) 183M against 302M. So the smaller tiles
-//! keep the f64 kernels.
+//! keep the f64 kernels, except where the narrowed window ([`super::window`]) drops most
+//! of a large block: at about one agent a cell (1024^2 x 10^6) 4 x 4 tiles keep ~45 of
+//! ~140 candidates, and the whole step took 606M instructions against the 2 x 2 f64
+//! tiles' 700M (session 13).
 //!
 //! Coordinates Coordinates are taken relative to the tile's centre
 //! `o`: offsets `p = c - o` (cells, at most `h` per axis) and `q = x - o` (candidates) are
@@ -59,7 +62,8 @@
 use super::blocks::Span;
 use super::window::Window;
 
-/// Tiles of more cells than this take the f32 kernel (see the module docs).
+/// Tiles of more cells than this take the f32 kernel (see the module docs), and tiles of
+/// exactly this many where their blocks are large ([`super::SpatialOrder`]'s `f32_tiles`).
 pub(super) const FEWEST_CELLS: usize = 16;
 
 /// f32 lanes of one AVX2 vector.
