@@ -47,6 +47,22 @@ fn spread_swarms_match_the_reference() {
                 assert_eq!(got.labels.as_ref(), Some(&labels), "{spec} N={n}: labels");
                 assert_eq!(got.neighbours, pairs, "{spec} N={n}: neighbour pairs");
                 let total: f64 = want.iter().map(|a| a.mass).sum();
+                // The totals, summed by the bands in their order (with the agents finished
+                // again after cells kept aside traded in), against the results' own sums.
+                let (mass, cost) = got
+                    .agents
+                    .iter()
+                    .fold((0.0, 0.0), |(m, c), a| (m + a.mass, c + a.cost));
+                assert!(
+                    (got.total_mass - mass).abs() <= 1e-13 * mass,
+                    "{spec} N={n}: total mass {} vs {mass}",
+                    got.total_mass
+                );
+                assert!(
+                    (got.total_cost - cost).abs() <= 1e-13 * cost,
+                    "{spec} N={n}: total cost {} vs {cost}",
+                    got.total_cost
+                );
                 for (k, (a, b)) in got.agents.iter().zip(&want).enumerate() {
                     assert_eq!(
                         (a.cells, a.empty),
@@ -174,6 +190,38 @@ fn large_spread_swarms_reuse_buffers_exactly() {
             );
         }
     }
+}
+
+/// The spread step's totals are summed by its bands in a fixed order, so a pool of one
+/// thread and one of two give the same bits, near the sums of the results.
+#[test]
+fn spread_totals_do_not_depend_on_the_thread_count() {
+    let Mixed {
+        world,
+        grid,
+        frame,
+        density,
+        ..
+    } = mixed(11);
+    let p = random_positions(&mut rng(11), &world, 60_000);
+    assert!(SpatialOrder::new(&frame, &p).is_some());
+    let step = |threads: usize| {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        pool.install(|| {
+            cpu_engine(world, grid)
+                .integrate(&density, 0.0, &p)
+                .unwrap()
+        })
+    };
+    let (one, two) = (step(1), step(2));
+    assert_eq!(one, two, "one thread against two");
+    let mass: f64 = one.agents.iter().map(|a| a.mass).sum();
+    let cost: f64 = one.agents.iter().map(|a| a.cost).sum();
+    assert!((one.total_mass - mass).abs() <= 1e-13 * mass);
+    assert!((one.total_cost - cost).abs() <= 1e-13 * cost);
 }
 
 /// Costs off on the CPU, on every path (row sweep, spread, clustered, and a batch of

@@ -206,7 +206,7 @@ fn spread_step(
     spare: Vec<AgentCell>,
 ) -> CellStats {
     let want = plan.neighbours || plan.read_labels;
-    let agents =
+    let (agents, totals) =
         integrals::cpu::integrate_spatial(frame, psi, order, bound, want, plan.costs, sums, spare);
     let sorted = &sums.labels;
     let width = frame.grid.width as usize;
@@ -219,5 +219,5 @@ fn spread_step(
         use rayon::prelude::*;
         sorted.par_iter().map(|&s| order.input_index(s)).collect()
     });
-    integrals::finish(agents, neighbours, labels)
+    integrals::finish_with_totals(agents, neighbours, labels, totals.mass, totals.cost)
 }

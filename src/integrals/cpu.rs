@@ -282,7 +282,10 @@ unsafe impl Sync for Results {}
 ///
 /// Each band finishes its own agents as soon as its sums are done, while their accumulators
 /// are still in cache, and stores the results at their input indices (the agents whose sums
-/// took a kept-aside cell are finished again after those are added). Until session 7 a
+/// took a kept-aside cell are finished again after those are added). The totals come back
+/// beside the results ([`SpreadTotals`]), summed by the bands as they finish, so that no
+/// serial pass reads the 40 MB of results again (4 ms of a 44 ms step at 1024^2 x 10^6 on
+/// two threads, session 14). Until session 7 a
 /// separate pass gathered the results in input order, reading each agent's accumulator from
 /// memory at a random place, after a scatter of every agent's sorted index: together a
 /// quarter of a step at 1024^2 x 10^6.
@@ -296,7 +299,7 @@ pub(crate) fn integrate_spatial(
     costs: bool,
     sums: &mut SpreadSums,
     mut out: Vec<AgentCell>,
-) -> Vec<AgentCell> {
+) -> (Vec<AgentCell>, SpreadTotals) {
     let w = frame.grid.width as usize;
     let n = order.input_indices().len();
     let scale = super::sum_scale(bound);
@@ -376,23 +379,58 @@ pub(crate) fn integrate_spatial(
         }
     };
     let pieces: Vec<Band<'_>> = accs.into_iter().zip(band_counts).collect();
-    let parts: Vec<Vec<(u32, Moments, u32)>> =
+    let parts: Vec<(Vec<Aside>, SpreadTotals)> =
         bands.par_iter().zip(pieces).zip(grids).map(band).collect();
+    // The bands' totals in band order (fixed by the grid and N, not the thread count).
+    let mut totals = parts
+        .iter()
+        .fold(SpreadTotals::default(), |t, (_, b)| t.plus(b));
+    let parts: Vec<Vec<Aside>> = parts.into_iter().map(|(a, _)| a).collect();
     for (s, a, cells) in parts.iter().flatten() {
         acc[*s as usize].add(a);
         if costs {
             counts[*s as usize] += cells;
         }
     }
-    // The agents that took a kept-aside cell, finished again from their full sums.
+    // The agents that took a kept-aside cell, finished again from their full sums; the
+    // totals trade each one's band result for the full one (an agent met again trades its
+    // full result for itself: no change).
     for &(s, _, _) in parts.iter().flatten() {
         let s = s as usize;
         let cells = costs.then(|| counts[s]);
         let cell = rule.cell(&acc[s].with_cells(cells), order.sorted_position(s));
-        out[index[s] as usize] = cell;
+        let old = &mut out[index[s] as usize];
+        totals.mass += cell.mass - old.mass;
+        totals.cost += cell.cost - old.cost;
+        *old = cell;
     }
-    out
+    (out, totals)
 }
+
+/// The sums of all masses and of all costs of a spread step, as [`integrate_spatial`] adds
+/// them: each band's agents in sorted order, the bands in order, then each agent finished
+/// again after its kept-aside cells as the difference of its two results. So they are not
+/// the bits of a sum in input order, but as near the exact sums (a rounding a term), and
+/// the same for any thread count.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub(crate) struct SpreadTotals {
+    /// Sum of the agents' masses.
+    pub mass: f64,
+    /// Sum of the agents' costs.
+    pub cost: f64,
+}
+
+impl SpreadTotals {
+    fn plus(self, o: &SpreadTotals) -> SpreadTotals {
+        SpreadTotals {
+            mass: self.mass + o.mass,
+            cost: self.cost + o.cost,
+        }
+    }
+}
+
+/// A run a band summed for an agent of another band: its sorted index, sums and cells.
+type Aside = (u32, Moments, u32);
 
 /// What every band of [`integrate_spatial`] reads.
 struct BandInputs<'a, 'o> {
@@ -407,14 +445,15 @@ struct BandInputs<'a, 'o> {
 /// One band of [`integrate_spatial`]: labels and sums bucket rows `mine` into its agents'
 /// accumulators `acc` (and, with `COSTS`, cell counts `counts`; without, the accumulators'
 /// last lane counts the cells), finishes its agents into their results at their input
-/// indices, and returns the runs it found owned by agents of other bands. Generic over
+/// indices, and returns the runs it found owned by agents of other bands, with the totals of
+/// the results it stored (in sorted order). Generic over
 /// `COSTS` so that each run's flush stays inlined in the tile sums.
 fn sum_band<const COSTS: bool>(
     inputs: &BandInputs<'_, '_>,
     mine: Range<usize>,
     (acc, counts): (&mut [Moments], &mut [u32]),
     labels: &mut [u32],
-) -> Vec<(u32, Moments, u32)> {
+) -> (Vec<Aside>, SpreadTotals) {
     let BandInputs {
         order,
         psi,
@@ -428,7 +467,7 @@ fn sum_band<const COSTS: bool>(
     acc.fill(Moments::default());
     counts.fill(0);
     let from = order.sorted_range(mine.clone()).start;
-    let mut aside: Vec<(u32, Moments, u32)> = Vec::new();
+    let mut aside: Vec<Aside> = Vec::new();
     let mut runs = RunList::default();
     // Without costs `sum`'s last lane is the run's count (`cells` is 0, `counts` empty).
     let mut flush = |s: u32, sum: Moments, cells: u32| {
@@ -446,12 +485,15 @@ fn sum_band<const COSTS: bool>(
     order.label_rows(mine, labels, COSTS, |t| {
         sum_tile::<COSTS>(t, psi, w, scale, &mut runs, &mut flush)
     });
+    let mut totals = SpreadTotals::default();
     for (at, (s, a)) in (from..).zip(acc.iter()).enumerate() {
         if let Some(&ahead) = index.get(s + STORE_AHEAD) {
             crate::simd::prefetch_write(results.0.wrapping_add(ahead as usize));
         }
         let cells = if COSTS { Some(counts[at]) } else { None };
         let cell = rule.cell(&a.with_cells(cells), order.sorted_position(s));
+        totals.mass += cell.mass;
+        totals.cost += cell.cost;
         let k = index[s] as usize;
         assert!(k < n);
         // SAFETY: `k < n = out.len()`, and `index` is a permutation of `0..n` (the order's
@@ -460,5 +502,5 @@ fn sum_band<const COSTS: bool>(
         // `Copy`, so overwriting the old value drops nothing.
         unsafe { *results.0.add(k) = cell };
     }
-    aside
+    (aside, totals)
 }

@@ -55,9 +55,12 @@ pub struct CellStats {
     /// Pairs `(k, l)` with `k < l` whose cells share a side in the label grid, sorted,
     /// without duplicates. Empty unless neighbours were requested.
     pub neighbours: Vec<(u32, u32)>,
-    /// Sum of all masses.
+    /// Sum of all masses: in input order, except on the CPU backend's spread step (many
+    /// agents a grid column), which sums them in its spatial order as it finishes them, so
+    /// within a rounding a term of the input-order sum, and the same for any thread count.
     pub total_mass: f64,
-    /// Sum of all costs (the paper's locational cost, eq. 5).
+    /// Sum of all costs (the paper's locational cost, eq. 5), in the same order as
+    /// [`CellStats::total_mass`].
     pub total_cost: f64,
     /// The label grid (row-major owner of each cell), when it was requested.
     pub labels: Option<Vec<u32>>,
@@ -184,6 +187,17 @@ pub(crate) fn finish(
     let (total_mass, total_cost) = agents
         .iter()
         .fold((0.0, 0.0), |(m, c), a| (m + a.mass, c + a.cost));
+    finish_with_totals(agents, neighbours, labels, total_mass, total_cost)
+}
+
+/// [`finish`] with the totals already summed (by the spread step's bands, in their order).
+pub(crate) fn finish_with_totals(
+    agents: Vec<AgentCell>,
+    neighbours: Vec<(u32, u32)>,
+    labels: Option<Vec<u32>>,
+    total_mass: f64,
+    total_cost: f64,
+) -> CellStats {
     CellStats {
         agents,
         neighbours,
