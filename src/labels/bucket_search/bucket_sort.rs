@@ -16,7 +16,11 @@
 //! index, in input order, to the part of a staging buffer of its bucket *row* (a few hundred
 //! rows: their write fronts fit the L1 cache), and the second sorts each row's agents by
 //! column where the row's records and outputs lie in L1 or L2. Every pass reads and writes
-//! memory in order, at the price of a 24-byte record per agent staged between them.
+//! memory in order, at the price of a 24-byte record per agent staged between them. The
+//! second pass sorts a row into a thread's scratch and streams it to the outputs with
+//! non-temporal stores ([`crate::simd::stream_copy`]): scattered straight into the outputs,
+//! each of their lines was first read from memory only to be overwritten (session 14,
+//! 1024^2 x 10^6 on two threads: 0.92x the step, alternated A/B of 8 rounds).
 
 use glam::DVec2;
 use rayon::prelude::*;
@@ -167,12 +171,18 @@ pub(super) fn sort_into_buckets(
             starts,
         })
         .collect();
-    let by_column =
-        |(r, out): (&Range<usize>, RowOut<'_>)| sort_row(&records[r.clone()], r.start as u32, out);
+    let by_column = |scratch: &mut RowScratch, (r, out): (&Range<usize>, RowOut<'_>)| {
+        sort_row(&records[r.clone()], r.start as u32, out, scratch)
+    };
     if threads == 1 {
-        rows.iter().zip(outs).for_each(by_column);
+        let mut scratch = RowScratch::default();
+        rows.iter()
+            .zip(outs)
+            .for_each(|row| by_column(&mut scratch, row));
     } else {
-        rows.par_iter().zip(outs).for_each(by_column);
+        rows.par_iter()
+            .zip(outs)
+            .for_each_init(RowScratch::default, by_column);
     }
     start[nbx * nby] = n as u32;
     largest
@@ -187,16 +197,33 @@ struct RowOut<'r> {
     starts: &'r mut [u32],
 }
 
+/// A row's sorted outputs before they are streamed to [`RowOut`], kept by a thread from row
+/// to row (a row of a few thousand agents: tens of KB, in L1 or L2).
+#[derive(Default)]
+struct RowScratch {
+    xs: Vec<f64>,
+    ys: Vec<f64>,
+    index: Vec<u32>,
+}
+
 /// Sorts one bucket row's `records` (in input order) by column into `out`, stably;
 /// `out.starts[c]` gets bucket column `c`'s first sorted slot (`first` plus its offset in the
-/// row).
-fn sort_row(records: &[Record], first: u32, out: RowOut<'_>) {
+/// row). The row is sorted into `scratch`, in cache, and then streamed to `out` in order
+/// (non-temporal stores: the outputs, 20 MB at 10^6 agents, are not read into the cache
+/// before they are overwritten, as the scattered stores into them did).
+fn sort_row(records: &[Record], first: u32, out: RowOut<'_>, scratch: &mut RowScratch) {
     let RowOut {
-        xs,
-        ys,
-        index,
+        xs: xs_out,
+        ys: ys_out,
+        index: index_out,
         starts,
     } = out;
+    let n = records.len();
+    let RowScratch { xs, ys, index } = scratch;
+    xs.resize(n, 0.0);
+    ys.resize(n, 0.0);
+    index.resize(n, 0);
+    let (xs, ys, index) = (&mut xs[..n], &mut ys[..n], &mut index[..n]);
     starts.fill(0);
     for r in records {
         starts[r.column as usize] += 1;
@@ -218,6 +245,9 @@ fn sort_row(records: &[Record], first: u32, out: RowOut<'_>) {
     for s in starts.iter_mut() {
         (*s, prev) = (prev + first, *s);
     }
+    crate::simd::stream_copy(xs_out, xs);
+    crate::simd::stream_copy(ys_out, ys);
+    crate::simd::stream_copy(index_out, index);
 }
 
 #[cfg(test)]
