@@ -14,6 +14,7 @@
 //! result is exact, and degenerate swarms cost within a small factor of random ones instead
 //! of a thousand times more (`cargo bench --bench integrate -- degenerate`, BENCHMARKS.md).
 
+mod bucket_map;
 mod bucket_sort;
 mod counting_sort;
 mod kdtree;

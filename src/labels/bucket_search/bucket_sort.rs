@@ -2,7 +2,7 @@
 //! each row, by bucket column.
 //!
 //! Inputs: positions (m, input order), the bucket grid's size (`nbx` columns by `nby` rows)
-//! and a bucket function giving each position its `(column, row)`. Outputs, in the kept
+//! and the [`BucketMap`] giving each position its `(column, row)`. Outputs, in the kept
 //! [`BucketBuffers`]: `start` (`nbx * nby + 1` offsets: bucket `b = row * nbx + column` holds
 //! sorted slots `start[b]..start[b + 1]`), and per sorted slot the position (`xs`, `ys`, the
 //! same bits) and input index (`index`). Invariant: the sort is stable (a bucket's agents
@@ -22,6 +22,7 @@
 //! each of their lines was first read from memory only to be overwritten (session 14,
 //! 1024^2 x 10^6 on two threads: 0.92x the step, alternated A/B of 8 rounds).
 
+use super::bucket_map::BucketMap;
 use glam::DVec2;
 use rayon::prelude::*;
 use std::ops::Range;
@@ -56,33 +57,27 @@ struct Staging(*mut Record);
 // piece has its own range of slots within every row: see `sort_into_buckets`).
 unsafe impl Sync for Staging {}
 
-/// Sorts `positions` into the `nbx x nby` buckets `bucket(p) = (column, row)` (each below
-/// `nbx`, `nby`), into `out` (resized; see the module docs). Returns the largest absolute
-/// coordinate of any position (0 for none), which the caller's rounding slack needs.
-/// `bucket` is called twice per agent (to count, then to place) and must give the same
-/// answer both times: the parallel placement's disjoint writes rest on it.
+/// Sorts `positions` into the `nbx x nby` buckets `map.of(p) = (column, row)` (`map`'s last
+/// column and row `nbx - 1`, `nby - 1`), into `out` (resized; see the module docs). Returns
+/// the largest absolute coordinate of any position (0 for none), which the caller's rounding
+/// slack needs. Each agent's key is computed twice (to count, then to place), the same both
+/// times: the parallel placement's disjoint writes rest on it.
 pub(super) fn sort_into_buckets(
     positions: &[DVec2],
     nbx: usize,
     nby: usize,
-    bucket: impl Fn(&DVec2) -> (u32, u32) + Sync,
+    map: &BucketMap,
     out: &mut BucketBuffers,
 ) -> f64 {
     let n = positions.len();
     assert!(n < u32::MAX as usize, "sort_into_buckets: too many agents");
+    assert!(map.last == DVec2::new((nbx - 1) as f64, (nby - 1) as f64));
     let threads = super::sort_threads(n, PARALLEL_AGENTS);
     let pieces = super::even_ranges(n, threads);
     // Pass 1a: each piece of the input counts its agents per bucket row.
     let count = |r: &Range<usize>| {
         let mut rows = vec![0u32; nby];
-        let mut largest = 0.0f64;
-        for p in &positions[r.clone()] {
-            rows[bucket(p).1 as usize] += 1;
-            // Plain compares (`maxsd`), not `f64::max`'s NaN handling: both skip NaN.
-            let (x, y) = (p.x.abs(), p.y.abs());
-            largest = if x > largest { x } else { largest };
-            largest = if y > largest { y } else { largest };
-        }
+        let largest = map.count_rows(&positions[r.clone()], &mut rows);
         (rows, largest)
     };
     let counts: Vec<(Vec<u32>, f64)> = if threads == 1 {
@@ -127,8 +122,8 @@ pub(super) fn sort_into_buckets(
     let staging = Staging(records.as_mut_ptr());
     let stage = |(r, mut front): (&Range<usize>, Vec<u32>)| {
         let staging = &staging;
-        for (k, p) in r.clone().zip(&positions[r.clone()]) {
-            let (column, row) = bucket(p);
+        map.each(&positions[r.clone()], |k, p, column, row| {
+            let k = r.start + k;
             let slot = &mut front[row as usize];
             let record = Record {
                 x: p.x,
@@ -138,11 +133,11 @@ pub(super) fn sort_into_buckets(
             };
             assert!((*slot as usize) < n);
             // SAFETY: `*slot < n = records.len()`; the pieces' slots of a row are the disjoint
-            // ranges counted in pass 1a (`bucket` gives the same row as it did there), so every slot is written once, by one piece, while
+            // ranges counted in pass 1a (`map` gives the same row as it did there), so every slot is written once, by one piece, while
             // nothing reads `records`; `Record` is `Copy` (nothing is dropped).
             unsafe { *staging.0.add(*slot as usize) = record };
             *slot += 1;
-        }
+        });
     };
     if threads == 1 {
         pieces.iter().zip(fronts).for_each(stage);
@@ -314,11 +309,13 @@ mod tests {
             for k in (3..n).step_by(11) {
                 positions[k] = DVec2::new(5.0 + 1e-3 * xorshift(&mut s), 5.0);
             }
-            let bucket = |p: &DVec2| {
-                let c = ((p.x / 10.0 * nbx as f64).max(0.0) as usize).min(nbx - 1);
-                let r = ((p.y / 10.0 * nby as f64).max(0.0) as usize).min(nby - 1);
-                (c as u32, r as u32)
+            // Buckets of 10 / nbx by 10 / nby m from the origin, clamped at the edges.
+            let map = BucketMap {
+                origin: DVec2::ZERO,
+                per: DVec2::new(nbx as f64 / 10.0, nby as f64 / 10.0),
+                last: DVec2::new((nbx - 1) as f64, (nby - 1) as f64),
             };
+            let bucket = |p: &DVec2| map.of(p);
             let want = reference(&positions, nbx, nby, bucket);
             let largest = positions
                 .iter()
@@ -328,8 +325,7 @@ mod tests {
                     .num_threads(threads)
                     .build()
                     .unwrap();
-                let got =
-                    pool.install(|| sort_into_buckets(&positions, nbx, nby, bucket, &mut kept));
+                let got = pool.install(|| sort_into_buckets(&positions, nbx, nby, &map, &mut kept));
                 assert_eq!(got, largest);
                 assert_eq!(kept.start, want.start, "n {n}, {threads} threads");
                 assert_eq!(kept.index, want.index, "n {n}, {threads} threads");

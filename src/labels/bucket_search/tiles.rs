@@ -20,6 +20,7 @@
 //! scan's bit for bit. The border test keeps a slack far above the rounding of the
 //! bucket assignment.
 
+use super::bucket_map::BucketMap;
 use super::bucket_sort::{sort_into_buckets, BucketBuffers};
 use super::kdtree::KdTree;
 use crate::world::Frame;
@@ -77,21 +78,6 @@ const MAX_SIDE: usize = 32;
 
 /// Lanes of the grouped kernel's largest tile, padded to whole groups.
 const SMALL_LANES: usize = GROUPED_CELLS.next_multiple_of(LANES);
-
-/// The bucket `floor(v)` of a coordinate `v` in buckets, clamped to `0..=last` (NaN to 0):
-/// the same as `(v.max(0.0) as usize).min(last)`, by two plain compares and one conversion
-/// rather than `f64::max`'s NaN handling and a saturating cast (a third of the sort's key
-/// pass at 10^6 agents, which computes this twice per agent).
-#[inline(always)]
-fn bucket_index(v: f64, last: f64) -> u32 {
-    // `>` and `<` are false for NaN, which so becomes 0.
-    let v = if v > 0.0 { v } else { 0.0 };
-    let v = if v < last { v } else { last };
-    debug_assert!((0.0..=last).contains(&v) && last < u32::MAX as f64);
-    // SAFETY: `v` is finite and within `0..=last`, and `last` (a bucket count less one)
-    // fits u32, so the truncation is representable.
-    unsafe { v.to_int_unchecked::<u32>() }
-}
 
 /// The agents in bucket order, with the grid geometry the tiles need.
 pub struct SpatialOrder<'a> {
@@ -212,16 +198,14 @@ impl<'a> SpatialOrder<'a> {
         // most of the key pass, session 7). Its rounding, a few ulps of the coordinate, lies
         // far within `slack`.
         let (per_x, per_y) = (1.0 / (d.x * side as f64), 1.0 / (d.y * side as f64));
-        let (last_x, last_y) = ((nbx - 1) as f64, (nby - 1) as f64);
-        let bucket = |p: &DVec2| {
-            (
-                bucket_index((p.x - x0) * per_x, last_x),
-                bucket_index((p.y - y0) * per_y, last_y),
-            )
+        let map = BucketMap {
+            origin: DVec2::new(x0, y0),
+            per: DVec2::new(per_x, per_y),
+            last: DVec2::new((nbx - 1) as f64, (nby - 1) as f64),
         };
         let n = positions.len();
         let mut buffers = std::mem::take(spare);
-        let largest = sort_into_buckets(positions, nbx, nby, bucket, &mut buffers.sorted);
+        let largest = sort_into_buckets(positions, nbx, nby, &map, &mut buffers.sorted);
         let largest = [
             frame.world.x0,
             frame.world.x1,
