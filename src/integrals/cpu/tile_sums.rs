@@ -101,6 +101,7 @@ pub(crate) fn sum_tile<const COSTS: bool>(
         unsafe {
             match t.width {
                 8 => sum_tile_avx2::<COSTS, 8>(t, psi, w, scale, runs, &mut flush),
+                4 => sum_tile_avx2::<COSTS, 4>(t, psi, w, scale, runs, &mut flush),
                 _ => sum_tile_avx2::<COSTS, 0>(t, psi, w, scale, runs, &mut flush),
             }
         };
@@ -246,7 +247,7 @@ unsafe fn sum_tile_avx2<const COSTS: bool, const WIDTH: usize>(
     flush: &mut impl FnMut(u32, Moments, u32),
 ) {
     use std::arch::x86_64::*;
-    // A tile width known at compile time (the common 8, [`sum_tile`]) unrolls each row.
+    // A tile width known at compile time (the common 8 and 4, [`sum_tile`]) unrolls each row.
     debug_assert!(WIDTH == 0 || WIDTH == t.width);
     let width = if WIDTH > 0 { WIDTH } else { t.width };
     assert!(width <= RUN_LIST && t.d.len() >= width * t.height && t.slot.len() >= t.d.len());
@@ -360,7 +361,7 @@ mod tests {
     }
 
     /// Every way's runs (branching, branch-free portable, AVX2, and the dispatch with its
-    /// unrolled 8-wide rows) equal the reference's bit for bit, on tiles of every width up to
+    /// unrolled 8- and 4-wide rows) equal the reference's bit for bit, on tiles of every width up to
     /// the widest (lists flushed mid-tile), with agents in long runs, alternating every
     /// cell, in random runs, one agent for the whole tile, and zero and tiny densities.
     #[test]
