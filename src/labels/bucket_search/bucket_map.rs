@@ -2,8 +2,9 @@
 //!
 //! Input: positions (m) and the bucket grid (origin, buckets per metre, last column and
 //! row). Output: each position's `(column, row)`, `floor((p - origin) * per)` clamped to
-//! `0..=last` per axis (NaN to 0, infinities to an edge), and, for the sort's first pass,
-//! the count per row and the largest absolute coordinate.
+//! `0..=last` per axis (NaN to 0, infinities to an edge), its sort key within the row (the
+//! column, or with [`BucketMap::quarters`] the column and the bucket's quarter), and, for
+//! the sort's first pass, the count per row and the largest absolute coordinate.
 //!
 //! Invariant: the AVX2 loops give the same keys as [`BucketMap::of`] bit for bit (the same
 //! subtraction and product, no fused multiply-add; `max`/`min` with the constant second
@@ -23,6 +24,10 @@ pub(super) struct BucketMap {
     pub per: DVec2,
     /// The last column and row, as f64.
     pub last: DVec2,
+    /// Whether the sort key splits each bucket in quarters: then [`BucketMap::each`]'s key
+    /// is `4 * column + 2 * upper + right` (`upper`, `right`: whether the position lies in
+    /// the bucket's upper or right half), else the column.
+    pub quarters: bool,
 }
 
 /// `floor(v)` clamped to `0..=last` (NaN to 0): by two plain compares and one conversion
@@ -48,12 +53,29 @@ impl BucketMap {
         )
     }
 
+    /// Position `p`'s sort key within its bucket row (see [`BucketMap::quarters`]) and row.
+    #[inline(always)]
+    pub fn key(&self, p: &DVec2) -> (u32, u32) {
+        let (column, row) = self.of(p);
+        if !self.quarters {
+            return (column, row);
+        }
+        // `floor(2 v)` clamped to `0..=2 last + 1`, less twice the bucket: 0 or 1 for any
+        // `v` (doubling is exact; past the last bucket `2 last + 1`, the outer half).
+        let half = |v: f64, last: f64, at: u32| index(v * 2.0, 2.0 * last + 1.0) - 2 * at;
+        let right = half((p.x - self.origin.x) * self.per.x, self.last.x, column);
+        let upper = half((p.y - self.origin.y) * self.per.y, self.last.y, row);
+        (4 * column + 2 * upper + right, row)
+    }
+
     /// Whether the AVX2 loops can run (the CPU has AVX2, and the last column and row fit the
     /// i32 of its truncation).
     fn vectors(&self) -> bool {
         #[cfg(target_arch = "x86_64")]
         {
-            self.last.max_element() < i32::MAX as f64 && std::arch::is_x86_feature_detected!("avx2")
+            // The keys, up to `4 last + 3`, fit the vectors' i32.
+            self.last.max_element() < (i32::MAX / 4 - 1) as f64
+                && std::arch::is_x86_feature_detected!("avx2")
         }
         #[cfg(not(target_arch = "x86_64"))]
         false
@@ -70,13 +92,19 @@ impl BucketMap {
         count_rows_plain(self, positions, rows, 0.0)
     }
 
-    /// Calls `visit(k, p, column, row)` for each position `p` of `positions`, `k` its index
-    /// there, in order.
+    /// Calls `visit(k, p, key, row)` for each position `p` of `positions`, `k` its index
+    /// there, in order, with its [`BucketMap::key`].
     pub fn each(&self, positions: &[DVec2], visit: impl FnMut(usize, &DVec2, u32, u32)) {
         #[cfg(target_arch = "x86_64")]
         if self.vectors() {
             // SAFETY: the CPU has AVX2 (`vectors`).
-            return unsafe { self.each_avx2(positions, visit) };
+            return unsafe {
+                if self.quarters {
+                    self.each_avx2::<true>(positions, visit)
+                } else {
+                    self.each_avx2::<false>(positions, visit)
+                }
+            };
         }
         each_plain(self, positions, 0, visit);
     }
@@ -125,7 +153,7 @@ impl BucketMap {
     /// The CPU must support AVX2.
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
-    unsafe fn each_avx2(
+    unsafe fn each_avx2<const QUARTERS: bool>(
         &self,
         positions: &[DVec2],
         mut visit: impl FnMut(usize, &DVec2, u32, u32),
@@ -144,6 +172,20 @@ impl BucketMap {
                 let y = _mm256_unpackhi_pd(a, b);
                 let col = keys(x, self.origin.x, self.per.x, self.last.x);
                 let row = keys(y, self.origin.y, self.per.y, self.last.y);
+                let col = if QUARTERS {
+                    // As `key`: the halves from `floor(2 v)` (`v` times two is `(p - o)`
+                    // times `2 per`, bit for bit), less twice the bucket.
+                    let (px, py) = (2.0 * self.per.x, 2.0 * self.per.y);
+                    let (lx, ly) = (2.0 * self.last.x + 1.0, 2.0 * self.last.y + 1.0);
+                    let right =
+                        _mm_sub_epi32(keys(x, self.origin.x, px, lx), _mm_slli_epi32::<1>(col));
+                    let upper =
+                        _mm_sub_epi32(keys(y, self.origin.y, py, ly), _mm_slli_epi32::<1>(row));
+                    let quarter = _mm_add_epi32(_mm_slli_epi32::<1>(upper), right);
+                    _mm_add_epi32(_mm_slli_epi32::<2>(col), quarter)
+                } else {
+                    col
+                };
                 _mm_storeu_si128(c.as_mut_ptr().cast::<__m128i>(), col);
                 _mm_storeu_si128(r.as_mut_ptr().cast::<__m128i>(), row);
             }
@@ -201,8 +243,8 @@ fn each_plain(
     mut visit: impl FnMut(usize, &DVec2, u32, u32),
 ) {
     for (k, p) in positions.iter().enumerate() {
-        let (column, row) = map.of(p);
-        visit(first + k, p, column, row);
+        let (key, row) = map.key(p);
+        visit(first + k, p, key, row);
     }
 }
 
@@ -215,10 +257,11 @@ mod tests {
     /// row counts and largest coordinate.
     #[test]
     fn vector_keys_equal_the_plain_ones() {
-        let map = BucketMap {
+        let plain = BucketMap {
             origin: DVec2::new(-1.5, 2.0),
             per: DVec2::new(1.0 / 0.7, 3.0),
             last: DVec2::new(19.0, 40.0),
+            quarters: false,
         };
         let mut values = vec![
             f64::NAN,
@@ -242,7 +285,13 @@ mod tests {
             s ^= s << 17;
             values[(s % values.len() as u64) as usize]
         };
-        for n in [0, 1, 3, 4, 5, 8, 1001] {
+        for (n, map) in [0, 1, 3, 4, 5, 8, 1001].into_iter().flat_map(|n| {
+            let quartered = BucketMap {
+                quarters: true,
+                ..plain
+            };
+            [(n, plain), (n, quartered)]
+        }) {
             let positions: Vec<DVec2> = (0..n).map(|_| DVec2::new(next(), next())).collect();
             let mut want = Vec::new();
             each_plain(&map, &positions, 0, |k, p, c, r| want.push((k, *p, c, r)));
@@ -257,6 +306,21 @@ mod tests {
                     bits(positions[g.0]),
                     "n {n}: the position visited"
                 );
+            }
+            for (_, p, key, row) in &got {
+                // The key is the column (times four, plus the quarter) of `of`.
+                let (column, r) = map.of(p);
+                assert_eq!(*row, r);
+                let split = if map.quarters { 4 } else { 1 };
+                assert_eq!(key / split, column, "{p}");
+                if map.quarters {
+                    // The quarter by the halves' own compares, where `p` is clearly inside.
+                    let v = (*p - map.origin) * map.per;
+                    if v.is_finite() && v.cmpge(DVec2::ZERO).all() && v.cmplt(map.last).all() {
+                        let half = |v: f64| (v.fract() >= 0.5) as u32;
+                        assert_eq!(key % 4, 2 * half(v.y) + half(v.x), "{p}");
+                    }
+                }
             }
             let (mut a, mut b) = (vec![0u32; 41], vec![0u32; 41]);
             let top = count_rows_plain(&map, &positions, &mut a, 0.0);

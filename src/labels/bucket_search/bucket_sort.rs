@@ -48,6 +48,9 @@ pub(super) struct BucketBuffers {
     pub xs: Vec<f64>,
     pub ys: Vec<f64>,
     pub index: Vec<u32>,
+    /// With [`BucketMap::quarters`], the sorted slots of quarter `q` of bucket `b`:
+    /// `quarters[4 b + q]..quarters[4 b + q + 1]` (empty otherwise).
+    pub quarters: Vec<u32>,
     records: Vec<Record>,
 }
 
@@ -105,6 +108,7 @@ pub(super) fn sort_into_buckets(
         xs,
         ys,
         index,
+        quarters,
         records,
     } = out;
     for v in [&mut *xs, &mut *ys] {
@@ -153,17 +157,23 @@ pub(super) fn sort_into_buckets(
     let xs = super::split_by(xs, &rows);
     let ys = super::split_by(ys, &rows);
     let index = super::split_by(index, &rows);
+    let split = if map.quarters { 4 } else { 1 };
+    quarters.resize(if map.quarters { 4 * nbx * nby + 1 } else { 0 }, 0);
     let starts = start[..nbx * nby].chunks_mut(nbx);
+    let mut quartered: Vec<&mut [u32]> = quarters.chunks_mut(4 * nbx).take(nby).collect();
+    quartered.resize_with(nby, Default::default);
     let outs: Vec<RowOut<'_>> = xs
         .into_iter()
         .zip(ys)
         .zip(index)
-        .zip(starts)
-        .map(|(((xs, ys), index), starts)| RowOut {
+        .zip(starts.zip(quartered))
+        .map(|(((xs, ys), index), (starts, quarters))| RowOut {
             xs,
             ys,
             index,
             starts,
+            quarters,
+            split,
         })
         .collect();
     let by_column = |scratch: &mut RowScratch, (r, out): (&Range<usize>, RowOut<'_>)| {
@@ -180,16 +190,22 @@ pub(super) fn sort_into_buckets(
             .for_each_init(RowScratch::default, by_column);
     }
     start[nbx * nby] = n as u32;
+    if let Some(end) = quarters.last_mut() {
+        *end = n as u32;
+    }
     largest
 }
 
 /// One bucket row's part of the outputs: its sorted slots' positions and input indices,
-/// and its buckets' starts.
+/// its buckets' starts and, where the keys split buckets in quarters (`split` 4, else 1),
+/// the quarters' starts.
 struct RowOut<'r> {
     xs: &'r mut [f64],
     ys: &'r mut [f64],
     index: &'r mut [u32],
     starts: &'r mut [u32],
+    quarters: &'r mut [u32],
+    split: usize,
 }
 
 /// A row's sorted outputs before they are streamed to [`RowOut`], kept by a thread from row
@@ -199,11 +215,13 @@ struct RowScratch {
     xs: Vec<f64>,
     ys: Vec<f64>,
     index: Vec<u32>,
+    /// Each key's start within the row.
+    keys: Vec<u32>,
 }
 
-/// Sorts one bucket row's `records` (in input order) by column into `out`, stably;
-/// `out.starts[c]` gets bucket column `c`'s first sorted slot (`first` plus its offset in the
-/// row). The row is sorted into `scratch`, in cache, and then streamed to `out` in order
+/// Sorts one bucket row's `records` (in input order) by key (column, or column and quarter)
+/// into `out`, stably; `out.starts[c]` gets bucket column `c`'s first sorted slot (`first`
+/// plus its offset in the row), and `out.quarters[4 c + q]` quarter `q`'s where split. The row is sorted into `scratch`, in cache, and then streamed to `out` in order
 /// (non-temporal stores: the outputs, 20 MB at 10^6 agents, are not read into the cache
 /// before they are overwritten, as the scattered stores into them did).
 fn sort_row(records: &[Record], first: u32, out: RowOut<'_>, scratch: &mut RowScratch) {
@@ -211,14 +229,23 @@ fn sort_row(records: &[Record], first: u32, out: RowOut<'_>, scratch: &mut RowSc
         xs: xs_out,
         ys: ys_out,
         index: index_out,
-        starts,
+        starts: bucket_starts,
+        quarters,
+        split,
     } = out;
     let n = records.len();
-    let RowScratch { xs, ys, index } = scratch;
+    let RowScratch {
+        xs,
+        ys,
+        index,
+        keys,
+    } = scratch;
     xs.resize(n, 0.0);
     ys.resize(n, 0.0);
     index.resize(n, 0);
+    keys.resize(bucket_starts.len() * split, 0);
     let (xs, ys, index) = (&mut xs[..n], &mut ys[..n], &mut index[..n]);
+    let starts = &mut keys[..];
     starts.fill(0);
     for r in records {
         starts[r.column as usize] += 1;
@@ -240,6 +267,12 @@ fn sort_row(records: &[Record], first: u32, out: RowOut<'_>, scratch: &mut RowSc
     for s in starts.iter_mut() {
         (*s, prev) = (prev + first, *s);
     }
+    for (b, q) in bucket_starts.iter_mut().zip(starts.chunks_exact(split)) {
+        *b = q[0];
+    }
+    if split > 1 {
+        quarters.copy_from_slice(starts);
+    }
     crate::simd::stream_copy(xs_out, xs);
     crate::simd::stream_copy(ys_out, ys);
     crate::simd::stream_copy(index_out, index);
@@ -249,31 +282,29 @@ fn sort_row(records: &[Record], first: u32, out: RowOut<'_>, scratch: &mut RowSc
 mod tests {
     use super::*;
 
-    /// A stable sort by bucket, the plain way: the reference the two passes must equal.
-    fn reference(
-        positions: &[DVec2],
-        nbx: usize,
-        nby: usize,
-        bucket: impl Fn(&DVec2) -> (u32, u32),
-    ) -> BucketBuffers {
+    /// A stable sort by bucket (and quarter, where the map splits them), the plain way: the
+    /// reference the two passes must equal.
+    fn reference(positions: &[DVec2], nbx: usize, nby: usize, map: &BucketMap) -> BucketBuffers {
+        let split = if map.quarters { 4 } else { 1 };
         let key = |p: &DVec2| {
-            let (c, r) = bucket(p);
-            r as usize * nbx + c as usize
+            let (k, r) = map.key(p);
+            r as usize * nbx * split + k as usize
         };
         let mut order: Vec<u32> = (0..positions.len() as u32).collect();
         order.sort_by_key(|&k| key(&positions[k as usize]));
-        let mut start = vec![0u32; nbx * nby + 1];
+        let mut keys = vec![0u32; nbx * nby * split + 1];
         for p in positions {
-            start[key(p) + 1] += 1;
+            keys[key(p) + 1] += 1;
         }
-        for b in 0..nbx * nby {
-            start[b + 1] += start[b];
+        for b in 0..nbx * nby * split {
+            keys[b + 1] += keys[b];
         }
         BucketBuffers {
-            start,
+            start: keys.iter().step_by(split).copied().collect(),
             xs: order.iter().map(|&k| positions[k as usize].x).collect(),
             ys: order.iter().map(|&k| positions[k as usize].y).collect(),
             index: order,
+            quarters: if map.quarters { keys } else { Vec::new() },
             records: Vec::new(),
         }
     }
@@ -310,25 +341,37 @@ mod tests {
                 positions[k] = DVec2::new(5.0 + 1e-3 * xorshift(&mut s), 5.0);
             }
             // Buckets of 10 / nbx by 10 / nby m from the origin, clamped at the edges.
-            let map = BucketMap {
+            let plain = BucketMap {
                 origin: DVec2::ZERO,
                 per: DVec2::new(nbx as f64 / 10.0, nby as f64 / 10.0),
                 last: DVec2::new((nbx - 1) as f64, (nby - 1) as f64),
+                quarters: false,
             };
-            let bucket = |p: &DVec2| map.of(p);
-            let want = reference(&positions, nbx, nby, bucket);
+            let quartered = BucketMap {
+                quarters: true,
+                ..plain
+            };
             let largest = positions
                 .iter()
                 .fold(0.0f64, |m, p| m.max(p.x.abs()).max(p.y.abs()));
-            for threads in [1, 2, 3] {
+            for (map, threads) in [
+                (plain, 1),
+                (plain, 2),
+                (plain, 3),
+                (quartered, 1),
+                (quartered, 3),
+            ] {
+                let want = reference(&positions, nbx, nby, &map);
                 let pool = rayon::ThreadPoolBuilder::new()
                     .num_threads(threads)
                     .build()
                     .unwrap();
                 let got = pool.install(|| sort_into_buckets(&positions, nbx, nby, &map, &mut kept));
                 assert_eq!(got, largest);
-                assert_eq!(kept.start, want.start, "n {n}, {threads} threads");
-                assert_eq!(kept.index, want.index, "n {n}, {threads} threads");
+                let what = format!("n {n}, {threads} threads, quarters {}", map.quarters);
+                assert_eq!(kept.start, want.start, "{what}");
+                assert_eq!(kept.quarters, want.quarters, "{what}");
+                assert_eq!(kept.index, want.index, "{what}");
                 assert_eq!(kept.xs, want.xs);
                 assert_eq!(kept.ys, want.ys);
             }

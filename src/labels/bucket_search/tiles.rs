@@ -13,7 +13,10 @@
 //! and picks each cell's nearest among them (in blocks of cells, [`blocks`]). That answer is certain when it is nearer than
 //! the border of the 3x3 block (every agent outside the block lies beyond it); otherwise rings
 //! of buckets farther out are searched, and past a small budget (and for every cell of a block
-//! crowded with agents) the exact k-d tree decides.
+//! crowded with agents) the exact k-d tree decides. Where the f32 kernel's narrowed windows
+//! stay clear of the neighbours' far halves (4 x 4 tiles at about one agent a cell), the sort
+//! also orders each bucket's agents by quarter, and the kernel scans only the block's
+//! quarters that reach into the window ([`quarters`]).
 //!
 //! Invariants: distances are `(c - p).length_squared()` in f64 metres with `c` exactly
 //! [`Frame::cell_centre`], ties go to the lower input index, so the labels equal a brute-force
@@ -32,6 +35,7 @@ use std::sync::OnceLock;
 mod blocks;
 mod keyed;
 mod narrow;
+mod quarters;
 mod tile;
 mod window;
 
@@ -101,6 +105,11 @@ pub struct SpatialOrder<'a> {
     slack: f64,
     /// Whether the tiles try the f32 kernel first ([`narrow`]).
     f32_tiles: bool,
+    /// Where the sort split buckets in quarters ([`quarters`]), their sorted slots (empty
+    /// otherwise), and each bucket column's and row's middle (m).
+    quarters: Vec<u32>,
+    mid_x: Vec<f64>,
+    mid_y: Vec<f64>,
     /// How far past a tile's cells the f32 kernel takes candidates (m; infinite: the whole
     /// block), [`window::narrow_reach`].
     narrow_reach: f64,
@@ -198,12 +207,25 @@ impl<'a> SpatialOrder<'a> {
         // most of the key pass, session 7). Its rounding, a few ulps of the coordinate, lies
         // far within `slack`.
         let (per_x, per_y) = (1.0 / (d.x * side as f64), 1.0 / (d.y * side as f64));
+        let n = positions.len();
+        // The f32 kernel takes tiles of more than FEWEST_CELLS cells, and 4 x 4 ones whose
+        // blocks are large (where its narrowed window drops most candidates).
+        let mean_block = 9.0 * (side * side) as f64 * n as f64 / (w * h) as f64;
+        let f32_tiles = narrow::available(n)
+            && (side * side > narrow::FEWEST_CELLS
+                || (side * side == narrow::FEWEST_CELLS && mean_block > F32_BLOCK_AGENTS));
+        let narrow_reach = if f32_tiles {
+            let area = (frame.world.x1 - x0) * (frame.world.y1 - y0);
+            window::narrow_reach(n, area, side, d.x.min(d.y))
+        } else {
+            f64::INFINITY
+        };
         let map = BucketMap {
             origin: DVec2::new(x0, y0),
             per: DVec2::new(per_x, per_y),
             last: DVec2::new((nbx - 1) as f64, (nby - 1) as f64),
+            quarters: quarters::worth_it(narrow_reach, side, d.x.min(d.y)),
         };
-        let n = positions.len();
         let mut buffers = std::mem::take(spare);
         let largest = sort_into_buckets(positions, nbx, nby, &map, &mut buffers.sorted);
         let largest = [
@@ -224,20 +246,17 @@ impl<'a> SpatialOrder<'a> {
                 return None;
             }
         }
-        // The f32 kernel takes tiles of more than FEWEST_CELLS cells, and 4 x 4 ones whose
-        // blocks are large (where its narrowed window drops most candidates).
-        let mean_block = 9.0 * (side * side) as f64 * n as f64 / (w * h) as f64;
-        let f32_tiles = narrow::available(n)
-            && (side * side > narrow::FEWEST_CELLS
-                || (side * side == narrow::FEWEST_CELLS && mean_block > F32_BLOCK_AGENTS));
         let BucketBuffers {
             start,
             xs,
             ys,
             index,
+            quarters,
             ..
         } = &mut buffers.sorted;
         let (start, xs, ys, index) = (take(start), take(xs), take(ys), take(index));
+        let quarters = take(quarters);
+        let middle = |o: f64, b: usize, d: f64| o + (b as f64 + 0.5) * (side as f64 * d);
         Some(SpatialOrder {
             positions,
             side,
@@ -253,12 +272,18 @@ impl<'a> SpatialOrder<'a> {
             border_y: (0..=nby).map(|b| y0 + (b * side) as f64 * d.y).collect(),
             slack: 1e-9 * side as f64 * d.x.max(d.y) + 1e-13 * largest,
             f32_tiles,
-            narrow_reach: if f32_tiles {
-                let area = (frame.world.x1 - x0) * (frame.world.y1 - y0);
-                window::narrow_reach(n, area, side, d.x.min(d.y))
+            mid_x: if quarters.is_empty() {
+                Vec::new()
             } else {
-                f64::INFINITY
+                (0..nbx).map(|b| middle(x0, b, d.x)).collect()
             },
+            mid_y: if quarters.is_empty() {
+                Vec::new()
+            } else {
+                (0..nby).map(|b| middle(y0, b, d.y)).collect()
+            },
+            quarters,
+            narrow_reach,
             crowded: if f32_tiles {
                 CROWDED.max((3.0 * mean_block) as usize)
             } else {
@@ -273,6 +298,7 @@ impl<'a> SpatialOrder<'a> {
     pub fn into_buffers(self) -> OrderBuffers {
         let mut buffers = self.staging;
         buffers.sorted.start = self.start;
+        buffers.sorted.quarters = self.quarters;
         buffers.sorted.xs = self.xs;
         buffers.sorted.ys = self.ys;
         buffers.sorted.index = self.index;
@@ -356,7 +382,8 @@ impl<'a> SpatialOrder<'a> {
                         Window::ALL
                     };
                     let cells = (&ci, &cj);
-                    let by_f32 = self.tile_nearest(cells, &spans, &filter, distances, &mut tile);
+                    let by_f32 =
+                        self.tile_nearest(cells, &spans, &filter, distances, &mut tile, (bx, by));
                     if by_f32 && filter != Window::ALL {
                         window = filter;
                     }
@@ -466,6 +493,7 @@ impl<'a> SpatialOrder<'a> {
         filter: &Window,
         distances: bool,
         tile: &mut Tile,
+        (bx, by): (usize, usize),
     ) -> bool {
         let cells = ci.len() * cj.len();
         // `from_fn`, not `[Range; 3]::map`, which stayed an out-of-line call per tile.
@@ -485,7 +513,17 @@ impl<'a> SpatialOrder<'a> {
             let sorted = (&self.xs[..], &self.ys[..]);
             let scratch = &mut tile.narrow;
             let ask = (filter, distances);
-            if narrow::nearest((cols, rows), &blocks, sorted, ask, scratch, answers) {
+            // Only the block's quarters that reach into the filter, where the sort split
+            // the buckets (the kernel compares the same candidates: the others lie outside).
+            let mut parts: [Range<usize>; quarters::MOST_SPANS] = Default::default();
+            let candidates = if self.quarters.is_empty() {
+                &spans[..]
+            } else {
+                let found = self.quarter_spans(bx, by, filter, &mut parts);
+                &parts[..found]
+            };
+            let proven = narrow::nearest((cols, rows), candidates, sorted, ask, scratch, answers);
+            if proven {
                 return true;
             }
         }

@@ -3,8 +3,9 @@
 //! distance is then recomputed in f64. Cells within the margin (exact or near ties,
 //! duplicates, lattice-aligned swarms) send the tile back to the f64 kernels.
 //!
-//! Inputs: a tile's column and row centres (f64 m, [`Frame::cell_centre`]'s bits), the
-//! block's spans of candidates (sorted order). Output, per cell row-major: the squared
+//! Inputs: a tile's column and row centres (f64 m, [`Frame::cell_centre`]'s bits), ranges
+//! of sorted indices of candidates (the block's, or its quarters within the window:
+//! [`super::quarters`]). Output, per cell row-major: the squared
 //! distance `ex * ex + ey * ey` in f64 (no fused multiply-add: brute force's bits) and the
 //! candidate's sorted index, or `false` when some cell's f32 answer is not proven.
 //!
@@ -59,8 +60,8 @@
 //!
 //! [`Frame::cell_centre`]: crate::world::Frame::cell_centre
 
-use super::blocks::Span;
 use super::window::Window;
+use std::ops::Range;
 
 /// Tiles of more cells than this take the f32 kernel (see the module docs), and tiles of
 /// exactly this many where their blocks are large ([`super::SpatialOrder`]'s `f32_tiles`).
@@ -188,8 +189,8 @@ pub(super) fn available(agents: usize) -> bool {
     }
 }
 
-/// Each cell's nearest candidate of `spans` (sorted indices into `xs`, `ys`, the positions
-/// in sorted order) inside `filter` (the others are not compared) over the tile with column
+/// Each cell's nearest candidate of `spans` (ranges of sorted indices into `xs`, `ys`, the
+/// positions in sorted order; any order of ranges) inside `filter` (the others are not compared) over the tile with column
 /// centres `cols` and row centres `rows`, into `d` and `slot` (row-major, at least
 /// `cols.len() * rows.len()` rounded up to a multiple of four, the entries past the cells
 /// written with copies), when every cell's f32 answer is proven (returns true); else returns
@@ -199,7 +200,7 @@ pub(super) fn available(agents: usize) -> bool {
 /// [`available`]`(xs.len())`.
 pub(super) fn nearest(
     (cols, rows): (&[f64], &[f64]),
-    spans: &[Span<'_>],
+    spans: &[Range<usize>],
     (xs, ys): (&[f64], &[f64]),
     (filter, exact): (&Window, bool),
     n: &mut Narrow,
@@ -232,7 +233,7 @@ pub(super) fn nearest(
 #[target_feature(enable = "avx2,fma")]
 unsafe fn nearest_avx2(
     (cols, rows): (&[f64], &[f64]),
-    spans: &[Span<'_>],
+    spans: &[Range<usize>],
     (xs, ys): (&[f64], &[f64]),
     (filter, exact): (&Window, bool),
     n: &mut Narrow,
@@ -243,7 +244,7 @@ unsafe fn nearest_avx2(
     let cells = w * h;
     let padded = cells.next_multiple_of(4);
     assert!(d.len() >= padded && slot.len() >= padded && cells > 0);
-    let total: usize = spans.iter().map(|s| s.x.len()).sum();
+    let total: usize = spans.iter().map(|s| s.len()).sum();
     if w > WIDE || h > WIDE || total == 0 {
         return false;
     }
@@ -262,15 +263,16 @@ unsafe fn nearest_avx2(
         |x: f64, y: f64| x >= filter.x0 && x <= filter.x1 && y >= filter.y0 && y <= filter.y1;
     let mut m = 0;
     for s in spans {
-        let len = s.x.len();
-        debug_assert!(s.first + len <= xs.len() && std::ptr::eq(s.x.as_ptr(), &xs[s.first]));
+        let len = s.len();
+        // Within `xs` and `ys` (the one-by-one tail indexes them, checked).
+        debug_assert!(s.end <= xs.len().min(ys.len()));
         for k in (0..len).step_by(4) {
             // A group stores four lanes from `m`: more kept candidates than the scratch
             // holds send the tile to the f64 kernels.
             if m + 4 > CAP {
                 return false;
             }
-            let from = s.first + k;
+            let from = s.start + k;
             let lanes = (len - k).min(4);
             if from + 4 <= xs.len().min(ys.len()) {
                 // SAFETY: `from + 4` is within `xs` and `ys`; `m + 4 <= CAP` (checked above;
@@ -502,15 +504,8 @@ mod tests {
     }
 
     impl Case {
-        fn spans(&self) -> [Span<'_>; 3] {
-            std::array::from_fn(|t| {
-                let r = self.cuts[t]..self.cuts[t + 1];
-                Span {
-                    x: &self.xs[r.clone()],
-                    y: &self.ys[r.clone()],
-                    first: r.start,
-                }
-            })
+        fn spans(&self) -> [Range<usize>; 3] {
+            std::array::from_fn(|t| self.cuts[t]..self.cuts[t + 1])
         }
 
         /// Runs the f32 kernel on the candidates inside `filter`; where it proves its

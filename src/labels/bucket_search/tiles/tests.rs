@@ -309,6 +309,7 @@ fn dense_swarms_take_f32_four_by_four_tiles_and_match_brute_force() {
             if narrow::available(n) {
                 assert_eq!(order.side, 4, "{name} {per_cell}");
                 assert!(order.f32_tiles && order.narrow_reach.is_finite());
+                assert!(!order.quarters.is_empty(), "{name} {per_cell}: quarters");
             }
             let want = brute(&frame, p);
             let exact = tiled_with(&frame, &order, true);
