@@ -77,6 +77,20 @@ const QUARTER_RANGES: [&[(u8, u8)]; 16] = {
     R
 };
 
+/// The halves (bit 0: lower or left, bit 1: upper or right) block column or row `at` keeps
+/// for a tile at `tile` along the same axis, whose window spans `lo..=hi` there (`mid`: each
+/// bucket's middle): a neighbour keeps only its near half where the window stops short of
+/// its middle by more than the slack `s`.
+fn kept_halves(at: usize, tile: usize, (lo, hi): (f64, f64), mid: &[f64], s: f64) -> usize {
+    if at + 1 == tile && lo > mid[at] + s {
+        0b10
+    } else if at == tile + 1 && hi < mid[at] - s {
+        0b01
+    } else {
+        0b11
+    }
+}
+
 impl SpatialOrder<'_> {
     /// The ranges of sorted indices of tile `(bx, by)`'s block quarters that may hold agents
     /// inside `filter`, into `out`; returns how many (see the module docs). Only where the
@@ -123,27 +137,8 @@ impl SpatialOrder<'_> {
             }
             return found;
         }
-        // The halves (bit 0: lower or left, bit 1: upper or right) each block column and row
-        // keeps: a neighbour keeps only its near half where the window stops short of its
-        // middle.
-        let columns = |x: usize| -> usize {
-            if x + 1 == bx && filter.x0 > self.mid_x[x] + s {
-                0b10
-            } else if x == bx + 1 && filter.x1 < self.mid_x[x] - s {
-                0b01
-            } else {
-                0b11
-            }
-        };
-        let rows = |y: usize| -> usize {
-            if y + 1 == by && filter.y0 > self.mid_y[y] + s {
-                0b10
-            } else if y == by + 1 && filter.y1 < self.mid_y[y] - s {
-                0b01
-            } else {
-                0b11
-            }
-        };
+        let columns = |x: usize| kept_halves(x, bx, (filter.x0, filter.x1), &self.mid_x, s);
+        let rows = |y: usize| kept_halves(y, by, (filter.y0, filter.y1), &self.mid_y, s);
         let mut found = 0;
         for y in by.saturating_sub(1)..=(by + 1).min(self.nby - 1) {
             let keep_rows = rows(y);
