@@ -248,6 +248,10 @@ pub(crate) struct SpreadSums {
     cells: Vec<u32>,
     /// Sorted index of every cell's nearest agent, row-major, when the step asked for labels.
     pub labels: Vec<u32>,
+    /// Each band's kept-aside runs, kept (cleared, not freed) between steps: a band's list
+    /// grown afresh every step had the allocator trim and fault in its pages again (with
+    /// the sort's row scratch, about 170 page faults a step at 1024^2 x 10^6, session 16).
+    asides: Vec<Vec<Aside>>,
 }
 
 /// How many agents ahead of its store [`integrate_spatial`] asks for the cache lines of an
@@ -313,7 +317,9 @@ pub(crate) fn integrate_spatial(
         acc,
         cells: counts,
         labels,
+        asides,
     } = sums;
+    asides.resize_with(bands.len(), Vec::new);
     // Only the lengths are set here (kept from the last step at the same N); every band
     // zeroes its own accumulators, in parallel and just before it sums into them.
     let owned: Vec<Range<usize>> = bands
@@ -363,6 +369,10 @@ pub(crate) fn integrate_spatial(
     band_counts.resize_with(owned.len(), Default::default);
     let grids = split_by(labels, &cells);
     type Band<'b> = (&'b mut [Moments], &'b mut [u32]);
+    type BandJob<'b> = (
+        ((&'b Range<usize>, Band<'b>), &'b mut [u32]),
+        &'b mut Vec<Aside>,
+    );
     let shared = BandInputs {
         order,
         psi,
@@ -371,21 +381,25 @@ pub(crate) fn integrate_spatial(
         results: &results,
         rule: &rule,
     };
-    let band = |((mine, (acc, counts)), labels): ((&Range<usize>, Band<'_>), &mut [u32])| {
+    let band = |(((mine, (acc, counts)), labels), aside): BandJob<'_>| {
+        aside.clear();
         if costs {
-            sum_band::<true>(&shared, mine.clone(), (acc, counts), labels)
+            sum_band::<true>(&shared, mine.clone(), (acc, counts), labels, aside)
         } else {
-            sum_band::<false>(&shared, mine.clone(), (acc, counts), labels)
+            sum_band::<false>(&shared, mine.clone(), (acc, counts), labels, aside)
         }
     };
     let pieces: Vec<Band<'_>> = accs.into_iter().zip(band_counts).collect();
-    let parts: Vec<(Vec<Aside>, SpreadTotals)> =
-        bands.par_iter().zip(pieces).zip(grids).map(band).collect();
+    let parts: Vec<SpreadTotals> = bands
+        .par_iter()
+        .zip(pieces)
+        .zip(grids)
+        .zip(&mut asides[..])
+        .map(band)
+        .collect();
     // The bands' totals in band order (fixed by the grid and N, not the thread count).
-    let mut totals = parts
-        .iter()
-        .fold(SpreadTotals::default(), |t, (_, b)| t.plus(b));
-    let parts: Vec<Vec<Aside>> = parts.into_iter().map(|(a, _)| a).collect();
+    let mut totals = parts.iter().fold(SpreadTotals::default(), |t, b| t.plus(b));
+    let parts = &asides[..];
     for (s, a, cells) in parts.iter().flatten() {
         acc[*s as usize].add(a);
         if costs {
@@ -445,15 +459,16 @@ struct BandInputs<'a, 'o> {
 /// One band of [`integrate_spatial`]: labels and sums bucket rows `mine` into its agents'
 /// accumulators `acc` (and, with `COSTS`, cell counts `counts`; without, the accumulators'
 /// last lane counts the cells), finishes its agents into their results at their input
-/// indices, and returns the runs it found owned by agents of other bands, with the totals of
-/// the results it stored (in sorted order). Generic over
+/// indices, pushes to `aside` (empty) the runs it found owned by agents of other bands, and
+/// returns the totals of the results it stored (in sorted order). Generic over
 /// `COSTS` so that each run's flush stays inlined in the tile sums.
 fn sum_band<const COSTS: bool>(
     inputs: &BandInputs<'_, '_>,
     mine: Range<usize>,
     (acc, counts): (&mut [Moments], &mut [u32]),
     labels: &mut [u32],
-) -> (Vec<Aside>, SpreadTotals) {
+    aside: &mut Vec<Aside>,
+) -> SpreadTotals {
     let BandInputs {
         order,
         psi,
@@ -467,7 +482,6 @@ fn sum_band<const COSTS: bool>(
     acc.fill(Moments::default());
     counts.fill(0);
     let from = order.sorted_range(mine.clone()).start;
-    let mut aside: Vec<Aside> = Vec::new();
     let mut runs = RunList::default();
     // Without costs `sum`'s last lane is the run's count (`cells` is 0, `counts` empty).
     let mut flush = |s: u32, sum: Moments, cells: u32| {
@@ -502,5 +516,5 @@ fn sum_band<const COSTS: bool>(
         // `Copy`, so overwriting the old value drops nothing.
         unsafe { *results.0.add(k) = cell };
     }
-    (aside, totals)
+    totals
 }

@@ -26,6 +26,7 @@ use super::bucket_map::BucketMap;
 use glam::DVec2;
 use rayon::prelude::*;
 use std::ops::Range;
+use std::sync::Mutex;
 
 /// Below this many agents the sort runs on the calling thread.
 const PARALLEL_AGENTS: usize = 1 << 15;
@@ -52,6 +53,11 @@ pub(super) struct BucketBuffers {
     /// `quarters[4 b + q]..quarters[4 b + q + 1]` (empty otherwise).
     pub quarters: Vec<u32>,
     records: Vec<Record>,
+    /// Each thread's [`RowScratch`] (by rayon thread index; the last for a caller outside
+    /// the pool), kept between steps: a scratch made afresh for every piece of rayon's split
+    /// grew by reallocation, and the allocator's trimming made the pages fault in again
+    /// each step (most of about 170 page faults a step at 1024^2 x 10^6, session 16).
+    scratch: Vec<Mutex<RowScratch>>,
 }
 
 /// Where the first pass writes its records: shared between threads only as a base pointer.
@@ -110,6 +116,7 @@ pub(super) fn sort_into_buckets(
         index,
         quarters,
         records,
+        scratch,
     } = out;
     for v in [&mut *xs, &mut *ys] {
         crate::huge_pages::reserve(v, n);
@@ -179,15 +186,23 @@ pub(super) fn sort_into_buckets(
     let by_column = |scratch: &mut RowScratch, (r, out): (&Range<usize>, RowOut<'_>)| {
         sort_row(&records[r.clone()], r.start as u32, out, scratch)
     };
+    let pool = rayon::current_num_threads();
+    scratch.resize_with(pool + 1, Default::default);
+    let scratch = &scratch[..];
+    let mine = || {
+        let at = rayon::current_thread_index().map_or(pool, |t| t.min(pool));
+        // A poisoned lock only means a panic mid-row: the scratch is overwritten anyway.
+        scratch[at].lock().unwrap_or_else(|e| e.into_inner())
+    };
     if threads == 1 {
-        let mut scratch = RowScratch::default();
+        let mut scratch = mine();
         rows.iter()
             .zip(outs)
             .for_each(|row| by_column(&mut scratch, row));
     } else {
         rows.par_iter()
             .zip(outs)
-            .for_each_init(RowScratch::default, by_column);
+            .for_each(|row| by_column(&mut mine(), row));
     }
     start[nbx * nby] = n as u32;
     if let Some(end) = quarters.last_mut() {
@@ -210,7 +225,7 @@ struct RowOut<'r> {
 
 /// A row's sorted outputs before they are streamed to [`RowOut`], kept by a thread from row
 /// to row (a row of a few thousand agents: tens of KB, in L1 or L2).
-#[derive(Default)]
+#[derive(Debug, Default)]
 struct RowScratch {
     xs: Vec<f64>,
     ys: Vec<f64>,
@@ -306,6 +321,7 @@ mod tests {
             index: order,
             quarters: if map.quarters { keys } else { Vec::new() },
             records: Vec::new(),
+            scratch: Vec::new(),
         }
     }
 
