@@ -401,11 +401,8 @@ impl<'a> SpatialOrder<'a> {
                 let (d, slot) = (&mut tile.d[..cells], &mut tile.slot[..cells]);
                 // The block's answers are certain where nearer than its border: first for the
                 // whole tile at once (from its extreme cells), else cell by cell.
-                let sure = !from_block || {
-                    // Distances are never NaN: a plain compare (one `maxsd`), not `f64::max`.
-                    let far = d.iter().fold(0.0f64, |m, &b| if b > m { b } else { m });
-                    self.certain_in(corner, other, &window, far)
-                };
+                let sure =
+                    !from_block || self.certain_in(corner, other, &window, window::farthest(d));
                 // A row pass only for uncertain cells or a label grid to fill.
                 let passes = if sure && labels.is_empty() {
                     0

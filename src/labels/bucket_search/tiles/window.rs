@@ -130,3 +130,48 @@ impl SpatialOrder<'_> {
         reach > 0.0 && d < reach * reach
     }
 }
+
+/// The largest of a tile's squared distances (0 for none), for its whole-tile certainty
+/// test. Distances are never NaN, so plain compares serve (`f64::max`'s NaN handling costs
+/// several instructions); four running maxima let the compiler use vector `maxpd`, where
+/// one running maximum was a chain of three scalar instructions a cell (50 M a step at
+/// 4096^2 x 10^6, callgrind, session 16).
+#[inline]
+pub(super) fn farthest(d: &[f64]) -> f64 {
+    let mut m = [0.0f64; 4];
+    let mut fours = d.chunks_exact(4);
+    for four in &mut fours {
+        for (m, &b) in m.iter_mut().zip(four) {
+            *m = if b > *m { b } else { *m };
+        }
+    }
+    for &b in fours.remainder() {
+        m[0] = if b > m[0] { b } else { m[0] };
+    }
+    m.into_iter().fold(0.0, |a, b| if b > a { b } else { a })
+}
+
+#[cfg(test)]
+mod tests {
+    /// `farthest` is the largest distance, wherever it lies among the fours and the
+    /// remainder, for every length up to past a full 8 x 8 tile (0 for none).
+    #[test]
+    fn farthest_is_the_largest_distance() {
+        let mut state = 7u64;
+        for len in 0..70usize {
+            for at in 0..len.max(1) {
+                let mut d: Vec<f64> = (0..len)
+                    .map(|_| {
+                        state = state.wrapping_mul(6364136223846793005).wrapping_add(1);
+                        (state >> 40) as f64 / 1e3
+                    })
+                    .collect();
+                if len > 0 {
+                    d[at] = 1e9 + at as f64;
+                }
+                let want = d.iter().fold(0.0f64, |m, &b| m.max(b));
+                assert_eq!(super::farthest(&d), want, "len {len}, largest at {at}");
+            }
+        }
+    }
+}
