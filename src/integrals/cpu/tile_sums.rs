@@ -254,6 +254,38 @@ unsafe fn sum_tile_avx2<const COSTS: bool, const WIDTH: usize>(
     let next = _mm256_setr_pd(0.0, 1.0, 0.0, 0.0);
     let one = _mm256_set1_pd(1.0);
     let mut len = 0usize;
+    if WIDTH > 0 && WIDTH.is_multiple_of(4) {
+        // The unrolled widths: four cells at a time (see `sum_fours_avx2`), over raw row
+        // pointers checked once a tile.
+        let last_row = (t.j0 + t.height - 1) * w + t.i0;
+        assert!(t.height > 0 && last_row + WIDTH <= psi.len());
+        let i0 = _mm256_add_pd(
+            _mm256_set1_pd(t.i0 as f64),
+            _mm256_setr_pd(0.0, 1.0, 2.0, 3.0),
+        );
+        let mut jf = t.j0 as f64;
+        for r in 0..t.height {
+            if len + width > RUN_LIST {
+                runs.flush_runs::<COSTS>(len, flush);
+                len = 0;
+            }
+            let (from, cells) = ((t.j0 + r) * w + t.i0, r * WIDTH);
+            // SAFETY: AVX2 (this function's own features); `from + WIDTH <= psi.len()` (the
+            // last row's, asserted above), `cells + WIDTH <= t.d.len() <= t.slot.len()`
+            // (asserted above), and `len + WIDTH <= RUN_LIST`.
+            len = unsafe {
+                let row = (
+                    psi.as_ptr().add(from),
+                    t.d.as_ptr().add(cells),
+                    t.slot.as_ptr().add(cells),
+                );
+                sum_fours_avx2::<COSTS, WIDTH>(row, (i0, jf), scale, runs, len)
+            };
+            jf += 1.0;
+        }
+        runs.flush_runs::<COSTS>(len, flush);
+        return;
+    }
     for r in 0..t.height {
         if len + width > RUN_LIST {
             runs.flush_runs::<COSTS>(len, flush);
@@ -313,6 +345,92 @@ unsafe fn sum_tile_avx2<const COSTS: bool, const WIDTH: usize>(
         len = i.wrapping_add(1);
     }
     runs.flush_runs::<COSTS>(len, flush);
+}
+
+/// One tile row of `WIDTH` cells (a multiple of four) summed into `runs` from place `len`,
+/// four cells at a time: the row's `psi`, `d` and `slot` (`WIDTH` each from these
+/// pointers), its first four cells' columns and its row, as f64; returns the list's new
+/// length. The same runs, bit for bit, as [`sum_tile_avx2`]'s cell loop: the same products
+/// `m = psi * scale`, `m * i`, `m * j`, `m * d` (or 1), and each run extended by the same
+/// additions in column order (a run's first cell is added to `+0`, as the branching loop
+/// started it: `0 + cell`). The products are formed four cells a vector and transposed into
+/// one vector a cell, and a run is extended by masking instead of a blend, so that a cell
+/// costs about 12 instructions and the row's set-up is paid once a tile (session 16).
+///
+/// # Safety
+/// The CPU must support AVX2; `psi`, `d` and `slot` must be valid for `WIDTH` reads;
+/// `len + WIDTH <= RUN_LIST`.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[inline]
+unsafe fn sum_fours_avx2<const COSTS: bool, const WIDTH: usize>(
+    (psi, d, slot): (*const f64, *const f64, *const f64),
+    (i0, j): (std::arch::x86_64::__m256d, f64),
+    scale: f64,
+    runs: &mut RunList,
+    len: usize,
+) -> usize {
+    use std::arch::x86_64::*;
+    debug_assert!(WIDTH.is_multiple_of(4) && len + WIDTH <= RUN_LIST);
+    let (sums, slots, counts) = (
+        runs.sums.as_mut_ptr(),
+        runs.slots.as_mut_ptr(),
+        runs.counts.as_mut_ptr(),
+    );
+    let (scale, jf, one) = (
+        _mm256_set1_pd(scale),
+        _mm256_set1_pd(j),
+        _mm256_set1_pd(1.0),
+    );
+    let mut cols = i0;
+    // The agent of the cell before (none before the row's first: no sorted index is NaN).
+    let mut last = _mm256_set1_pd(f64::NAN);
+    let mut run = _mm256_setzero_pd();
+    let mut count = 0u32;
+    // The current run's place: the row's first cell starts one at `len` (see the caller).
+    let mut i = len.wrapping_sub(1);
+    for c in (0..WIDTH).step_by(4) {
+        // SAFETY (the reads): `c + 4 <= WIDTH`.
+        let m = _mm256_mul_pd(_mm256_loadu_pd(psi.add(c)), scale);
+        let fourth = if COSTS {
+            _mm256_mul_pd(m, _mm256_loadu_pd(d.add(c)))
+        } else {
+            one
+        };
+        let (mi, mj) = (_mm256_mul_pd(m, cols), _mm256_mul_pd(m, jf));
+        cols = _mm256_add_pd(cols, _mm256_set1_pd(4.0));
+        // Transposed: cell `k`'s terms (m, m i, m j, fourth) in one vector.
+        let (t0, t1) = (_mm256_unpacklo_pd(m, mi), _mm256_unpackhi_pd(m, mi));
+        let (t2, t3) = (
+            _mm256_unpacklo_pd(mj, fourth),
+            _mm256_unpackhi_pd(mj, fourth),
+        );
+        let cells = [
+            _mm256_permute2f128_pd::<0x20>(t0, t2),
+            _mm256_permute2f128_pd::<0x20>(t1, t3),
+            _mm256_permute2f128_pd::<0x31>(t0, t2),
+            _mm256_permute2f128_pd::<0x31>(t1, t3),
+        ];
+        for (lane, cell) in cells.into_iter().enumerate() {
+            // SAFETY: `c + lane < WIDTH`.
+            let key = _mm256_broadcast_sd(&*slot.add(c + lane));
+            let more = _mm256_cmp_pd::<_CMP_EQ_OQ>(key, last);
+            last = key;
+            let extends = (_mm256_movemask_pd(more) & 1) as usize;
+            i = i.wrapping_add(1 - extends);
+            debug_assert!(i < RUN_LIST);
+            run = _mm256_add_pd(cell, _mm256_and_pd(run, more));
+            // SAFETY: `i < len + WIDTH <= RUN_LIST` (one place a run, the first at `len`),
+            // within `sums`, `slots` and `counts`; `sums[i]` is four f64 aligned to 32 bytes.
+            _mm256_store_pd(sums.add(i).cast::<f64>(), run);
+            _mm_store_sd(slots.add(i), _mm256_castpd256_pd128(key));
+            if COSTS {
+                count = select_unpredictable(extends != 0, count + 1, 1);
+                *counts.add(i) = count;
+            }
+        }
+    }
+    i.wrapping_add(1)
 }
 
 #[cfg(test)]
