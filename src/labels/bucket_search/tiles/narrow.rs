@@ -249,7 +249,17 @@ unsafe fn nearest_avx2(
         return false;
     }
     let o = (0.5 * (cols[0] + cols[w - 1]), 0.5 * (rows[0] + rows[h - 1]));
-    let reach = |v: &[f64], o: f64| v.iter().fold(0.0f64, |m, &c| m.max((c - o).abs()));
+    // The centres ascend and `fl(c - o)` is monotonic in `c`, so the farthest from `o` is an
+    // end (a fold over all of them, with `f64::max`'s NaN handling, cost ~60 instructions a
+    // tile).
+    let reach = |v: &[f64], o: f64| {
+        let (a, b) = ((v[0] - o).abs(), (v[v.len() - 1] - o).abs());
+        if a > b {
+            a
+        } else {
+            b
+        }
+    };
     let (hx, hy) = (reach(cols, o.0), reach(rows, o.1));
     let h2 = (hx * hx + hy * hy) as f32;
     // Candidates four at a time from the sorted positions (spans lie in `xs`, `ys`; a
@@ -394,15 +404,18 @@ unsafe fn nearest_avx2(
             _mm256_set1_pd(1.0 + 8.1 * U),
             _mm256_set1_pd(2.1 * U * (hx * hx + hy * hy) + TINY as f64),
         );
+        // Raw pointers: `padded <= lanes <= MAX_CELLS` (the lanes cover the padded cells)
+        // and `d`, `slot` hold `padded` entries (asserted at the top), checked once here
+        // rather than by four slices a group.
+        assert!(padded <= lanes && lanes <= MAX_CELLS);
+        let (best, kept) = (n.best.as_ptr(), n.slot.as_ptr());
+        let (d, slot) = (d.as_mut_ptr(), slot.as_mut_ptr());
         for g in (0..padded).step_by(4) {
-            // SAFETY: `g + 4 <= padded <= lanes`, and `d`, `slot` hold `padded` entries.
-            let b = _mm256_cvtps_pd(_mm_loadu_ps(n.best[g..g + 4].as_ptr()));
-            let k = _mm_loadu_si128(n.slot[g..g + 4].as_ptr() as *const __m128i);
-            _mm256_storeu_pd(
-                d[g..g + 4].as_mut_ptr(),
-                _mm256_add_pd(_mm256_mul_pd(b, grow), add),
-            );
-            _mm256_storeu_pd(slot[g..g + 4].as_mut_ptr(), _mm256_cvtepi32_pd(k));
+            // SAFETY: `g + 4 <= padded`, within all four arrays (above).
+            let b = _mm256_cvtps_pd(_mm_loadu_ps(best.add(g)));
+            let k = _mm_loadu_si128(kept.add(g) as *const __m128i);
+            _mm256_storeu_pd(d.add(g), _mm256_add_pd(_mm256_mul_pd(b, grow), add));
+            _mm256_storeu_pd(slot.add(g), _mm256_cvtepi32_pd(k));
         }
         return true;
     }
