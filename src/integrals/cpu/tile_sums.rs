@@ -20,7 +20,9 @@
 //! at each run's end, mispredicted at most of them, made this a quarter of the step. Here
 //! every cell either starts a run or extends the current one by a blend, and writes the run
 //! so far to the next place of a short list ([`RunList`]), which moves on only where a run
-//! starts; the list is flushed once per tile (every few rows of a wide one).
+//! starts; the list is flushed once per tile (every few rows of a wide one). Rows of 4 and 8
+//! cells (the common tiles) take [`sum_fours_avx2`], which does the same four cells at a
+//! time and extends a run by masking instead of a blend.
 
 use super::Moments;
 use crate::labels::bucket_search::TileAnswers;
