@@ -356,8 +356,9 @@ unsafe fn sum_tile_avx2<const COSTS: bool, const WIDTH: usize>(
 /// `m = psi * scale`, `m * i`, `m * j`, `m * d` (or 1), and each run extended by the same
 /// additions in column order (a run's first cell is added to `+0`, as the branching loop
 /// started it: `0 + cell`). The products are formed four cells a vector and transposed into
-/// one vector a cell, and a run is extended by masking instead of a blend, so that a cell
-/// costs about 12 instructions and the row's set-up is paid once a tile (session 16).
+/// one vector a cell, and a run is extended by masking instead of a blend; the row's set-up
+/// is paid once a tile. Session 16, callgrind at 4096^2 x 10^6: 147 instructions a row of 8
+/// cells (its run flushes apart), the tile sums 538.7 M -> 450.4 M a step.
 ///
 /// # Safety
 /// The CPU must support AVX2; `psi`, `d` and `slot` must be valid for `WIDTH` reads;
