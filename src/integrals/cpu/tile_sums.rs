@@ -259,8 +259,11 @@ unsafe fn sum_tile_avx2<const COSTS: bool, const WIDTH: usize>(
     if WIDTH > 0 && WIDTH.is_multiple_of(4) {
         // The unrolled widths: four cells at a time (see `sum_fours_avx2`), over raw row
         // pointers checked once a tile.
+        if t.height == 0 {
+            return;
+        }
         let last_row = (t.j0 + t.height - 1) * w + t.i0;
-        assert!(t.height > 0 && last_row + WIDTH <= psi.len());
+        assert!(last_row + WIDTH <= psi.len());
         let i0 = _mm256_add_pd(
             _mm256_set1_pd(t.i0 as f64),
             _mm256_setr_pd(0.0, 1.0, 2.0, 3.0),
