@@ -258,7 +258,11 @@ pub(crate) struct SpreadSums {
 /// agent's result: the stores land at random input indices, each a cache miss, and the
 /// finishing arithmetic between them keeps few of those misses in flight without the hint
 /// (measured at 1024^2 x 10^6, session 8: a fifth to a third fewer samples in the stores).
-const STORE_AHEAD: usize = 16;
+/// 64 rather than session 8's 16: since the bands finish their agents as their sums end
+/// (session 14) a store's miss takes longer than 16 agents' arithmetic, and the bands of a
+/// 1024^2 x 10^6 step took 10.4 to 10.8 ms against 11.7 to 11.8 ms at 16 (two threads,
+/// session 17, alternated; 128 and 256 no better).
+const STORE_AHEAD: usize = 64;
 
 /// Where the bands of [`integrate_spatial`] write their agents' results, in input order:
 /// shared between threads only as a base pointer.

@@ -31,6 +31,13 @@ use std::sync::Mutex;
 /// Below this many agents the sort runs on the calling thread.
 const PARALLEL_AGENTS: usize = 1 << 15;
 
+/// How many records ahead of a row's write front the first pass asks for the front's cache
+/// line. Each piece writes to a few hundred fronts at once, more streams than the hardware
+/// prefetcher follows, so without the hint every third record's store waited for its line
+/// from memory: the pass took 1.1 ms instead of 2.0 ms at 1024^2 x 10^6 (two threads,
+/// session 17, alternated; 4 to 11 ahead read alike).
+const FRONT_AHEAD: usize = 8;
+
 /// One agent on its way through the sort: its position, input index and bucket column.
 #[derive(Clone, Copy, Debug, Default)]
 #[repr(C)]
@@ -147,6 +154,9 @@ pub(super) fn sort_into_buckets(
             // ranges counted in pass 1a (`map` gives the same row as it did there), so every slot is written once, by one piece, while
             // nothing reads `records`; `Record` is `Copy` (nothing is dropped).
             unsafe { *staging.0.add(*slot as usize) = record };
+            // Past the end (a row's last records) the address is not dereferenced: a
+            // prefetch of any address is harmless.
+            crate::simd::prefetch_write(staging.0.wrapping_add(*slot as usize + FRONT_AHEAD));
             *slot += 1;
         });
     };
