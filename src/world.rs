@@ -260,14 +260,30 @@ pub(crate) fn validate_agents_with_max(
     use rayon::prelude::*;
     let reach = MAX_AGENT_REACH * world.size();
     let inside = |v: f64, lo: f64, hi: f64| v.is_finite() & (v >= lo - reach) & (v <= hi + reach);
+    // Lane `k` of four takes the positions at `k` mod 4: four independent chains the
+    // compiler keeps in vectors (one running maximum was a chain of dependent `maxsd`s, 1.7
+    // ms a step at a million agents on one thread, session 17).
     let chunk = |ps: &[DVec2]| {
-        ps.iter().fold((true, 0.0f64), |(ok, m), &p| {
-            let ok = ok & inside(p.x, world.x0, world.x1) & inside(p.y, world.y0, world.y1);
+        let (mut ok, mut m) = ([true; 4], [0.0f64; 4]);
+        let mut take = |k: usize, p: DVec2| {
+            ok[k] &= inside(p.x, world.x0, world.x1) & inside(p.y, world.y0, world.y1);
             // A plain compare: with every position finite (else `ok` is false and the
             // largest is not used) `f` is not NaN.
             let v = f(p);
-            (ok, if v > m { v } else { m })
-        })
+            m[k] = if v > m[k] { v } else { m[k] };
+        };
+        let quads = ps.chunks_exact(4);
+        let rest = quads.remainder();
+        for q in quads {
+            for (k, &p) in q.iter().enumerate() {
+                take(k, p);
+            }
+        }
+        for &p in rest {
+            take(0, p);
+        }
+        let largest = m.iter().fold(0.0f64, |a, &v| if v > a { v } else { a });
+        (ok.iter().all(|&o| o), largest)
     };
     let both = |a: (bool, f64), b: (bool, f64)| (a.0 & b.0, a.1.max(b.1));
     let (ok, largest) = if positions.len() < crate::parallel::SMALL_WORK {
@@ -299,4 +315,51 @@ pub fn validate_positions(positions: &[DVec2]) -> Result<()> {
         }
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Agent counts from 1 to 9 (whole lanes of four and each remainder) and one past the
+    /// parallel threshold, with the farthest agent, then a bad one (too far, NaN, infinite),
+    /// at each place in turn: the lanes' largest is the plain maximum, and every bad agent
+    /// is found, with [`validate_agents`]'s error and index.
+    #[test]
+    fn the_lanes_find_the_largest_and_every_bad_agent() {
+        let world = World::new(-1.0, 2.0, 3.0, 5.0).unwrap();
+        let f = |p: DVec2| (p.x - 1.0).abs() + (p.y - 3.5).abs();
+        let too_far = world.x1 + 2.0 * MAX_AGENT_REACH * world.size();
+        for n in (1..=9).chain([crate::parallel::SMALL_WORK + 5]) {
+            let spread: Vec<DVec2> = (0..n)
+                .map(|k| DVec2::new(-1.0 + (k % 7) as f64 * 0.5, 2.0 + (k % 5) as f64 * 0.5))
+                .collect();
+            let places = if n < 10 {
+                (0..n).collect()
+            } else {
+                vec![0, 1, 2, 3, 4, n - 5, n - 1]
+            };
+            for &k in &places {
+                let mut ps = spread.clone();
+                ps[k] = DVec2::new(40.0, -30.0);
+                let plain = ps.iter().map(|&p| f(p)).fold(0.0, f64::max);
+                assert_eq!(
+                    validate_agents_with_max(&world, &ps, f).unwrap(),
+                    plain,
+                    "n {n}, k {k}"
+                );
+                for bad in [
+                    DVec2::new(too_far, 3.0),
+                    DVec2::new(0.0, f64::NAN),
+                    DVec2::new(f64::INFINITY, 3.0),
+                ] {
+                    ps[k] = bad;
+                    let got = validate_agents_with_max(&world, &ps, f).unwrap_err();
+                    let want = validate_agents(&world, &ps).unwrap_err();
+                    assert_eq!(got.to_string(), want.to_string(), "n {n}, k {k}");
+                    assert!(got.to_string().contains(&format!("{k}")), "{got}");
+                }
+            }
+        }
+    }
 }
