@@ -298,8 +298,9 @@ unsafe fn nearest_avx2(
         let y = _mm256_cvtpd_ps(_mm256_sub_pd(y, o4.1));
         _mm_storeu_ps(n.px.as_mut_ptr().add(m), _mm_permutevar_ps(x, pack));
         _mm_storeu_ps(n.py.as_mut_ptr().add(m), _mm_permutevar_ps(y, pack));
-        let id = _mm_add_epi32(_mm_set1_epi32(from as i32), _mm_setr_epi32(0, 1, 2, 3));
-        let id = _mm_castps_si128(_mm_permutevar_ps(_mm_castsi128_ps(id), pack));
+        // The kept lanes' sorted indices: `from` plus the lane numbers `pack` lists (the
+        // permutation of `from + (0, 1, 2, 3)` by `pack`, one instruction fewer).
+        let id = _mm_add_epi32(_mm_set1_epi32(from as i32), pack);
         _mm_storeu_si128(n.id.as_mut_ptr().add(m) as *mut __m128i, id);
         m + KEPT[keep as usize] as usize
     };
@@ -311,12 +312,15 @@ unsafe fn nearest_avx2(
         let groups = len.div_ceil(4);
         let last = (1 << (len - 4 * (groups.max(1) - 1)).min(4)) - 1;
         if m + 4 * groups <= CAP && s.start + 4 * groups <= avail {
-            // The common span: every group's loads and stores fit, checked once.
-            for g in 0..groups {
-                let lanes = if g + 1 == groups { last } else { 0b1111 };
-                // `s.start + 4 g + 4 <= avail`, and `m + 4 <= CAP` (`m` grows by at most
-                // four a group, from at most `CAP - 4 groups`).
-                m = group(n, s.start + 4 * g, lanes, m);
+            // The common span: every group's loads and stores fit, checked once. Whole
+            // groups first, then the last one with its lanes (no per-group choice of mask).
+            // `s.start + 4 g + 4 <= avail`, and `m + 4 <= CAP` (`m` grows by at most four a
+            // group, from at most `CAP - 4 groups`).
+            if groups > 0 {
+                for g in 0..groups - 1 {
+                    m = group(n, s.start + 4 * g, 0b1111, m);
+                }
+                m = group(n, s.start + 4 * (groups - 1), last, m);
             }
             continue;
         }
